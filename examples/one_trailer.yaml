@@ -1,0 +1,17 @@
+name: one_trailer
+description: Differential drive with one trailer (paper eq:1trailer), parallel parking
+states: [x, y, theta, theta1]
+inputs: [v, omega]
+parameters: {l1: 0.19}
+vector_fields:
+  v:     [cos(theta), sin(theta), 0, sin(theta - theta1)/l1]
+  omega: [0, 0, 1, 0]
+setpoint: [0, 0, 0, 0]
+input_bounds: {v: [-0.4, 0.4], omega: [-pi/8, pi/8]}
+cost:
+  type: tailored
+  state_weights: [1.0e-6, 1, 1, 1]
+  input_weights: [1.0e-6, 1.0e-6]
+  degree: minimal
+mpc: {sampling_time: 0.25, horizon: 60, substeps: 4}
+solver: {max_iter: 500, tol: 1.0e-10, max_time: 0.25}

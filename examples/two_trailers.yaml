@@ -1,0 +1,17 @@
+name: two_trailers
+description: Differential drive with two trailers (paper eq:2trailer), forward parking
+states: [x, y, theta, theta1, theta2]
+inputs: [v, omega]
+parameters: {l1: 0.2, l2: 0.2}
+vector_fields:
+  v:     [cos(theta), sin(theta), 0, sin(theta - theta1)/l1, cos(theta - theta1)*sin(theta1 - theta2)/l2]
+  omega: [0, 0, 1, 0, 0]
+setpoint: [0, 0, 0, 0, 0]
+input_bounds: {v: [-1, 1], omega: [-1, 1]}
+cost:
+  type: tailored
+  state_weights: [1.0e-8, 1.0e-2, 1, 1, 1]
+  input_weights: [1.0e-8, 1.0e-8]
+  degree: minimal
+mpc: {sampling_time: 0.25, horizon: 80, substeps: 4}
+solver: {max_iter: 500, tol: 1.0e-10, max_time: 0.25}

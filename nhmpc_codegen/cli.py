@@ -1,0 +1,89 @@
+"""Command-line entry points: ``nhmpc-gen`` and ``nhmpc-sim``."""
+from __future__ import annotations
+
+import argparse
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+from .spec import SpecError, load_spec
+
+EXIT_SPEC_ERROR = 2
+EXIT_INTERNAL = 3
+
+
+def _fail(message: str, code: int) -> int:
+    print(f"error: {message}", file=sys.stderr)
+    return code
+
+
+def write_outdir(outdir: Path, write) -> None:
+    """Run ``write(tmpdir)`` and move the result to ``outdir`` only if it succeeds
+    (no partial output; an existing ``outdir`` stays untouched on failure)."""
+    outdir = outdir.resolve()
+    outdir.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.tmp-", dir=outdir.parent))
+    try:
+        write(tmp)
+        os.chmod(tmp, 0o755)
+        old = None
+        if outdir.exists():
+            old = outdir.with_name(f".{outdir.name}.old-{os.getpid()}")
+            os.rename(outdir, old)
+        os.rename(tmp, outdir)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False) -> None:
+    """Derivation (and code generation) of one vehicle into ``outdir``; raises SpecError."""
+    from .design import derive, design_json, report_markdown
+
+    spec = load_spec(spec_path)
+    design = derive(spec)
+
+    def write(tmp: Path) -> None:
+        (tmp / "design.json").write_text(design_json(design), encoding="utf-8")
+        (tmp / "report.md").write_text(report_markdown(design), encoding="utf-8")
+        if not derive_only:
+            from .codegen import generate
+            generate(spec, design.cost, tmp)
+
+    write_outdir(outdir, write)
+
+
+def gen_main(argv=None) -> int:
+    parser = argparse.ArgumentParser(
+        prog="nhmpc-gen",
+        description="Derive the tailored MPC cost of a driftless vehicle (privileged coordinates, "
+                    "nilpotent approximation) and generate its C controller.")
+    parser.add_argument("spec", type=Path, help="vehicle YAML file")
+    parser.add_argument("-o", "--outdir", type=Path, required=True, help="output directory")
+    parser.add_argument("--derive-only", action="store_true",
+                        help="write design.json and report.md only, no C code")
+    args = parser.parse_args(argv)
+    try:
+        generate_outdir(args.spec, args.outdir, derive_only=args.derive_only)
+    except SpecError as exc:
+        return _fail(str(exc), EXIT_SPEC_ERROR)
+    except KeyboardInterrupt:
+        return _fail("interrupted", 130)
+    except Exception as exc:  # a failed internal check is our bug, not the user's
+        return _fail(f"internal: {exc.__class__.__name__}: {exc} (this is a bug in nhmpc-codegen)",
+                     EXIT_INTERNAL)
+    print(f"wrote {args.outdir}")
+    return 0
+
+
+def sim_main(argv=None) -> int:
+    from .sim import main
+    return main(argv)
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(gen_main())

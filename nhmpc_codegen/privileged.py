@@ -1,0 +1,136 @@
+"""Stage 3: privileged coordinates at d by Bellaiche's algorithm (Sec. 3.2).
+
+Step 1 (eq:Trafo1Bellaiche): y = A^{-T} (x - d) with A^T = [X_1 ... X_n](d), the
+adapted frame at d.  Step 2 (eq:Trafo2Bellaiche): z_j = y_j - sum_{k=2}^{w_j-1}
+h_{j,k}(y_1..y_{j-1}), whose coefficients are non-holonomic derivatives
+Y_1^a1 ... Y_{j-1}^a(j-1) of y_j - sum_q h_{j,q} at d.  Since Y_i = (dy/dx) X_i,
+a derivative along Y_i of g(y(x)) is the Lie derivative along X_i in x, so all
+derivatives are taken in the original coordinates.
+
+The result is verified independently (:func:`verify_privileged`): ord_d(z_j) = w_j
+along the control fields, and dz/dx is invertible at d.
+"""
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from math import factorial
+
+import sympy as sp
+
+from .lie_algebra import LieAlgebraAtSetpoint
+from .spec import VehicleSpec
+
+ZERO_TOL = 1e-25  # |value| below this (at 30 digits) is an exact zero of a derivative at d
+
+
+class DerivationBug(RuntimeError):
+    """An internal consistency check failed: a bug in nhmpc-codegen, not in the spec."""
+
+
+@dataclass(frozen=True)
+class PrivilegedCoordinates:
+    y: tuple                       # eq:Trafo1Bellaiche, in the state symbols
+    z: tuple                       # eq:Trafo2Bellaiche, in the state symbols
+    z_of_y: tuple                  # z as polynomials in the y symbols y1..yn
+    y_of_z: tuple                  # inverse of z_of_y (triangular, polynomial), in z1..zn
+    A_T: sp.Matrix                 # [X_1 ... X_n](d)
+    orders: tuple                  # verified ord_d(z_j) (== weights)
+
+
+def lie_derivative(f: sp.Expr, X, x: tuple) -> sp.Expr:
+    return sp.Add(*[sp.diff(f, xi) * Xi for xi, Xi in zip(x, X) if Xi != 0])
+
+
+def value_at(expr: sp.Expr, x: tuple, d: tuple) -> sp.Expr:
+    """Exact value at d, with numerically vanishing values returned as exact 0."""
+    v = expr.subs(dict(zip(x, d)))
+    if v == 0:
+        return sp.Integer(0)
+    num = sp.N(v, 30)
+    if abs(complex(num)) < ZERO_TOL:
+        return sp.Integer(0)
+    return v if v.is_Rational else sp.simplify(v)
+
+
+def _multi_indices(j: int, k: int, weights: tuple, w_j: int):
+    """alpha over y_1..y_{j-1} with |alpha| = k and w(alpha) < w_j."""
+    for combo in itertools.combinations_with_replacement(range(j), k):
+        alpha = [0] * j
+        for i in combo:
+            alpha[i] += 1
+        if sum(a * weights[i] for i, a in enumerate(alpha)) < w_j:
+            yield tuple(alpha)
+
+
+def privileged_coordinates(spec: VehicleSpec, lie: LieAlgebraAtSetpoint) -> PrivilegedCoordinates:
+    x = spec.state_symbols
+    d = spec.setpoint
+    n = spec.n_x
+    w = lie.weights
+    frame = [b.field for b in lie.adapted_frame]
+    subs_d = dict(zip(x, d))
+    A_T = sp.Matrix.hstack(*[f.subs(subs_d) for f in frame]).applyfunc(sp.simplify)
+    # eq:Trafo1Bellaiche
+    A_T_inv = A_T.inv().applyfunc(sp.simplify)
+    dx = sp.Matrix([xi - di for xi, di in zip(x, d)])
+    y_x = [sp.expand(e) for e in (A_T_inv * dx)]
+    ys = sp.symbols(f"y1:{n + 1}", real=True)
+
+    # eq:Trafo2Bellaiche
+    z_y = []
+    for j in range(n):
+        hs = []                                  # h_{j,2}, h_{j,3}, ... as polynomials in y
+        for k in range(2, w[j]):
+            base_y = ys[j] - sp.Add(*hs)          # y_j - sum_{q=2}^{k-1} h_{j,q}
+            base_x = base_y.subs(dict(zip(ys, y_x)))
+            h = sp.Integer(0)
+            for alpha in _multi_indices(j, k, w, w[j]):
+                g = base_x
+                # Y_1^a1 ... Y_{j-1}^a(j-1) g: the rightmost operator acts first
+                for i in reversed(range(j)):
+                    for _ in range(alpha[i]):
+                        g = lie_derivative(g, frame[i], x)
+                coef = value_at(g, x, d)
+                if coef != 0:
+                    mono = sp.Mul(*[ys[i] ** a / factorial(a) for i, a in enumerate(alpha)])
+                    h += coef * mono
+            hs.append(sp.expand(h))
+        z_y.append(sp.expand(ys[j] - sp.Add(*hs)))
+    z_x = tuple(sp.expand(zj.subs(dict(zip(ys, y_x)))) for zj in z_y)
+
+    # inverse: z_j = y_j - h_j(y_1..y_{j-1}) is triangular, so y_j = z_j + h_j(y(z)) recursively
+    zs = sp.symbols(f"z1:{n + 1}", real=True)
+    y_z = []
+    for j in range(n):
+        hj = ys[j] - z_y[j]
+        y_z.append(sp.expand(zs[j] + hj.subs(dict(zip(ys[:j], y_z)))))
+
+    orders = verify_privileged(spec, lie, z_x)
+    return PrivilegedCoordinates(y=tuple(y_x), z=z_x, z_of_y=tuple(z_y), y_of_z=tuple(y_z),
+                                 A_T=A_T, orders=orders)
+
+
+def nonholonomic_order(f: sp.Expr, controls: list, x: tuple, d: tuple, max_order: int) -> int:
+    """ord_d(f): smallest k with a non-vanishing derivative X_{i1}...X_{ik} f (d) (Sec. 3.2)."""
+    level = [f]
+    for k in range(max_order + 1):
+        if any(value_at(g, x, d) != 0 for g in level):
+            return k
+        level = [lie_derivative(g, X, x) for g in level for X in controls]
+    return max_order + 1
+
+
+def verify_privileged(spec: VehicleSpec, lie: LieAlgebraAtSetpoint, z: tuple) -> tuple:
+    x = spec.state_symbols
+    d = spec.setpoint
+    controls = [sp.Matrix(f) for f in spec.vector_fields]
+    orders = tuple(nonholonomic_order(zj, controls, x, d, w) for zj, w in zip(z, lie.weights))
+    if orders != tuple(lie.weights):
+        raise DerivationBug(f"privileged coordinates failed verification: ord_d(z) = {list(orders)} "
+                            f"but the weights are {list(lie.weights)}")
+    J = sp.Matrix(z).jacobian(sp.Matrix(x)).subs(dict(zip(x, d)))
+    det = complex(sp.N(J.det(), 30))
+    if abs(det) < 1e-12:
+        raise DerivationBug("privileged coordinates failed verification: dz/dx is singular at the setpoint")
+    return orders

@@ -1,0 +1,485 @@
+"""Stage 0 of the pipeline: vehicle YAML -> validated :class:`VehicleSpec`.
+
+User expressions are never handed to ``eval``/``sympify``: they are parsed with
+Python's ``ast`` module and every node is checked against a whitelist before
+it is turned into a SymPy expression by hand (see :func:`parse_expression`).
+Every problem is raised as :class:`SpecError` carrying the field path, so the
+CLI can print ``error: <field path>: <what is wrong>`` and exit with code 2.
+"""
+from __future__ import annotations
+
+import ast
+import keyword
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Mapping
+
+import sympy as sp
+import yaml
+
+
+class SpecError(ValueError):
+    """A problem with the user's vehicle spec, located by a field path."""
+
+    def __init__(self, path: str, message: str):
+        super().__init__(f"{path}: {message}")
+        self.path = path
+        self.message = message
+
+
+#: functions allowed in expressions, mapped to their SymPy counterparts
+FUNCTIONS = {
+    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan,
+    "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh,
+    "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
+}
+CONSTANTS = {"pi": sp.pi}
+
+C_KEYWORDS = frozenset("""
+auto break case char const continue default do double else enum extern float for goto if
+inline int long register restrict return short signed sizeof static struct switch typedef
+union unsigned void volatile while _Alignas _Alignof _Atomic _Bool _Complex _Generic
+_Imaginary _Noreturn _Static_assert _Thread_local bool true false NULL main
+""".split())
+# names SymPy's parser would read as something else (imaginary unit, Euler's number, ...)
+SYMPY_RESERVED = frozenset({"I", "E", "S", "N", "O", "Q", "oo", "zoo", "nan", "beta", "gamma", "zeta", "lambda"})
+
+NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
+IDENT_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+
+TOP_LEVEL_FIELDS = ("name", "description", "states", "inputs", "parameters", "vector_fields",
+                    "setpoint", "input_bounds", "cost", "mpc", "solver", "drawing")
+
+DEFAULT_MPC = {"sampling_time": 0.25, "horizon": 60, "substeps": 4}
+DEFAULT_SOLVER = {"max_iter": 500, "tol": 1.0e-10, "max_time": 0.25}
+
+
+@dataclass(frozen=True)
+class CostSpec:
+    type: str                      # 'tailored' | 'quadratic'
+    state_weights: tuple           # floats, q_i > 0
+    input_weights: tuple           # floats, r_j > 0
+    degree: Any                    # 'minimal' or a positive sympy Rational
+
+
+@dataclass(frozen=True)
+class MpcSpec:
+    sampling_time: float
+    horizon: int
+    substeps: int
+
+
+@dataclass(frozen=True)
+class SolverSpec:
+    max_iter: int
+    tol: float
+    max_time: float
+
+
+@dataclass(frozen=True)
+class VehicleSpec:
+    """The driftless vehicle x' = G(x) u of eq:system, validated."""
+    name: str
+    description: str
+    states: tuple                  # state names
+    inputs: tuple                  # input names
+    parameters: tuple              # ((name, sympy Rational), ...)
+    vector_fields: tuple           # per input: tuple of sympy expressions (parameters substituted)
+    setpoint: tuple                # sympy numbers, exact
+    input_bounds: tuple            # ((lower, upper), ...) floats, per input
+    cost: CostSpec
+    mpc: MpcSpec
+    solver: SolverSpec
+    drawing: Any = None            # optional drawing section (plots), plain data
+
+    @property
+    def n_x(self) -> int:
+        return len(self.states)
+
+    @property
+    def n_u(self) -> int:
+        return len(self.inputs)
+
+    @property
+    def state_symbols(self) -> tuple:
+        return tuple(sp.Symbol(s, real=True) for s in self.states)
+
+    @property
+    def G(self) -> sp.Matrix:
+        """Input matrix G(x) = [X_1 ... X_m] (eq:system)."""
+        return sp.Matrix([list(f) for f in self.vector_fields]).T
+
+    @property
+    def setpoint_float(self) -> tuple:
+        return tuple(float(v) for v in self.setpoint)
+
+
+# --------------------------------------------------------------------------- expressions
+_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
+
+
+def parse_expression(text: Any, symbols: Mapping[str, sp.Expr], path: str) -> sp.Expr:
+    """Parse one user expression through an AST whitelist (never eval).
+
+    Allowed: numbers, names in ``symbols``, ``pi``, ``+ - * / **``, unary +/-,
+    parentheses and calls of the functions in :data:`FUNCTIONS` with one argument.
+    Decimal literals become exact rationals (0.2 -> 1/5).
+    """
+    if isinstance(text, bool):
+        raise SpecError(path, "expected a number or an expression, got a boolean")
+    if isinstance(text, (int, float)):
+        return _number(text, path)
+    if not isinstance(text, str):
+        raise SpecError(path, f"expected a number or an expression, got {type(text).__name__}")
+    if len(text) > 10000:
+        raise SpecError(path, "expression is too long")
+    try:
+        tree = ast.parse(text.strip(), mode="eval")
+    except SyntaxError as exc:
+        raise SpecError(path, f"invalid expression {text.strip()!r} ({exc.msg})") from None
+    except (ValueError, RecursionError, MemoryError):
+        raise SpecError(path, f"invalid expression {text.strip()!r}") from None
+    try:
+        return _convert(tree.body, symbols, path, text)
+    except RecursionError:
+        raise SpecError(path, "expression is nested too deeply") from None
+
+
+def _number(value: Any, path: str) -> sp.Expr:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SpecError(path, f"expected a number, got {value!r}")
+    if isinstance(value, float) and not math.isfinite(value):
+        raise SpecError(path, f"number must be finite, got {value!r}")
+    if isinstance(value, int):
+        if abs(value) > 10**15:
+            raise SpecError(path, f"number {value} is out of range")
+        return sp.Integer(value)
+    return sp.Rational(repr(value))
+
+
+def _convert(node: ast.AST, symbols: Mapping[str, sp.Expr], path: str, text: str) -> sp.Expr:
+    if isinstance(node, ast.Constant):
+        if isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
+            return _number(node.value, path)
+        raise SpecError(path, f"literal {node.value!r} is not allowed in an expression")
+    if isinstance(node, ast.Name):
+        if node.id in symbols:
+            return symbols[node.id]
+        if node.id in CONSTANTS:
+            return CONSTANTS[node.id]
+        if node.id in FUNCTIONS:
+            raise SpecError(path, f"function '{node.id}' must be called with one argument")
+        raise SpecError(path, f"unknown symbol '{node.id}'")
+    if isinstance(node, ast.BinOp):
+        op = _BINOPS.get(type(node.op))
+        if op is None:
+            sym = {ast.BitXor: "^", ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@"}.get(type(node.op), type(node.op).__name__)
+            hint = " (use ** for powers)" if sym == "^" else ""
+            raise SpecError(path, f"operator '{sym}' is not allowed{hint}")
+        left = _convert(node.left, symbols, path, text)
+        right = _convert(node.right, symbols, path, text)
+        if op == "+":
+            return left + right
+        if op == "-":
+            return left - right
+        if op == "*":
+            return left * right
+        if op == "/":
+            if right == 0:
+                raise SpecError(path, "division by zero")
+            return left / right
+        if right.is_number and abs(float(right)) > 64:
+            raise SpecError(path, "exponent is too large (at most 64)")
+        return left ** right
+    if isinstance(node, ast.UnaryOp):
+        if isinstance(node.op, ast.USub):
+            return -_convert(node.operand, symbols, path, text)
+        if isinstance(node.op, ast.UAdd):
+            return _convert(node.operand, symbols, path, text)
+        raise SpecError(path, f"operator '{type(node.op).__name__}' is not allowed")
+    if isinstance(node, ast.Call):
+        if not isinstance(node.func, ast.Name):
+            _convert(node.func, symbols, path, text)   # names the offending part, e.g. '.system'
+            raise SpecError(path, f"only the functions {', '.join(FUNCTIONS)} may be called")
+        fname = node.func.id
+        if fname not in FUNCTIONS:
+            raise SpecError(path, f"unknown function '{fname}' (allowed: {', '.join(FUNCTIONS)})")
+        if node.keywords or len(node.args) != 1 or isinstance(node.args[0], ast.Starred):
+            raise SpecError(path, f"function '{fname}' takes exactly one argument")
+        return FUNCTIONS[fname](_convert(node.args[0], symbols, path, text))
+    if isinstance(node, ast.Attribute):
+        _convert(node.value, symbols, path, text)     # report e.g. __import__ before the attribute
+        raise SpecError(path, f"attribute access '.{node.attr}' is not allowed")
+    if isinstance(node, ast.Subscript):
+        raise SpecError(path, "subscripts are not allowed")
+    if isinstance(node, ast.Lambda):
+        raise SpecError(path, "lambda is not allowed")
+    raise SpecError(path, f"'{type(node).__name__}' is not allowed in an expression")
+
+
+# --------------------------------------------------------------------------- fields
+def _require_mapping(value: Any, path: str) -> Mapping:
+    if not isinstance(value, dict):
+        raise SpecError(path, f"expected a mapping, got {_typename(value)}")
+    return value
+
+
+def _typename(value: Any) -> str:
+    return {type(None): "nothing", dict: "a mapping", list: "a list", str: "a string",
+            bool: "a boolean", int: "an integer", float: "a number"}.get(type(value), type(value).__name__)
+
+
+def _check_keys(mapping: Mapping, allowed: tuple, path: str) -> None:
+    for key in mapping:
+        if not isinstance(key, str):
+            raise SpecError(path, f"field names must be strings, got {key!r}")
+        if key not in allowed:
+            raise SpecError(f"{path}.{key}" if path else key,
+                            f"unknown field (allowed: {', '.join(allowed)})")
+
+
+def _float(value: Any, path: str, *, positive: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise SpecError(path, f"expected a number, got {_typename(value)}")
+    f = float(value)
+    if not math.isfinite(f):
+        raise SpecError(path, f"must be finite, got {value!r}")
+    if positive and f <= 0:
+        raise SpecError(path, f"must be > 0, got {value!r}")
+    return f
+
+
+def _int(value: Any, path: str, *, minimum: int = 1, maximum: int = 10**6) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        if isinstance(value, float) and value.is_integer():
+            value = int(value)
+        else:
+            raise SpecError(path, f"expected an integer, got {_typename(value)}")
+    if value < minimum:
+        raise SpecError(path, f"must be >= {minimum}, got {value}")
+    if value > maximum:
+        raise SpecError(path, f"must be <= {maximum}, got {value}")
+    return value
+
+
+def _names(value: Any, path: str) -> tuple:
+    if not isinstance(value, list) or not value:
+        raise SpecError(path, f"expected a non-empty list of names, got {_typename(value)}")
+    seen = []
+    for i, n in enumerate(value):
+        _identifier(n, f"{path}[{i}]")
+        if n in seen:
+            raise SpecError(f"{path}[{i}]", f"duplicate name '{n}'")
+        seen.append(n)
+    return tuple(seen)
+
+
+def _identifier(n: Any, path: str) -> str:
+    if not isinstance(n, str) or not IDENT_RE.match(n) or len(n) > 64:
+        raise SpecError(path, f"{n!r} is not an identifier ([A-Za-z_][A-Za-z0-9_]*)")
+    if keyword.iskeyword(n) or n in C_KEYWORDS:
+        raise SpecError(path, f"'{n}' is a reserved keyword")
+    if n in FUNCTIONS or n in CONSTANTS or n in SYMPY_RESERVED:
+        raise SpecError(path, f"'{n}' is a reserved name")
+    return n
+
+
+def _weights(value: Any, n: int, path: str) -> tuple:
+    if value is None:
+        return (1.0,) * n
+    if not isinstance(value, list):
+        raise SpecError(path, f"expected a list of {n} numbers, got {_typename(value)}")
+    if len(value) != n:
+        raise SpecError(path, f"expected {n} weights, got {len(value)}")
+    return tuple(_float(v, f"{path}[{i}]", positive=True) for i, v in enumerate(value))
+
+
+def load_spec(path: str | Path) -> VehicleSpec:
+    """Read and validate a vehicle YAML file."""
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as exc:
+        raise SpecError(str(path), f"cannot read file ({exc.__class__.__name__})") from None
+    return parse_spec(text)
+
+
+def parse_spec(text: str) -> VehicleSpec:
+    try:
+        data = yaml.safe_load(text)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        where = f"line {mark.line + 1}" if mark is not None else "unknown line"
+        problem = (exc.problem or exc.context or "syntax error").strip()
+        raise SpecError("yaml", f"{where}: {problem}") from None
+    except yaml.YAMLError as exc:
+        raise SpecError("yaml", f"syntax error ({str(exc).splitlines()[0] if str(exc) else 'unknown'})") from None
+    except (RecursionError, ValueError, OverflowError, TypeError):
+        raise SpecError("yaml", "document could not be read") from None
+    return spec_from_dict(data)
+
+
+def spec_from_dict(data: Any) -> VehicleSpec:
+    if not isinstance(data, dict):
+        raise SpecError("spec", f"the document must be a mapping of fields, got {_typename(data)}")
+    _check_keys(data, TOP_LEVEL_FIELDS, "")
+    for req in ("name", "states", "inputs", "vector_fields", "input_bounds"):
+        if req not in data:
+            raise SpecError(req, "required field is missing")
+
+    name = data["name"]
+    if not isinstance(name, str) or not NAME_RE.match(name) or len(name) > 48:
+        raise SpecError("name", f"{name!r} must match [a-z][a-z0-9_]* (at most 48 characters)")
+    if name in C_KEYWORDS or keyword.iskeyword(name):
+        raise SpecError("name", f"'{name}' is a C keyword")
+
+    description = data.get("description", "")
+    if description is None:
+        description = ""
+    if not isinstance(description, str):
+        raise SpecError("description", f"expected text, got {_typename(description)}")
+
+    states = _names(data["states"], "states")
+    inputs = _names(data["inputs"], "inputs")
+    clash = set(states) & set(inputs)
+    if clash:
+        raise SpecError("inputs", f"name '{sorted(clash)[0]}' is also a state")
+    if len(inputs) >= len(states):
+        raise SpecError("inputs", f"need fewer inputs than states (got {len(inputs)} inputs, {len(states)} states)")
+
+    params_raw = data.get("parameters") or {}
+    params_raw = _require_mapping(params_raw, "parameters")
+    params = []
+    for k, v in params_raw.items():
+        _identifier(k, f"parameters.{k}")
+        if k in states or k in inputs:
+            raise SpecError(f"parameters.{k}", f"name '{k}' is also a state or input")
+        params.append((k, _number(v, f"parameters.{k}")))
+    params = tuple(params)
+
+    x_syms = {s: sp.Symbol(s, real=True) for s in states}
+    symbols = dict(x_syms)
+    symbols.update(dict(params))
+
+    vf_raw = _require_mapping(data["vector_fields"], "vector_fields")
+    for key in vf_raw:
+        if key not in inputs:
+            raise SpecError(f"vector_fields.{key}", f"'{key}' is not an input")
+    fields = []
+    for u in inputs:
+        if u not in vf_raw:
+            raise SpecError(f"vector_fields.{u}", "missing vector field for this input")
+        col = vf_raw[u]
+        if not isinstance(col, list):
+            raise SpecError(f"vector_fields.{u}", f"expected a list of {len(states)} expressions, got {_typename(col)}")
+        if len(col) != len(states):
+            raise SpecError(f"vector_fields.{u}", f"expected {len(states)} entries (one per state), got {len(col)}")
+        exprs = []
+        for i, e in enumerate(col):
+            ex = parse_expression(e, symbols, f"vector_fields.{u}[{i}]")
+            if ex.has(sp.zoo, sp.nan, sp.oo, -sp.oo):
+                raise SpecError(f"vector_fields.{u}[{i}]", "expression is not finite")
+            exprs.append(ex)
+        fields.append(tuple(exprs))
+    fields = tuple(fields)
+
+    sp_raw = data.get("setpoint")
+    if sp_raw is None:
+        setpoint = (sp.Integer(0),) * len(states)
+    else:
+        if not isinstance(sp_raw, list):
+            raise SpecError("setpoint", f"expected a list of {len(states)} numbers, got {_typename(sp_raw)}")
+        if len(sp_raw) != len(states):
+            raise SpecError("setpoint", f"expected {len(states)} entries (one per state), got {len(sp_raw)}")
+        const_syms = dict(params)
+        setpoint = []
+        for i, v in enumerate(sp_raw):
+            val = parse_expression(v, const_syms, f"setpoint[{i}]")
+            try:
+                fv = float(val)
+            except TypeError:
+                raise SpecError(f"setpoint[{i}]", "must be a number") from None
+            if not math.isfinite(fv):
+                raise SpecError(f"setpoint[{i}]", "must be finite")
+            setpoint.append(val)
+        setpoint = tuple(setpoint)
+    for j, col in enumerate(fields):
+        for i, e in enumerate(col):
+            try:
+                val = complex(e.subs(dict(zip(x_syms.values(), setpoint))).evalf())
+            except (TypeError, ValueError, ZeroDivisionError):
+                val = complex("nan")
+            if not (math.isfinite(val.real) and abs(val.imag) < 1e-12):
+                raise SpecError(f"vector_fields.{inputs[j]}[{i}]", "is not finite and real at the setpoint")
+
+    ib_raw = _require_mapping(data["input_bounds"], "input_bounds")
+    for key in ib_raw:
+        if key not in inputs:
+            raise SpecError(f"input_bounds.{key}", f"'{key}' is not an input")
+    bounds = []
+    for u in inputs:
+        if u not in ib_raw:
+            raise SpecError(f"input_bounds.{u}", "missing bounds for this input")
+        b = ib_raw[u]
+        if not isinstance(b, list) or len(b) != 2:
+            raise SpecError(f"input_bounds.{u}", "expected [lower, upper]")
+        lo = float(parse_expression(b[0], dict(params), f"input_bounds.{u}[0]").evalf())
+        hi = float(parse_expression(b[1], dict(params), f"input_bounds.{u}[1]").evalf())
+        for k, v in ((0, lo), (1, hi)):
+            if not math.isfinite(v):
+                raise SpecError(f"input_bounds.{u}[{k}]", "must be finite")
+        if not lo < hi:
+            raise SpecError(f"input_bounds.{u}", f"lower bound {lo:g} must be < upper bound {hi:g}")
+        if not lo <= 0 <= hi:
+            raise SpecError(f"input_bounds.{u}", "bounds must contain 0 (the vehicle must be able to stand still)")
+        bounds.append((lo, hi))
+    bounds = tuple(bounds)
+
+    cost = _cost(data.get("cost"), len(states), len(inputs))
+    mpc = _mpc(data.get("mpc"))
+    solver = _solver(data.get("solver"))
+    drawing = data.get("drawing")
+    if drawing is not None:
+        _require_mapping(drawing, "drawing")
+
+    return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
+                       parameters=params, vector_fields=fields, setpoint=setpoint,
+                       input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing)
+
+
+def _cost(raw: Any, n_x: int, n_u: int) -> CostSpec:
+    raw = {} if raw is None else _require_mapping(raw, "cost")
+    _check_keys(raw, ("type", "state_weights", "input_weights", "degree"), "cost")
+    ctype = raw.get("type", "tailored")
+    if ctype not in ("tailored", "quadratic"):
+        raise SpecError("cost.type", f"must be 'tailored' or 'quadratic', got {ctype!r}")
+    q = _weights(raw.get("state_weights"), n_x, "cost.state_weights")
+    r = _weights(raw.get("input_weights"), n_u, "cost.input_weights")
+    degree = raw.get("degree", "minimal")
+    if degree != "minimal":
+        if ctype == "quadratic":
+            raise SpecError("cost.degree", "only applies to the tailored cost")
+        if isinstance(degree, str):
+            raise SpecError("cost.degree", f"must be 'minimal' or a number > 0, got {degree!r}")
+        _float(degree, "cost.degree", positive=True)
+        degree = _number(degree, "cost.degree")
+    return CostSpec(type=ctype, state_weights=q, input_weights=r, degree=degree)
+
+
+def _mpc(raw: Any) -> MpcSpec:
+    raw = {} if raw is None else _require_mapping(raw, "mpc")
+    _check_keys(raw, tuple(DEFAULT_MPC), "mpc")
+    vals = dict(DEFAULT_MPC, **raw)
+    return MpcSpec(sampling_time=_float(vals["sampling_time"], "mpc.sampling_time", positive=True),
+                   horizon=_int(vals["horizon"], "mpc.horizon", minimum=1, maximum=1000),
+                   substeps=_int(vals["substeps"], "mpc.substeps", minimum=1, maximum=100))
+
+
+def _solver(raw: Any) -> SolverSpec:
+    raw = {} if raw is None else _require_mapping(raw, "solver")
+    _check_keys(raw, tuple(DEFAULT_SOLVER), "solver")
+    vals = dict(DEFAULT_SOLVER, **raw)
+    return SolverSpec(max_iter=_int(vals["max_iter"], "solver.max_iter", minimum=1, maximum=100000),
+                      tol=_float(vals["tol"], "solver.tol", positive=True),
+                      max_time=_float(vals["max_time"], "solver.max_time", positive=True))
