@@ -11,7 +11,12 @@ input_bounds: {v: [-1, 1], omega: [-1, 1]}
 cost:
   type: tailored
   state_weights: [1.0e-8, 1.0e-2, 1, 1, 1]
-  input_weights: [1.0e-8, 1.0e-8]
+  input_weights: [1.0e-9, 1.0e-9]
   degree: minimal
 mpc: {sampling_time: 0.25, horizon: 80, substeps: 4}
 solver: {max_iter: 500, tol: 1.0e-10, max_time: 0.25}
+drawing:
+  position: [x, y]
+  heading: theta
+  body: {length: 0.2, width: 0.12}
+  trailers: [{heading: theta1, length: l1}, {heading: theta2, length: l2}]

@@ -1,0 +1,85 @@
+"""Write a stand-alone, buildable C controller directory for one vehicle.
+
+OUTDIR/
+  <name>_funcs.c/.h   CasADi-generated stage functions (size independent of H, see ocp.py)
+  <name>.c/.h         thin generated API over the runtime (templates/vehicle.*.j2)
+  <name>_demo.c       pure-C closed-loop simulation
+  nhmpc_runtime.c/.h  copied from c_runtime/
+  Makefile            `make` -> lib<name>.a, lib<name>.so, <name>_demo
+  controller.json     name, dims, bounds, setpoint, dt, H, G(x) as strings (for Python)
+
+Output is deterministic: no timestamps, no absolute paths.
+"""
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from pathlib import Path
+
+import casadi as ca
+import jinja2
+
+from .ocp import stage_functions
+
+ROOT = Path(__file__).resolve().parent.parent
+TEMPLATES = ROOT / "templates"
+RUNTIME = ROOT / "c_runtime"
+RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h")
+
+
+def _c(v: float) -> str:
+    """A C double literal that round-trips exactly."""
+    s = repr(float(v))
+    return s if any(ch in s for ch in ".en") else s + ".0"
+
+
+def generate(spec, cost, outdir) -> None:
+    """Generate the controller for ``spec`` with stage cost ``cost`` into ``outdir``."""
+    outdir = Path(outdir)
+    outdir.mkdir(parents=True, exist_ok=True)
+    name = spec.name
+    funcs = stage_functions(spec, cost)
+    _casadi_codegen(funcs, f"{name}_funcs", outdir)
+
+    xdot = funcs[-1]
+    ctx = dict(
+        name=name, NAME=name.upper(), nx=spec.n_x, nu=spec.n_u, H=spec.mpc.horizon,
+        dt=_c(spec.mpc.sampling_time), substeps=spec.mpc.substeps,
+        states=spec.states, inputs=spec.inputs,
+        lbu=[_c(lo) for lo, _ in spec.input_bounds], ubu=[_c(hi) for _, hi in spec.input_bounds],
+        setpoint=[_c(v) for v in spec.setpoint_float],
+        input_weights=[_c(v) for v in cost.input_weights],
+        input_exponents=[_c(float(v)) for v in cost.input_exponents],
+        max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
+        xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
+    )
+    env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
+                             keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
+    for tpl, out in (("vehicle.h.j2", f"{name}.h"), ("vehicle.c.j2", f"{name}.c"),
+                     ("demo.c.j2", f"{name}_demo.c"), ("Makefile.j2", "Makefile")):
+        (outdir / out).write_text(env.get_template(tpl).render(**ctx), encoding="utf-8")
+    for f in RUNTIME_FILES:
+        shutil.copyfile(RUNTIME / f, outdir / f)
+
+    meta = dict(
+        name=name, states=list(spec.states), inputs=list(spec.inputs),
+        setpoint=list(spec.setpoint_float), input_bounds=[list(b) for b in spec.input_bounds],
+        dt=float(spec.mpc.sampling_time), H=int(spec.mpc.horizon), substeps=int(spec.mpc.substeps),
+        cost_type=cost.type,
+        G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
+    )
+    (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+
+
+def _casadi_codegen(funcs, basename: str, outdir: Path) -> None:
+    cg = ca.CodeGenerator(f"{basename}.c", {"casadi_int": "int", "casadi_real": "double",
+                                            "with_header": True})
+    for f in funcs:
+        cg.add(f)
+    # CodeGenerator writes into the working directory of the given prefix; use a temp dir
+    with tempfile.TemporaryDirectory() as tmp:
+        cg.generate(tmp + os.sep)
+        for ext in (".c", ".h"):
+            shutil.copyfile(Path(tmp) / f"{basename}{ext}", outdir / f"{basename}{ext}")

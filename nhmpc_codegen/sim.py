@@ -1,0 +1,147 @@
+"""Closed-loop simulation of a generated controller against a finer plant.
+
+The plant integrates the true x' = G(x) u (G read as strings from controller.json,
+parsed with the spec's AST whitelist, never eval) with RK4 and ``plant_substeps``
+steps per sampling interval (default: 10x the controller's).
+"""
+from __future__ import annotations
+
+import argparse
+import csv
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import sympy as sp
+
+from .controller import Controller
+from .ocp import to_callable
+from .spec import SpecError, parse_expression
+
+
+class Plant:
+    def __init__(self, meta: dict):
+        states = list(meta["states"])
+        syms = {s: sp.Symbol(s, real=True) for s in states}
+        G = meta["G"]
+        self.nx, self.nu = len(states), len(meta["inputs"])
+        self._g = [[to_callable(parse_expression(G[i][j], syms, f"G[{i}][{j}]"), tuple(states))
+                    for j in range(self.nu)] for i in range(self.nx)]
+
+    def xdot(self, x, u):
+        xs = [float(v) for v in x]
+        return np.array([sum(g(xs) * u[j] for j, g in enumerate(row)) for row in self._g])
+
+    def step(self, x, u, dt, substeps):
+        h = dt / substeps
+        x = np.asarray(x, dtype=float)
+        for _ in range(substeps):
+            k1 = self.xdot(x, u)
+            k2 = self.xdot(x + h / 2 * k1, u)
+            k3 = self.xdot(x + h / 2 * k2, u)
+            k4 = self.xdot(x + h * k3, u)
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        return x
+
+
+def simulate(controller: Controller, x0, duration: float, plant_substeps: int | None = None) -> dict:
+    """Closed loop over ``duration`` seconds: N = round(duration/dt) plant steps, N+1 solves.
+
+    Returns arrays t (N+1), x (N+1, nx), u (N+1, nu), value, solve_ms, iterations, status.
+    Row k holds the state at t_k and the controller's answer there (row N: final state).
+    """
+    dt = controller.dt
+    steps = int(round(duration / dt))
+    plant = Plant(controller.meta)
+    sub = plant_substeps or 10 * controller.substeps
+    x = np.asarray(x0, dtype=float).reshape(-1)
+    if x.size != controller.nx:
+        raise ValueError(f"x0 needs {controller.nx} entries, got {x.size}")
+    out = {k: [] for k in ("t", "x", "u", "value", "solve_ms", "iterations", "status")}
+    for k in range(steps + 1):
+        u, st = controller.solve(x)
+        for key, val in (("t", k * dt), ("x", x.copy()), ("u", u), ("value", st.value),
+                         ("solve_ms", st.solve_ms), ("iterations", st.iterations),
+                         ("status", st.status)):
+            out[key].append(val)
+        if k < steps:
+            x = plant.step(x, u, dt, sub)
+    return {k: np.array(v) for k, v in out.items()}
+
+
+def write_csv(path, result: dict, states, inputs) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh)
+        w.writerow(["t", *states, *inputs, "value", "solve_ms", "iterations", "status"])
+        for k in range(len(result["t"])):
+            w.writerow([repr(float(result["t"][k])), *(repr(float(v)) for v in result["x"][k]),
+                        *(repr(float(v)) for v in result["u"][k]), repr(float(result["value"][k])),
+                        f"{result['solve_ms'][k]:.3f}", int(result["iterations"][k]),
+                        int(result["status"][k])])
+
+
+def summary(result: dict, controller: Controller) -> str:
+    dev = result["x"][-1] - controller.setpoint
+    ms, it = result["solve_ms"], result["iterations"]
+    lines = [f"{controller.name}: {len(result['t']) - 1} steps, t = {result['t'][-1]:g} s",
+             "final deviation from the setpoint:"]
+    lines += [f"  {s:>10s} {d: .3e}" for s, d in zip(controller.states, dev)]
+    lines.append(f"solve ms: median {np.median(ms):.1f}, max {np.max(ms):.1f}; "
+                 f"iterations: median {np.median(it):g}; "
+                 f"non-ok steps: {int(np.sum(result['status'] > 1))}")
+    return "\n".join(lines)
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise ValueError(message)
+
+
+def main(argv=None) -> int:
+    """nhmpc-sim OUTDIR --x0 0,0.2,0,0 --duration 15 [--csv out.csv] [--max-time S]"""
+    p = _Parser(prog="nhmpc-sim", description="closed-loop simulation of a generated controller")
+    p.add_argument("outdir")
+    p.add_argument("--x0", required=True, help="comma-separated initial state")
+    p.add_argument("--duration", type=float, default=15.0)
+    p.add_argument("--csv", default=None)
+    p.add_argument("--plant-substeps", type=int, default=None)
+    p.add_argument("--max-time", type=float, default=None, help="per-solve deadline in s")
+    args = list(sys.argv[1:] if argv is None else argv)
+    for i in range(len(args) - 1):  # allow "--x0 -0.4,0.2,..." (argparse reads it as an option)
+        if args[i] == "--x0":
+            args[i:i + 2] = [f"--x0={args[i + 1]}"]
+            break
+    try:
+        a = p.parse_args(args)
+        outdir = Path(a.outdir)
+        if not (outdir / "controller.json").is_file():
+            raise ValueError(f"{outdir}: no controller.json (run the generator first)")
+        try:
+            x0 = [float(v) for v in a.x0.split(",")]
+        except ValueError:
+            raise ValueError(f"--x0: expected comma-separated numbers, got {a.x0!r}") from None
+        if not all(math.isfinite(v) for v in x0):
+            raise ValueError("--x0: values must be finite")
+        if not (math.isfinite(a.duration) and a.duration > 0):
+            raise ValueError("--duration must be > 0")
+        if a.plant_substeps is not None and a.plant_substeps < 1:
+            raise ValueError("--plant-substeps must be >= 1")
+        if a.max_time is not None and not a.max_time > 0:
+            raise ValueError("--max-time must be > 0")
+        overrides = {} if a.max_time is None else {"max_time": a.max_time}
+        with Controller(outdir, **overrides) as c:
+            if len(x0) != c.nx:
+                raise ValueError(f"--x0: expected {c.nx} values ({', '.join(c.states)}), got {len(x0)}")
+            res = simulate(c, x0, a.duration, a.plant_substeps)
+            if a.csv:
+                write_csv(a.csv, res, c.states, c.inputs)
+            print(summary(res, c))
+    except (ValueError, SpecError, OSError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,168 @@
+"""Closed-loop acceptance of the generated controllers (through cffi on lib<name>.so).
+
+Costs come from the real symbolic pipeline (nhmpc_codegen.design.derive); the
+acceptance numbers are the paper's (Sec. 5) as tabulated in the code-generation
+issue.  No wall-clock assertions: max_time is set generously so machine load cannot
+change results.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+import subprocess
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from nhmpc_codegen.codegen import generate
+from nhmpc_codegen.controller import Controller
+from nhmpc_codegen.cost import StageCost
+from nhmpc_codegen.design import derive
+from nhmpc_codegen.sim import simulate
+from nhmpc_codegen.spec import CostSpec, load_spec
+
+EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
+MAX_TIME = 10.0  # s per solve: generous, results must not depend on machine load
+DEG = math.pi / 180
+
+
+def design_cost(spec) -> StageCost:
+    """The stage cost the real pipeline derives for ``spec`` (tailored or quadratic)."""
+    return derive(spec).cost
+
+
+def make_spec(name: str, cost_type: str = "tailored", **mpc):
+    spec = load_spec(EXAMPLES / f"{name}.yaml")
+    spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=MAX_TIME))
+    if mpc:
+        spec = dataclasses.replace(spec, mpc=dataclasses.replace(spec.mpc, **mpc))
+    if cost_type == "quadratic":  # Q = I, R = I
+        spec = dataclasses.replace(spec, cost=CostSpec("quadratic", (1.0,) * spec.n_x,
+                                                       (1.0,) * spec.n_u, "minimal"))
+    return spec
+
+
+def build(spec, cost, outdir: Path) -> str:
+    """generate + make; returns make's combined output."""
+    generate(spec, cost, outdir)
+    r = subprocess.run(["make", "-j2"], cwd=outdir, capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return r.stdout + r.stderr
+
+
+_BUILT: dict = {}
+
+
+@pytest.fixture(scope="session")
+def built(tmp_path_factory):
+    def get(name: str, cost_type: str = "tailored") -> Path:
+        key = (name, cost_type)
+        if key not in _BUILT:
+            spec = make_spec(name, cost_type)
+            cost = design_cost(spec)
+            out = tmp_path_factory.mktemp(f"{name}_{cost_type}")
+            build(spec, cost, out)
+            _BUILT[key] = out
+        return _BUILT[key]
+    return get
+
+
+_RUNS: dict = {}
+
+
+def run(outdir: Path, x0, duration: float, **options) -> dict:
+    key = (str(outdir), tuple(x0), duration, tuple(sorted(options.items())))
+    if key not in _RUNS:
+        _RUNS[key] = _run(outdir, x0, duration, **options)
+    return _RUNS[key]
+
+
+def _run(outdir: Path, x0, duration: float, **options) -> dict:
+    with Controller(outdir, max_time=MAX_TIME, **options) as c:
+        res = simulate(c, x0, duration)
+    res["setpoint"] = np.asarray(c.setpoint)
+    return res
+
+
+def assert_value_nonincreasing(res, rel=2e-2):
+    """Value function decreases along the tailored closed loop (up to solver tolerance)."""
+    v = res["value"]
+    ok = res["status"] <= 1
+    for k in range(len(v) - 1):
+        if ok[k] and ok[k + 1]:
+            assert v[k + 1] <= v[k] * (1 + rel) + 1e-300, (k, v[k], v[k + 1])
+
+
+# ------------------------------------------------------------------------ tailored
+def test_car_parallel_parking(built):
+    res = run(built("kinematic_car"), [0, 0.2, 0, 0], 15.0)
+    xf = res["x"][-1]
+    assert abs(xf[1]) <= 1e-6
+    assert abs(xf[2]) <= 0.01 * DEG
+    assert_value_nonincreasing(res)
+
+
+def test_one_trailer_parallel_parking(built):
+    res = run(built("one_trailer"), [0, 0.3, 0, 0], 20.0)
+    xf = res["x"][-1]
+    assert abs(xf[0]) <= 0.2e-3
+    assert abs(xf[1]) <= 0.5e-3
+    assert abs(xf[2]) <= 2 * DEG
+    assert abs(xf[3]) <= 0.5 * DEG
+    assert_value_nonincreasing(res)
+
+
+def test_two_trailers(built):
+    res = run(built("two_trailers"), [-0.4, 0.2, 0, 0, 0], 15.0)
+    xf = res["x"][-1]
+    assert abs(xf[1]) <= 0.2e-3
+    assert abs(xf[3]) <= 0.03 * DEG
+    assert abs(xf[4]) <= 0.002 * DEG
+    assert_value_nonincreasing(res)
+
+
+def test_unicycle_to_setpoint(built):
+    res = run(built("unicycle"), [0, 0, 0], 15.0)
+    dev = res["x"][-1] - res["setpoint"]
+    assert math.hypot(dev[0], dev[1]) <= 1e-3
+    assert abs(dev[2]) <= 0.1 * DEG
+    assert_value_nonincreasing(res)
+
+
+# ------------------------------------------------------------------------ quadratic baseline
+def test_quadratic_car_stalls(built):
+    res = run(built("kinematic_car", "quadratic"), [0, 0.2, 0, 0], 15.0)
+    assert abs(res["x"][-1][1]) >= 0.9 * 0.2
+
+
+def test_quadratic_car_zero_guess_never_moves(built):
+    res = run(built("kinematic_car", "quadratic"), [0, 0.2, 0, 0], 15.0, zero_initial_guess=1)
+    assert np.max(np.abs(res["u"])) < 1e-8
+    assert abs(res["x"][-1][1]) >= 0.9 * 0.2
+
+
+def test_quadratic_one_trailer_stalls(built):
+    res = run(built("one_trailer", "quadratic"), [0, 0.3, 0, 0], 20.0)
+    assert abs(res["x"][-1][1]) >= 0.9 * 0.3
+
+
+def test_quadratic_two_trailers_far_worse(built):
+    x0 = [-0.4, 0.2, 0, 0, 0]
+    quad = run(built("two_trailers", "quadratic"), x0, 15.0)
+    tail = run(built("two_trailers"), x0, 15.0)
+    assert np.linalg.norm(quad["x"][-1]) >= 100 * np.linalg.norm(tail["x"][-1])
+
+
+# ------------------------------------------------------------------------ robustness
+def test_invalid_state_and_bounds(built):
+    with Controller(built("unicycle"), max_time=MAX_TIME) as c:
+        for bad in ([math.nan, 0, 0], [0, math.inf, 0], [2e6, 0, 0]):
+            u, st = c.solve(bad)
+            assert st.status_name == "invalid_input"
+            assert np.all(u >= c.bounds[:, 0]) and np.all(u <= c.bounds[:, 1])
+        u, st = c.solve([0, 0, 0])
+        assert st.status in (0, 1)
+        assert np.all(u >= c.bounds[:, 0] - 1e-15) and np.all(u <= c.bounds[:, 1] + 1e-15)
+        assert st.plan_u.shape == (c.H, c.nu) and st.plan_x.shape == (c.H + 1, c.nx)
+        np.testing.assert_array_equal(st.plan_x[0], [0, 0, 0])
