@@ -15,3 +15,8 @@ cost:
   degree: minimal
 mpc: {sampling_time: 0.25, horizon: 60, substeps: 4}
 solver: {max_iter: 500, tol: 1.0e-10, max_time: 0.25}
+drawing:
+  position: [x, y]
+  heading: theta
+  body: {length: 0.2, width: 0.15}
+  trailers: [{heading: theta1, length: l1}]

@@ -32,7 +32,10 @@ class Design:
 def derive(spec: VehicleSpec) -> Design:
     lie = lie_algebra_at_setpoint(spec)
     pc = privileged_coordinates(spec, lie)
-    na = nilpotent_approximation(spec, lie, pc)
+    # a run-time setpoint's approximation is reported at the nominal d (the origin); the
+    # cost only needs (r, s), i.e. the weights, which do not depend on d
+    na = nilpotent_approximation(spec, lie, pc.at(dict(zip(spec.setpoint, spec.nominal_setpoint)))
+                                 if spec.runtime_setpoint else pc)
     tailored = tailored_cost(spec, pc.z, na.r, na.s)
     cost = tailored if spec.cost.type == "tailored" else quadratic_cost(spec)
     return Design(spec=spec, lie=lie, privileged=pc, nilpotent=na, tailored=tailored, cost=cost,

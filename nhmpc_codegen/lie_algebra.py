@@ -12,6 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import sympy as sp
 
+from .exact import sample_points
 from .spec import SpecError, VehicleSpec
 
 RANK_TOL = 1e-9
@@ -122,8 +123,15 @@ def growth_at(brackets: list, x: tuple, point, n_x: int) -> tuple:
 
 def lie_algebra_at_setpoint(spec: VehicleSpec, *, check_regular: bool = True) -> LieAlgebraAtSetpoint:
     x = spec.state_symbols
-    d = spec.setpoint
     n = spec.n_x
+    d = spec.setpoint
+    others = []
+    if spec.runtime_setpoint:
+        # symbolic d: decide ranks at generic sample points (see exact.py); the frame is
+        # chosen at the first, the growth vector must agree at all of them
+        pts = sample_points(spec.setpoint_symbols)
+        d, others = [tuple(p[v] for v in spec.setpoint) for p in pts][0], \
+            [tuple(p[v] for v in spec.setpoint) for p in pts][1:]
     frame: list = []
     frame_vals = np.zeros((n, 0))
     growth = []
@@ -149,27 +157,33 @@ def lie_algebra_at_setpoint(spec: VehicleSpec, *, check_regular: bool = True) ->
         if length >= n or not level or stalled:
             k = frame_vals.shape[1]
             if check_regular:
-                _check_regular(spec, all_brackets, tuple(growth), final_rank_only=True)
+                _check_regular(spec, all_brackets, tuple(growth), d, final_rank_only=True)
             raise SpecError("vector_fields", f"system is not controllable (rank of the Lie algebra at the "
                                              f"setpoint is {k} < {n})")
         length += 1
         level = next_level(gens, level, length, x)
     growth = tuple(growth)
+    for p in others:
+        g = growth_at(all_brackets, x, [float(v) for v in p], n)
+        if g != growth:
+            raise SpecError("setpoint", f"'runtime' needs a growth vector that does not depend on d: "
+                                        f"{list(growth)} at d = {[float(v) for v in d]}, {list(g)} at "
+                                        f"d = {[float(v) for v in p]}")
     if check_regular:
-        _check_regular(spec, all_brackets, growth)
+        _check_regular(spec, all_brackets, growth, d)
     return LieAlgebraAtSetpoint(growth_vector=growth, degree_of_nonholonomy=len(growth),
                                 weights=tuple(weights), adapted_frame=tuple(frame),
                                 brackets=tuple(all_brackets))
 
 
-def _check_regular(spec: VehicleSpec, brackets: list, growth: tuple, samples: int = 4,
+def _check_regular(spec: VehicleSpec, brackets: list, growth: tuple, d: tuple, samples: int = 4,
                    radius: float = 1e-3, final_rank_only: bool = False) -> None:
     """A regular point has a locally constant growth vector (Sec. 3.1, [Vendittelli04]).
     With ``final_rank_only`` only the rank of the whole Lie algebra is compared
     (used to tell a singular setpoint from an uncontrollable system)."""
     rng = random.Random(20240611)
     x = spec.state_symbols
-    d = spec.setpoint_float
+    d = [float(v) for v in d]
     for _ in range(samples):
         p = [di + radius * rng.uniform(-1, 1) for di in d]
         g = growth_at(brackets, x, p, spec.n_x)

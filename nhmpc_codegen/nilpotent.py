@@ -16,7 +16,8 @@ from math import factorial
 import sympy as sp
 
 from .lie_algebra import LieAlgebraAtSetpoint
-from .privileged import ZERO_TOL, DerivationBug, PrivilegedCoordinates
+from .exact import is_zero, tidy
+from .privileged import DerivationBug, PrivilegedCoordinates
 from .spec import VehicleSpec
 
 
@@ -32,7 +33,7 @@ class NilpotentApproximation:
 def fields_in_privileged_coordinates(spec: VehicleSpec, pc: PrivilegedCoordinates) -> tuple:
     """Z_i(z) = (dz/dx)(x(z)) X_i(x(z)) -- the exact dynamics in z."""
     x = spec.state_symbols
-    x_of_z = pc.A_T * sp.Matrix(pc.y_of_z) + sp.Matrix(spec.setpoint)
+    x_of_z = pc.A_T * sp.Matrix(pc.y_of_z) + sp.Matrix(pc.setpoint)
     to_z = dict(zip(x, x_of_z))
     J = sp.Matrix(pc.z).jacobian(sp.Matrix(x))
     out = []
@@ -51,9 +52,9 @@ def clean_polynomial(expr: sp.Expr, zs: tuple) -> sp.Expr:
     poly = sp.Poly(expr, *zs)
     terms = []
     for monom, coeff in poly.terms():
-        if abs(complex(sp.N(coeff, 30))) < ZERO_TOL:
+        if is_zero(coeff):
             continue
-        coeff = coeff if coeff.is_Rational else sp.simplify(coeff)
+        coeff = tidy(coeff)
         terms.append(coeff * sp.Mul(*[zk ** e for zk, e in zip(zs, monom)]))
     return sp.Add(*terms)
 

@@ -18,10 +18,10 @@ from math import factorial
 
 import sympy as sp
 
+from .exact import is_zero, sample_points, tidy
 from .lie_algebra import LieAlgebraAtSetpoint
 from .spec import VehicleSpec
 
-ZERO_TOL = 1e-25  # |value| below this (at 30 digits) is an exact zero of a derivative at d
 
 
 class DerivationBug(RuntimeError):
@@ -36,6 +36,16 @@ class PrivilegedCoordinates:
     y_of_z: tuple                  # inverse of z_of_y (triangular, polynomial), in z1..zn
     A_T: sp.Matrix                 # [X_1 ... X_n](d)
     orders: tuple                  # verified ord_d(z_j) (== weights)
+    frame_determinant: sp.Expr     # det A^T(d): the frame is a basis (d regular) where != 0
+    setpoint: tuple                # the d they are centred at (numbers, or the run-time symbols)
+
+    def at(self, values: dict) -> "PrivilegedCoordinates":
+        """The coordinates of a run-time setpoint evaluated at d = ``values`` (symbol -> number)."""
+        sub = lambda e: sp.expand(sp.sympify(e).subs(values))  # noqa: E731
+        return PrivilegedCoordinates(
+            y=tuple(map(sub, self.y)), z=tuple(map(sub, self.z)), z_of_y=tuple(map(sub, self.z_of_y)),
+            y_of_z=tuple(map(sub, self.y_of_z)), A_T=self.A_T.subs(values), orders=self.orders,
+            frame_determinant=sub(self.frame_determinant), setpoint=tuple(map(sub, self.setpoint)))
 
 
 def lie_derivative(f: sp.Expr, X, x: tuple) -> sp.Expr:
@@ -43,14 +53,10 @@ def lie_derivative(f: sp.Expr, X, x: tuple) -> sp.Expr:
 
 
 def value_at(expr: sp.Expr, x: tuple, d: tuple) -> sp.Expr:
-    """Exact value at d, with numerically vanishing values returned as exact 0."""
+    """Exact value at d (numbers or the run-time setpoint's symbols); values that
+    vanish (see :mod:`nhmpc_codegen.exact`) are returned as exact 0."""
     v = expr.subs(dict(zip(x, d)))
-    if v == 0:
-        return sp.Integer(0)
-    num = sp.N(v, 30)
-    if abs(complex(num)) < ZERO_TOL:
-        return sp.Integer(0)
-    return v if v.is_Rational else sp.simplify(v)
+    return sp.Integer(0) if is_zero(v) else tidy(v)
 
 
 def _multi_indices(j: int, k: int, weights: tuple, w_j: int):
@@ -70,9 +76,10 @@ def privileged_coordinates(spec: VehicleSpec, lie: LieAlgebraAtSetpoint) -> Priv
     w = lie.weights
     frame = [b.field for b in lie.adapted_frame]
     subs_d = dict(zip(x, d))
-    A_T = sp.Matrix.hstack(*[f.subs(subs_d) for f in frame]).applyfunc(sp.simplify)
+    A_T = sp.Matrix.hstack(*[f.subs(subs_d) for f in frame]).applyfunc(tidy)
+    det = tidy(A_T.det())
     # eq:Trafo1Bellaiche
-    A_T_inv = A_T.inv().applyfunc(sp.simplify)
+    A_T_inv = (A_T.adjugate() / det).applyfunc(tidy)
     dx = sp.Matrix([xi - di for xi, di in zip(x, d)])
     y_x = [sp.expand(e) for e in (A_T_inv * dx)]
     ys = sp.symbols(f"y1:{n + 1}", real=True)
@@ -106,9 +113,16 @@ def privileged_coordinates(spec: VehicleSpec, lie: LieAlgebraAtSetpoint) -> Priv
         hj = ys[j] - z_y[j]
         y_z.append(sp.expand(zs[j] + hj.subs(dict(zip(ys[:j], y_z)))))
 
-    orders = verify_privileged(spec, lie, z_x)
-    return PrivilegedCoordinates(y=tuple(y_x), z=z_x, z_of_y=tuple(z_y), y_of_z=tuple(y_z),
-                                 A_T=A_T, orders=orders)
+    pc = PrivilegedCoordinates(y=tuple(y_x), z=z_x, z_of_y=tuple(z_y), y_of_z=tuple(y_z), A_T=A_T,
+                               orders=tuple(w), frame_determinant=det, setpoint=tuple(d))
+    if spec.runtime_setpoint:
+        # z(x; d): verify at the generic sample points (exact numbers there)
+        for pt in sample_points(spec.setpoint_symbols):
+            at = pc.at(pt)
+            verify_privileged(spec, lie, at.z, at.setpoint)
+    else:
+        verify_privileged(spec, lie, z_x, d)
+    return pc
 
 
 def nonholonomic_order(f: sp.Expr, controls: list, x: tuple, d: tuple, max_order: int) -> int:
@@ -121,16 +135,15 @@ def nonholonomic_order(f: sp.Expr, controls: list, x: tuple, d: tuple, max_order
     return max_order + 1
 
 
-def verify_privileged(spec: VehicleSpec, lie: LieAlgebraAtSetpoint, z: tuple) -> tuple:
+def verify_privileged(spec: VehicleSpec, lie: LieAlgebraAtSetpoint, z: tuple, d: tuple) -> tuple:
+    """ord_d(z_j) == w_j for all j and dz/dx invertible at d, else DerivationBug."""
     x = spec.state_symbols
-    d = spec.setpoint
     controls = [sp.Matrix(f) for f in spec.vector_fields]
     orders = tuple(nonholonomic_order(zj, controls, x, d, w) for zj, w in zip(z, lie.weights))
     if orders != tuple(lie.weights):
         raise DerivationBug(f"privileged coordinates failed verification: ord_d(z) = {list(orders)} "
-                            f"but the weights are {list(lie.weights)}")
+                            f"but the weights are {list(lie.weights)} (d = {list(d)})")
     J = sp.Matrix(z).jacobian(sp.Matrix(x)).subs(dict(zip(x, d)))
-    det = complex(sp.N(J.det(), 30))
-    if abs(det) < 1e-12:
+    if is_zero(J.det()):
         raise DerivationBug("privileged coordinates failed verification: dz/dx is singular at the setpoint")
     return orders

@@ -79,6 +79,17 @@ class SolverSpec:
 
 
 @dataclass(frozen=True)
+class DrawingSpec:
+    """How nhmpc-sim draws the vehicle (optional; lengths in metres)."""
+    position: tuple                # state names of the reference point P (x, y)
+    heading: Any                   # state name of the body's heading, or None
+    body_length: float
+    body_width: float
+    steering: Any                  # (steering-angle state, wheelbase) or None
+    trailers: tuple                # ((heading state, hitch length), ...)
+
+
+@dataclass(frozen=True)
 class VehicleSpec:
     """The driftless vehicle x' = G(x) u of eq:system, validated."""
     name: str
@@ -87,12 +98,12 @@ class VehicleSpec:
     inputs: tuple                  # input names
     parameters: tuple              # ((name, sympy Rational), ...)
     vector_fields: tuple           # per input: tuple of sympy expressions (parameters substituted)
-    setpoint: tuple                # sympy numbers, exact
+    setpoint: tuple                # sympy numbers, exact; the symbols <state>_d for a run-time setpoint
     input_bounds: tuple            # ((lower, upper), ...) floats, per input
     cost: CostSpec
     mpc: MpcSpec
     solver: SolverSpec
-    drawing: Any = None            # optional drawing section (plots), plain data
+    drawing: Any = None            # DrawingSpec or None (plots only)
 
     @property
     def n_x(self) -> int:
@@ -112,8 +123,22 @@ class VehicleSpec:
         return sp.Matrix([list(f) for f in self.vector_fields]).T
 
     @property
+    def runtime_setpoint(self) -> bool:
+        """``setpoint: runtime``: d is symbolic, set at run time (z = z(x; d))."""
+        return any(isinstance(v, sp.Symbol) for v in self.setpoint)
+
+    @property
+    def setpoint_symbols(self) -> tuple:
+        return tuple(v for v in self.setpoint if isinstance(v, sp.Symbol))
+
+    @property
+    def nominal_setpoint(self) -> tuple:
+        """d itself, or the origin for a run-time setpoint (its initial value)."""
+        return tuple(sp.Integer(0) if isinstance(v, sp.Symbol) else v for v in self.setpoint)
+
+    @property
     def setpoint_float(self) -> tuple:
-        return tuple(float(v) for v in self.setpoint)
+        return tuple(float(v) for v in self.nominal_setpoint)
 
 
 # --------------------------------------------------------------------------- expressions
@@ -236,7 +261,8 @@ def _check_keys(mapping: Mapping, allowed: tuple, path: str) -> None:
         if not isinstance(key, str):
             raise SpecError(path, f"field names must be strings, got {key!r}")
         if key not in allowed:
-            raise SpecError(f"{path}.{key}" if path else key,
+            label = key if IDENT_RE.match(key) else repr(key)
+            raise SpecError(f"{path}.{label}" if path else label,
                             f"unknown field (allowed: {', '.join(allowed)})")
 
 
@@ -387,9 +413,17 @@ def spec_from_dict(data: Any) -> VehicleSpec:
     sp_raw = data.get("setpoint")
     if sp_raw is None:
         setpoint = (sp.Integer(0),) * len(states)
+    elif sp_raw == "runtime":
+        names = [f"{s}_d" for s in states]
+        for n in names:
+            if n in symbols:
+                raise SpecError("setpoint", f"'runtime' needs the name '{n}' for the setpoint, "
+                                            f"but it is already a state or parameter")
+        setpoint = tuple(sp.Symbol(n, real=True) for n in names)
     else:
         if not isinstance(sp_raw, list):
-            raise SpecError("setpoint", f"expected a list of {len(states)} numbers, got {_typename(sp_raw)}")
+            raise SpecError("setpoint", f"expected a list of {len(states)} numbers or 'runtime', "
+                                        f"got {_typename(sp_raw)}")
         if len(sp_raw) != len(states):
             raise SpecError("setpoint", f"expected {len(states)} entries (one per state), got {len(sp_raw)}")
         const_syms = dict(params)
@@ -407,7 +441,8 @@ def spec_from_dict(data: Any) -> VehicleSpec:
     for j, col in enumerate(fields):
         for i, e in enumerate(col):
             try:
-                val = complex(e.subs(dict(zip(x_syms.values(), setpoint))).evalf())
+                at = [0 if isinstance(v, sp.Symbol) else v for v in setpoint]
+                val = complex(e.subs(dict(zip(x_syms.values(), at))).evalf())
             except (TypeError, ValueError, ZeroDivisionError):
                 val = complex("nan")
             if not (math.isfinite(val.real) and abs(val.imag) < 1e-12):
@@ -439,13 +474,63 @@ def spec_from_dict(data: Any) -> VehicleSpec:
     cost = _cost(data.get("cost"), len(states), len(inputs))
     mpc = _mpc(data.get("mpc"))
     solver = _solver(data.get("solver"))
-    drawing = data.get("drawing")
-    if drawing is not None:
-        _require_mapping(drawing, "drawing")
+    drawing = _drawing(data.get("drawing"), states, dict(params))
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing)
+
+
+def _drawing(raw: Any, states: tuple, params: dict):
+    if raw is None:
+        return None
+    raw = _require_mapping(raw, "drawing")
+    _check_keys(raw, ("position", "heading", "body", "steering", "trailers"), "drawing")
+
+    def state(v, path):
+        if v not in states:
+            raise SpecError(path, f"{v!r} is not a state")
+        return v
+
+    def length(v, path):
+        val = parse_expression(v, params, path)
+        try:
+            f = float(val)
+        except TypeError:
+            raise SpecError(path, "must be a number or a parameter") from None
+        if not (math.isfinite(f) and f > 0):
+            raise SpecError(path, "must be > 0")
+        return f
+
+    pos = raw.get("position", list(states[:2]))
+    if not isinstance(pos, list) or len(pos) != 2:
+        raise SpecError("drawing.position", "expected [x_state, y_state]")
+    pos = tuple(state(v, f"drawing.position[{i}]") for i, v in enumerate(pos))
+    heading = raw.get("heading")
+    heading = None if heading is None else state(heading, "drawing.heading")
+    body = _require_mapping(raw.get("body") or {}, "drawing.body")
+    _check_keys(body, ("length", "width"), "drawing.body")
+    bl = length(body.get("length", 0.3), "drawing.body.length")
+    bw = length(body.get("width", 0.6 * bl), "drawing.body.width")
+    steering = raw.get("steering")
+    if steering is not None:
+        steering = _require_mapping(steering, "drawing.steering")
+        _check_keys(steering, ("angle", "wheelbase"), "drawing.steering")
+        steering = (state(steering.get("angle"), "drawing.steering.angle"),
+                    length(steering.get("wheelbase"), "drawing.steering.wheelbase"))
+    trailers = raw.get("trailers") or []
+    if not isinstance(trailers, list):
+        raise SpecError("drawing.trailers", "expected a list of {heading, length}")
+    tr = []
+    for i, t in enumerate(trailers):
+        t = _require_mapping(t, f"drawing.trailers[{i}]")
+        _check_keys(t, ("heading", "length"), f"drawing.trailers[{i}]")
+        tr.append((state(t.get("heading"), f"drawing.trailers[{i}].heading"),
+                   length(t.get("length"), f"drawing.trailers[{i}].length")))
+    if (steering or tr) and heading is None:
+        raise SpecError("drawing.heading", "required when steering or trailers are drawn")
+    return DrawingSpec(position=pos, heading=heading, body_length=bl, body_width=bw,
+                       steering=steering, trailers=tuple(tr))
 
 
 def _cost(raw: Any, n_x: int, n_u: int) -> CostSpec:

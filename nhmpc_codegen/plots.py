@@ -1,0 +1,179 @@
+"""Paper-style pictures of a closed loop (cf. Fig. 3): the path in the plane with
+the vehicle drawn at selected instants, the value function on a log scale, the
+inputs with their bounds, and the solver's effort per step."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Optional
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib.patches import Polygon  # noqa: E402
+
+COLORS = ("#2c7bb6", "#fdae61")  # the paper's colorPlot and colorPlot2
+
+
+@dataclass(frozen=True)
+class Run:
+    """One closed loop, sampled at the controller's steps (t[k], x[k], u[k], ...)."""
+    label: str
+    states: tuple
+    inputs: tuple
+    input_bounds: tuple
+    setpoint: tuple
+    drawing: Optional[dict]        # DrawingSpec fields as a dict, or None
+    t: np.ndarray
+    x: np.ndarray                  # (N, n_x)
+    u: np.ndarray                  # (N, n_u)
+    value: np.ndarray
+    solve_ms: np.ndarray
+    iterations: np.ndarray
+
+
+def _rect(cx, cy, heading, x0, x1, half_w):
+    c, s = np.cos(heading), np.sin(heading)
+    pts = np.array([[x0, -half_w], [x1, -half_w], [x1, half_w], [x0, half_w]])
+    return np.column_stack([cx + c * pts[:, 0] - s * pts[:, 1], cy + s * pts[:, 0] + c * pts[:, 1]])
+
+
+def draw_vehicle(ax, run: Run, k: int, alpha: float, color: str) -> None:
+    """Body (with wheels), steered front axle and trailers at sample k."""
+    dr = run.drawing
+    idx = {n: i for i, n in enumerate(run.states)}
+    if dr is None:
+        return
+    px, py = run.x[k, idx[dr["position"][0]]], run.x[k, idx[dr["position"][1]]]
+    if dr.get("heading") is None:
+        ax.plot(px, py, "o", color=color, alpha=alpha)
+        return
+    th = run.x[k, idx[dr["heading"]]]
+    L, W = dr["body_length"], dr["body_width"]
+    wheel = dict(facecolor="black", edgecolor="black", alpha=alpha)
+    body = dict(facecolor="#e6e6e6", edgecolor="black", alpha=alpha, lw=0.8)
+    ax.add_patch(Polygon(_rect(px, py, th, -0.2 * L, 0.8 * L, W / 2), **body))
+    for side in (-1, 1):   # rear wheels on the axle through P
+        cx, cy = px - side * 0.45 * W * np.sin(th), py + side * 0.45 * W * np.cos(th)
+        ax.add_patch(Polygon(_rect(cx, cy, th, -0.1 * L, 0.1 * L, 0.06 * W), **wheel))
+    if dr.get("steering"):
+        phi_name, wb = dr["steering"]
+        phi = run.x[k, idx[phi_name]]
+        fx, fy = px + wb * np.cos(th), py + wb * np.sin(th)
+        ax.plot([px, fx], [py, fy], color="black", lw=0.5, alpha=alpha)
+        for side in (-1, 1):
+            cx, cy = fx - side * 0.45 * W * np.sin(th), fy + side * 0.45 * W * np.cos(th)
+            ax.add_patch(Polygon(_rect(cx, cy, th + phi, -0.1 * L, 0.1 * L, 0.06 * W), **wheel))
+    ax.annotate("", xy=(px + 0.5 * L * np.cos(th), py + 0.5 * L * np.sin(th)), xytext=(px, py),
+                arrowprops=dict(arrowstyle="-|>", color=color, alpha=alpha, lw=1.5))
+    hx, hy = px, py
+    for name, length in dr.get("trailers", ()):
+        ti = run.x[k, idx[name]]
+        ax_, ay_ = hx - length * np.cos(ti), hy - length * np.sin(ti)
+        ax.plot([hx, ax_], [hy, ay_], color="black", lw=0.6, alpha=alpha)
+        ax.add_patch(Polygon(_rect(ax_, ay_, ti, -0.2 * L, 0.3 * L, W / 2), **body))
+        for side in (-1, 1):
+            cx, cy = ax_ - side * 0.45 * W * np.sin(ti), ay_ + side * 0.45 * W * np.cos(ti)
+            ax.add_patch(Polygon(_rect(cx, cy, ti, -0.1 * L, 0.1 * L, 0.06 * W), **wheel))
+        hx, hy = ax_, ay_
+
+
+def snapshot_indices(n: int, count: int = 5) -> list:
+    """Start, end and evenly spaced instants between (>= 3 between when possible)."""
+    return sorted(set(int(round(i)) for i in np.linspace(0, n - 1, count)))
+
+
+def path_xy(run: Run) -> tuple:
+    dr = run.drawing or {"position": run.states[:2]}
+    idx = {n: i for i, n in enumerate(run.states)}
+    return run.x[:, idx[dr["position"][0]]], run.x[:, idx[dr["position"][1]]]
+
+
+def figure(run: Run, compare: Optional[Run] = None):
+    """The four-panel figure; ``compare`` overlays a second controller."""
+    runs = [run] + ([compare] if compare is not None else [])
+    fig = plt.figure(figsize=(12, 8), constrained_layout=True)
+    gs = fig.add_gridspec(3, 2, width_ratios=(1.25, 1))
+    ax_path = fig.add_subplot(gs[:, 0])
+    ax_val = fig.add_subplot(gs[0, 1])
+    ax_u = fig.add_subplot(gs[1, 1], sharex=ax_val)
+    ax_cpu = fig.add_subplot(gs[2, 1], sharex=ax_val)
+    ax_it = ax_cpu.twinx()
+    for r, color in zip(runs, COLORS):
+        px, py = path_xy(r)
+        ax_path.plot(px, py, color=color, lw=1.8, label=r.label)
+        for j, k in enumerate(snapshot_indices(len(r.t))):
+            draw_vehicle(ax_path, r, k, alpha=0.25 + 0.5 * j / 4, color=color)
+        v = np.where(r.value > 0, r.value, np.nan)
+        ax_val.semilogy(r.t, v, color=color, label=r.label)
+        for j, name in enumerate(r.inputs):
+            ax_u.step(r.t, r.u[:, j], where="post", color=color, ls=("-", "--", ":", "-.")[j % 4],
+                      label=f"{name} ({r.label})")
+        ax_cpu.plot(r.t, r.solve_ms, color=color, label=f"solve ms ({r.label})")
+        ax_it.plot(r.t, r.iterations, color=color, ls=":", label=f"iterations ({r.label})")
+    for j, (lo, hi) in enumerate(run.input_bounds):
+        for b in (lo, hi):
+            ax_u.axhline(b, color="grey", lw=0.6, ls=(0, (4, 4)))
+    dr = run.drawing or {"position": run.states[:2]}
+    idx = {n: i for i, n in enumerate(run.states)}
+    ax_path.plot(run.setpoint[idx[dr["position"][0]]], run.setpoint[idx[dr["position"][1]]],
+                 "x", color="red", ms=10, mew=2, label="setpoint")
+    ax_path.set_aspect("equal", adjustable="datalim")
+    ax_path.grid(True, lw=0.3)
+    ax_path.set_xlabel(f"{dr['position'][0]} in m")
+    ax_path.set_ylabel(f"{dr['position'][1]} in m")
+    ax_path.set_title("(a) path of the reference point P")
+    ax_path.legend(loc="best", fontsize=8)
+    ax_val.set_title("(b) value function (unscaled)")
+    ax_val.grid(True, which="both", lw=0.3)
+    ax_u.set_title("(c) inputs and bounds")
+    ax_u.grid(True, lw=0.3)
+    ax_u.legend(fontsize=7, ncol=2)
+    ax_cpu.set_title("(d) solver effort per step")
+    ax_cpu.set_xlabel("t in s")
+    ax_cpu.set_ylabel("solve time in ms")
+    ax_it.set_ylabel("iterations")
+    ax_cpu.grid(True, lw=0.3)
+    return fig
+
+
+def save_figure(run: Run, path, compare: Optional[Run] = None) -> None:
+    fig = figure(run, compare)
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def save_animation(run: Run, path, fps: int = 8) -> str:
+    """A moving picture of the manoeuvre: .gif (Pillow), or .mp4 when ffmpeg is present."""
+    from matplotlib import animation
+
+    path = str(path)
+    fig, ax = plt.subplots(figsize=(6, 6))
+    px, py = path_xy(run)
+    pad = 0.3
+    ax.set_xlim(px.min() - pad, px.max() + pad)
+    ax.set_ylim(py.min() - pad, py.max() + pad)
+    ax.set_aspect("equal")
+    ax.grid(True, lw=0.3)
+    (line,) = ax.plot([], [], color=COLORS[0])
+
+    def update(k):
+        for p in list(ax.patches):
+            p.remove()
+        for t in list(ax.texts):
+            t.remove()
+        line.set_data(px[:k + 1], py[:k + 1])
+        draw_vehicle(ax, run, k, alpha=0.8, color=COLORS[0])
+        ax.set_title(f"{run.label}: t = {run.t[k]:.2f} s")
+        return [line]
+
+    anim = animation.FuncAnimation(fig, update, frames=len(run.t), blit=False)
+    if path.endswith(".mp4") and animation.writers.is_available("ffmpeg"):
+        anim.save(path, writer=animation.FFMpegWriter(fps=fps))
+    else:
+        if path.endswith(".mp4"):
+            path = path[:-4] + ".gif"
+        anim.save(path, writer=animation.PillowWriter(fps=fps))
+    plt.close(fig)
+    return path
