@@ -28,7 +28,9 @@ setup: $(STAMP)
 demo: setup
 	$(VENV)/bin/nhmpc-gen examples/kinematic_car.yaml -o $(OUT)/kinematic_car
 	$(MAKE) -s -C $(OUT)/kinematic_car
-	$(VENV)/bin/nhmpc-sim $(OUT)/kinematic_car --x0 0,0.2,0,0 --duration 15 --csv $(OUT)/kinematic_car.csv
+	$(VENV)/bin/nhmpc-sim $(OUT)/kinematic_car --x0 0,0.2,0,0 --duration 15 \
+	  --csv $(OUT)/kinematic_car.csv --plot $(OUT)/kinematic_car.png
+	@echo "parallel-parking figure: $(OUT)/kinematic_car.png (closed loop as CSV: $(OUT)/kinematic_car.csv)"
 
 test: setup
 	$(PY) -m pytest -q -p no:cacheprovider tests

@@ -12,6 +12,7 @@ Output is deterministic: no timestamps, no absolute paths.
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -68,6 +69,7 @@ def generate(spec, cost, outdir) -> None:
         setpoint=list(spec.setpoint_float), input_bounds=[list(b) for b in spec.input_bounds],
         dt=float(spec.mpc.sampling_time), H=int(spec.mpc.horizon), substeps=int(spec.mpc.substeps),
         cost_type=cost.type,
+        drawing=None if spec.drawing is None else dataclasses.asdict(spec.drawing),
         G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
     )
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")

@@ -31,6 +31,7 @@ class Run:
     value: np.ndarray
     solve_ms: np.ndarray
     iterations: np.ndarray
+    x_fine: Optional[np.ndarray] = None   # plant states between samples (smooth path)
 
 
 def _rect(cx, cy, heading, x0, x1, half_w):
@@ -39,17 +40,17 @@ def _rect(cx, cy, heading, x0, x1, half_w):
     return np.column_stack([cx + c * pts[:, 0] - s * pts[:, 1], cy + s * pts[:, 0] + c * pts[:, 1]])
 
 
-def draw_vehicle(ax, run: Run, k: int, alpha: float, color: str) -> None:
-    """Body (with wheels), steered front axle and trailers at sample k."""
+def draw_vehicle(ax, run: Run, state, alpha: float, color: str) -> None:
+    """Body (with wheels), steered front axle and trailers in the given state."""
     dr = run.drawing
     idx = {n: i for i, n in enumerate(run.states)}
     if dr is None:
         return
-    px, py = run.x[k, idx[dr["position"][0]]], run.x[k, idx[dr["position"][1]]]
+    px, py = state[idx[dr["position"][0]]], state[idx[dr["position"][1]]]
     if dr.get("heading") is None:
         ax.plot(px, py, "o", color=color, alpha=alpha)
         return
-    th = run.x[k, idx[dr["heading"]]]
+    th = state[idx[dr["heading"]]]
     L, W = dr["body_length"], dr["body_width"]
     wheel = dict(facecolor="black", edgecolor="black", alpha=alpha)
     body = dict(facecolor="#e6e6e6", edgecolor="black", alpha=alpha, lw=0.8)
@@ -59,7 +60,7 @@ def draw_vehicle(ax, run: Run, k: int, alpha: float, color: str) -> None:
         ax.add_patch(Polygon(_rect(cx, cy, th, -0.1 * L, 0.1 * L, 0.06 * W), **wheel))
     if dr.get("steering"):
         phi_name, wb = dr["steering"]
-        phi = run.x[k, idx[phi_name]]
+        phi = state[idx[phi_name]]
         fx, fy = px + wb * np.cos(th), py + wb * np.sin(th)
         ax.plot([px, fx], [py, fy], color="black", lw=0.5, alpha=alpha)
         for side in (-1, 1):
@@ -69,7 +70,7 @@ def draw_vehicle(ax, run: Run, k: int, alpha: float, color: str) -> None:
                 arrowprops=dict(arrowstyle="-|>", color=color, alpha=alpha, lw=1.5))
     hx, hy = px, py
     for name, length in dr.get("trailers", ()):
-        ti = run.x[k, idx[name]]
+        ti = state[idx[name]]
         ax_, ay_ = hx - length * np.cos(ti), hy - length * np.sin(ti)
         ax.plot([hx, ax_], [hy, ay_], color="black", lw=0.6, alpha=alpha)
         ax.add_patch(Polygon(_rect(ax_, ay_, ti, -0.2 * L, 0.3 * L, W / 2), **body))
@@ -79,15 +80,23 @@ def draw_vehicle(ax, run: Run, k: int, alpha: float, color: str) -> None:
         hx, hy = ax_, ay_
 
 
-def snapshot_indices(n: int, count: int = 5) -> list:
-    """Start, end and evenly spaced instants between (>= 3 between when possible)."""
-    return sorted(set(int(round(i)) for i in np.linspace(0, n - 1, count)))
+def snapshot_states(run: Run, count: int = 6) -> list:
+    """Start, end and instants between, evenly spaced in distance travelled by P (so
+    the manoeuvre, not the final creeping, is shown)."""
+    xs = run.x_fine if run.x_fine is not None else run.x
+    px, py = path_xy(run, xs)
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(np.diff(px), np.diff(py)))])
+    if arc[-1] <= 0:
+        return [xs[0], xs[-1]]
+    idx = [int(np.searchsorted(arc, a)) for a in np.linspace(0, arc[-1], count)]
+    return [xs[min(i, len(xs) - 1)] for i in sorted(set(idx))]
 
 
-def path_xy(run: Run) -> tuple:
+def path_xy(run: Run, xs=None) -> tuple:
+    xs = (run.x_fine if run.x_fine is not None else run.x) if xs is None else xs
     dr = run.drawing or {"position": run.states[:2]}
     idx = {n: i for i, n in enumerate(run.states)}
-    return run.x[:, idx[dr["position"][0]]], run.x[:, idx[dr["position"][1]]]
+    return xs[:, idx[dr["position"][0]]], xs[:, idx[dr["position"][1]]]
 
 
 def figure(run: Run, compare: Optional[Run] = None):
@@ -103,8 +112,9 @@ def figure(run: Run, compare: Optional[Run] = None):
     for r, color in zip(runs, COLORS):
         px, py = path_xy(r)
         ax_path.plot(px, py, color=color, lw=1.8, label=r.label)
-        for j, k in enumerate(snapshot_indices(len(r.t))):
-            draw_vehicle(ax_path, r, k, alpha=0.25 + 0.5 * j / 4, color=color)
+        snaps = snapshot_states(r)
+        for j, state in enumerate(snaps):
+            draw_vehicle(ax_path, r, state, alpha=0.2 + 0.6 * j / max(1, len(snaps) - 1), color=color)
         v = np.where(r.value > 0, r.value, np.nan)
         ax_val.semilogy(r.t, v, color=color, label=r.label)
         for j, name in enumerate(r.inputs):
@@ -129,7 +139,7 @@ def figure(run: Run, compare: Optional[Run] = None):
     ax_val.grid(True, which="both", lw=0.3)
     ax_u.set_title("(c) inputs and bounds")
     ax_u.grid(True, lw=0.3)
-    ax_u.legend(fontsize=7, ncol=2)
+    ax_u.legend(fontsize=7, ncol=2, loc="upper right")
     ax_cpu.set_title("(d) solver effort per step")
     ax_cpu.set_xlabel("t in s")
     ax_cpu.set_ylabel("solve time in ms")
@@ -157,14 +167,13 @@ def save_animation(run: Run, path, fps: int = 8) -> str:
     ax.set_aspect("equal")
     ax.grid(True, lw=0.3)
     (line,) = ax.plot([], [], color=COLORS[0])
+    sx, sy = path_xy(run, run.x)
 
     def update(k):
-        for p in list(ax.patches):
-            p.remove()
-        for t in list(ax.texts):
-            t.remove()
-        line.set_data(px[:k + 1], py[:k + 1])
-        draw_vehicle(ax, run, k, alpha=0.8, color=COLORS[0])
+        for artist in list(ax.patches) + list(ax.texts) + list(ax.lines)[1:]:
+            artist.remove()
+        line.set_data(sx[:k + 1], sy[:k + 1])
+        draw_vehicle(ax, run, run.x[k], alpha=0.8, color=COLORS[0])
         ax.set_title(f"{run.label}: t = {run.t[k]:.2f} s")
         return [line]
 

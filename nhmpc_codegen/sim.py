@@ -33,7 +33,8 @@ class Plant:
         xs = [float(v) for v in x]
         return np.array([sum(g(xs) * u[j] for j, g in enumerate(row)) for row in self._g])
 
-    def step(self, x, u, dt, substeps):
+    def step(self, x, u, dt, substeps, trace=None):
+        """RK4 over one sampling interval; appends every substep's state to ``trace``."""
         h = dt / substeps
         x = np.asarray(x, dtype=float)
         for _ in range(substeps):
@@ -42,6 +43,8 @@ class Plant:
             k3 = self.xdot(x + h / 2 * k2, u)
             k4 = self.xdot(x + h * k3, u)
             x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            if trace is not None:
+                trace.append(x)
         return x
 
 
@@ -50,6 +53,7 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
 
     Returns arrays t (N+1), x (N+1, nx), u (N+1, nu), value, solve_ms, iterations, status.
     Row k holds the state at t_k and the controller's answer there (row N: final state).
+    ``x_fine`` holds the plant's state at every integration substep (for drawing paths).
     """
     dt = controller.dt
     steps = int(round(duration / dt))
@@ -59,6 +63,7 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
     if x.size != controller.nx:
         raise ValueError(f"x0 needs {controller.nx} entries, got {x.size}")
     out = {k: [] for k in ("t", "x", "u", "value", "solve_ms", "iterations", "status")}
+    fine = [x.copy()]
     for k in range(steps + 1):
         u, st = controller.solve(x)
         for key, val in (("t", k * dt), ("x", x.copy()), ("u", u), ("value", st.value),
@@ -66,8 +71,10 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
                          ("status", st.status)):
             out[key].append(val)
         if k < steps:
-            x = plant.step(x, u, dt, sub)
-    return {k: np.array(v) for k, v in out.items()}
+            x = plant.step(x, u, dt, sub, trace=fine)
+    res = {k: np.array(v) for k, v in out.items()}
+    res["x_fine"] = np.array(fine)
+    return res
 
 
 def write_csv(path, result: dict, states, inputs) -> None:
@@ -93,13 +100,26 @@ def summary(result: dict, controller: Controller) -> str:
     return "\n".join(lines)
 
 
+def plot_run(result: dict, controller: Controller):
+    """The closed loop as a :class:`nhmpc_codegen.plots.Run` (drawing from controller.json)."""
+    from .plots import Run
+    meta = controller.meta
+    return Run(label=f"{controller.name} ({meta.get('cost_type', 'tailored')})",
+               states=controller.states, inputs=controller.inputs,
+               input_bounds=tuple(map(tuple, controller.bounds)), setpoint=tuple(controller.setpoint),
+               drawing=meta.get("drawing"), t=result["t"], x=result["x"], u=result["u"],
+               value=result["value"], solve_ms=result["solve_ms"], iterations=result["iterations"],
+               x_fine=result.get("x_fine"))
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise ValueError(message)
 
 
 def main(argv=None) -> int:
-    """nhmpc-sim OUTDIR --x0 0,0.2,0,0 --duration 15 [--csv out.csv] [--max-time S]"""
+    """nhmpc-sim OUTDIR --x0 0,0.2,0,0 --duration 15 [--csv out.csv] [--max-time S]
+    [--plot fig.png] [--compare OTHER_OUTDIR] [--animate movie.gif]"""
     p = _Parser(prog="nhmpc-sim", description="closed-loop simulation of a generated controller")
     p.add_argument("outdir")
     p.add_argument("--x0", required=True, help="comma-separated initial state")
@@ -107,6 +127,10 @@ def main(argv=None) -> int:
     p.add_argument("--csv", default=None)
     p.add_argument("--plant-substeps", type=int, default=None)
     p.add_argument("--max-time", type=float, default=None, help="per-solve deadline in s")
+    p.add_argument("--plot", default=None, help="write the paper-style figure (PNG/PDF/SVG)")
+    p.add_argument("--compare", default=None, metavar="OTHER_OUTDIR",
+                   help="also run this controller from the same x0 and overlay it in --plot")
+    p.add_argument("--animate", default=None, help="write an animation (.gif, or .mp4 with ffmpeg)")
     args = list(sys.argv[1:] if argv is None else argv)
     for i in range(len(args) - 1):  # allow "--x0 -0.4,0.2,..." (argparse reads it as an option)
         if args[i] == "--x0":
@@ -129,6 +153,12 @@ def main(argv=None) -> int:
             raise ValueError("--plant-substeps must be >= 1")
         if a.max_time is not None and not a.max_time > 0:
             raise ValueError("--max-time must be > 0")
+        if a.compare is not None and not (Path(a.compare) / "controller.json").is_file():
+            raise ValueError(f"--compare: {a.compare}: no controller.json (run the generator first)")
+        for opt in ("plot", "animate"):
+            target = getattr(a, opt)
+            if target is not None and not Path(target).resolve().parent.is_dir():
+                raise ValueError(f"--{opt}: directory of {target} does not exist")
         overrides = {} if a.max_time is None else {"max_time": a.max_time}
         with Controller(outdir, **overrides) as c:
             if len(x0) != c.nx:
@@ -137,6 +167,22 @@ def main(argv=None) -> int:
             if a.csv:
                 write_csv(a.csv, res, c.states, c.inputs)
             print(summary(res, c))
+            run = plot_run(res, c)
+        other = None
+        if a.compare is not None:
+            with Controller(a.compare, **overrides) as c2:
+                if c2.nx != len(x0):
+                    raise ValueError(f"--compare: {a.compare} has {c2.nx} states, x0 has {len(x0)}")
+                res2 = simulate(c2, x0, a.duration, a.plant_substeps)
+                print(summary(res2, c2))
+                other = plot_run(res2, c2)
+        if a.plot:
+            from .plots import save_figure
+            save_figure(run, a.plot, compare=other)
+            print(f"figure: {a.plot}")
+        if a.animate:
+            from .plots import save_animation
+            print(f"animation: {save_animation(run, a.animate)}")
     except (ValueError, SpecError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
