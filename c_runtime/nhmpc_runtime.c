@@ -442,8 +442,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     value = obj * s->scale;
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
-     * a perturbed non-zero start and keep the better of the two. */
-    if (!s->opt.zero_initial_guess && l0 > 1e3 * NH_TINY_SCALE && nh_plan_is_zero(s)) {
+     * a perturbed non-zero start and keep the better of the two (not after a timeout:
+     * the deadline has passed). */
+    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && l0 > 1e3 * NH_TINY_SCALE &&
+        nh_plan_is_zero(s)) {
         int st1 = status;
         double v1 = value;
         nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
@@ -502,6 +504,13 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 }
 
 static void nh_reset(nh_solver *s) { s->have_prev = 0; }
+
+/* new options for the next solves (the warm start is kept) */
+static void nh_set_options(nh_solver *s, const nh_options *opt)
+{
+    s->opt = *opt;
+    nh_set_static_options(s);
+}
 
 /* RK4 with 'substeps' steps of dt/substeps on x' = G(x) u (plant of the demo) */
 static void nh_rk4(const nh_function *xdot, const double *x, const double *u, double dt,
