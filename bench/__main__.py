@@ -1,3 +1,313 @@
-from .derivation import main
+"""Benchmarks (run with ``make bench`` or ``python -m bench``); never part of the tests.
 
-main()
+Runs, in this order, and writes bench/RESULTS.md (raw numbers: out/bench/results.json):
+  1. derive + generate + `make` per vehicle, generated C size (car at H = 20 and H = 200)
+  2. the four closed-loop scenarios, compiled controller vs CasADi-Python, interleaved
+  3. peak memory of the compiled closed loop (C demo binary; Python + cffi)
+  4. profile of the compiled controller (Ipopt timing statistics, perf by shared object)
+
+``python -m bench --quick`` does one repetition and skips the profile (smoke run).
+"""
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import casadi
+import numpy as np
+
+from . import build as B
+from . import closed_loop as CL
+from . import profile as P
+from .derivation import time_derivations
+
+ROOT = Path(__file__).resolve().parent.parent
+OUT = ROOT / "out" / "bench"
+RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
+FINDINGS = Path(__file__).resolve().parent / "findings.md"
+
+SCENARIOS = (  # name, x0, duration [s]  (dt = 0.25 from the YAML)
+    ("kinematic_car", (0.0, 0.2, 0.0, 0.0), 15.0),
+    ("one_trailer", (0.0, 0.3, 0.0, 0.0), 20.0),
+    ("two_trailers", (-0.4, 0.2, 0.0, 0.0, 0.0), 15.0),
+    ("unicycle", (0.0, 0.0, 0.0), 15.0),
+)
+
+
+def machine() -> dict:
+    cpu = "unknown"
+    try:
+        for line in open("/proc/cpuinfo", encoding="utf-8"):
+            if line.startswith("model name"):
+                cpu = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    load = os.getloadavg()
+    ipopt = subprocess.run(["pkg-config", "--modversion", "ipopt"], capture_output=True,
+                           text=True).stdout.strip()
+    return dict(nproc=os.cpu_count(), cpu=cpu, load=load, python=platform.python_version(),
+                casadi=casadi.__version__, ipopt_runtime=ipopt or "?",
+                kernel=platform.release())
+
+
+def log(*a):
+    print(*a, flush=True)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m bench")
+    ap.add_argument("--quick", action="store_true", help="1 repetition, no profile")
+    ap.add_argument("--reps", type=int, default=3)
+    ap.add_argument("--only", default=None, help="comma-separated scenario names")
+    ap.add_argument("--no-write", action="store_true", help="do not write bench/RESULTS.md")
+    ap.add_argument("--render", action="store_true",
+                    help="only re-render bench/RESULTS.md from out/bench/results.json")
+    a = ap.parse_args(argv)
+    if a.render:
+        r = json.loads((OUT / "results.json").read_text())
+        r["size"] = {int(k): v for k, v in r["size"].items()}
+        RESULTS.write_text(render(r, r.get("argv", [])), encoding="utf-8")
+        log(f"wrote {RESULTS}")
+        return 0
+    reps = 1 if a.quick else a.reps
+    if Path("ipopt.opt").exists():
+        log("error: ./ipopt.opt exists; both Ipopts would read it and the comparison is void")
+        return 2
+    t_start = time.perf_counter()
+    mach = machine()
+    log(f"machine: {mach['nproc']} x {mach['cpu']}, load {mach['load']}")
+    OUT.mkdir(parents=True, exist_ok=True)
+    scen = [s for s in SCENARIOS if a.only is None or s[0] in a.only.split(",")]
+    results: dict = {"machine": mach, "reps": reps,
+                     "date": f"{datetime.datetime.now(datetime.timezone.utc):%Y-%m-%d %H:%M UTC}",
+                     "argv": list(argv if argv is not None else sys.argv[1:])}
+
+    # 1. pipeline timings and code size ------------------------------------------------
+    log("== derive / generate / make")
+    deriv = time_derivations(repeats=1 if a.quick else 3)
+    built, pipe = {}, {}
+    for name, _, _ in scen:
+        f = B.pipeline_fresh(name, OUT / name)
+        spec = B.bench_spec(name)
+        built[name] = dict(spec=spec, cost=B.derive(spec).cost, outdir=OUT / name)
+        pipe[name] = dict(H=spec.mpc.horizon, derive_s=f["derive_s"], derive_med3_s=deriv[name],
+                          generate_s=f["generate_s"], import_s=f["import_s"], make_s=f["make_s"],
+                          c_bytes=f["c_bytes"])
+        log(f"  {name}: derive {f['derive_s']:.2f} s, generate {f['generate_s']:.2f} s "
+            f"(fresh process; imports {f['import_s']:.2f} s), make {f['make_s']:.2f} s, "
+            f"{f['c_bytes']} B of .c/.h")
+    size = {}
+    for H in (20, 200):
+        b = B.build("kinematic_car", OUT / f"kinematic_car_H{H}", horizon=H)
+        size[H] = dict(c_bytes=b["c_bytes"], make_s=b["make_s"], generate_s=b["generate_s"])
+        log(f"  kinematic_car H={H}: {b['c_bytes']} B, make {b['make_s']:.2f} s")
+    results["pipeline"], results["size"] = pipe, size
+
+    # 2. closed loops ----------------------------------------------------------------
+    log("== closed loops (a) compiled/cffi vs (b) CasADi MX vs (c) CasADi SX (expand)")
+    summ = {}
+    for name, x0, dur in scen:
+        log(f"  {name} x0={x0} {dur} s")
+        res = CL.run_scenario(built[name], x0, dur, reps=reps, log=log)
+        s = CL.summarize(res)
+        s["setup_s"] = res["setup_s"]
+        s["x_final"] = [float(v) for v in res["runs"][0]["x_final"]]
+        summ[name] = s
+    results["closed_loop"] = summ
+
+    # 3. memory ---------------------------------------------------------------------
+    log("== peak memory")
+    mem = {}
+    for name, x0, dur in scen:
+        steps = int(round(dur / 0.25))
+        d = B.peak_rss_demo(built[name]["outdir"], name, x0, steps + 1)
+        p = B.peak_rss_python(built[name]["outdir"], x0, steps)
+        mem[name] = dict(demo_kib=d["maxrss_kib"], py_base_kib=p["base_kib"], py_peak_kib=p["peak_kib"])
+        log(f"  {name}: demo {d['maxrss_kib']} KiB; python {p['base_kib']} -> {p['peak_kib']} KiB")
+    results["memory"] = mem
+
+    # 4. profile --------------------------------------------------------------------
+    prof = {}
+    if not a.quick:
+        log("== profile (demo binary)")
+        for name, x0, dur in scen:
+            steps = int(round(dur / 0.25)) + 1
+            prof[name] = dict(ipopt=P.ipopt_timing(built[name]["outdir"], name, x0, steps),
+                              perf=P.perf_profile(built[name]["outdir"], name, x0, steps))
+            log(f"  {name}: {prof[name]['ipopt']['total']}")
+    results["profile"] = prof
+    results["bench_wall_s"] = time.perf_counter() - t_start
+    log(f"== total benchmark wall time {results['bench_wall_s']:.0f} s")
+
+    (OUT / "results.json").write_text(json.dumps(results, indent=1, default=_json) + "\n")
+    if not a.no_write:
+        RESULTS.write_text(render(results, results["argv"]), encoding="utf-8")
+        log(f"wrote {RESULTS}")
+    return 0
+
+
+def _json(o):
+    if isinstance(o, (np.integer,)):
+        return int(o)
+    if isinstance(o, (np.floating,)):
+        return float(o)
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(type(o))
+
+
+def _ms(v):
+    return f"{v * 1e3:.1f}"
+
+
+def render(r: dict, argv) -> str:
+    m = r["machine"]
+    cmd = "make bench" + (f"   (python -m bench {' '.join(argv)})" if argv else "   (= .venv/bin/python -m bench)")
+    L = [f"# Benchmark results", "",
+         f"- date: {r.get('date') or datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} (start of the run)",
+         f"- command: `{cmd}` from the repository root",
+         f"- machine: `nproc` = {m['nproc']}, CPU `{m['cpu']}` (/proc/cpuinfo), Linux {m['kernel']}; "
+         f"**shared with other work** (load average at start {m['load'][0]:.2f} / {m['load'][1]:.2f} / "
+         f"{m['load'][2]:.2f} on 2 cores), so absolute times are noisy; the interleaved pairs see "
+         "the same load.",
+         f"- software: Python {m['python']}, CasADi {m['casadi']} (pip wheel: bundles **Ipopt 3.14** + "
+         f"MUMPS + OpenBLAS); the compiled runtime links Debian's **Ipopt {m['ipopt_runtime']}** "
+         "(MUMPS 5.5 seq, reference BLAS/LAPACK 3.11).",
+         f"- repetitions: {r['reps']} closed loops per scenario; per-run statistics, then the median "
+         "over runs (max: over all runs).  `Controller(max_time=10)` (and the same 10 s compiled "
+         "into the demo binaries' defaults) so the deadline never truncates a solve; no option is "
+         "changed for the benchmark.",
+         f"- total benchmark wall time: {r['bench_wall_s']:.0f} s", ""]
+
+    L += ["## 1. Compiled controller vs CasADi-Python, same NLP, same closed loop", "",
+          "(a) compiled controller through cffi; (b) CasADi `nlpsol('ipopt')` on an MX graph "
+          "(`F.map(H)`, `l.map(H)`, CasADi AD exact Hessian, x0 and scale as parameters); "
+          "(c) the same with `expand=True` (SX graph).  Same variable layout, bounds, "
+          "scale = max(l(x0,0)·H, 1e-200) with l including dt, cold guess, shift warm start "
+          "(primal + multipliers rescaled), zero-plan retry, fallback and Ipopt options as "
+          "`c_runtime/nhmpc_runtime.c` (see `bench/casadi_ref.py`).  Times are wall clock around "
+          "each call from Python; (a) is also given as the runtime's own `solve_ms`.  Plant: "
+          "the library's RK4 (10× substeps) driven by (a)'s input; (b), (c) get the same state.", ""]
+    L += ["| scenario | steps×reps | (a) median / p95 / max [ms] | (a) C solve_ms median | (a) first solve [ms] | (a) max warm [ms] | (a) median it (first) | "
+          "(b) MX median / p95 / max [ms] | (b) median it | (b)/(a) ratio of medians | (b)/(a) median of ratios | "
+          "(c) SX median / p95 / max [ms] | (c)/(a) ratio of medians | (c)/(a) median of ratios |", "|" + "---|" * 14]
+    for name, s in r["closed_loop"].items():
+        a, b = s["a"], s["b"]
+        c = s.get("c")
+        row = [name, f"{s['steps']}×{s['reps']}",
+               f"{_ms(a['median'])} / {_ms(a['p95'])} / {_ms(a['max'])}", _ms(a["median_c"]),
+               _ms(a["first"]), _ms(a["max_warm"]), f"{a['iters']:g} ({a['iters_first']:g})",
+               f"{_ms(b['median'])} / {_ms(b['p95'])} / {_ms(b['max'])}", f"{b['iters']:g} ({b['iters_first']:g})",
+               f"{b['ratio_of_medians']:.2f}", f"{b['median_of_ratios']:.2f}"]
+        row += ([f"{_ms(c['median'])} / {_ms(c['p95'])} / {_ms(c['max'])}", f"{c['ratio_of_medians']:.2f}",
+                 f"{c['median_of_ratios']:.2f}"] if c else ["–"] * 3)
+        L.append("| " + " | ".join(row) + " |")
+    L += ["", "### Do both reach the same solution?  (max |Δu₀| ≤ 1e-6 per step)", "",
+          "| scenario | ref | steps agreeing | max \\|Δu₀\\| | max rel. Δ value | steps with value > 1e-10: # disagreeing, max \\|Δu₀\\|, max rel. Δ value | same iteration count | non-ok steps (a) / ref | verdict |",
+          "|---|---|---|---|---|---|---|---|---|"]
+    for name, s in r["closed_loop"].items():
+        for key in ("b", "c"):
+            if key not in s:
+                continue
+            d = s[key]
+            ok = d["agree"] == d["total"]
+            L.append(f"| {name} | ({key}) | {d['agree']}/{d['total']} | {d['max_du']:.1e} | "
+                     f"{d['max_rel_dvalue']:.1e} | {d['disagree_above_1e10']}, {d['max_du_above_1e10']:.1e}, "
+                     f"{d['max_rel_dvalue_above_1e10']:.1e} | {d['same_iters']}/{d['total']} | "
+                     f"{s['a']['non_ok']} / {d['non_ok']} | "
+                     f"{'valid' if ok else 'VOID for the disagreeing steps (see findings)'} |")
+    bc = [(n, s["b_vs_c"]) for n, s in r["closed_loop"].items() if "b_vs_c" in s]
+    if bc:
+        L += ["", "(b) vs (c) -- both Ipopt 3.14, MX vs SX derivatives: " + "; ".join(
+            f"{n} {d['agree']}/{d['total']} agree, max |Δu₀| {d['max_du']:.1e}" for n, d in bc) + "."]
+    dis = [(n, k, s[k]) for n, s in r["closed_loop"].items() for k in ("b", "c") if k in s and s[k]["disagree"]]
+    if dis:
+        L += ["", "Disagreeing steps (first repetition; value = unscaled optimal cost of (a) / ref; "
+              "it = iterations; st = status 0 ok, 1 acceptable):", ""]
+        for n, k, d in dis:
+            rows = [x for x in d["disagree"] if x["rep"] == 0][:10]
+            L.append(f"- {n} ({k}), first disagreement at step {d['first_disagree']}: " + "; ".join(
+                f"k={x['step']} |Δu₀|={x['du']:.1e} value {x['value_a']:.3e}/{x['value_ref']:.3e} "
+                f"it {x['it_a']}/{x['it_ref']} st {x['st_a']}/{x['st_ref']}" for x in rows))
+    L += ["", "## 2. Pipeline: derive + generate + make, generated C size", "",
+          "| vehicle | H | derive [s] fresh process (in-process median of 3, warm SymPy caches) | generate [s] | derive + generate [s] | `make -C` (serial) [s] | .c/.h bytes |",
+          "|---|---|---|---|---|---|---|"]
+    for name, p in r["pipeline"].items():
+        L.append(f"| {name} | {p['H']} | {p['derive_s']:.2f} ({p['derive_med3_s']:.2f}) | {p['generate_s']:.2f} | "
+                 f"{p['derive_s'] + p['generate_s']:.2f} | {p['make_s']:.2f} | {p['c_bytes']} |")
+    s20, s200 = r["size"][20], r["size"][200]
+    L += ["", f"Car, H = 20: {s20['c_bytes']} B, H = 200: {s200['c_bytes']} B "
+          f"(+{100 * (s200['c_bytes'] / s20['c_bytes'] - 1):.3f} %); make {s20['make_s']:.2f} s / {s200['make_s']:.2f} s.  "
+          "derive/generate are timed inside a fresh interpreter per vehicle (package imports, "
+          f"≈{max(p['import_s'] for p in r['pipeline'].values()):.1f} s, excluded).", ""]
+    L += ["## 3. Peak memory of the compiled closed loop", "",
+          "| scenario | C demo binary max RSS (GNU time %M) | Python + cffi child: VmHWM after imports → after the loop |",
+          "|---|---|---|"]
+    for name, mm in r["memory"].items():
+        L.append(f"| {name} | {mm['demo_kib'] / 1024:.1f} MiB | {mm['py_base_kib'] / 1024:.1f} → {mm['py_peak_kib'] / 1024:.1f} MiB |")
+    L += [""]
+    if r.get("profile"):
+        L += ["## 4. Profile of the compiled controller (demo binary, whole closed loop)", "",
+              "Ipopt `print_timing_statistics` (CPU s summed over all solves; via ./ipopt.opt, see "
+              "findings) and `perf record` samples by shared object.", "",
+              "| scenario | solves | iterations (first solve) | f / g / H evals | Ipopt total CPU [s] | search direction (KKT factor + solve) | back-solves | line search | NLP function evals | "
+              "perf: MUMPS | BLAS/LAPACK | Ipopt | libc+kernel | generated fns + libm |",
+              "|" + "---|" * 14]
+        for name, pr in r["profile"].items():
+            t = pr["ipopt"]["total"]
+            f1 = pr["ipopt"]["first"]
+            tot = t["OverallAlgorithm"] or 1e-300
+            pf = pr["perf"] or {}
+            pct = lambda k: f"{t[k]:.2f} ({100 * t[k] / tot:.0f} %)"  # noqa: E731
+            L.append(f"| {name} | {pr['ipopt']['solves']} | {t['iterations']} ({f1.get('iterations', 0)}) | "
+                     f"{t['f_evals']} / {t['g_evals']} / {t['h_evals']} | {tot:.2f} | {pct('ComputeSearchDirection')} | "
+                     f"{pct('LinearSystemBackSolve')} | {pct('ComputeAcceptableTrialPoint')} | {pct('Function Evaluations')} | "
+                     + " | ".join(f"{pf.get(k, float('nan')):.0f} %" for k in
+                                  ("MUMPS (+gfortran)", "BLAS/LAPACK", "Ipopt", "libc + kernel",
+                                   "generated functions + libm")) + " |")
+        L += [""]
+    L += ["## Targets", ""]
+    L += _targets(r)
+    if FINDINGS.exists():
+        L += ["", FINDINGS.read_text(encoding="utf-8").rstrip()]
+    return "\n".join(L) + "\n"
+
+
+def _targets(r) -> list:
+    cl = r["closed_loop"]
+    out = ["| target | result | met? |", "|---|---|---|"]
+    rb = {n: s["b"]["ratio_of_medians"] for n, s in cl.items()}
+    rc = {n: s["c"]["ratio_of_medians"] for n, s in cl.items() if "c" in s}
+    out.append(f"| median step ≥ 5× faster than CasADi-Python (goal 10×), vs (b) MX | "
+               + ", ".join(f"{n} {v:.1f}×" for n, v in rb.items()) + f" | {'yes' if min(rb.values()) >= 5 else 'no'} |")
+    if rc:
+        out.append(f"| same, vs (c) SX/expand | " + ", ".join(f"{n} {v:.1f}×" for n, v in rc.items())
+                   + f" | {'yes' if min(rc.values()) >= 5 else 'no'} |")
+    mx = {n: s["a"]["max"] for n, s in cl.items()}
+    mw = {n: s["a"]["max_warm"] for n, s in cl.items()}
+    out.append("| every step ≤ 250 ms (goal ≤ 25 ms) | max incl. first solve: "
+               + ", ".join(f"{n} {_ms(v)} ms" for n, v in mx.items()) + "; max excluding the first (cold) solve: "
+               + ", ".join(f"{n} {_ms(v)} ms" for n, v in mw.items())
+               + f" | {'yes' if max(mx.values()) <= 0.25 else 'no'} (goal: {'yes' if max(mx.values()) <= 0.025 else 'no'}) |")
+    p = r["pipeline"]
+    dg = {n: v["derive_s"] + v["generate_s"] for n, v in p.items()}
+    out.append("| derive + generate ≤ 10 s per vehicle | " + ", ".join(f"{n} {v:.1f} s" for n, v in dg.items())
+               + f" | {'yes' if max(dg.values()) <= 10 else 'no'} |")
+    out.append("| build ≤ 30 s | " + ", ".join(f"{n} {v['make_s']:.1f} s" for n, v in p.items())
+               + f" | {'yes' if max(v['make_s'] for v in p.values()) <= 30 else 'no'} |")
+    s20, s200 = r["size"][20]["c_bytes"], r["size"][200]["c_bytes"]
+    out.append(f"| C size at H = 200 within 10 % of H = 20 | {s200} vs {s20} B ({100 * (s200 / s20 - 1):+.3f} %) | "
+               f"{'yes' if abs(s200 / s20 - 1) <= 0.1 else 'no'} |")
+    return out
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
