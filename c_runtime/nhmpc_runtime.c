@@ -27,9 +27,12 @@ typedef struct {
     /* retry bookkeeping */
     double *bw, *bmg, *bml, *bmu;
     int have_prev;
+    int plan_valid;           /* the stored plan comes from an accepted (converged) solve */
     double scale_prev;
     /* per-solve data passed to the callbacks through user_data */
     double *x0;
+    double *d;                /* the setpoint (fixed, or set at run time) */
+    double det_nominal;       /* |det A^T| at the built-in setpoint (regularity reference) */
     double scale;
     double t_start;
     int timed_out, iters;
@@ -48,6 +51,8 @@ static double nh_now(void)
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
 
+static double nh_regularity(nh_solver *s, const double *d);
+
 static double nh_clip(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
 /* ---------------------------------------------------------------------- stage functions */
@@ -55,6 +60,7 @@ static int nh_call(nh_solver *s, const nh_function *f, const double *a0, const d
                    const double *a2, const double *a3, double *r0, double *r1)
 {
     s->arg[0] = a0; s->arg[1] = a1; s->arg[2] = a2; s->arg[3] = a3;
+    s->arg[4] = s->d;   /* the setpoint: last input of the hessian (l, l_grad take it as a2) */
     s->res[0] = r0; s->res[1] = r1;
     return f->eval(s->arg, s->res, s->iw, s->cw, 0);
 }
@@ -80,7 +86,7 @@ static Bool nh_eval_f(Index n, Number *w, Bool new_x, Number *obj, UserDataPtr u
     int k;
     (void)n; (void)new_x;
     for (k = 0; k < s->m.H; ++k) {
-        if (nh_call(s, &s->m.l, nh_xk(s, w, k), w + k * s->nb, NULL, NULL, &lk, NULL)) return FALSE;
+        if (nh_call(s, &s->m.l, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, &lk, NULL)) return FALSE;
         acc += lk;
     }
     *obj = acc / s->scale;
@@ -94,7 +100,7 @@ static Bool nh_eval_grad_f(Index n, Number *w, Bool new_x, Number *grad, UserDat
     (void)new_x;
     memset(grad, 0, (size_t)n * sizeof(double));
     for (k = 0; k < s->m.H; ++k) {
-        if (nh_call(s, &s->m.l_grad, nh_xk(s, w, k), w + k * s->nb, NULL, NULL, s->tmp, NULL))
+        if (nh_call(s, &s->m.l_grad, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, s->tmp, NULL))
             return FALSE;
         for (i = 0; i < nu; ++i) grad[k * s->nb + i] += s->tmp[nx + i] / s->scale;
         if (k > 0)
@@ -110,7 +116,7 @@ static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDa
     (void)n; (void)new_x; (void)m;
     for (k = 0; k < s->m.H; ++k) {
         const double *xn = w + k * s->nb + s->m.nu;
-        if (nh_call(s, &s->m.F, nh_xk(s, w, k), w + k * s->nb, NULL, NULL, s->tmp, NULL))
+        if (nh_call(s, &s->m.F, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, s->tmp, NULL))
             return FALSE;
         for (i = 0; i < nx; ++i) g[k * nx + i] = xn[i] - s->tmp[i];
     }
@@ -128,7 +134,7 @@ static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, I
     (void)n; (void)new_x; (void)m; (void)nele;
     for (k = 0; k < s->m.H; ++k) {
         if (values != NULL &&
-            nh_call(s, &s->m.F_jac, nh_xk(s, w, k), w + k * s->nb, NULL, NULL, vx, vu))
+            nh_call(s, &s->m.F_jac, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, vx, vu))
             return FALSE;
         if (k > 0)
             for (c = 0; c < spx[1]; ++c)
@@ -205,12 +211,15 @@ static void nh_destroy(nh_solver *s)
     free(s->gw); free(s->gmg); free(s->gml); free(s->gmu);
     free(s->pw); free(s->pmg); free(s->pml); free(s->pmu);
     free(s->bw); free(s->bmg); free(s->bml); free(s->bmu);
-    free(s->x0);
+    free(s->x0); free(s->d);
     free(s);
 }
 
 static void nh_set_static_options(nh_solver *s)
 {
+    /* never read ./ipopt.opt: a stray file in the working directory must not change
+     * (or break) an embedded controller */
+    AddIpoptStrOption(s->prob, "option_file_name", "");
     AddIpoptIntOption(s->prob, "max_iter", s->opt.max_iter);
     AddIpoptNumOption(s->prob, "tol", s->opt.tol);
     /* stop after a few "acceptable" iterates: the filter line search can stall at tiny
@@ -221,21 +230,20 @@ static void nh_set_static_options(nh_solver *s)
     AddIpoptIntOption(s->prob, "print_level", s->opt.print_level);
     AddIpoptStrOption(s->prob, "sb", "yes");
     AddIpoptStrOption(s->prob, "hessian_approximation", "exact");
-    AddIpoptStrOption(s->prob, "mu_strategy", "monotone");
 }
 
 static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
 {
-    nh_function *fs[6];
+    nh_function *fs[7];
     nh_solver *s = (nh_solver *)calloc(1, sizeof(nh_solver));
-    int sz_arg = 4, sz_res = 2, sz_iw = 1, sz_w = 1, i, k, ntmp;
+    int sz_arg = 5, sz_res = 2, sz_iw = 1, sz_w = 1, i, k, ntmp;
     double *xl = NULL, *xu = NULL, *gb = NULL;
     if (s == NULL) return NULL;
     s->m = *model;
     s->opt = *opt;
     fs[0] = &s->m.F; fs[1] = &s->m.l; fs[2] = &s->m.l_grad;
-    fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot;
-    for (i = 0; i < 6; ++i) {
+    fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot; fs[6] = &s->m.regularity;
+    for (i = 0; i < 7; ++i) {
         int a = 0, r = 0, iw = 0, w = 0;
         fs[i]->work(&a, &r, &iw, &w);
         if (a > sz_arg) sz_arg = a;
@@ -264,7 +272,7 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
     NH_ALLOC(s->gw, s->n); NH_ALLOC(s->gmg, s->ncon); NH_ALLOC(s->gml, s->n); NH_ALLOC(s->gmu, s->n);
     NH_ALLOC(s->pw, s->n); NH_ALLOC(s->pmg, s->ncon); NH_ALLOC(s->pml, s->n); NH_ALLOC(s->pmu, s->n);
     NH_ALLOC(s->bw, s->n); NH_ALLOC(s->bmg, s->ncon); NH_ALLOC(s->bml, s->n); NH_ALLOC(s->bmu, s->n);
-    NH_ALLOC(s->x0, s->m.nx);
+    NH_ALLOC(s->x0, s->m.nx); NH_ALLOC(s->d, s->m.nx);
     NH_ALLOC(xl, s->n); NH_ALLOC(xu, s->n); NH_ALLOC(gb, s->ncon);
 #undef NH_ALLOC
     for (k = 0; k < s->m.H; ++k) {
@@ -284,6 +292,8 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
     if (s->prob == NULL) goto fail;
     SetIntermediateCallback(s->prob, nh_intermediate);
     nh_set_static_options(s);
+    memcpy(s->d, s->m.setpoint, (size_t)s->m.nx * sizeof(double));
+    s->det_nominal = fabs(nh_regularity(s, s->d));
     return s;
 fail:
     free(xl); free(xu); free(gb);
@@ -291,11 +301,43 @@ fail:
     return NULL;
 }
 
+/* ---------------------------------------------------------------------- setpoint */
+static double nh_regularity(nh_solver *s, const double *d)
+{
+    double det = NAN;
+    if (nh_call(s, &s->m.regularity, d, NULL, NULL, NULL, &det, NULL)) return NAN;
+    return det;
+}
+
+/* A run-time setpoint must be finite and regular: |det A^T(d)| >= NH_REGULAR_TOL |det A^T(d_0)|
+ * (the adapted frame stays a basis); a fixed-setpoint controller accepts only its own d.
+ * The warm start is kept: the previous plan stays dynamically feasible. */
+static int nh_set_setpoint(nh_solver *s, const double *d)
+{
+    int i, k;
+    double det;
+    if (d == NULL) return NH_INVALID_SETPOINT;
+    for (i = 0; i < s->m.nx; ++i)
+        if (!isfinite(d[i]) || fabs(d[i]) > NH_MAX_ABS_STATE) return NH_INVALID_SETPOINT;
+    if (!s->m.runtime_setpoint) {
+        for (i = 0; i < s->m.nx; ++i)
+            if (d[i] != s->m.setpoint[i]) return NH_INVALID_SETPOINT;
+        return NH_OK;
+    }
+    det = nh_regularity(s, d);
+    if (!(fabs(det) >= NH_REGULAR_TOL * s->det_nominal)) return NH_INVALID_SETPOINT;
+    /* keep the stored plan's absolute states: xi_new = xi_old + d_old - d_new */
+    for (k = 0; k < s->m.H; ++k)
+        for (i = 0; i < s->m.nx; ++i) s->pw[k * s->nb + s->m.nu + i] += s->d[i] - d[i];
+    memcpy(s->d, d, (size_t)s->m.nx * sizeof(double));
+    return NH_OK;
+}
+
 /* ---------------------------------------------------------------------- solve */
 static double nh_stage_cost(nh_solver *s, const double *x, const double *u)
 {
     double v = 0.0;
-    if (nh_call(s, &s->m.l, x, u, NULL, NULL, &v, NULL)) return NAN;
+    if (nh_call(s, &s->m.l, x, u, s->d, NULL, &v, NULL)) return NAN;
     return v;
 }
 
@@ -317,7 +359,7 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0)
             uk[j] = s->opt.zero_initial_guess ? 0.0
                   : a * cos((double)(j + 1) * ph + 1.3 * (double)j + 2.1 * (double)variant);
         }
-        nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, NULL, NULL, s->w + k * s->nb + nu, NULL);
+        nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->d, NULL, s->w + k * s->nb + nu, NULL);
         for (j = 0; j < nx; ++j)
             if (!isfinite(s->w[k * s->nb + nu + j])) s->w[k * s->nb + nu + j] = s->x0[j];
     }
@@ -354,6 +396,9 @@ static int nh_run_ipopt(nh_solver *s, int warm, double *obj)
     enum ApplicationReturnStatus st;
     AddIpoptStrOption(s->prob, "warm_start_init_point", warm ? "yes" : "no");
     AddIpoptNumOption(s->prob, "mu_init", warm ? 1e-6 : 0.1);
+    /* cold solves far from the optimum: adaptive mu needs far fewer iterations (two
+     * trailers 203 -> 77, bench/RESULTS.md); warm solves stay monotone from a small mu */
+    AddIpoptStrOption(s->prob, "mu_strategy", warm ? "monotone" : "adaptive");
     if (warm) {
         AddIpoptNumOption(s->prob, "warm_start_bound_push", 1e-9);
         AddIpoptNumOption(s->prob, "warm_start_bound_frac", 1e-9);
@@ -398,11 +443,9 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
     if (res->plan_u)
         for (k = 0; k < s->m.H; ++k)
             for (i = 0; i < nu; ++i) res->plan_u[k * nu + i] = w[k * s->nb + i];
-    if (res->plan_x) {
-        memcpy(res->plan_x, s->x0, (size_t)nx * sizeof(double));
-        for (k = 1; k <= s->m.H; ++k)
-            memcpy(res->plan_x + k * nx, nh_xk(s, w, k), (size_t)nx * sizeof(double));
-    }
+    if (res->plan_x)   /* absolute states x = d + xi */
+        for (k = 0; k <= s->m.H; ++k)
+            for (i = 0; i < nx; ++i) res->plan_x[k * nx + i] = s->d[i] + nh_xk(s, w, k)[i];
 }
 
 static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
@@ -424,7 +467,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             if (res->plan_x) memset(res->plan_x, 0, (size_t)((s->m.H + 1) * nx) * sizeof(double));
             return res->status;
         }
-    memcpy(s->x0, x, (size_t)nx * sizeof(double));
+    for (i = 0; i < nx; ++i) s->x0[i] = x[i] - s->d[i];   /* the NLP works in xi = x - d */
     memset(zero, 0, (size_t)nu * sizeof(double));
     l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;   /* cost of standing still */
     s->scale = l0 > NH_TINY_SCALE ? l0 : NH_TINY_SCALE;
@@ -464,12 +507,15 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     if (status <= NH_ACCEPTABLE) {
         nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
         nh_fill_result(s, s->w, u, res);
+        s->plan_valid = 1;
     } else {
         /* fallback (flagged): the first input of the shifted previous plan is applied and
-         * that plan stays the warm start.  Without a previous plan: u = 0, and Ipopt's
-         * last iterate (if finite) becomes the warm start so the next solve continues. */
+         * that plan stays the warm start.  Without a previous *accepted* plan: u = 0 (an
+         * unconverged iterate is never applied), and Ipopt's last iterate (if finite)
+         * becomes the warm start so the next solve continues from it. */
         int k, finite = 1;
         res->fallback = 1;
+        had_prev = had_prev && s->plan_valid;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
         if (!had_prev) {
             if (finite) nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
@@ -488,7 +534,8 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             nh_fill_result(s, s->gw, s->tmp, res);
             res->plan_u = pu;
             if (pu) memset(pu, 0, (size_t)(s->m.H * nu) * sizeof(double));
-            if (res->plan_x) for (k = 1; k <= s->m.H; ++k) memcpy(res->plan_x + k * nx, s->x0, (size_t)nx * sizeof(double));
+            if (res->plan_x)
+                for (k = 1; k <= s->m.H; ++k) memcpy(res->plan_x + k * nx, x, (size_t)nx * sizeof(double));
         }
         value = 0.0;
         for (k = 0; k < s->m.H; ++k)
@@ -503,7 +550,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     return status;
 }
 
-static void nh_reset(nh_solver *s) { s->have_prev = 0; }
+static void nh_reset(nh_solver *s) { s->have_prev = 0; s->plan_valid = 0; }
 
 /* new options for the next solves (the warm start is kept) */
 static void nh_set_options(nh_solver *s, const nh_options *opt)

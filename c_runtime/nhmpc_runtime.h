@@ -31,7 +31,8 @@ typedef struct {
     double dt;
     const double *lbu, *ubu, *setpoint;
     const double *input_weights, *input_exponents;  /* r_j, f_j of eq:MPC_cost */
-    nh_function F, l, l_grad, F_jac, hess, xdot;
+    nh_function F, l, l_grad, F_jac, hess, xdot, regularity;
+    int runtime_setpoint;     /* 1: the cost depends on d, set with nh_set_setpoint */
 } nh_model;
 
 typedef struct {
@@ -50,10 +51,12 @@ enum {
     NH_TIMEOUT = 3,         /* max_time exceeded: fallback input applied */
     NH_SOLVER_FAILURE = 4,  /* any other Ipopt failure: fallback input applied */
     NH_INVALID_INPUT = 5,   /* NaN/Inf/|x| > 1e6 in the state: u = 0 (clipped), Ipopt not called */
-    NH_NO_MEMORY = 6        /* allocation failed */
+    NH_NO_MEMORY = 6,       /* allocation failed */
+    NH_INVALID_SETPOINT = 7 /* set_setpoint: d not finite, not regular, or != a fixed setpoint */
 };
 
 #define NH_TINY_SCALE 1e-200
 #define NH_MAX_ABS_STATE 1e6
+#define NH_REGULAR_TOL 1e-6
 
 #endif

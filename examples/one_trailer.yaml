@@ -11,7 +11,7 @@ input_bounds: {v: [-0.4, 0.4], omega: [-pi/8, pi/8]}
 cost:
   type: tailored
   state_weights: [1.0e-6, 1, 1, 1]
-  input_weights: [1.0e-6, 1.0e-6]
+  input_weights: [1.0e-8, 1.0e-8]
   degree: minimal
 mpc: {sampling_time: 0.25, horizon: 60, substeps: 4}
 solver: {max_iter: 500, tol: 1.0e-10, max_time: 0.25}

@@ -44,13 +44,13 @@ def generate(spec, cost, outdir) -> None:
     funcs = stage_functions(spec, cost)
     _casadi_codegen(funcs, f"{name}_funcs", outdir)
 
-    xdot = funcs[-1]
+    xdot = next(f for f in funcs if f.name() == f"{name}_xdot")
     ctx = dict(
         name=name, NAME=name.upper(), nx=spec.n_x, nu=spec.n_u, H=spec.mpc.horizon,
         dt=_c(spec.mpc.sampling_time), substeps=spec.mpc.substeps,
         states=spec.states, inputs=spec.inputs,
         lbu=[_c(lo) for lo, _ in spec.input_bounds], ubu=[_c(hi) for _, hi in spec.input_bounds],
-        setpoint=[_c(v) for v in spec.setpoint_float],
+        setpoint=[_c(v) for v in spec.setpoint_float], runtime_setpoint=int(spec.runtime_setpoint),
         input_weights=[_c(v) for v in cost.input_weights],
         input_exponents=[_c(float(v)) for v in cost.input_exponents],
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
@@ -68,7 +68,7 @@ def generate(spec, cost, outdir) -> None:
         name=name, states=list(spec.states), inputs=list(spec.inputs),
         setpoint=list(spec.setpoint_float), input_bounds=[list(b) for b in spec.input_bounds],
         dt=float(spec.mpc.sampling_time), H=int(spec.mpc.horizon), substeps=int(spec.mpc.substeps),
-        cost_type=cost.type,
+        cost_type=cost.type, runtime_setpoint=spec.runtime_setpoint,
         drawing=None if spec.drawing is None else dataclasses.asdict(spec.drawing),
         G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
     )

@@ -7,20 +7,23 @@ from pathlib import Path
 
 import numpy as np
 
-STATUS_NAMES = ("ok", "acceptable", "max_iter", "timeout", "solver_failure", "invalid_input")
+STATUS_NAMES = ("ok", "acceptable", "max_iter", "timeout", "solver_failure", "invalid_input",
+                "no_memory", "invalid_setpoint")
 OPTION_NAMES = ("max_iter", "tol", "max_time", "print_level", "zero_initial_guess")
 
 _CDEF = """
 typedef struct {{ int max_iter; double tol; double max_time; int print_level;
                   int zero_initial_guess; }} {n}_options;
 typedef struct {{ int status; int fallback; int iterations; double solve_ms; double value;
-                  double plan_u[{pu}]; double plan_x[{px}]; }} {n}_stats;
+                  double plan_u[{pu}]; double plan_x[{px}]; double setpoint[{nx}]; }} {n}_stats;
 typedef struct {n}_handle {n}_handle;
 void {n}_default_options({n}_options *opt);
 {n}_handle *{n}_create(const {n}_options *opt);
 int {n}_solve({n}_handle *h, const double *x, double *u, {n}_stats *stats);
 void {n}_reset({n}_handle *h);
 void {n}_destroy({n}_handle *h);
+int {n}_set_setpoint({n}_handle *h, const double *d);
+void {n}_get_setpoint(const {n}_handle *h, double *d);
 void {n}_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next);
 """
 
@@ -35,6 +38,7 @@ class SolveStats:
     value: float
     plan_u: np.ndarray      # (H, nu)
     plan_x: np.ndarray      # (H+1, nx)
+    setpoint: np.ndarray = None   # the setpoint d this solve steered to
 
 
 def read_metadata(outdir) -> dict:
@@ -73,7 +77,7 @@ class Controller:
         if unknown:
             raise TypeError(f"unknown controller option(s): {', '.join(sorted(unknown))}")
         self._ffi = ffi = cffi.FFI()
-        ffi.cdef(_CDEF.format(n=n, pu=self.H * self.nu, px=(self.H + 1) * self.nx))
+        ffi.cdef(_CDEF.format(n=n, pu=self.H * self.nu, px=(self.H + 1) * self.nx, nx=self.nx))
         self._lib = ffi.dlopen(str((self.outdir / f"lib{n}.so").resolve()))
         opt = ffi.new(f"{n}_options *")
         getattr(self._lib, f"{n}_default_options")(opt)
@@ -106,7 +110,8 @@ class Controller:
         name = STATUS_NAMES[st.status] if 0 <= st.status < len(STATUS_NAMES) else "unknown"
         return u, SolveStats(status=int(st.status), status_name=name, fallback=bool(st.fallback),
                              iterations=int(st.iterations), solve_ms=float(st.solve_ms),
-                             value=float(st.value), plan_u=plan_u, plan_x=plan_x)
+                             value=float(st.value), plan_u=plan_u, plan_x=plan_x,
+                             setpoint=np.array([st.setpoint[i] for i in range(self.nx)]))
 
     def plant_step(self, x, u, dt=None, substeps=None):
         """The library's reference plant: RK4 on x' = G(x) u (bit-identical to the C demo)."""
@@ -116,6 +121,21 @@ class Controller:
         ua = self._ffi.new("double[]", [float(v) for v in np.asarray(u, float).reshape(-1)])
         getattr(self._lib, f"{self.name}_plant_step")(xa, ua, dt, substeps, self._xn)
         return np.array([self._xn[i] for i in range(self.nx)])
+
+    def set_setpoint(self, d):
+        """Steer to a new setpoint d (``setpoint: runtime`` controllers; no rebuild).
+        Raises ValueError if d is not finite or not a regular point (unchanged then)."""
+        if self._h is None:
+            raise RuntimeError("controller is closed")
+        d = np.asarray(d, dtype=float).reshape(-1)
+        if d.size != self.nx:
+            raise ValueError(f"expected {self.nx} setpoint values, got {d.size}")
+        buf = self._ffi.new("double[]", [float(v) for v in d])
+        if getattr(self._lib, f"{self.name}_set_setpoint")(self._h, buf) != 0:
+            kind = "a regular point" if self.meta.get("runtime_setpoint") else \
+                f"this controller's fixed setpoint {list(self.setpoint)}"
+            raise ValueError(f"setpoint {list(d)} rejected: must be finite and {kind}")
+        self.setpoint = d.copy()
 
     def reset(self):
         if self._h is not None:

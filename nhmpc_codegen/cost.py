@@ -27,6 +27,8 @@ class StageCost:
     state_exponents: tuple         # e_i (sympy Rational)
     input_exponents: tuple         # f_j (sympy Rational)
     degree: object                 # d (sympy Rational); 2 for the quadratic cost
+    setpoint_symbols: tuple = ()   # run-time setpoint d (symbols in coordinates), else ()
+    regularity: object = 1         # det A^T(d) for a run-time setpoint: valid where != 0
 
     def expression(self, states: tuple, inputs: tuple) -> sp.Expr:
         """The stage cost as one SymPy expression in the state and input symbols."""
@@ -68,8 +70,9 @@ def minimal_degree(r: tuple, s: tuple) -> sp.Rational:
     return d0 / best
 
 
-def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple) -> StageCost:
-    """eq:MPC_cost in the privileged coordinates z(x) with homogeneity degrees (r, s)."""
+def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple, regularity=1) -> StageCost:
+    """eq:MPC_cost in the privileged coordinates z(x) with homogeneity degrees (r, s);
+    for a run-time setpoint z = z(x; d), valid where ``regularity`` (det A^T(d)) != 0."""
     if spec.cost.degree == "minimal":
         d = minimal_degree(r, s)
     else:
@@ -85,7 +88,8 @@ def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple) -> StageCost:
             raise SpecError("cost.degree", f"degree {d} gives exponent {fj} < 2 on input {spec.inputs[j]} "
                                            f"(the OCP needs a C^2 cost; use a degree >= {2 * max(s)})")
     return StageCost(type="tailored", coordinates=tuple(z), state_weights=spec.cost.state_weights,
-                     input_weights=spec.cost.input_weights, state_exponents=e, input_exponents=f, degree=d)
+                     input_weights=spec.cost.input_weights, state_exponents=e, input_exponents=f, degree=d,
+                     setpoint_symbols=spec.setpoint_symbols, regularity=regularity)
 
 
 def quadratic_cost(spec: VehicleSpec) -> StageCost:
@@ -95,4 +99,4 @@ def quadratic_cost(spec: VehicleSpec) -> StageCost:
     two = sp.Integer(2)
     return StageCost(type="quadratic", coordinates=coords, state_weights=spec.cost.state_weights,
                      input_weights=spec.cost.input_weights, state_exponents=(two,) * spec.n_x,
-                     input_exponents=(two,) * spec.n_u, degree=two)
+                     input_exponents=(two,) * spec.n_u, degree=two, setpoint_symbols=spec.setpoint_symbols)

@@ -5,6 +5,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import json
 from dataclasses import dataclass
 
@@ -15,6 +16,7 @@ from .lie_algebra import LieAlgebraAtSetpoint, lie_algebra_at_setpoint
 from .nilpotent import NilpotentApproximation, nilpotent_approximation
 from .privileged import PrivilegedCoordinates, privileged_coordinates
 from .spec import VehicleSpec
+from .symmetry import detect_planar_symmetry, lift, reduced_setpoint
 from .witness import QuadraticWitnesses, quadratic_witnesses
 
 
@@ -30,13 +32,20 @@ class Design:
 
 
 def derive(spec: VehicleSpec) -> Design:
-    lie = lie_algebra_at_setpoint(spec)
-    pc = privileged_coordinates(spec, lie)
+    sym = detect_planar_symmetry(spec) if spec.runtime_setpoint else None
+    if sym is not None:
+        # z(x; d) = z'(g_d^-1 x; g_d^-1 d): derive at the reduced setpoint, then lift (symmetry.py)
+        reduced = dataclasses.replace(spec, setpoint=reduced_setpoint(spec, sym))
+        lie = lie_algebra_at_setpoint(reduced)
+        pc = lift(privileged_coordinates(reduced, lie), sym, spec)
+    else:
+        lie = lie_algebra_at_setpoint(spec)
+        pc = privileged_coordinates(spec, lie)
     # a run-time setpoint's approximation is reported at the nominal d (the origin); the
     # cost only needs (r, s), i.e. the weights, which do not depend on d
     na = nilpotent_approximation(spec, lie, pc.at(dict(zip(spec.setpoint, spec.nominal_setpoint)))
                                  if spec.runtime_setpoint else pc)
-    tailored = tailored_cost(spec, pc.z, na.r, na.s)
+    tailored = tailored_cost(spec, pc.z, na.r, na.s, regularity=pc.frame_determinant)
     cost = tailored if spec.cost.type == "tailored" else quadratic_cost(spec)
     return Design(spec=spec, lie=lie, privileged=pc, nilpotent=na, tailored=tailored, cost=cost,
                   witnesses=quadratic_witnesses(spec))
@@ -53,11 +62,11 @@ def _num(v):
 def design_dict(design: Design) -> dict:
     spec = design.spec
     cost = design.cost
-    return {
+    out = {
         "name": spec.name,
         "states": list(spec.states),
         "inputs": list(spec.inputs),
-        "setpoint": [float(v) for v in spec.setpoint],
+        "setpoint": [float(v) for v in spec.nominal_setpoint],
         "growth_vector": list(design.lie.growth_vector),
         "degree_of_nonholonomy": design.lie.degree_of_nonholonomy,
         "weights": list(design.lie.weights),
@@ -72,6 +81,11 @@ def design_dict(design: Design) -> dict:
                  "input_exponents": [_num(e) for e in cost.input_exponents]},
         "quadratic_witnesses": [list(w) for w in design.witnesses.states],
     }
+    if spec.runtime_setpoint:
+        # setpoint: runtime -- z(x; d) in these symbols; "setpoint" above is the nominal d
+        out["setpoint_symbols"] = [v.name for v in spec.setpoint]
+        out["regular_if"] = f"{sp.sstr(design.privileged.frame_determinant)} != 0"
+    return out
 
 
 def design_json(design: Design) -> str:
@@ -92,6 +106,11 @@ def report_markdown(design: Design) -> str:
               "## Vehicle (eq:system)", "",
               f"$$x = {_vec(x)},\\quad u = {_vec([sp.Symbol(u) for u in spec.inputs])},\\quad "
               f"d = {_vec(spec.setpoint)}$$", ""]
+    if spec.runtime_setpoint:
+        lines += ["The setpoint is set at run time: everything below is symbolic in $d$ "
+                  f"(nominal value ${_vec(spec.nominal_setpoint)}$). The result holds where the "
+                  f"adapted frame is a basis, $\\det A^{{\\mathsf T}}(d) = "
+                  f"{sp.latex(pc.frame_determinant)} \\neq 0$ (the regular points).", ""]
     for u, f in zip(spec.inputs, spec.vector_fields):
         lines.append(f"$$X_{{{spec.inputs.index(u) + 1}}} = {_vec(f)} \\quad (\\text{{input }} {u})$$")
     lines += ["", "## Lie brackets and growth vector (Sec. 3.1)", ""]

@@ -37,10 +37,12 @@ def is_zero(value: sp.Expr) -> bool:
 
 
 def tidy(value: sp.Expr) -> sp.Expr:
-    """A compact exact form of a non-zero value (symbolic values are only expanded:
-    simplifying long trigonometric expressions in d costs more than it saves)."""
+    """A compact exact form of a non-zero value.  Short numeric values are simplified
+    (they become polynomial coefficients; nested trig products would swell every later
+    derivative), long or symbolic ones only expanded (simplifying them costs more than
+    it saves)."""
     if value.is_Rational:
         return value
-    if value.free_symbols:
-        return sp.expand(value)
-    return sp.simplify(value)
+    if not value.free_symbols and sp.count_ops(value) <= 60:
+        return sp.simplify(value)
+    return sp.expand(value)

@@ -129,9 +129,9 @@ def lie_algebra_at_setpoint(spec: VehicleSpec, *, check_regular: bool = True) ->
     if spec.runtime_setpoint:
         # symbolic d: decide ranks at generic sample points (see exact.py); the frame is
         # chosen at the first, the growth vector must agree at all of them
-        pts = sample_points(spec.setpoint_symbols)
-        d, others = [tuple(p[v] for v in spec.setpoint) for p in pts][0], \
-            [tuple(p[v] for v in spec.setpoint) for p in pts][1:]
+        pts = [tuple(sp.sympify(v).subs(p) for v in spec.setpoint)
+               for p in sample_points(spec.setpoint_symbols)]
+        d, others = pts[0], pts[1:]
     frame: list = []
     frame_vals = np.zeros((n, 0))
     growth = []

@@ -7,13 +7,15 @@ cost of eq:MPC_cost (see :class:`nhmpc_codegen.cost.StageCost`).
 Only *stage* functions are built (their size does not depend on the horizon);
 the C runtime assembles the multiple-shooting NLP from them:
 
-    <name>_F(x, u)               -> x_next                (RK4 over one interval)
-    <name>_l(x, u)               -> l(x, u) * dt
-    <name>_l_grad(x, u)          -> [dl/dx, dl/du] * dt   (dense, length nx+nu)
-    <name>_F_jac(x, u)           -> dF/dx, dF/du
-    <name>_stage_hess(x, u, lam, sigma)
-                                 -> tril(Hessian wrt [x; u] of sigma*l*dt - lam^T F)
+    (states are deviations xi = x - d from the setpoint d)
+    <name>_F(xi, u, d)           -> xi_next               (RK4 over one interval)
+    <name>_l(xi, u, d)           -> l(d + xi, u; d) * dt
+    <name>_l_grad(xi, u, d)      -> [dl/dxi, dl/du] * dt  (dense, length nx+nu)
+    <name>_F_jac(xi, u, d)       -> dF/dxi, dF/du
+    <name>_stage_hess(xi, u, lam, sigma, d)
+                                 -> tril(Hessian wrt [xi; u] of sigma*l*dt - lam^T F)
     <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
+    <name>_regularity(d)         -> det A^T(d)            (run-time setpoints: valid if != 0)
 """
 from __future__ import annotations
 
@@ -133,30 +135,51 @@ def stage_functions(spec, cost) -> list:
                         for i in range(nx)])
     f_cont = ca.Function(f"{name}_xdot", [x, u], [xdot], ["x", "u"], ["xdot"])
 
+    # The NLP's states are deviations xi = x - d from the setpoint d (an input of every
+    # function): near a setpoint d != 0 absolute states would leave only ~1e-16*|d| of
+    # resolution for deviations whose cost terms are ~|xi|^12 (eq:MPC_cost).
+    xi = ca.SX.sym("xi", nx)
+    d = ca.SX.sym("d", nx)
     dt = float(spec.mpc.sampling_time)
     m = int(spec.mpc.substeps)
     h = dt / m
-    xn = x
-    for _ in range(m):  # RK4 with zero-order hold input
-        k1 = f_cont(xn, u)
-        k2 = f_cont(xn + h / 2 * k1, u)
-        k3 = f_cont(xn + h / 2 * k2, u)
-        k4 = f_cont(xn + h * k3, u)
+    xn = xi
+    for _ in range(m):  # RK4 on xi' = G(d + xi) u with zero-order hold input
+        k1 = f_cont(d + xn, u)
+        k2 = f_cont(d + xn + h / 2 * k1, u)
+        k3 = f_cont(d + xn + h / 2 * k2, u)
+        k4 = f_cont(d + xn + h * k3, u)
         xn = xn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    F = ca.Function(f"{name}_F", [x, u], [xn], ["x", "u"], ["x_next"])
+    F = ca.Function(f"{name}_F", [xi, u, d], [xn], ["xi", "u", "d"], ["xi_next"])
 
-    # stage objective of eq:mpc_optprob_specific: l(x, u) * dt with l from eq:MPC_cost
-    ell = to_casadi(cost.expression(spec.states, spec.inputs), {**xs, **us}) * dt
-    L = ca.Function(f"{name}_l", [x, u], [ell], ["x", "u"], ["l"])
-    w = ca.vertcat(x, u)
+    # stage objective of eq:mpc_optprob_specific: l(x, u; d) * dt with l from eq:MPC_cost,
+    # written in xi: substituting x = d + xi cancels the (x_k - d_k) of z exactly (SymPy)
+    dsyms = [sp.Symbol(f"__d{i}", real=True) for i in range(nx)]
+    xisyms = [sp.Symbol(f"__xi{i}", real=True) for i in range(nx)]
+    expr = cost.expression(spec.states, spec.inputs)
+    if cost.setpoint_symbols:       # run-time setpoint: d is the functions' input
+        expr = expr.subs(dict(zip(cost.setpoint_symbols, dsyms)), simultaneous=True)
+        dval = dsyms
+    else:                           # fixed setpoint: the runtime passes d = SETPOINT
+        dval = [sp.sympify(v) for v in spec.setpoint]
+    expr = expr.subs({xk: dk + ek for xk, dk, ek in zip(spec.state_symbols, dval, xisyms)},
+                     simultaneous=True)
+    ell = to_casadi(expr, {**{e.name: xi[i] for i, e in enumerate(xisyms)},
+                           **{q.name: d[i] for i, q in enumerate(dsyms)}, **us}) * dt
+    L = ca.Function(f"{name}_l", [xi, u, d], [ell], ["xi", "u", "d"], ["l"])
+    w = ca.vertcat(xi, u)
     grad = ca.densify(ca.gradient(ell, w))
-    Lg = ca.Function(f"{name}_l_grad", [x, u], [grad], ["x", "u"], ["grad"])
-    Fj = ca.Function(f"{name}_F_jac", [x, u], [ca.jacobian(xn, x), ca.jacobian(xn, u)],
-                     ["x", "u"], ["F_x", "F_u"])
+    Lg = ca.Function(f"{name}_l_grad", [xi, u, d], [grad], ["xi", "u", "d"], ["grad"])
+    Fj = ca.Function(f"{name}_F_jac", [xi, u, d], [ca.jacobian(xn, xi), ca.jacobian(xn, u)],
+                     ["xi", "u", "d"], ["F_xi", "F_u"])
     lam = ca.SX.sym("lam", nx)
     sigma = ca.SX.sym("sigma")
     lag = sigma * ell - ca.dot(lam, xn)
     hess = ca.tril(ca.hessian(lag, w)[0])
-    Hs = ca.Function(f"{name}_stage_hess", [x, u, lam, sigma], [hess],
-                     ["x", "u", "lam", "sigma"], ["hess"])
-    return [F, L, Lg, Fj, Hs, f_cont]
+    Hs = ca.Function(f"{name}_stage_hess", [xi, u, lam, sigma, d], [hess],
+                     ["xi", "u", "lam", "sigma", "d"], ["hess"])
+    ds = {sym.name: d[i] for i, sym in enumerate(cost.setpoint_symbols)}
+    # det A^T(d): a run-time setpoint is accepted only where the adapted frame is a basis
+    reg = ca.Function(f"{name}_regularity", [d], [ca.SX(to_casadi(sp.sympify(cost.regularity), ds))],
+                      ["d"], ["det"])
+    return [F, L, Lg, Fj, Hs, f_cont, reg]

@@ -42,8 +42,9 @@ class PrivilegedCoordinates:
     def at(self, values: dict) -> "PrivilegedCoordinates":
         """The coordinates of a run-time setpoint evaluated at d = ``values`` (symbol -> number)."""
         sub = lambda e: sp.expand(sp.sympify(e).subs(values))  # noqa: E731
+        keep = lambda e: sp.sympify(e).subs(values)            # noqa: E731  (deviation form)
         return PrivilegedCoordinates(
-            y=tuple(map(sub, self.y)), z=tuple(map(sub, self.z)), z_of_y=tuple(map(sub, self.z_of_y)),
+            y=tuple(map(keep, self.y)), z=tuple(map(keep, self.z)), z_of_y=tuple(map(sub, self.z_of_y)),
             y_of_z=tuple(map(sub, self.y_of_z)), A_T=self.A_T.subs(values), orders=self.orders,
             frame_determinant=sub(self.frame_determinant), setpoint=tuple(map(sub, self.setpoint)))
 
@@ -80,8 +81,12 @@ def privileged_coordinates(spec: VehicleSpec, lie: LieAlgebraAtSetpoint) -> Priv
     det = tidy(A_T.det())
     # eq:Trafo1Bellaiche
     A_T_inv = (A_T.adjugate() / det).applyfunc(tidy)
-    dx = sp.Matrix([xi - di for xi, di in zip(x, d)])
-    y_x = [sp.expand(e) for e in (A_T_inv * dx)]
+    # y and z are kept as polynomials in the deviations e = x - d (e replaced by the
+    # unexpanded x_k - d_k at the end): expanding them in x cancels digits near d in C
+    es = sp.symbols(f"e1:{n + 1}", real=True)
+    y_e = [sp.expand(v) for v in (A_T_inv * sp.Matrix(es))]
+    to_x = {ek: xk - dk for ek, xk, dk in zip(es, x, d)}
+    y_x = [sp.expand(v.xreplace(to_x)) for v in y_e]
     ys = sp.symbols(f"y1:{n + 1}", real=True)
 
     # eq:Trafo2Bellaiche
@@ -104,7 +109,8 @@ def privileged_coordinates(spec: VehicleSpec, lie: LieAlgebraAtSetpoint) -> Priv
                     h += coef * mono
             hs.append(sp.expand(h))
         z_y.append(sp.expand(ys[j] - sp.Add(*hs)))
-    z_x = tuple(sp.expand(zj.subs(dict(zip(ys, y_x)))) for zj in z_y)
+    z_x = tuple(sp.expand(zj.subs(dict(zip(ys, y_e)))).xreplace(to_x) for zj in z_y)
+    y_x = [v.xreplace(to_x) for v in y_e]
 
     # inverse: z_j = y_j - h_j(y_1..y_{j-1}) is triangular, so y_j = z_j + h_j(y(z)) recursively
     zs = sp.symbols(f"z1:{n + 1}", real=True)
@@ -116,8 +122,9 @@ def privileged_coordinates(spec: VehicleSpec, lie: LieAlgebraAtSetpoint) -> Priv
     pc = PrivilegedCoordinates(y=tuple(y_x), z=z_x, z_of_y=tuple(z_y), y_of_z=tuple(y_z), A_T=A_T,
                                orders=tuple(w), frame_determinant=det, setpoint=tuple(d))
     if spec.runtime_setpoint:
-        # z(x; d): verify at the generic sample points (exact numbers there)
-        for pt in sample_points(spec.setpoint_symbols):
+        # z(x; d): verify at two of the generic sample points (exact numbers there; the
+        # test suite checks 20 random setpoints independently)
+        for pt in sample_points(spec.setpoint_symbols)[:2]:
             at = pc.at(pt)
             verify_privileged(spec, lie, at.z, at.setpoint)
     else:
@@ -129,14 +136,19 @@ def nonholonomic_order(f: sp.Expr, controls: list, x: tuple, d: tuple, max_order
     """ord_d(f): smallest k with a non-vanishing derivative X_{i1}...X_{ik} f (d) (Sec. 3.2)."""
     level = [f]
     for k in range(max_order + 1):
-        if any(value_at(g, x, d) != 0 for g in level):
+        if any(not is_zero(g.subs(dict(zip(x, d)))) for g in level):
             return k
         level = [lie_derivative(g, X, x) for g in level for X in controls]
     return max_order + 1
 
 
 def verify_privileged(spec: VehicleSpec, lie: LieAlgebraAtSetpoint, z: tuple, d: tuple) -> tuple:
-    """ord_d(z_j) == w_j for all j and dz/dx invertible at d, else DerivationBug."""
+    """ord_d(z_j) == w_j for all j and dz/dx invertible at d, else DerivationBug.
+
+    Numeric constants in z are evaluated to 40 digits first: the derivatives are
+    only tested for vanishing at d (exact.ZERO_TOL), and exact trigonometric
+    constants would make every further derivative swell."""
+    z = tuple(sp.N(zj, 40) for zj in z)
     x = spec.state_symbols
     controls = [sp.Matrix(f) for f in spec.vector_fields]
     orders = tuple(nonholonomic_order(zj, controls, x, d, w) for zj, w in zip(z, lie.weights))

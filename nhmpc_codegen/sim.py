@@ -127,15 +127,18 @@ def main(argv=None) -> int:
     p.add_argument("--csv", default=None)
     p.add_argument("--plant-substeps", type=int, default=None)
     p.add_argument("--max-time", type=float, default=None, help="per-solve deadline in s")
+    p.add_argument("--setpoint", default=None,
+                   help="comma-separated setpoint d (controllers generated with setpoint: runtime)")
     p.add_argument("--plot", default=None, help="write the paper-style figure (PNG/PDF/SVG)")
     p.add_argument("--compare", default=None, metavar="OTHER_OUTDIR",
                    help="also run this controller from the same x0 and overlay it in --plot")
     p.add_argument("--animate", default=None, help="write an animation (.gif, or .mp4 with ffmpeg)")
     args = list(sys.argv[1:] if argv is None else argv)
-    for i in range(len(args) - 1):  # allow "--x0 -0.4,0.2,..." (argparse reads it as an option)
-        if args[i] == "--x0":
-            args[i:i + 2] = [f"--x0={args[i + 1]}"]
-            break
+    for opt in ("--x0", "--setpoint"):  # allow "--x0 -0.4,0.2,..." (argparse reads it as an option)
+        for i in range(len(args) - 1):
+            if args[i] == opt:
+                args[i:i + 2] = [f"{opt}={args[i + 1]}"]
+                break
     try:
         a = p.parse_args(args)
         outdir = Path(a.outdir)
@@ -163,6 +166,15 @@ def main(argv=None) -> int:
         with Controller(outdir, **overrides) as c:
             if len(x0) != c.nx:
                 raise ValueError(f"--x0: expected {c.nx} values ({', '.join(c.states)}), got {len(x0)}")
+            if a.setpoint is not None:
+                try:
+                    d = [float(v) for v in a.setpoint.split(",")]
+                except ValueError:
+                    raise ValueError(f"--setpoint: expected comma-separated numbers, got {a.setpoint!r}") from None
+                try:
+                    c.set_setpoint(d)
+                except ValueError as exc:
+                    raise ValueError(f"--setpoint: {exc}") from None
             res = simulate(c, x0, a.duration, a.plant_substeps)
             if a.csv:
                 write_csv(a.csv, res, c.states, c.inputs)

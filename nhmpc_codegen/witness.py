@@ -27,9 +27,10 @@ class QuadraticWitnesses:
 
 
 def lemma1_condition(spec: VehicleSpec, Q_diag: tuple) -> sp.Matrix:
-    """(x - d)^T Q G(x) as a 1 x m SymPy row (eq:lemma_1 shifted to the setpoint d)."""
+    """(x - d)^T Q G(x) as a 1 x m SymPy row (eq:lemma_1 shifted to the setpoint d; a
+    run-time setpoint is taken at its nominal value)."""
     x = sp.Matrix(spec.state_symbols)
-    dx = x - sp.Matrix(spec.setpoint)
+    dx = x - sp.Matrix(spec.nominal_setpoint)
     return (dx.T * sp.diag(*[sp.Float(q) for q in Q_diag]) * spec.G)
 
 
