@@ -1,0 +1,584 @@
+/* nhmpc runtime core (C99): see nhmpc_runtime.h.  #included by the generated <name>.c,
+ * which must define _POSIX_C_SOURCE (clock_gettime) before any system header. */
+#include <math.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+
+#include "nhmpc_runtime.h"
+
+typedef struct {
+    nh_model m;
+    nh_options opt;
+    int nb, n, ncon, nnz_jac, nnz_hess;
+    IpoptProblem prob;
+    /* CasADi work buffers (sized for the largest stage function) */
+    const double **arg;
+    double **res;
+    int *iw;
+    double *cw;
+    double *tmp, *tmp2;
+    /* NLP iterate / result */
+    double *w, *mg, *ml, *mu;
+    /* shifted warm start guess (also the fallback plan) */
+    double *gw, *gmg, *gml, *gmu;
+    /* last accepted solution */
+    double *pw, *pmg, *pml, *pmu;
+    /* retry bookkeeping */
+    double *bw, *bmg, *bml, *bmu;
+    int have_prev;
+    int plan_valid;           /* the stored plan comes from an accepted (converged) solve */
+    double scale_prev;
+    /* per-solve data passed to the callbacks through user_data */
+    double *x0;
+    double *d;                /* the setpoint (fixed, or set at run time) */
+    double det_nominal;       /* |det A^T| at the built-in setpoint (regularity reference) */
+    double scale;
+    double t_start;
+    int timed_out, iters;
+} nh_solver;
+
+typedef struct {
+    int status, iterations, fallback;
+    double solve_ms, value;
+    double *plan_u, *plan_x;
+} nh_result;
+
+static double nh_now(void)
+{
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static double nh_regularity(nh_solver *s, const double *d);
+
+static double nh_clip(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
+
+/* ---------------------------------------------------------------------- stage functions */
+static int nh_call(nh_solver *s, const nh_function *f, const double *a0, const double *a1,
+                   const double *a2, const double *a3, double *r0, double *r1)
+{
+    s->arg[0] = a0; s->arg[1] = a1; s->arg[2] = a2; s->arg[3] = a3;
+    s->arg[4] = s->d;   /* the setpoint: last input of the hessian (l, l_grad take it as a2) */
+    s->res[0] = r0; s->res[1] = r1;
+    return f->eval(s->arg, s->res, s->iw, s->cw, 0);
+}
+
+static int nh_nnz(const int *sp)  /* CasADi CCS: nrow, ncol, colind[ncol+1], row[nnz] */
+{
+    return sp[2 + sp[1]];
+}
+
+/* x_k: k = 0 is the measured state (not a variable), else in block k-1 */
+static const double *nh_xk(const nh_solver *s, const double *w, int k)
+{
+    return k == 0 ? s->x0 : w + (k - 1) * s->nb + s->m.nu;
+}
+
+static int nh_xoff(const nh_solver *s, int k) { return (k - 1) * s->nb + s->m.nu; }
+
+/* ---------------------------------------------------------------------- Ipopt callbacks */
+static Bool nh_eval_f(Index n, Number *w, Bool new_x, Number *obj, UserDataPtr ud)
+{
+    nh_solver *s = (nh_solver *)ud;
+    double acc = 0.0, lk;
+    int k;
+    (void)n; (void)new_x;
+    for (k = 0; k < s->m.H; ++k) {
+        if (nh_call(s, &s->m.l, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, &lk, NULL)) return FALSE;
+        acc += lk;
+    }
+    *obj = acc / s->scale;
+    return isfinite(*obj) ? TRUE : FALSE;
+}
+
+static Bool nh_eval_grad_f(Index n, Number *w, Bool new_x, Number *grad, UserDataPtr ud)
+{
+    nh_solver *s = (nh_solver *)ud;
+    int k, i, nx = s->m.nx, nu = s->m.nu;
+    (void)new_x;
+    memset(grad, 0, (size_t)n * sizeof(double));
+    for (k = 0; k < s->m.H; ++k) {
+        if (nh_call(s, &s->m.l_grad, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, s->tmp, NULL))
+            return FALSE;
+        for (i = 0; i < nu; ++i) grad[k * s->nb + i] += s->tmp[nx + i] / s->scale;
+        if (k > 0)
+            for (i = 0; i < nx; ++i) grad[nh_xoff(s, k) + i] += s->tmp[i] / s->scale;
+    }
+    return TRUE;
+}
+
+static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDataPtr ud)
+{
+    nh_solver *s = (nh_solver *)ud;
+    int k, i, nx = s->m.nx;
+    (void)n; (void)new_x; (void)m;
+    for (k = 0; k < s->m.H; ++k) {
+        const double *xn = w + k * s->nb + s->m.nu;
+        if (nh_call(s, &s->m.F, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, s->tmp, NULL))
+            return FALSE;
+        for (i = 0; i < nx; ++i) g[k * nx + i] = xn[i] - s->tmp[i];
+    }
+    return TRUE;
+}
+
+/* g_k = x_{k+1} - F(x_k, u_k): blocks -F_x (k >= 1), -F_u, +I; patterns from F_jac's CCS */
+static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, Index *iRow,
+                          Index *jCol, Number *values, UserDataPtr ud)
+{
+    nh_solver *s = (nh_solver *)ud;
+    const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
+    int nx = s->m.nx, nu = s->m.nu, k, c, p, i, e = 0;
+    double *vx = s->tmp, *vu = s->tmp + nh_nnz(spx);
+    (void)n; (void)new_x; (void)m; (void)nele;
+    for (k = 0; k < s->m.H; ++k) {
+        if (values != NULL &&
+            nh_call(s, &s->m.F_jac, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, vx, vu))
+            return FALSE;
+        if (k > 0)
+            for (c = 0; c < spx[1]; ++c)
+                for (p = spx[2 + c]; p < spx[3 + c]; ++p, ++e) {
+                    if (values) values[e] = -vx[p];
+                    else { iRow[e] = k * nx + spx[3 + spx[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
+                }
+        for (c = 0; c < spu[1]; ++c)
+            for (p = spu[2 + c]; p < spu[3 + c]; ++p, ++e) {
+                if (values) values[e] = -vu[p];
+                else { iRow[e] = k * nx + spu[3 + spu[1] + p]; jCol[e] = k * s->nb + c; }
+            }
+        for (i = 0; i < nx; ++i, ++e) {
+            if (values) values[e] = 1.0;
+            else { iRow[e] = k * nx + i; jCol[e] = k * s->nb + nu + i; }
+        }
+    }
+    return TRUE;
+}
+
+/* stage-wise exact Hessian of the Lagrangian; local [x_k; u_k] maps monotonically onto
+ * global indices, so the local lower triangle is the global lower triangle.
+ * x_0 is not a variable: stage 0 drops all entries in x columns. */
+static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m, Number *lambda,
+                      Bool new_lambda, Index nele, Index *iRow, Index *jCol, Number *values,
+                      UserDataPtr ud)
+{
+    nh_solver *s = (nh_solver *)ud;
+    const int *sp = s->m.hess.sparsity_out(0);
+    int nx = s->m.nx, ncol = sp[1], k, c, p, e = 0;
+    double sigma = obj_factor / s->scale;
+    (void)n; (void)new_x; (void)m; (void)new_lambda; (void)nele;
+    for (k = 0; k < s->m.H; ++k) {
+        if (values != NULL &&
+            nh_call(s, &s->m.hess, nh_xk(s, w, k), w + k * s->nb, lambda + k * nx, &sigma,
+                    s->tmp, NULL))
+            return FALSE;
+        for (c = (k == 0 ? nx : 0); c < ncol; ++c)
+            for (p = sp[2 + c]; p < sp[3 + c]; ++p, ++e) {
+                if (values) values[e] = s->tmp[p];
+                else {
+                    int r = sp[3 + ncol + p];
+                    iRow[e] = r < nx ? nh_xoff(s, k) + r : k * s->nb + (r - nx);
+                    jCol[e] = c < nx ? nh_xoff(s, k) + c : k * s->nb + (c - nx);
+                }
+            }
+    }
+    return TRUE;
+}
+
+/* per-solve wall-clock deadline (Ipopt 3.11 has no max_wall_time) */
+static Bool nh_intermediate(Index alg_mod, Index iter, Number obj, Number inf_pr, Number inf_du,
+                            Number mu, Number d_norm, Number reg, Number alpha_du,
+                            Number alpha_pr, Index ls, UserDataPtr ud)
+{
+    nh_solver *s = (nh_solver *)ud;
+    (void)alg_mod; (void)obj; (void)inf_pr; (void)inf_du; (void)mu; (void)d_norm; (void)reg;
+    (void)alpha_du; (void)alpha_pr; (void)ls;
+    s->iters = iter;
+    if (nh_now() - s->t_start > s->opt.max_time) {
+        s->timed_out = 1;
+        return FALSE;
+    }
+    return TRUE;
+}
+
+/* ---------------------------------------------------------------------- create / destroy */
+static void nh_destroy(nh_solver *s)
+{
+    if (s == NULL) return;
+    if (s->prob) FreeIpoptProblem(s->prob);
+    free((void *)s->arg); free(s->res); free(s->iw); free(s->cw); free(s->tmp); free(s->tmp2);
+    free(s->w); free(s->mg); free(s->ml); free(s->mu);
+    free(s->gw); free(s->gmg); free(s->gml); free(s->gmu);
+    free(s->pw); free(s->pmg); free(s->pml); free(s->pmu);
+    free(s->bw); free(s->bmg); free(s->bml); free(s->bmu);
+    free(s->x0); free(s->d);
+    free(s);
+}
+
+static void nh_set_static_options(nh_solver *s)
+{
+    /* never read ./ipopt.opt: a stray file in the working directory must not change
+     * (or break) an embedded controller */
+    AddIpoptStrOption(s->prob, "option_file_name", "");
+    AddIpoptIntOption(s->prob, "max_iter", s->opt.max_iter);
+    AddIpoptNumOption(s->prob, "tol", s->opt.tol);
+    /* stop after a few "acceptable" iterates: the filter line search can stall at tiny
+     * steps on the high-order costs (cf. the remark after eq:MPC_cost for two trailers:
+     * larger exponents make eq:mpc_optprob_specific harder to solve) */
+    AddIpoptNumOption(s->prob, "acceptable_tol", s->opt.tol > 1e-5 ? s->opt.tol : 1e-5);
+    AddIpoptIntOption(s->prob, "acceptable_iter", 5);
+    AddIpoptIntOption(s->prob, "print_level", s->opt.print_level);
+    AddIpoptStrOption(s->prob, "sb", "yes");
+    AddIpoptStrOption(s->prob, "hessian_approximation", "exact");
+}
+
+static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
+{
+    nh_function *fs[7];
+    nh_solver *s = (nh_solver *)calloc(1, sizeof(nh_solver));
+    int sz_arg = 5, sz_res = 2, sz_iw = 1, sz_w = 1, i, k, ntmp;
+    double *xl = NULL, *xu = NULL, *gb = NULL;
+    if (s == NULL) return NULL;
+    s->m = *model;
+    s->opt = *opt;
+    fs[0] = &s->m.F; fs[1] = &s->m.l; fs[2] = &s->m.l_grad;
+    fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot; fs[6] = &s->m.regularity;
+    for (i = 0; i < 7; ++i) {
+        int a = 0, r = 0, iw = 0, w = 0;
+        fs[i]->work(&a, &r, &iw, &w);
+        if (a > sz_arg) sz_arg = a;
+        if (r > sz_res) sz_res = r;
+        if (iw > sz_iw) sz_iw = iw;
+        if (w > sz_w) sz_w = w;
+    }
+    {
+        const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
+        const int *sph = s->m.hess.sparsity_out(0);
+        int nh = nh_nnz(sph), nh0 = 0, c;
+        for (c = s->m.nx; c < sph[1]; ++c) nh0 += sph[3 + c] - sph[2 + c];
+        s->nnz_jac = s->m.H * (nh_nnz(spu) + s->m.nx) + (s->m.H - 1) * nh_nnz(spx);
+        s->nnz_hess = (s->m.H - 1) * nh + nh0;
+        ntmp = nh_nnz(spx) + nh_nnz(spu);
+        if (nh > ntmp) ntmp = nh;
+        if (s->m.nx + s->m.nu > ntmp) ntmp = s->m.nx + s->m.nu;
+    }
+    s->nb = s->m.nu + s->m.nx;
+    s->n = s->m.H * s->nb;
+    s->ncon = s->m.H * s->m.nx;
+#define NH_ALLOC(p, cnt) if (((p) = calloc((size_t)(cnt), sizeof(*(p)))) == NULL) goto fail
+    NH_ALLOC(s->arg, sz_arg); NH_ALLOC(s->res, sz_res); NH_ALLOC(s->iw, sz_iw);
+    NH_ALLOC(s->cw, sz_w); NH_ALLOC(s->tmp, ntmp); NH_ALLOC(s->tmp2, ntmp);
+    NH_ALLOC(s->w, s->n); NH_ALLOC(s->mg, s->ncon); NH_ALLOC(s->ml, s->n); NH_ALLOC(s->mu, s->n);
+    NH_ALLOC(s->gw, s->n); NH_ALLOC(s->gmg, s->ncon); NH_ALLOC(s->gml, s->n); NH_ALLOC(s->gmu, s->n);
+    NH_ALLOC(s->pw, s->n); NH_ALLOC(s->pmg, s->ncon); NH_ALLOC(s->pml, s->n); NH_ALLOC(s->pmu, s->n);
+    NH_ALLOC(s->bw, s->n); NH_ALLOC(s->bmg, s->ncon); NH_ALLOC(s->bml, s->n); NH_ALLOC(s->bmu, s->n);
+    NH_ALLOC(s->x0, s->m.nx); NH_ALLOC(s->d, s->m.nx);
+    NH_ALLOC(xl, s->n); NH_ALLOC(xu, s->n); NH_ALLOC(gb, s->ncon);
+#undef NH_ALLOC
+    for (k = 0; k < s->m.H; ++k) {
+        for (i = 0; i < s->m.nu; ++i) {
+            xl[k * s->nb + i] = s->m.lbu[i];
+            xu[k * s->nb + i] = s->m.ubu[i];
+        }
+        for (i = 0; i < s->m.nx; ++i) {
+            xl[k * s->nb + s->m.nu + i] = -1e20;
+            xu[k * s->nb + s->m.nu + i] = 1e20;
+        }
+    }
+    s->prob = CreateIpoptProblem(s->n, xl, xu, s->ncon, gb, gb, s->nnz_jac, s->nnz_hess, 0,
+                                 nh_eval_f, nh_eval_g, nh_eval_grad_f, nh_eval_jac_g, nh_eval_h);
+    free(xl); free(xu); free(gb);
+    xl = xu = gb = NULL;
+    if (s->prob == NULL) goto fail;
+    SetIntermediateCallback(s->prob, nh_intermediate);
+    nh_set_static_options(s);
+    memcpy(s->d, s->m.setpoint, (size_t)s->m.nx * sizeof(double));
+    s->det_nominal = fabs(nh_regularity(s, s->d));
+    return s;
+fail:
+    free(xl); free(xu); free(gb);
+    nh_destroy(s);
+    return NULL;
+}
+
+/* ---------------------------------------------------------------------- setpoint */
+static double nh_regularity(nh_solver *s, const double *d)
+{
+    double det = NAN;
+    if (nh_call(s, &s->m.regularity, d, NULL, NULL, NULL, &det, NULL)) return NAN;
+    return det;
+}
+
+/* A run-time setpoint must be finite and regular: |det A^T(d)| >= NH_REGULAR_TOL |det A^T(d_0)|
+ * (the adapted frame stays a basis); a fixed-setpoint controller accepts only its own d.
+ * The warm start is kept: the previous plan stays dynamically feasible. */
+static int nh_set_setpoint(nh_solver *s, const double *d)
+{
+    int i, k;
+    double det;
+    if (d == NULL) return NH_INVALID_SETPOINT;
+    for (i = 0; i < s->m.nx; ++i)
+        if (!isfinite(d[i]) || fabs(d[i]) > NH_MAX_ABS_STATE) return NH_INVALID_SETPOINT;
+    if (!s->m.runtime_setpoint) {
+        for (i = 0; i < s->m.nx; ++i)
+            if (d[i] != s->m.setpoint[i]) return NH_INVALID_SETPOINT;
+        return NH_OK;
+    }
+    det = nh_regularity(s, d);
+    if (!(fabs(det) >= NH_REGULAR_TOL * s->det_nominal)) return NH_INVALID_SETPOINT;
+    /* keep the stored plan's absolute states: xi_new = xi_old + d_old - d_new */
+    for (k = 0; k < s->m.H; ++k)
+        for (i = 0; i < s->m.nx; ++i) s->pw[k * s->nb + s->m.nu + i] += s->d[i] - d[i];
+    memcpy(s->d, d, (size_t)s->m.nx * sizeof(double));
+    return NH_OK;
+}
+
+/* ---------------------------------------------------------------------- solve */
+static double nh_stage_cost(nh_solver *s, const double *x, const double *u)
+{
+    double v = 0.0;
+    if (nh_call(s, &s->m.l, x, u, s->d, NULL, &v, NULL)) return NAN;
+    return v;
+}
+
+/* deterministic cold start: u_k from a fixed smooth non-zero pattern (variant selects
+ * the phase; u = 0 is a KKT point of the tailored OCP at many states), x by forward
+ * simulation of that guess through F.  The amplitude of input j balances its cost
+ * r_j |u_j|^f_j against the cost of standing still, l(x0, 0) (eq:MPC_cost), capped
+ * at 30% of the bound, so the guess shrinks with the state like the optimal inputs do. */
+static void nh_cold_guess(nh_solver *s, int variant, double l0)
+{
+    int k, j, nu = s->m.nu, nx = s->m.nx;
+    for (k = 0; k < s->m.H; ++k) {
+        double *uk = s->w + k * s->nb;
+        for (j = 0; j < nu; ++j) {
+            double bound = s->m.ubu[j] < -s->m.lbu[j] ? s->m.ubu[j] : -s->m.lbu[j];
+            double a = pow(l0 / (s->m.dt * s->m.input_weights[j]), 1.0 / s->m.input_exponents[j]);
+            double ph = 6.283185307179586 * (double)k / (double)s->m.H;
+            if (!(a < 0.3 * bound)) a = 0.3 * bound;
+            uk[j] = s->opt.zero_initial_guess ? 0.0
+                  : a * cos((double)(j + 1) * ph + 1.3 * (double)j + 2.1 * (double)variant);
+        }
+        nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->d, NULL, s->w + k * s->nb + nu, NULL);
+        for (j = 0; j < nx; ++j)
+            if (!isfinite(s->w[k * s->nb + nu + j])) s->w[k * s->nb + nu + j] = s->x0[j];
+    }
+    memset(s->mg, 0, (size_t)s->ncon * sizeof(double));
+    memset(s->ml, 0, (size_t)s->n * sizeof(double));
+    memset(s->mu, 0, (size_t)s->n * sizeof(double));
+}
+
+/* shift the last accepted solution by one interval; the appended input is 0 (driftless:
+ * the state then stays put), multipliers rescaled to the new objective scale. */
+static void nh_shift_guess(nh_solver *s)
+{
+    int k, i, nb = s->nb, nu = s->m.nu, nx = s->m.nx, H = s->m.H;
+    double r = s->scale_prev / s->scale;
+    for (k = 0; k < H; ++k) {
+        int src = k + 1 < H ? k + 1 : H - 1;
+        for (i = 0; i < nb; ++i) {
+            s->gw[k * nb + i] = s->pw[src * nb + i];
+            s->gml[k * nb + i] = s->pml[src * nb + i] * r;
+            s->gmu[k * nb + i] = s->pmu[src * nb + i] * r;
+        }
+        for (i = 0; i < nx; ++i) s->gmg[k * nx + i] = s->pmg[src * nx + i] * r;
+    }
+    for (i = 0; i < nu; ++i) {
+        double lo = s->m.lbu[i], hi = s->m.ubu[i];
+        s->gw[(H - 1) * nb + i] = nh_clip(0.0, lo, hi);
+    }
+    for (i = 0; i < nx; ++i)  /* x_H = F(x_{H-1}, 0) = x_{H-1} */
+        s->gw[(H - 1) * nb + nu + i] = H > 1 ? s->pw[(H - 1) * nb + nu + i] : s->x0[i];
+}
+
+static int nh_run_ipopt(nh_solver *s, int warm, double *obj)
+{
+    enum ApplicationReturnStatus st;
+    AddIpoptStrOption(s->prob, "warm_start_init_point", warm ? "yes" : "no");
+    AddIpoptNumOption(s->prob, "mu_init", warm ? 1e-6 : 0.1);
+    /* cold solves far from the optimum: adaptive mu needs far fewer iterations (two
+     * trailers 203 -> 77, bench/RESULTS.md); warm solves stay monotone from a small mu */
+    AddIpoptStrOption(s->prob, "mu_strategy", warm ? "monotone" : "adaptive");
+    if (warm) {
+        AddIpoptNumOption(s->prob, "warm_start_bound_push", 1e-9);
+        AddIpoptNumOption(s->prob, "warm_start_bound_frac", 1e-9);
+        AddIpoptNumOption(s->prob, "warm_start_slack_bound_push", 1e-9);
+        AddIpoptNumOption(s->prob, "warm_start_slack_bound_frac", 1e-9);
+        AddIpoptNumOption(s->prob, "warm_start_mult_bound_push", 1e-9);
+    }
+    s->timed_out = 0;
+    s->iters = 0;
+    st = IpoptSolve(s->prob, s->w, NULL, obj, s->mg, s->ml, s->mu, s);
+    if (s->timed_out) return NH_TIMEOUT;
+    switch (st) {
+    case Solve_Succeeded: return NH_OK;
+    case Solved_To_Acceptable_Level: return NH_ACCEPTABLE;
+    case Maximum_Iterations_Exceeded: return NH_MAX_ITER;
+    case Maximum_CpuTime_Exceeded: return NH_TIMEOUT;
+    default: return NH_SOLVER_FAILURE;
+    }
+}
+
+static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to)
+{
+    size_t n = (size_t)s->n * sizeof(double), m = (size_t)s->ncon * sizeof(double);
+    if (to) { memcpy(w, s->w, n); memcpy(mg, s->mg, m); memcpy(ml, s->ml, n); memcpy(mu, s->mu, n); }
+    else { memcpy(s->w, w, n); memcpy(s->mg, mg, m); memcpy(s->ml, ml, n); memcpy(s->mu, mu, n); }
+}
+
+static int nh_plan_is_zero(const nh_solver *s)
+{
+    int k, j;
+    for (k = 0; k < s->m.H; ++k)
+        for (j = 0; j < s->m.nu; ++j)
+            if (fabs(s->w[k * s->nb + j]) > 1e-9 * (s->m.ubu[j] - s->m.lbu[j])) return 0;
+    return 1;
+}
+
+static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *res)
+{
+    int k, i, nx = s->m.nx, nu = s->m.nu;
+    for (i = 0; i < nu; ++i) u[i] = nh_clip(isfinite(w[i]) ? w[i] : 0.0, s->m.lbu[i], s->m.ubu[i]);
+    if (res == NULL) return;
+    if (res->plan_u)
+        for (k = 0; k < s->m.H; ++k)
+            for (i = 0; i < nu; ++i) res->plan_u[k * nu + i] = w[k * s->nb + i];
+    if (res->plan_x)   /* absolute states x = d + xi */
+        for (k = 0; k <= s->m.H; ++k)
+            for (i = 0; i < nx; ++i) res->plan_x[k * nx + i] = s->d[i] + nh_xk(s, w, k)[i];
+}
+
+static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
+{
+    int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev;
+    double obj = 0.0, value, l0, *zero = s->tmp2;
+    nh_result dummy;
+    if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
+    s->t_start = nh_now();
+    res->fallback = 0;
+    res->iterations = 0;
+    for (i = 0; i < nx; ++i)
+        if (x == NULL || !isfinite(x[i]) || fabs(x[i]) > NH_MAX_ABS_STATE) {
+            for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
+            res->status = NH_INVALID_INPUT;
+            res->value = NAN;
+            res->solve_ms = 1e3 * (nh_now() - s->t_start);
+            if (res->plan_u) memset(res->plan_u, 0, (size_t)(s->m.H * nu) * sizeof(double));
+            if (res->plan_x) memset(res->plan_x, 0, (size_t)((s->m.H + 1) * nx) * sizeof(double));
+            return res->status;
+        }
+    for (i = 0; i < nx; ++i) s->x0[i] = x[i] - s->d[i];   /* the NLP works in xi = x - d */
+    memset(zero, 0, (size_t)nu * sizeof(double));
+    l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;   /* cost of standing still */
+    s->scale = l0 > NH_TINY_SCALE ? l0 : NH_TINY_SCALE;
+
+    had_prev = s->have_prev;
+    if (had_prev) {
+        nh_shift_guess(s);
+        nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 0);
+    } else {
+        nh_cold_guess(s, 0, l0 / s->m.H);
+        nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
+    }
+    status = nh_run_ipopt(s, s->have_prev, &obj);
+    iters = s->iters;
+    value = obj * s->scale;
+
+    /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
+     * a perturbed non-zero start and keep the better of the two (not after a timeout:
+     * the deadline has passed). */
+    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && l0 > 1e3 * NH_TINY_SCALE &&
+        nh_plan_is_zero(s)) {
+        int st1 = status;
+        double v1 = value;
+        nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
+        nh_cold_guess(s, 1, l0 / s->m.H);
+        status = nh_run_ipopt(s, 0, &obj);
+        iters += s->iters;
+        value = obj * s->scale;
+        if (!(status <= NH_ACCEPTABLE && (st1 > NH_ACCEPTABLE || value < v1))) {
+            nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 0);
+            status = st1;
+            value = v1;
+        }
+    }
+
+    res->iterations = iters;
+    if (status <= NH_ACCEPTABLE) {
+        nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
+        nh_fill_result(s, s->w, u, res);
+        s->plan_valid = 1;
+    } else {
+        /* fallback (flagged): the first input of the shifted previous plan is applied and
+         * that plan stays the warm start.  Without a previous *accepted* plan: u = 0 (an
+         * unconverged iterate is never applied), and Ipopt's last iterate (if finite)
+         * becomes the warm start so the next solve continues from it. */
+        int k, finite = 1;
+        res->fallback = 1;
+        had_prev = had_prev && s->plan_valid;
+        for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
+        if (!had_prev) {
+            if (finite) nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
+            else nh_cold_guess(s, 0, l0 / s->m.H), nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
+            for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
+        }
+        memcpy(s->pw, s->gw, (size_t)s->n * sizeof(double));
+        memcpy(s->pmg, s->gmg, (size_t)s->ncon * sizeof(double));
+        memcpy(s->pml, s->gml, (size_t)s->n * sizeof(double));
+        memcpy(s->pmu, s->gmu, (size_t)s->n * sizeof(double));
+        if (had_prev) {
+            nh_fill_result(s, s->gw, u, res);
+        } else {
+            double *pu = res->plan_u;
+            res->plan_u = NULL;  /* report the stand-still plan */
+            nh_fill_result(s, s->gw, s->tmp, res);
+            res->plan_u = pu;
+            if (pu) memset(pu, 0, (size_t)(s->m.H * nu) * sizeof(double));
+            if (res->plan_x)
+                for (k = 1; k <= s->m.H; ++k) memcpy(res->plan_x + k * nx, x, (size_t)nx * sizeof(double));
+        }
+        value = 0.0;
+        for (k = 0; k < s->m.H; ++k)
+            value += had_prev ? nh_stage_cost(s, nh_xk(s, s->gw, k), s->gw + k * s->nb)
+                              : nh_stage_cost(s, s->x0, zero);
+    }
+    s->have_prev = 1;
+    s->scale_prev = s->scale;
+    res->status = status;
+    res->value = value;
+    res->solve_ms = 1e3 * (nh_now() - s->t_start);
+    return status;
+}
+
+static void nh_reset(nh_solver *s) { s->have_prev = 0; s->plan_valid = 0; }
+
+/* new options for the next solves (the warm start is kept) */
+static void nh_set_options(nh_solver *s, const nh_options *opt)
+{
+    s->opt = *opt;
+    nh_set_static_options(s);
+}
+
+/* RK4 with 'substeps' steps of dt/substeps on x' = G(x) u (plant of the demo) */
+static void nh_rk4(const nh_function *xdot, const double *x, const double *u, double dt,
+                   int substeps, double *xn, int nx, const double **arg, double **res, int *iw,
+                   double *cw, double *k4buf)
+{
+    double *k1 = k4buf, *k2 = k4buf + nx, *k3 = k4buf + 2 * nx, *k4 = k4buf + 3 * nx;
+    double *xt = k4buf + 4 * nx, h = dt / (double)substeps;
+    int s, i;
+    memcpy(xn, x, (size_t)nx * sizeof(double));
+    arg[1] = u;
+    arg[0] = xt;
+    for (s = 0; s < substeps; ++s) {
+        memcpy(xt, xn, (size_t)nx * sizeof(double));
+        res[0] = k1; xdot->eval(arg, res, iw, cw, 0);
+        for (i = 0; i < nx; ++i) xt[i] = xn[i] + 0.5 * h * k1[i];
+        res[0] = k2; xdot->eval(arg, res, iw, cw, 0);
+        for (i = 0; i < nx; ++i) xt[i] = xn[i] + 0.5 * h * k2[i];
+        res[0] = k3; xdot->eval(arg, res, iw, cw, 0);
+        for (i = 0; i < nx; ++i) xt[i] = xn[i] + h * k3[i];
+        res[0] = k4; xdot->eval(arg, res, iw, cw, 0);
+        for (i = 0; i < nx; ++i) xn[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
+    }
+}
