@@ -388,15 +388,8 @@ def spec_from_dict(data: Any) -> VehicleSpec:
     symbols = dict(x_syms)
     symbols.update(dict(params))
 
-    vf_raw = _require_mapping(data["vector_fields"], "vector_fields")
-    for key in vf_raw:
-        if key not in inputs:
-            raise SpecError(f"vector_fields.{key}", f"'{key}' is not an input")
     fields = []
-    for u in inputs:
-        if u not in vf_raw:
-            raise SpecError(f"vector_fields.{u}", "missing vector field for this input")
-        col = vf_raw[u]
+    for u, col in zip(inputs, _per_input(data, "vector_fields", inputs, "missing vector field for this input")):
         if not isinstance(col, list):
             raise SpecError(f"vector_fields.{u}", f"expected a list of {len(states)} expressions, got {_typename(col)}")
         if len(col) != len(states):
@@ -448,15 +441,8 @@ def spec_from_dict(data: Any) -> VehicleSpec:
             if not (math.isfinite(val.real) and abs(val.imag) < 1e-12):
                 raise SpecError(f"vector_fields.{inputs[j]}[{i}]", "is not finite and real at the setpoint")
 
-    ib_raw = _require_mapping(data["input_bounds"], "input_bounds")
-    for key in ib_raw:
-        if key not in inputs:
-            raise SpecError(f"input_bounds.{key}", f"'{key}' is not an input")
     bounds = []
-    for u in inputs:
-        if u not in ib_raw:
-            raise SpecError(f"input_bounds.{u}", "missing bounds for this input")
-        b = ib_raw[u]
+    for u, b in zip(inputs, _per_input(data, "input_bounds", inputs, "missing bounds for this input")):
         if not isinstance(b, list) or len(b) != 2:
             raise SpecError(f"input_bounds.{u}", "expected [lower, upper]")
         lo = float(parse_expression(b[0], dict(params), f"input_bounds.{u}[0]").evalf())
@@ -479,6 +465,18 @@ def spec_from_dict(data: Any) -> VehicleSpec:
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing)
+
+
+def _per_input(data: Mapping, field: str, inputs: tuple, missing: str) -> list:
+    """The values of a mapping keyed by input name, in input order."""
+    raw = _require_mapping(data[field], field)
+    for key in raw:
+        if key not in inputs:
+            raise SpecError(f"{field}.{key}", f"'{key}' is not an input")
+    for u in inputs:
+        if u not in raw:
+            raise SpecError(f"{field}.{u}", missing)
+    return [raw[u] for u in inputs]
 
 
 def _drawing(raw: Any, states: tuple, params: dict):
