@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import os
 import subprocess
 from pathlib import Path
 
@@ -46,7 +47,10 @@ def make_spec(name: str, cost_type: str = "tailored", **mpc):
 def build(spec, cost, outdir: Path) -> str:
     """generate + make; returns make's combined output."""
     generate(spec, cost, outdir)
-    r = subprocess.run(["make", "-j2"], cwd=outdir, capture_output=True, text=True)
+    # a clean environment for make: under `make test` the parent's MAKEFLAGS would make
+    # this make warn "jobserver unavailable", which is not our build's warning
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    r = subprocess.run(["make", "-j2"], cwd=outdir, capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     return r.stdout + r.stderr
 
