@@ -12,6 +12,7 @@ import ast
 import keyword
 import math
 import re
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -161,7 +162,9 @@ def parse_expression(text: Any, symbols: Mapping[str, sp.Expr], path: str) -> sp
     if len(text) > 10000:
         raise SpecError(path, "expression is too long")
     try:
-        tree = ast.parse(text.strip(), mode="eval")
+        with warnings.catch_warnings():   # e.g. "invalid decimal literal": we report our own line
+            warnings.simplefilter("ignore")
+            tree = ast.parse(text.strip(), mode="eval")
     except SyntaxError as exc:
         raise SpecError(path, f"invalid expression {text.strip()!r} ({exc.msg})") from None
     except (ValueError, RecursionError, MemoryError):

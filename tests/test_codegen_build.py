@@ -25,7 +25,7 @@ def _c_size(outdir: Path) -> int:
 def test_build_warning_free_and_prefixed(tmp_path):
     spec = make_spec("kinematic_car")
     log = build(spec, design_cost(spec), tmp_path)
-    assert "warning" not in log.lower(), log
+    assert "warning:" not in log.lower(), log   # gcc/make diagnostics (not paths)
     for f in ("libkinematic_car.a", "libkinematic_car.so", "kinematic_car_demo"):
         assert (tmp_path / f).exists()
     nm = subprocess.run(["nm", "-g", "--defined-only", "libkinematic_car.a"], cwd=tmp_path,

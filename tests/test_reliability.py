@@ -208,7 +208,7 @@ def driver(built, tmp_path_factory) -> Path:
                                                                  "unicycle"))]
     r = subprocess.run(cmd + ipopt_link_flags(), capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
-    assert "warning" not in (r.stdout + r.stderr).lower(), r.stderr
+    assert "warning:" not in (r.stdout + r.stderr).lower(), r.stderr
     return tmp / "driver"
 
 
