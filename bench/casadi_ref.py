@@ -41,11 +41,11 @@ def ipopt_options(spec, warm: bool, max_time: float, print_level: int = 0) -> di
     o = {"max_iter": int(spec.solver.max_iter), "tol": tol,
          "acceptable_tol": tol if tol > 1e-5 else 1e-5, "acceptable_iter": 5,
          "print_level": print_level, "sb": "yes", "hessian_approximation": "exact",
-         "mu_strategy": "monotone",
+         "mu_strategy": "monotone" if warm else "adaptive",
          "warm_start_init_point": "yes" if warm else "no", "mu_init": 1e-6 if warm else 0.1,
          # the runtime checks its wall-clock deadline in the intermediate callback; Ipopt
          # 3.14 has the equivalent option (generous in the benchmark anyway)
-         "max_wall_time": float(max_time)}
+         "max_wall_time": float(max_time), "option_file_name": ""}
     if warm:
         for k in ("warm_start_bound_push", "warm_start_bound_frac", "warm_start_slack_bound_push",
                   "warm_start_slack_bound_frac", "warm_start_mult_bound_push"):
@@ -57,7 +57,13 @@ class CasadiReference:
     """``solve(x) -> (u, info)`` with the runtime's policy; ``reset()`` forgets the plan."""
 
     def __init__(self, spec, cost, *, expand: bool = False, max_time: float = 10.0):
-        F, L = stage_functions(spec, cost)[:2]
+        # the runtime's NLP works in deviations xi = x - d with d passed to every function;
+        # bind d = the spec's setpoint and shift states in solve()
+        F3, L3 = stage_functions(spec, cost)[:2]
+        self.d = np.array(spec.setpoint_float, float)
+        xi_, u_ = ca.SX.sym("xi", spec.n_x), ca.SX.sym("u", spec.n_u)
+        F = ca.Function("F", [xi_, u_], [F3(xi_, u_, self.d)])
+        L = ca.Function("L", [xi_, u_], [L3(xi_, u_, self.d)])
         self.F, self.L = F, L
         nx, nu, H = spec.n_x, spec.n_u, int(spec.mpc.horizon)
         self.nx, self.nu, self.H, self.nb = nx, nu, H, nx + nu
@@ -93,6 +99,7 @@ class CasadiReference:
     # ------------------------------------------------------------------ runtime policy
     def reset(self):
         self.have_prev = False
+        self.plan_valid = False
         self.scale_prev = 1.0
         self.pw = self.pmg = self.pmx = None
 
@@ -152,7 +159,7 @@ class CasadiReference:
 
     def solve(self, x):
         t0 = time.perf_counter()
-        x0 = np.asarray(x, float).reshape(-1)
+        x0 = np.asarray(x, float).reshape(-1) - self.d     # xi_0, as nh_solve
         nu = self.nu
         l0 = self.stage_cost(x0, np.zeros(nu)) * self.H
         scale = l0 if l0 > TINY else TINY
@@ -173,9 +180,11 @@ class CasadiReference:
         fallback = False
         if status <= ACCEPTABLE:
             self.pw, self.pmg, self.pmx = w, mg, mx
+            self.plan_valid = True
             u = np.clip(np.where(np.isfinite(w[:nu]), w[:nu], 0.0), self.lbu, self.ubu)
         else:  # nh_solve's fallback branch
             fallback = True
+            had_prev = had_prev and self.plan_valid   # never apply an unconverged plan
             if not had_prev:
                 if not np.all(np.isfinite(w)):
                     w, mg, mx = self.cold_guess(x0, 0, l0 / self.H)
