@@ -171,7 +171,7 @@ def _ms(v):
 def render(r: dict, argv) -> str:
     m = r["machine"]
     cmd = "make bench" + (f"   (python -m bench {' '.join(argv)})" if argv else "   (= .venv/bin/python -m bench)")
-    L = [f"# Benchmark results", "",
+    L = ["# Benchmark results", "",
          f"- date: {r.get('date') or datetime.datetime.now(datetime.timezone.utc).strftime('%Y-%m-%d %H:%M UTC')} (start of the run)",
          f"- command: `{cmd}` from the repository root",
          f"- machine: `nproc` = {m['nproc']}, CPU `{m['cpu']}` (/proc/cpuinfo), Linux {m['kernel']}; "
@@ -264,6 +264,15 @@ def render(r: dict, argv) -> str:
         for name, pr in r["profile"].items():
             t = pr["ipopt"]["total"]
             f1 = pr["ipopt"]["first"]
+            if "OverallAlgorithm" not in t:
+                # the runtime ignores ./ipopt.opt since the fix of B1 (findings), so Ipopt's
+                # timing statistics cannot be injected any more; perf samples remain
+                pf = pr["perf"] or {}
+                L.append(f"| {name} | n/a | n/a | n/a | n/a | n/a | n/a | n/a | n/a | "
+                         + " | ".join(f"{pf.get(k, float('nan')):.0f} %" for k in
+                                      ("MUMPS (+gfortran)", "BLAS/LAPACK", "Ipopt", "libc + kernel",
+                                       "generated functions + libm")) + " |")
+                continue
             tot = t["OverallAlgorithm"] or 1e-300
             pf = pr["perf"] or {}
             pct = lambda k: f"{t[k]:.2f} ({100 * t[k] / tot:.0f} %)"  # noqa: E731
@@ -273,7 +282,9 @@ def render(r: dict, argv) -> str:
                      + " | ".join(f"{pf.get(k, float('nan')):.0f} %" for k in
                                   ("MUMPS (+gfortran)", "BLAS/LAPACK", "Ipopt", "libc + kernel",
                                    "generated functions + libm")) + " |")
-        L += [""]
+        L += ["", "(n/a: Ipopt's timing statistics were injected through ./ipopt.opt, which the runtime "
+              "now deliberately ignores -- bug B1 in the findings; the findings' table below is from "
+              "the run before that fix.)", ""]
     L += ["## Targets", ""]
     L += _targets(r)
     if FINDINGS.exists():
@@ -286,10 +297,10 @@ def _targets(r) -> list:
     out = ["| target | result | met? |", "|---|---|---|"]
     rb = {n: s["b"]["ratio_of_medians"] for n, s in cl.items()}
     rc = {n: s["c"]["ratio_of_medians"] for n, s in cl.items() if "c" in s}
-    out.append(f"| median step ≥ 5× faster than CasADi-Python (goal 10×), vs (b) MX | "
+    out.append("| median step ≥ 5× faster than CasADi-Python (goal 10×), vs (b) MX | "
                + ", ".join(f"{n} {v:.1f}×" for n, v in rb.items()) + f" | {'yes' if min(rb.values()) >= 5 else 'no'} |")
     if rc:
-        out.append(f"| same, vs (c) SX/expand | " + ", ".join(f"{n} {v:.1f}×" for n, v in rc.items())
+        out.append("| same, vs (c) SX/expand | " + ", ".join(f"{n} {v:.1f}×" for n, v in rc.items())
                    + f" | {'yes' if min(rc.values()) >= 5 else 'no'} |")
     mx = {n: s["a"]["max"] for n, s in cl.items()}
     mw = {n: s["a"]["max_warm"] for n, s in cl.items()}

@@ -109,7 +109,6 @@ def growth_at(brackets: list, x: tuple, point, n_x: int) -> tuple:
     for b in brackets:
         by_len.setdefault(b.length, []).append(b.field)
     dims = []
-    cols = []
     lam = sp.lambdify(x, sp.Matrix.hstack(*[b.field for b in brackets]), "numpy")
     M = np.asarray(lam(*[float(p) for p in point]), dtype=float)
     idx = 0

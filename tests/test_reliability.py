@@ -10,7 +10,6 @@ Controllers are built once per session (the ``built`` fixture of test_closed_loo
 """
 from __future__ import annotations
 
-import dataclasses
 import math
 import os
 import shutil
