@@ -51,10 +51,11 @@ NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 IDENT_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
 TOP_LEVEL_FIELDS = ("name", "description", "states", "inputs", "parameters", "vector_fields",
-                    "setpoint", "input_bounds", "cost", "mpc", "solver", "drawing")
+                    "setpoint", "input_bounds", "state_bounds", "cost", "mpc", "solver", "drawing")
 
 DEFAULT_MPC = {"sampling_time": 0.25, "horizon": 60, "substeps": 4}
-DEFAULT_SOLVER = {"max_iter": 500, "tol": 1.0e-10, "max_time": 0.25}
+DEFAULT_SOLVER = {"max_iter": 500, "tol": 1.0e-10, "max_time": 0.25, "backend": "ipopt"}
+BACKENDS = ("ipopt", "riccati")
 
 
 @dataclass(frozen=True)
@@ -77,6 +78,7 @@ class SolverSpec:
     max_iter: int
     tol: float
     max_time: float
+    backend: str = "ipopt"         # 'ipopt' | 'riccati' (the runtime adapter compiled in)
 
 
 @dataclass(frozen=True)
@@ -105,6 +107,13 @@ class VehicleSpec:
     mpc: MpcSpec
     solver: SolverSpec
     drawing: Any = None            # DrawingSpec or None (plots only)
+    state_bounds: tuple = ()       # ((lower, upper), ...) floats per state, +-inf where unbounded
+
+    @property
+    def bounded_states(self) -> tuple:
+        """Indices of the states with a finite lower or upper bound (path constraints)."""
+        return tuple(i for i, (lo, hi) in enumerate(self.state_bounds)
+                     if math.isfinite(lo) or math.isfinite(hi))
 
     @property
     def n_x(self) -> int:
@@ -459,6 +468,7 @@ def spec_from_dict(data: Any) -> VehicleSpec:
             raise SpecError(f"input_bounds.{u}", "bounds must contain 0 (the vehicle must be able to stand still)")
         bounds.append((lo, hi))
     bounds = tuple(bounds)
+    state_bounds = _state_bounds(data.get("state_bounds"), states, dict(params), setpoint)
 
     cost = _cost(data.get("cost"), len(states), len(inputs))
     mpc = _mpc(data.get("mpc"))
@@ -467,7 +477,8 @@ def spec_from_dict(data: Any) -> VehicleSpec:
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
-                       input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing)
+                       input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
+                       state_bounds=state_bounds)
 
 
 def _per_input(data: Mapping, field: str, inputs: tuple, missing: str) -> list:
@@ -480,6 +491,36 @@ def _per_input(data: Mapping, field: str, inputs: tuple, missing: str) -> list:
         if u not in raw:
             raise SpecError(f"{field}.{u}", missing)
     return [raw[u] for u in inputs]
+
+
+def _state_bounds(raw: Any, states: tuple, params: dict, setpoint: tuple) -> tuple:
+    """Optional box bounds on original states, enforced at every sample x_1..x_H of the
+    horizon; a fixed setpoint must lie strictly inside (a run-time one is checked by
+    set_setpoint)."""
+    out = [(-math.inf, math.inf)] * len(states)
+    if raw is None:
+        return tuple(out)
+    raw = _require_mapping(raw, "state_bounds")
+    for key, b in raw.items():
+        label = key if isinstance(key, str) and IDENT_RE.match(key) else repr(key)
+        if key not in states:
+            raise SpecError(f"state_bounds.{label}", f"'{key}' is not a state")
+        if not isinstance(b, list) or len(b) != 2:
+            raise SpecError(f"state_bounds.{key}", "expected [lower, upper]")
+        lo = float(parse_expression(b[0], params, f"state_bounds.{key}[0]").evalf())
+        hi = float(parse_expression(b[1], params, f"state_bounds.{key}[1]").evalf())
+        for k, v in ((0, lo), (1, hi)):
+            if not math.isfinite(v):
+                raise SpecError(f"state_bounds.{key}[{k}]", "must be finite")
+        if not lo < hi:
+            raise SpecError(f"state_bounds.{key}", f"lower bound {lo:g} must be < upper bound {hi:g}")
+        i = states.index(key)
+        d = setpoint[i]
+        if not isinstance(d, sp.Symbol) and not lo < float(d) < hi:
+            raise SpecError(f"state_bounds.{key}", f"the setpoint {float(d):g} must lie strictly "
+                                                   f"inside [{lo:g}, {hi:g}]")
+        out[i] = (lo, hi)
+    return tuple(out)
 
 
 def _drawing(raw: Any, states: tuple, params: dict):
@@ -566,6 +607,9 @@ def _solver(raw: Any) -> SolverSpec:
     raw = {} if raw is None else _require_mapping(raw, "solver")
     _check_keys(raw, tuple(DEFAULT_SOLVER), "solver")
     vals = dict(DEFAULT_SOLVER, **raw)
+    if vals["backend"] not in BACKENDS:
+        raise SpecError("solver.backend", f"must be one of {', '.join(BACKENDS)}, got {vals['backend']!r}")
     return SolverSpec(max_iter=_int(vals["max_iter"], "solver.max_iter", minimum=1, maximum=100000),
                       tol=_float(vals["tol"], "solver.tol", positive=True),
-                      max_time=_float(vals["max_time"], "solver.max_time", positive=True))
+                      max_time=_float(vals["max_time"], "solver.max_time", positive=True),
+                      backend=vals["backend"])
