@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import os
 import shutil
 import tempfile
@@ -55,6 +56,14 @@ def generate(spec, cost, outdir) -> None:
         input_exponents=[_c(float(v)) for v in cost.input_exponents],
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
         xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
+        r_deg=list(cost.chart.r), s_deg=list(cost.chart.s), degree=_c(float(cost.degree)),
+        nc=len(spec.bounded_states), nc_arr=max(1, len(spec.bounded_states)),
+        bounded=list(spec.bounded_states) or [0],
+        lbx=[_c(spec.state_bounds[i][0]) if math.isfinite(spec.state_bounds[i][0]) else "-1e20"
+             for i in spec.bounded_states] or ["0.0"],
+        ubx=[_c(spec.state_bounds[i][1]) if math.isfinite(spec.state_bounds[i][1]) else "1e20"
+             for i in spec.bounded_states] or ["0.0"],
+        nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -71,6 +80,7 @@ def generate(spec, cost, outdir) -> None:
         cost_type=cost.type, runtime_setpoint=spec.runtime_setpoint,
         drawing=None if spec.drawing is None else dataclasses.asdict(spec.drawing),
         G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
+        state_bounds={spec.states[i]: list(spec.state_bounds[i]) for i in spec.bounded_states},
     )
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
 

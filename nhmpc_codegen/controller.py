@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 STATUS_NAMES = ("ok", "acceptable", "max_iter", "timeout", "solver_failure", "invalid_input",
-                "no_memory", "invalid_setpoint")
+                "no_memory", "invalid_setpoint", "state_out_of_bounds")
 OPTION_NAMES = ("max_iter", "tol", "max_time", "print_level", "zero_initial_guess")
 
 _CDEF = """

@@ -29,6 +29,7 @@ class StageCost:
     degree: object                 # d (sympy Rational); 2 for the quadratic cost
     setpoint_symbols: tuple = ()   # run-time setpoint d (symbols in coordinates), else ()
     regularity: object = 1         # det A^T(d) for a run-time setpoint: valid where != 0
+    chart: object = None           # scaling.DilationChart: the scaled coordinates the OCP uses
 
     def expression(self, states: tuple, inputs: tuple) -> sp.Expr:
         """The stage cost as one SymPy expression in the state and input symbols."""
@@ -70,7 +71,7 @@ def minimal_degree(r: tuple, s: tuple) -> sp.Rational:
     return d0 / best
 
 
-def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple, regularity=1) -> StageCost:
+def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple, regularity=1, chart=None) -> StageCost:
     """eq:MPC_cost in the privileged coordinates z(x) with homogeneity degrees (r, s);
     for a run-time setpoint z = z(x; d), valid where ``regularity`` (det A^T(d)) != 0."""
     if spec.cost.degree == "minimal":
@@ -89,14 +90,15 @@ def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple, regularity=1)
                                            f"(the OCP needs a C^2 cost; use a degree >= {2 * max(s)})")
     return StageCost(type="tailored", coordinates=tuple(z), state_weights=spec.cost.state_weights,
                      input_weights=spec.cost.input_weights, state_exponents=e, input_exponents=f, degree=d,
-                     setpoint_symbols=spec.setpoint_symbols, regularity=regularity)
+                     setpoint_symbols=spec.setpoint_symbols, regularity=regularity, chart=chart)
 
 
-def quadratic_cost(spec: VehicleSpec) -> StageCost:
+def quadratic_cost(spec: VehicleSpec, chart=None, regularity=1) -> StageCost:
     """The conventional cost (x-d)^T Q (x-d) + u^T R u with diagonal Q, R (Sec. 2)."""
     x = spec.state_symbols
     coords = tuple(xi - di for xi, di in zip(x, spec.setpoint))
     two = sp.Integer(2)
     return StageCost(type="quadratic", coordinates=coords, state_weights=spec.cost.state_weights,
                      input_weights=spec.cost.input_weights, state_exponents=(two,) * spec.n_x,
-                     input_exponents=(two,) * spec.n_u, degree=two, setpoint_symbols=spec.setpoint_symbols)
+                     input_exponents=(two,) * spec.n_u, degree=two, setpoint_symbols=spec.setpoint_symbols,
+                     regularity=regularity, chart=chart)

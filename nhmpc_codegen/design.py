@@ -11,10 +11,12 @@ from dataclasses import dataclass
 
 import sympy as sp
 
+from .domain import Domain, check_setpoint_in_domain, vehicle_domain
 from .cost import StageCost, quadratic_cost, tailored_cost
 from .lie_algebra import LieAlgebraAtSetpoint, lie_algebra_at_setpoint
 from .nilpotent import NilpotentApproximation, nilpotent_approximation
 from .privileged import PrivilegedCoordinates, privileged_coordinates
+from .scaling import dilation_chart
 from .spec import VehicleSpec
 from .symmetry import detect_planar_symmetry, lift, reduced_setpoint
 from .witness import QuadraticWitnesses, quadratic_witnesses
@@ -29,9 +31,12 @@ class Design:
     tailored: StageCost            # eq:MPC_cost (always derived, for the report)
     cost: StageCost                # what the controller uses: tailored or quadratic (spec.cost.type)
     witnesses: QuadraticWitnesses
+    domain: Domain                 # where G(x) is finite (domain.py)
 
 
 def derive(spec: VehicleSpec) -> Design:
+    domain = vehicle_domain(spec)
+    check_setpoint_in_domain(spec, domain)
     sym = detect_planar_symmetry(spec) if spec.runtime_setpoint else None
     if sym is not None:
         # z(x; d) = z'(g_d^-1 x; g_d^-1 d): derive at the reduced setpoint, then lift (symmetry.py)
@@ -45,10 +50,12 @@ def derive(spec: VehicleSpec) -> Design:
     # cost only needs (r, s), i.e. the weights, which do not depend on d
     na = nilpotent_approximation(spec, lie, pc.at(dict(zip(spec.setpoint, spec.nominal_setpoint)))
                                  if spec.runtime_setpoint else pc)
-    tailored = tailored_cost(spec, pc.z, na.r, na.s, regularity=pc.frame_determinant)
-    cost = tailored if spec.cost.type == "tailored" else quadratic_cost(spec)
+    chart = dilation_chart(pc, na, spec.setpoint_symbols)
+    tailored = tailored_cost(spec, pc.z, na.r, na.s, regularity=pc.frame_determinant, chart=chart)
+    cost = tailored if spec.cost.type == "tailored" else \
+        quadratic_cost(spec, chart=chart, regularity=pc.frame_determinant)
     return Design(spec=spec, lie=lie, privileged=pc, nilpotent=na, tailored=tailored, cost=cost,
-                  witnesses=quadratic_witnesses(spec))
+                  witnesses=quadratic_witnesses(spec), domain=domain)
 
 
 def _num(v):
@@ -80,7 +87,10 @@ def design_dict(design: Design) -> dict:
                  "state_exponents": [_num(e) for e in cost.state_exponents],
                  "input_exponents": [_num(e) for e in cost.input_exponents]},
         "quadratic_witnesses": [list(w) for w in design.witnesses.states],
+        "domain": list(design.domain.conditions),
     }
+    if spec.bounded_states:
+        out["state_bounds"] = {spec.states[i]: list(spec.state_bounds[i]) for i in spec.bounded_states}
     if spec.runtime_setpoint:
         # setpoint: runtime -- z(x; d) in these symbols; "setpoint" above is the nominal d
         out["setpoint_symbols"] = [v.name for v in spec.setpoint]
@@ -113,6 +123,9 @@ def report_markdown(design: Design) -> str:
                   f"{sp.latex(pc.frame_determinant)} \\neq 0$ (the regular points).", ""]
     for u, f in zip(spec.inputs, spec.vector_fields):
         lines.append(f"$$X_{{{spec.inputs.index(u) + 1}}} = {_vec(f)} \\quad (\\text{{input }} {u})$$")
+    lines += ["", "Domain (where $G(x)$ is finite): " +
+              (", ".join(f"${c}$" for c in design.domain.latex) if design.domain.latex
+               else "all states") + "."]
     lines += ["", "## Lie brackets and growth vector (Sec. 3.1)", ""]
     for b in lie.brackets[spec.n_u:]:
         lines.append(f"- ${_latex_word(b.word)} = {_vec(b.field)}^{{\\mathsf T}}$")

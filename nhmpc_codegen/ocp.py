@@ -7,15 +7,21 @@ cost of eq:MPC_cost (see :class:`nhmpc_codegen.cost.StageCost`).
 Only *stage* functions are built (their size does not depend on the horizon);
 the C runtime assembles the multiple-shooting NLP from them:
 
-    (states are deviations xi = x - d from the setpoint d)
-    <name>_F(xi, u, d)           -> xi_next               (RK4 over one interval)
-    <name>_l(xi, u, d)           -> l(d + xi, u; d) * dt
-    <name>_l_grad(xi, u, d)      -> [dl/dxi, dl/du] * dt  (dense, length nx+nu)
-    <name>_F_jac(xi, u, d)       -> dF/dxi, dF/du
-    <name>_stage_hess(xi, u, lam, sigma, d)
-                                 -> tril(Hessian wrt [xi; u] of sigma*l*dt - lam^T F)
+    (variables are the dilation-scaled privileged coordinates of scaling.py:
+     z_hat = delta_{1/rho} z(x; d), u_hat = u / rho^s; p = [d; rho] per solve)
+    <name>_F(zh, uh, p)          -> zh_next = delta_{1/rho} z(F(x(delta_rho zh), rho^s uh))
+    <name>_l(zh, uh, p)          -> l(x, u; d) * dt / rho^degree (tailored: l(zh, uh) * dt)
+    <name>_l_grad(zh, uh, p)     -> [dl/dzh, dl/duh]      (dense, length nx+nu)
+    <name>_F_jac(zh, uh, p)      -> dF/dzh, dF/duh
+    <name>_stage_hess(zh, uh, lam, sigma, p)
+                                 -> tril(Hessian wrt [zh; uh] of sigma*l - lam^T F)
+    <name>_chart(xi, p)          -> zh(x - d)             (scaled privileged coordinates)
+    <name>_chart_inv(zh, p)      -> xi = x - d            (the exact polynomial inverse)
+    <name>_path(zh, p)           -> x_b                   (the bounded states, for state_bounds)
+    <name>_path_jac(zh, p), <name>_path_hess(zh, nuc, p)  (dc/dzh, tril Hessian of nuc^T c)
     <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
     <name>_regularity(d)         -> det A^T(d)            (run-time setpoints: valid if != 0)
+    <name>_domain(x)             -> margins, > 0 where G is finite (domain.py)
 """
 from __future__ import annotations
 
@@ -24,6 +30,8 @@ from typing import Callable, Mapping
 
 import casadi as ca
 import sympy as sp
+
+from .cost import power_term
 
 # ----------------------------------------------------------------------------- translators
 _CA_FUNCS = {sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.sinh: ca.sinh,
@@ -122,64 +130,126 @@ def _closure(e, idx):
 
 
 # ----------------------------------------------------------------------------- OCP pieces
+def _dilate(v, rho, degrees):
+    return ca.vertcat(*[v[i] * rho ** int(k) for i, k in enumerate(degrees)])
+
+
+def _undilate(v, rho, degrees):
+    return ca.vertcat(*[v[i] / rho ** int(k) for i, k in enumerate(degrees)])
+
+
 def stage_functions(spec, cost) -> list:
     """The CasADi stage functions (see module docstring), all named ``<name>_*``."""
+    from .domain import vehicle_domain
+
     nx, nu, name = spec.n_x, spec.n_u, spec.name
+    chart = cost.chart
+    if chart is None:
+        raise TranslationError("the stage cost carries no dilation chart (use design.derive)")
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
     xs = {s: x[i] for i, s in enumerate(spec.states)}
-    us = {s: u[j] for j, s in enumerate(spec.inputs)}
 
     G = spec.G
     xdot = ca.vertcat(*[sum((to_casadi(G[i, j], xs) * u[j] for j in range(nu)), ca.SX(0))
                         for i in range(nx)])
     f_cont = ca.Function(f"{name}_xdot", [x, u], [xdot], ["x", "u"], ["xdot"])
 
-    # The NLP's states are deviations xi = x - d from the setpoint d (an input of every
-    # function): near a setpoint d != 0 absolute states would leave only ~1e-16*|d| of
-    # resolution for deviations whose cost terms are ~|xi|^12 (eq:MPC_cost).
-    xi = ca.SX.sym("xi", nx)
-    d = ca.SX.sym("d", nx)
+    # Per-solve parameter p = [d; rho]: the setpoint d and the scale rho of the dilation
+    # z_hat = delta_{1/rho} z (scaling.py); the NLP's variables are z_hat and u_hat.
+    zh = ca.SX.sym("zh", nx)
+    uh = ca.SX.sym("uh", nu)
+    p = ca.SX.sym("p", nx + 1)
+    d, rho = p[:nx], p[nx]
+    dnames = {q.name: d[i] for i, q in enumerate(spec.setpoint) if isinstance(q, sp.Symbol)}
+    A = ca.SX(nx, nx)
+    Ainv = ca.SX(nx, nx)
+    for i in range(nx):
+        for j in range(nx):
+            A[i, j] = to_casadi(chart.A_T[i, j], dnames)
+            Ainv[i, j] = to_casadi(chart.A_T_inv[i, j], dnames)
+    ymap = lambda v: {**dnames, **{s.name: v[i] for i, s in enumerate(chart.y_symbols)}}  # noqa: E731
+    zmap = lambda v: {**dnames, **{s.name: v[i] for i, s in enumerate(chart.z_symbols)}}  # noqa: E731
+
+    def y_of_z(z):
+        return ca.vertcat(*[to_casadi(e, zmap(z)) for e in chart.y_of_z])
+
+    def z_of_y(y):
+        return ca.vertcat(*[to_casadi(e, ymap(y)) for e in chart.z_of_y])
+
+    zs = _dilate(zh, rho, chart.r)                  # z = delta_rho z_hat
+    us = _dilate(uh, rho, chart.s)
+    y = y_of_z(zs)
+    xi = ca.mtimes(A, y)                            # deviation x - d (eq:Trafo1Bellaiche)
+
     dt = float(spec.mpc.sampling_time)
     m = int(spec.mpc.substeps)
     h = dt / m
-    xn = xi
-    for _ in range(m):  # RK4 on xi' = G(d + xi) u with zero-order hold input
-        k1 = f_cont(d + xn, u)
-        k2 = f_cont(d + xn + h / 2 * k1, u)
-        k3 = f_cont(d + xn + h / 2 * k2, u)
-        k4 = f_cont(d + xn + h * k3, u)
-        xn = xn + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-    F = ca.Function(f"{name}_F", [xi, u, d], [xn], ["xi", "u", "d"], ["xi_next"])
+    dxi = ca.SX.zeros(nx)
+    for _ in range(m):  # RK4 on xi' = G(d + xi) u with zero-order hold input, as increments
+        xn = xi + dxi
+        k1 = f_cont(d + xn, us)
+        k2 = f_cont(d + xn + h / 2 * k1, us)
+        k3 = f_cont(d + xn + h / 2 * k2, us)
+        k4 = f_cont(d + xn + h * k3, us)
+        dxi = dxi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    # z_{k+1} = z(F(x(z_k), u_k)): the increment is mapped by A^{-T}, so y keeps the
+    # digits of the current state exactly (no round trip x -> y for the O(rho^{r_i}) parts)
+    y_next = y + ca.mtimes(Ainv, dxi)
+    zh_next = _undilate(z_of_y(y_next), rho, chart.r)
+    F = ca.Function(f"{name}_F", [zh, uh, p], [zh_next], ["zh", "uh", "p"], ["zh_next"])
 
-    # stage objective of eq:mpc_optprob_specific: l(x, u; d) * dt with l from eq:MPC_cost,
-    # written in xi: substituting x = d + xi cancels the (x_k - d_k) of z exactly (SymPy)
-    dsyms = [sp.Symbol(f"__d{i}", real=True) for i in range(nx)]
-    xisyms = [sp.Symbol(f"__xi{i}", real=True) for i in range(nx)]
-    expr = cost.expression(spec.states, spec.inputs)
-    if cost.setpoint_symbols:       # run-time setpoint: d is the functions' input
-        expr = expr.subs(dict(zip(cost.setpoint_symbols, dsyms)), simultaneous=True)
-        dval = dsyms
-    else:                           # fixed setpoint: the runtime passes d = SETPOINT
-        dval = [sp.sympify(v) for v in spec.setpoint]
-    expr = expr.subs({xk: dk + ek for xk, dk, ek in zip(spec.state_symbols, dval, xisyms)},
-                     simultaneous=True)
-    ell = to_casadi(expr, {**{e.name: xi[i] for i, e in enumerate(xisyms)},
-                           **{q.name: d[i] for i, q in enumerate(dsyms)}, **us}) * dt
-    L = ca.Function(f"{name}_l", [xi, u, d], [ell], ["xi", "u", "d"], ["l"])
-    w = ca.vertcat(xi, u)
+    # stage objective of eq:mpc_optprob_specific divided by rho^degree: for the tailored
+    # cost eq:MPC_cost this is exactly the same cost in the hats (homogeneity)
+    if cost.type == "tailored":
+        zsym = [sp.Symbol(f"__zh{i}", real=True) for i in range(nx)]
+        usym = [sp.Symbol(f"__uh{j}", real=True) for j in range(nu)]
+        terms = [sp.Float(q) * power_term(c, e) for q, c, e in
+                 zip(cost.state_weights, zsym, cost.state_exponents)]
+        terms += [sp.Float(r) * power_term(c, f) for r, c, f in
+                  zip(cost.input_weights, usym, cost.input_exponents)]
+        ell = to_casadi(sp.Add(*terms), {**{v.name: zh[i] for i, v in enumerate(zsym)},
+                                         **{v.name: uh[j] for j, v in enumerate(usym)}}) * dt
+    else:   # quadratic baseline: (x-d)^T Q (x-d) + u^T R u, divided by rho^2
+        ell = (sum(float(q) * xi[i] ** 2 for i, q in enumerate(cost.state_weights))
+               + sum(float(r) * us[j] ** 2 for j, r in enumerate(cost.input_weights))) \
+            * dt / rho ** 2
+    L = ca.Function(f"{name}_l", [zh, uh, p], [ell], ["zh", "uh", "p"], ["l"])
+    w = ca.vertcat(zh, uh)
     grad = ca.densify(ca.gradient(ell, w))
-    Lg = ca.Function(f"{name}_l_grad", [xi, u, d], [grad], ["xi", "u", "d"], ["grad"])
-    Fj = ca.Function(f"{name}_F_jac", [xi, u, d], [ca.jacobian(xn, xi), ca.jacobian(xn, u)],
-                     ["xi", "u", "d"], ["F_xi", "F_u"])
+    Lg = ca.Function(f"{name}_l_grad", [zh, uh, p], [grad], ["zh", "uh", "p"], ["grad"])
+    Fj = ca.Function(f"{name}_F_jac", [zh, uh, p], [ca.jacobian(zh_next, zh), ca.jacobian(zh_next, uh)],
+                     ["zh", "uh", "p"], ["F_zh", "F_uh"])
     lam = ca.SX.sym("lam", nx)
     sigma = ca.SX.sym("sigma")
-    lag = sigma * ell - ca.dot(lam, xn)
+    lag = sigma * ell - ca.dot(lam, zh_next)
     hess = ca.tril(ca.hessian(lag, w)[0])
-    Hs = ca.Function(f"{name}_stage_hess", [xi, u, lam, sigma, d], [hess],
-                     ["xi", "u", "lam", "sigma", "d"], ["hess"])
-    ds = {sym.name: d[i] for i, sym in enumerate(cost.setpoint_symbols)}
+    Hs = ca.Function(f"{name}_stage_hess", [zh, uh, lam, sigma, p], [hess],
+                     ["zh", "uh", "lam", "sigma", "p"], ["hess"])
+
+    # chart and its inverse (scaled): z_hat(xi) and xi(z_hat)
+    xi_in = ca.SX.sym("xi", nx)
+    Zc = ca.Function(f"{name}_chart", [xi_in, p],
+                     [_undilate(z_of_y(ca.mtimes(Ainv, xi_in)), rho, chart.r)], ["xi", "p"], ["zh"])
+    Xc = ca.Function(f"{name}_chart_inv", [zh, p], [xi], ["zh", "p"], ["xi"])
+
+    # path constraints: box bounds on original states, c(z_hat) = x_b = d_b + xi_b(z_hat)
+    bidx = spec.bounded_states
+    c = ca.vertcat(*[d[i] + xi[i] for i in bidx]) if bidx else ca.SX(0, 1)
+    nuc = ca.SX.sym("nuc", len(bidx))
+    Pc = ca.Function(f"{name}_path", [zh, p], [c], ["zh", "p"], ["c"])
+    Pj = ca.Function(f"{name}_path_jac", [zh, p], [ca.jacobian(c, zh)], ["zh", "p"], ["C"])
+    Ph = ca.Function(f"{name}_path_hess", [zh, nuc, p],
+                     [ca.tril(ca.hessian(ca.dot(nuc, c), zh)[0]) if bidx else ca.SX(nx, nx)],
+                     ["zh", "nuc", "p"], ["hess"])
+
     # det A^T(d): a run-time setpoint is accepted only where the adapted frame is a basis
-    reg = ca.Function(f"{name}_regularity", [d], [ca.SX(to_casadi(sp.sympify(cost.regularity), ds))],
+    dd = ca.SX.sym("d", nx)
+    ds = {q.name: dd[i] for i, q in enumerate(spec.setpoint) if isinstance(q, sp.Symbol)}
+    reg = ca.Function(f"{name}_regularity", [dd], [ca.SX(to_casadi(sp.sympify(cost.regularity), ds))],
                       ["d"], ["det"])
-    return [F, L, Lg, Fj, Hs, f_cont, reg]
+    # the vehicle's domain (domain.py): margins > 0 where G(x) is finite
+    dom = vehicle_domain(spec)
+    margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
+    Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
+    return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm]
