@@ -269,11 +269,13 @@ static void nh_set_static_options(nh_solver *s)
     /* stop after a few "acceptable" iterates: the filter line search can stall at tiny
      * steps on the high-order costs (cf. the remark after eq:MPC_cost for two trailers:
      * larger exponents make eq:mpc_optprob_specific harder to solve) */
-    AddIpoptNumOption(s->prob, "acceptable_tol", s->opt.tol > 1e-6 ? s->opt.tol : 1e-6);
+    AddIpoptNumOption(s->prob, "acceptable_tol", s->opt.tol > 1e-5 ? s->opt.tol : 1e-5);
     AddIpoptIntOption(s->prob, "acceptable_iter", 5);
     AddIpoptIntOption(s->prob, "print_level", s->opt.print_level);
     AddIpoptStrOption(s->prob, "sb", "yes");
     AddIpoptStrOption(s->prob, "hessian_approximation", "exact");
+    /* the NLP is scaled by construction (dilation, nhmpc_runtime.h) */
+    AddIpoptStrOption(s->prob, "nlp_scaling_method", "none");
 }
 
 /* (Re)creates the Ipopt problem with this solve's bounds: in the scaled variables the
@@ -574,7 +576,7 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
 static double nh_choose_rho(nh_solver *s)
 {
     int i, nx = s->m.nx;
-    double rmax = 0.0, l0, *zero = s->tmp2;
+    double rmax = 0.0;
     s->p[nx] = 1.0;
     nh_call(s, &s->m.chart, s->xi0, s->p, NULL, NULL, s->x0, NULL);   /* z itself */
     for (i = 0; i < nx; ++i) {
@@ -583,11 +585,6 @@ static double nh_choose_rho(nh_solver *s)
         if (v > rmax) rmax = v;
     }
     if (!(rmax >= NH_TINY_RHO)) return 0.0;
-    s->p[nx] = rmax;
-    nh_call(s, &s->m.chart, s->xi0, s->p, NULL, NULL, s->x0, NULL);
-    memset(zero, 0, (size_t)s->m.nu * sizeof(double));
-    l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;
-    if (isfinite(l0) && l0 > 0.0) rmax *= pow(l0, -1.0 / s->m.degree);
     return rmax;
 }
 

@@ -12,9 +12,9 @@
  *   minimize   sum_k l(x_k, u_k) / scale         (l includes dt and 1/rho^degree)
  *   subject to g_k = x_{k+1} - F(x_k, u_k) = 0,  lbu/rho^s <= u_k <= ubu/rho^s,
  *              lbx_b <= c(x_k) <= ubx_b (k = 1..H, the bounded states),  x_0 = z_hat(measured)
- *   rho = rho_max * (H l(z_hat(rho_max), 0))^(1/degree), rho_max = max_i |z_i|^(1/r_i),
- *   so that scale = H l(x_0, 0) = 1 for the tailored cost (eq:MPC_cost is homogeneous);
- *   the unscaled value sum_k l dt is reported.
+ *   rho = max_i |z_i(x_0)|^(1/r_i) (so max_i |z_hat_i(x_0)| = 1), scale = H l(x_0, 0): for
+ *   the tailored cost (eq:MPC_cost is homogeneous) both depend only on the direction of
+ *   x_0 - d, not on its size.  The unscaled value sum_k l dt is reported.
  */
 #ifndef NHMPC_RUNTIME_H
 #define NHMPC_RUNTIME_H

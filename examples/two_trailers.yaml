@@ -10,8 +10,8 @@ setpoint: [0, 0, 0, 0, 0]
 input_bounds: {v: [-1, 1], omega: [-1, 1]}
 cost:
   type: tailored
-  state_weights: [1.0e-8, 1.0e-2, 1, 1, 1]
-  input_weights: [1.0e-9, 1.0e-9]
+  state_weights: [1.0e-8, 1.0e-3, 1, 1, 1]
+  input_weights: [1.0e-10, 1.0e-10]
   degree: minimal
 mpc: {sampling_time: 0.25, horizon: 80, substeps: 4}
 solver: {max_iter: 500, tol: 1.0e-10, max_time: 0.25}
