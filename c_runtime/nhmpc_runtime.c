@@ -23,6 +23,7 @@ typedef struct {
     double *w, *mg, *ml, *mu;
     /* shifted warm start guess (also the fallback plan) */
     double *gw, *gmg, *gml, *gmu;
+    double *sw;               /* the shifted plan in the previous scale (exact fallback input) */
     /* last accepted solution */
     double *pw, *pmg, *pml, *pmu;
     /* retry bookkeeping */
@@ -251,7 +252,7 @@ static void nh_destroy(nh_solver *s)
     if (s->prob) FreeIpoptProblem(s->prob);
     free((void *)s->arg); free(s->res); free(s->iw); free(s->cw); free(s->tmp); free(s->tmp2);
     free(s->w); free(s->mg); free(s->ml); free(s->mu);
-    free(s->gw); free(s->gmg); free(s->gml); free(s->gmu);
+    free(s->gw); free(s->gmg); free(s->gml); free(s->gmu); free(s->sw);
     free(s->pw); free(s->pmg); free(s->pml); free(s->pmu);
     free(s->bw); free(s->bmg); free(s->bml); free(s->bmu);
     free(s->xl); free(s->xu); free(s->gl); free(s->gu);
@@ -353,6 +354,7 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
     NH_ALLOC(s->cw, sz_w); NH_ALLOC(s->tmp, ntmp); NH_ALLOC(s->tmp2, ntmp);
     NH_ALLOC(s->w, s->n); NH_ALLOC(s->mg, s->ncon); NH_ALLOC(s->ml, s->n); NH_ALLOC(s->mu, s->n);
     NH_ALLOC(s->gw, s->n); NH_ALLOC(s->gmg, s->ncon); NH_ALLOC(s->gml, s->n); NH_ALLOC(s->gmu, s->n);
+    NH_ALLOC(s->sw, s->n);
     NH_ALLOC(s->pw, s->n); NH_ALLOC(s->pmg, s->ncon); NH_ALLOC(s->pml, s->n); NH_ALLOC(s->pmu, s->n);
     NH_ALLOC(s->bw, s->n); NH_ALLOC(s->bmg, s->ncon); NH_ALLOC(s->bml, s->n); NH_ALLOC(s->bmu, s->n);
     NH_ALLOC(s->xl, s->n); NH_ALLOC(s->xu, s->n); NH_ALLOC(s->gl, s->ncon); NH_ALLOC(s->gu, s->ncon);
@@ -493,6 +495,7 @@ static void nh_shift_guess(nh_solver *s)
         int src = k + 1 < H ? k + 1 : H - 1;
         for (i = 0; i < nb; ++i) {
             double f = i < nu ? fu[i] : fz[i - nu], l = i < nu ? lu[i] : 0.0;
+            s->sw[k * nb + i] = s->pw[src * nb + i];
             s->gw[k * nb + i] = s->pw[src * nb + i] * f;
             s->gml[k * nb + i] = s->pml[src * nb + i] * l;
             s->gmu[k * nb + i] = s->pmu[src * nb + i] * l;
@@ -501,9 +504,26 @@ static void nh_shift_guess(nh_solver *s)
         for (i = 0; i < nc; ++i) s->gmg[H * nx + k * nc + i] = s->pmg[H * nx + src * nc + i] * lc;
     }
     for (i = 0; i < nu; ++i)
-        s->gw[(H - 1) * nb + i] = nh_clip(0.0, s->xl[i], s->xu[i]);
-    for (i = 0; i < nx; ++i)  /* x_H = F(x_{H-1}, 0) = x_{H-1} */
+        s->gw[(H - 1) * nb + i] = s->sw[(H - 1) * nb + i] = nh_clip(0.0, s->xl[i], s->xu[i]);
+    for (i = 0; i < nx; ++i) {  /* x_H = F(x_{H-1}, 0) = x_{H-1} */
         s->gw[(H - 1) * nb + nu + i] = H > 1 ? s->gw[(H - 2) * nb + nu + i] : s->x0[i];
+        s->sw[(H - 1) * nb + nu + i] = H > 1 ? s->sw[(H - 2) * nb + nu + i] : s->x0[i] / fz[i];
+    }
+}
+
+/* the stored plan and multipliers shifted by one interval in place, in their own scale
+ * (after a fallback: applying it again gives exactly the next stored input) */
+static void nh_shift_stored(nh_solver *s)
+{
+    int k, nb = s->nb, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
+    memcpy(s->pw, s->sw, (size_t)s->n * sizeof(double));
+    for (k = 0; k + 1 < H; ++k) {
+        memmove(s->pml + k * nb, s->pml + (k + 1) * nb, (size_t)nb * sizeof(double));
+        memmove(s->pmu + k * nb, s->pmu + (k + 1) * nb, (size_t)nb * sizeof(double));
+        memmove(s->pmg + k * nx, s->pmg + (k + 1) * nx, (size_t)nx * sizeof(double));
+        if (nc > 0)
+            memmove(s->pmg + H * nx + k * nc, s->pmg + H * nx + (k + 1) * nc, (size_t)nc * sizeof(double));
+    }
 }
 
 static int nh_run_ipopt(nh_solver *s, int warm, double *obj)
@@ -552,17 +572,17 @@ static int nh_plan_is_zero(const nh_solver *s)
 
 /* u = rho^s u_hat_0 (clipped); the plan in original units: u_k = rho^s u_hat_k,
  * x_k = d + xi(z_hat_k) (the exact inverse chart) */
-static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *res)
+static void nh_fill_result_at(nh_solver *s, const double *w, double *u, nh_result *res, double rho)
 {
     int k, i, nx = s->m.nx, nu = s->m.nu;
     for (i = 0; i < nu; ++i) {
-        double v = w[i] * nh_powi(s->rho, s->m.s_deg[i]);
+        double v = w[i] * nh_powi(rho, s->m.s_deg[i]);
         u[i] = nh_clip(isfinite(v) ? v : 0.0, s->m.lbu[i], s->m.ubu[i]);
     }
     if (res == NULL) return;
     if (res->plan_u)
         for (k = 0; k < s->m.H; ++k)
-            for (i = 0; i < nu; ++i) res->plan_u[k * nu + i] = w[k * s->nb + i] * nh_powi(s->rho, s->m.s_deg[i]);
+            for (i = 0; i < nu; ++i) res->plan_u[k * nu + i] = w[k * s->nb + i] * nh_powi(rho, s->m.s_deg[i]);
     if (res->plan_x)
         for (k = 0; k <= s->m.H; ++k) {
             double *xk = res->plan_x + k * nx;
@@ -570,6 +590,11 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
             else nh_call(s, &s->m.chart_inv, nh_xk(s, w, k), s->p, NULL, NULL, xk, NULL);
             for (i = 0; i < nx; ++i) xk[i] += s->d[i];
         }
+}
+
+static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *res)
+{
+    nh_fill_result_at(s, w, u, res, s->rho);
 }
 
 /* the scale of this solve from the measured deviation (see nhmpc_runtime.h); 0 at d */
@@ -606,7 +631,7 @@ static void nh_zero_result(nh_solver *s, double *u, nh_result *res, int status)
 
 static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
-    int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev;
+    int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0;
     double obj = 0.0, value, l0, rho, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
@@ -692,12 +717,20 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             else nh_cold_guess(s, 0, l0 / s->m.H), nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
             for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
         }
-        memcpy(s->pw, s->gw, (size_t)s->n * sizeof(double));
-        memcpy(s->pmg, s->gmg, (size_t)s->ncon * sizeof(double));
-        memcpy(s->pml, s->gml, (size_t)s->n * sizeof(double));
-        memcpy(s->pmu, s->gmu, (size_t)s->n * sizeof(double));
+        if (had_prev) {   /* the stored plan, shifted, stays in its own scale rho_prev */
+            nh_shift_stored(s);
+            keep_scale = 1;
+        } else {
+            memcpy(s->pw, s->gw, (size_t)s->n * sizeof(double));
+            memcpy(s->pmg, s->gmg, (size_t)s->ncon * sizeof(double));
+            memcpy(s->pml, s->gml, (size_t)s->n * sizeof(double));
+            memcpy(s->pmu, s->gmu, (size_t)s->n * sizeof(double));
+        }
         if (had_prev) {
-            nh_fill_result(s, s->gw, u, res);
+            /* in the previous scale: the applied input is bit for bit the stored plan's */
+            s->p[nx] = s->rho_prev;
+            nh_fill_result_at(s, s->sw, u, res, s->rho_prev);
+            s->p[nx] = s->rho;
         } else {
             double *pu = res->plan_u;
             res->plan_u = NULL;  /* report the stand-still plan */
@@ -714,8 +747,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         value /= s->scale;
     }
     s->have_prev = 1;
-    s->scale_prev = s->scale;
-    s->rho_prev = s->rho;
+    if (!keep_scale) {
+        s->scale_prev = s->scale;
+        s->rho_prev = s->rho;
+    }
     res->status = status;
     res->value = value * s->scale * pow(s->rho, s->m.degree);   /* unscaled sum_k l dt */
     res->solve_ms = 1e3 * (nh_now() - s->t_start);
