@@ -190,7 +190,8 @@ def test_design_json_schema_and_parsable_strings():
     dd = design_dict(derive(spec))
     assert list(dd) == ["name", "states", "inputs", "setpoint", "growth_vector", "degree_of_nonholonomy",
                         "weights", "adapted_frame", "privileged_coordinates", "nilpotent_approximation",
-                        "homogeneity", "cost", "quadratic_witnesses"]
+                        "homogeneity", "cost", "quadratic_witnesses", "domain"]
+    assert dd["domain"] == []          # cos/sin only: G is finite everywhere
     assert dd["growth_vector"] == [2, 3, 4] and dd["weights"] == [1, 1, 2, 3]
     assert dd["homogeneity"] == {"r": [1, 1, 2, 3], "s": [1, 1], "tau": 0}
     assert dd["cost"]["state_exponents"] == [12, 12, 6, 4]

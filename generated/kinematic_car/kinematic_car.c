@@ -15,6 +15,13 @@ static const double kinematic_car_ubu_[KINEMATIC_CAR_NU] = KINEMATIC_CAR_UBU;
 static const double kinematic_car_setpoint_[KINEMATIC_CAR_NX] = KINEMATIC_CAR_SETPOINT;
 static const double kinematic_car_r_[KINEMATIC_CAR_NU] = { 1e-09, 1e-09 };
 static const double kinematic_car_f_[KINEMATIC_CAR_NU] = { 12.0, 12.0 };
+/* dilation degrees of the scaled privileged coordinates (scaling.py) */
+static const int kinematic_car_r_deg_[KINEMATIC_CAR_NX] = { 1, 1, 2, 3 };
+static const int kinematic_car_s_deg_[KINEMATIC_CAR_NU] = { 1, 1 };
+/* state_bounds: path constraints on the bounded states (none: one unused entry) */
+static const int kinematic_car_bounded_[1] = { 0 };
+static const double kinematic_car_lbx_[1] = { 0.0 };
+static const double kinematic_car_ubx_[1] = { 0.0 };
 
 #define KINEMATIC_CAR_FN(f) { f, f##_work, f##_sparsity_out }
 
@@ -50,12 +57,19 @@ kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt)
     nh_function lg = KINEMATIC_CAR_FN(kinematic_car_l_grad), Fj = KINEMATIC_CAR_FN(kinematic_car_F_jac);
     nh_function hs = KINEMATIC_CAR_FN(kinematic_car_stage_hess), xd = KINEMATIC_CAR_FN(kinematic_car_xdot);
     nh_function rg = KINEMATIC_CAR_FN(kinematic_car_regularity);
+    nh_function ch = KINEMATIC_CAR_FN(kinematic_car_chart), ci = KINEMATIC_CAR_FN(kinematic_car_chart_inv);
+    nh_function pc = KINEMATIC_CAR_FN(kinematic_car_path), pj = KINEMATIC_CAR_FN(kinematic_car_path_jac);
+    nh_function ph = KINEMATIC_CAR_FN(kinematic_car_path_hess), dm = KINEMATIC_CAR_FN(kinematic_car_domain);
     kinematic_car_handle *h;
     if (!kinematic_car_nh_options_(opt, &no)) return NULL;
     m.nx = KINEMATIC_CAR_NX; m.nu = KINEMATIC_CAR_NU; m.H = KINEMATIC_CAR_H; m.dt = KINEMATIC_CAR_DT;
     m.lbu = kinematic_car_lbu_; m.ubu = kinematic_car_ubu_; m.setpoint = kinematic_car_setpoint_;
     m.input_weights = kinematic_car_r_; m.input_exponents = kinematic_car_f_;
+    m.r_deg = kinematic_car_r_deg_; m.s_deg = kinematic_car_s_deg_; m.degree = 12.0;
+    m.nc = 0; m.bounded = kinematic_car_bounded_; m.lbx = kinematic_car_lbx_; m.ubx = kinematic_car_ubx_;
+    m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
+    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
     m.runtime_setpoint = KINEMATIC_CAR_RUNTIME_SETPOINT;
     h = (kinematic_car_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
@@ -121,8 +135,8 @@ const char *kinematic_car_status_name(int status)
 {
     static const char *const names[] = {"ok", "acceptable", "max_iter", "timeout",
                                          "solver_failure", "invalid_input", "no_memory",
-                                         "invalid_setpoint"};
-    return status >= 0 && status <= 7 ? names[status] : "unknown";
+                                         "invalid_setpoint", "state_out_of_bounds"};
+    return status >= 0 && status <= 8 ? names[status] : "unknown";
 }
 
 void kinematic_car_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next)

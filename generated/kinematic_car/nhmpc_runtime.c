@@ -12,6 +12,7 @@ typedef struct {
     nh_options opt;
     int nb, n, ncon, nnz_jac, nnz_hess;
     IpoptProblem prob;
+    double *xl, *xu, *gl, *gu;  /* NLP bounds of this solve (u bounds scaled by rho^-s) */
     /* CasADi work buffers (sized for the largest stage function) */
     const double **arg;
     double **res;
@@ -22,16 +23,21 @@ typedef struct {
     double *w, *mg, *ml, *mu;
     /* shifted warm start guess (also the fallback plan) */
     double *gw, *gmg, *gml, *gmu;
+    double *sw;               /* the shifted plan in the previous scale (exact fallback input) */
     /* last accepted solution */
     double *pw, *pmg, *pml, *pmu;
     /* retry bookkeeping */
     double *bw, *bmg, *bml, *bmu;
     int have_prev;
     int plan_valid;           /* the stored plan comes from an accepted (converged) solve */
-    double scale_prev;
+    double scale_prev, rho_prev;
     /* per-solve data passed to the callbacks through user_data */
-    double *x0;
-    double *d;                /* the setpoint (fixed, or set at run time) */
+    double *x0;               /* z_hat of the measured state (not a variable) */
+    double *xi0;              /* the measured deviation x - d */
+    double *p;                /* [d; rho]: the last argument of every stage function */
+    double *d;                /* = p: the setpoint (fixed, or set at run time) */
+    double rho;               /* this solve's scale */
+    double *aux;              /* 2 nx scratch (set_setpoint) */
     double det_nominal;       /* |det A^T| at the built-in setpoint (regularity reference) */
     double scale;
     double t_start;
@@ -60,7 +66,7 @@ static int nh_call(nh_solver *s, const nh_function *f, const double *a0, const d
                    const double *a2, const double *a3, double *r0, double *r1)
 {
     s->arg[0] = a0; s->arg[1] = a1; s->arg[2] = a2; s->arg[3] = a3;
-    s->arg[4] = s->d;   /* the setpoint: last input of the hessian (l, l_grad take it as a2) */
+    s->arg[4] = s->p;   /* [d; rho]: last input of the hessian (the others take it as a2) */
     s->res[0] = r0; s->res[1] = r1;
     return f->eval(s->arg, s->res, s->iw, s->cw, 0);
 }
@@ -78,6 +84,15 @@ static const double *nh_xk(const nh_solver *s, const double *w, int k)
 
 static int nh_xoff(const nh_solver *s, int k) { return (k - 1) * s->nb + s->m.nu; }
 
+/* lambda^e for the integer dilation degrees */
+static double nh_powi(double v, int e)
+{
+    double r = 1.0;
+    int i;
+    for (i = 0; i < e; ++i) r *= v;
+    return r;
+}
+
 /* ---------------------------------------------------------------------- Ipopt callbacks */
 static Bool nh_eval_f(Index n, Number *w, Bool new_x, Number *obj, UserDataPtr ud)
 {
@@ -86,7 +101,7 @@ static Bool nh_eval_f(Index n, Number *w, Bool new_x, Number *obj, UserDataPtr u
     int k;
     (void)n; (void)new_x;
     for (k = 0; k < s->m.H; ++k) {
-        if (nh_call(s, &s->m.l, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, &lk, NULL)) return FALSE;
+        if (nh_call(s, &s->m.l, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, &lk, NULL)) return FALSE;
         acc += lk;
     }
     *obj = acc / s->scale;
@@ -100,7 +115,7 @@ static Bool nh_eval_grad_f(Index n, Number *w, Bool new_x, Number *grad, UserDat
     (void)new_x;
     memset(grad, 0, (size_t)n * sizeof(double));
     for (k = 0; k < s->m.H; ++k) {
-        if (nh_call(s, &s->m.l_grad, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, s->tmp, NULL))
+        if (nh_call(s, &s->m.l_grad, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->tmp, NULL))
             return FALSE;
         for (i = 0; i < nu; ++i) grad[k * s->nb + i] += s->tmp[nx + i] / s->scale;
         if (k > 0)
@@ -112,29 +127,34 @@ static Bool nh_eval_grad_f(Index n, Number *w, Bool new_x, Number *grad, UserDat
 static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDataPtr ud)
 {
     nh_solver *s = (nh_solver *)ud;
-    int k, i, nx = s->m.nx;
+    int k, i, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
     (void)n; (void)new_x; (void)m;
-    for (k = 0; k < s->m.H; ++k) {
+    for (k = 0; k < H; ++k) {
         const double *xn = w + k * s->nb + s->m.nu;
-        if (nh_call(s, &s->m.F, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, s->tmp, NULL))
+        if (nh_call(s, &s->m.F, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->tmp, NULL))
             return FALSE;
         for (i = 0; i < nx; ++i) g[k * nx + i] = xn[i] - s->tmp[i];
+        /* path constraints c(x_{k+1}) on the bounded states (state_bounds) */
+        if (nc > 0 && nh_call(s, &s->m.path, xn, s->p, NULL, NULL, g + H * nx + k * nc, NULL))
+            return FALSE;
     }
     return TRUE;
 }
 
-/* g_k = x_{k+1} - F(x_k, u_k): blocks -F_x (k >= 1), -F_u, +I; patterns from F_jac's CCS */
+/* g_k = x_{k+1} - F(x_k, u_k): blocks -F_x (k >= 1), -F_u, +I; patterns from F_jac's CCS;
+ * then the path rows c(x_{k+1}) with path_jac's pattern */
 static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, Index *iRow,
                           Index *jCol, Number *values, UserDataPtr ud)
 {
     nh_solver *s = (nh_solver *)ud;
     const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
-    int nx = s->m.nx, nu = s->m.nu, k, c, p, i, e = 0;
+    const int *spc = s->m.path_jac.sparsity_out(0);
+    int nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H, k, c, p, i, e = 0;
     double *vx = s->tmp, *vu = s->tmp + nh_nnz(spx);
     (void)n; (void)new_x; (void)m; (void)nele;
-    for (k = 0; k < s->m.H; ++k) {
+    for (k = 0; k < H; ++k) {
         if (values != NULL &&
-            nh_call(s, &s->m.F_jac, nh_xk(s, w, k), w + k * s->nb, s->d, NULL, vx, vu))
+            nh_call(s, &s->m.F_jac, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, vx, vu))
             return FALSE;
         if (k > 0)
             for (c = 0; c < spx[1]; ++c)
@@ -152,22 +172,34 @@ static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, I
             else { iRow[e] = k * nx + i; jCol[e] = k * s->nb + nu + i; }
         }
     }
+    if (nc > 0)
+        for (k = 1; k <= H; ++k) {
+            if (values != NULL &&
+                nh_call(s, &s->m.path_jac, w + nh_xoff(s, k), s->p, NULL, NULL, vx, NULL))
+                return FALSE;
+            for (c = 0; c < spc[1]; ++c)
+                for (p = spc[2 + c]; p < spc[3 + c]; ++p, ++e) {
+                    if (values) values[e] = vx[p];
+                    else { iRow[e] = H * nx + (k - 1) * nc + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
+                }
+        }
     return TRUE;
 }
 
 /* stage-wise exact Hessian of the Lagrangian; local [x_k; u_k] maps monotonically onto
  * global indices, so the local lower triangle is the global lower triangle.
- * x_0 is not a variable: stage 0 drops all entries in x columns. */
+ * x_0 is not a variable: stage 0 drops all entries in x columns.  The path constraints
+ * add nu_c^T c''(x_k) for k = 1..H as separate entries (Ipopt sums duplicates). */
 static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m, Number *lambda,
                       Bool new_lambda, Index nele, Index *iRow, Index *jCol, Number *values,
                       UserDataPtr ud)
 {
     nh_solver *s = (nh_solver *)ud;
-    const int *sp = s->m.hess.sparsity_out(0);
-    int nx = s->m.nx, ncol = sp[1], k, c, p, e = 0;
+    const int *sp = s->m.hess.sparsity_out(0), *spc = s->m.path_hess.sparsity_out(0);
+    int nx = s->m.nx, nc = s->m.nc, H = s->m.H, ncol = sp[1], k, c, p, e = 0;
     double sigma = obj_factor / s->scale;
     (void)n; (void)new_x; (void)m; (void)new_lambda; (void)nele;
-    for (k = 0; k < s->m.H; ++k) {
+    for (k = 0; k < H; ++k) {
         if (values != NULL &&
             nh_call(s, &s->m.hess, nh_xk(s, w, k), w + k * s->nb, lambda + k * nx, &sigma,
                     s->tmp, NULL))
@@ -182,6 +214,18 @@ static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m
                 }
             }
     }
+    if (nc > 0)
+        for (k = 1; k <= H; ++k) {
+            if (values != NULL &&
+                nh_call(s, &s->m.path_hess, w + nh_xoff(s, k), lambda + H * nx + (k - 1) * nc,
+                        s->p, NULL, s->tmp, NULL))
+                return FALSE;
+            for (c = 0; c < spc[1]; ++c)
+                for (p = spc[2 + c]; p < spc[3 + c]; ++p, ++e) {
+                    if (values) values[e] = s->tmp[p];
+                    else { iRow[e] = nh_xoff(s, k) + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
+                }
+        }
     return TRUE;
 }
 
@@ -208,10 +252,11 @@ static void nh_destroy(nh_solver *s)
     if (s->prob) FreeIpoptProblem(s->prob);
     free((void *)s->arg); free(s->res); free(s->iw); free(s->cw); free(s->tmp); free(s->tmp2);
     free(s->w); free(s->mg); free(s->ml); free(s->mu);
-    free(s->gw); free(s->gmg); free(s->gml); free(s->gmu);
+    free(s->gw); free(s->gmg); free(s->gml); free(s->gmu); free(s->sw);
     free(s->pw); free(s->pmg); free(s->pml); free(s->pmu);
     free(s->bw); free(s->bmg); free(s->bml); free(s->bmu);
-    free(s->x0); free(s->d);
+    free(s->xl); free(s->xu); free(s->gl); free(s->gu);
+    free(s->x0); free(s->xi0); free(s->p); free(s->aux);
     free(s);
 }
 
@@ -230,20 +275,55 @@ static void nh_set_static_options(nh_solver *s)
     AddIpoptIntOption(s->prob, "print_level", s->opt.print_level);
     AddIpoptStrOption(s->prob, "sb", "yes");
     AddIpoptStrOption(s->prob, "hessian_approximation", "exact");
+    /* the NLP is scaled by construction (dilation, nhmpc_runtime.h) */
+    AddIpoptStrOption(s->prob, "nlp_scaling_method", "none");
+}
+
+/* (Re)creates the Ipopt problem with this solve's bounds: in the scaled variables the
+ * input bounds are lbu/rho^s, ubu/rho^s (Ipopt's C interface copies bounds at creation). */
+static int nh_make_problem(nh_solver *s)
+{
+    int k, i, j, nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H;
+    for (k = 0; k < H; ++k) {
+        for (j = 0; j < nu; ++j) {
+            double f = nh_powi(s->rho, s->m.s_deg[j]);
+            s->xl[k * s->nb + j] = s->m.lbu[j] / f;
+            s->xu[k * s->nb + j] = s->m.ubu[j] / f;
+        }
+        for (i = 0; i < nx; ++i) {
+            s->xl[k * s->nb + nu + i] = -1e20;
+            s->xu[k * s->nb + nu + i] = 1e20;
+        }
+        for (i = 0; i < nx; ++i) s->gl[k * nx + i] = s->gu[k * nx + i] = 0.0;
+        for (i = 0; i < nc; ++i) {
+            s->gl[H * nx + k * nc + i] = s->m.lbx[i];
+            s->gu[H * nx + k * nc + i] = s->m.ubx[i];
+        }
+    }
+    if (s->prob) FreeIpoptProblem(s->prob);
+    s->prob = CreateIpoptProblem(s->n, s->xl, s->xu, s->ncon, s->gl, s->gu, s->nnz_jac,
+                                 s->nnz_hess, 0, nh_eval_f, nh_eval_g, nh_eval_grad_f,
+                                 nh_eval_jac_g, nh_eval_h);
+    if (s->prob == NULL) return 0;
+    SetIntermediateCallback(s->prob, nh_intermediate);
+    nh_set_static_options(s);
+    return 1;
 }
 
 static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
 {
-    nh_function *fs[7];
+    nh_function *fs[13];
     nh_solver *s = (nh_solver *)calloc(1, sizeof(nh_solver));
-    int sz_arg = 5, sz_res = 2, sz_iw = 1, sz_w = 1, i, k, ntmp;
-    double *xl = NULL, *xu = NULL, *gb = NULL;
+    int sz_arg = 5, sz_res = 2, sz_iw = 1, sz_w = 1, i, ntmp, nx, nc, H;
     if (s == NULL) return NULL;
     s->m = *model;
     s->opt = *opt;
+    nx = s->m.nx; nc = s->m.nc; H = s->m.H;
     fs[0] = &s->m.F; fs[1] = &s->m.l; fs[2] = &s->m.l_grad;
     fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot; fs[6] = &s->m.regularity;
-    for (i = 0; i < 7; ++i) {
+    fs[7] = &s->m.chart; fs[8] = &s->m.chart_inv; fs[9] = &s->m.path; fs[10] = &s->m.path_jac;
+    fs[11] = &s->m.path_hess; fs[12] = &s->m.domain;
+    for (i = 0; i < 13; ++i) {
         int a = 0, r = 0, iw = 0, w = 0;
         fs[i]->work(&a, &r, &iw, &w);
         if (a > sz_arg) sz_arg = a;
@@ -254,54 +334,45 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
     {
         const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
         const int *sph = s->m.hess.sparsity_out(0);
+        const int *spc = s->m.path_jac.sparsity_out(0), *spch = s->m.path_hess.sparsity_out(0);
         int nh = nh_nnz(sph), nh0 = 0, c;
-        for (c = s->m.nx; c < sph[1]; ++c) nh0 += sph[3 + c] - sph[2 + c];
-        s->nnz_jac = s->m.H * (nh_nnz(spu) + s->m.nx) + (s->m.H - 1) * nh_nnz(spx);
-        s->nnz_hess = (s->m.H - 1) * nh + nh0;
+        for (c = nx; c < sph[1]; ++c) nh0 += sph[3 + c] - sph[2 + c];
+        s->nnz_jac = H * (nh_nnz(spu) + nx) + (H - 1) * nh_nnz(spx) + (nc > 0 ? H * nh_nnz(spc) : 0);
+        s->nnz_hess = (H - 1) * nh + nh0 + (nc > 0 ? H * nh_nnz(spch) : 0);
         ntmp = nh_nnz(spx) + nh_nnz(spu);
         if (nh > ntmp) ntmp = nh;
-        if (s->m.nx + s->m.nu > ntmp) ntmp = s->m.nx + s->m.nu;
+        if (nh_nnz(spc) > ntmp) ntmp = nh_nnz(spc);
+        if (nh_nnz(spch) > ntmp) ntmp = nh_nnz(spch);
+        if (nx + s->m.nu > ntmp) ntmp = nx + s->m.nu;
+        if (s->m.nd > ntmp) ntmp = s->m.nd;
     }
-    s->nb = s->m.nu + s->m.nx;
-    s->n = s->m.H * s->nb;
-    s->ncon = s->m.H * s->m.nx;
+    s->nb = s->m.nu + nx;
+    s->n = H * s->nb;
+    s->ncon = H * (nx + nc);
 #define NH_ALLOC(p, cnt) if (((p) = calloc((size_t)(cnt), sizeof(*(p)))) == NULL) goto fail
     NH_ALLOC(s->arg, sz_arg); NH_ALLOC(s->res, sz_res); NH_ALLOC(s->iw, sz_iw);
     NH_ALLOC(s->cw, sz_w); NH_ALLOC(s->tmp, ntmp); NH_ALLOC(s->tmp2, ntmp);
     NH_ALLOC(s->w, s->n); NH_ALLOC(s->mg, s->ncon); NH_ALLOC(s->ml, s->n); NH_ALLOC(s->mu, s->n);
     NH_ALLOC(s->gw, s->n); NH_ALLOC(s->gmg, s->ncon); NH_ALLOC(s->gml, s->n); NH_ALLOC(s->gmu, s->n);
+    NH_ALLOC(s->sw, s->n);
     NH_ALLOC(s->pw, s->n); NH_ALLOC(s->pmg, s->ncon); NH_ALLOC(s->pml, s->n); NH_ALLOC(s->pmu, s->n);
     NH_ALLOC(s->bw, s->n); NH_ALLOC(s->bmg, s->ncon); NH_ALLOC(s->bml, s->n); NH_ALLOC(s->bmu, s->n);
-    NH_ALLOC(s->x0, s->m.nx); NH_ALLOC(s->d, s->m.nx);
-    NH_ALLOC(xl, s->n); NH_ALLOC(xu, s->n); NH_ALLOC(gb, s->ncon);
+    NH_ALLOC(s->xl, s->n); NH_ALLOC(s->xu, s->n); NH_ALLOC(s->gl, s->ncon); NH_ALLOC(s->gu, s->ncon);
+    NH_ALLOC(s->x0, nx); NH_ALLOC(s->xi0, nx); NH_ALLOC(s->p, nx + 1); NH_ALLOC(s->aux, 2 * nx);
 #undef NH_ALLOC
-    for (k = 0; k < s->m.H; ++k) {
-        for (i = 0; i < s->m.nu; ++i) {
-            xl[k * s->nb + i] = s->m.lbu[i];
-            xu[k * s->nb + i] = s->m.ubu[i];
-        }
-        for (i = 0; i < s->m.nx; ++i) {
-            xl[k * s->nb + s->m.nu + i] = -1e20;
-            xu[k * s->nb + s->m.nu + i] = 1e20;
-        }
-    }
-    s->prob = CreateIpoptProblem(s->n, xl, xu, s->ncon, gb, gb, s->nnz_jac, s->nnz_hess, 0,
-                                 nh_eval_f, nh_eval_g, nh_eval_grad_f, nh_eval_jac_g, nh_eval_h);
-    free(xl); free(xu); free(gb);
-    xl = xu = gb = NULL;
-    if (s->prob == NULL) goto fail;
-    SetIntermediateCallback(s->prob, nh_intermediate);
-    nh_set_static_options(s);
-    memcpy(s->d, s->m.setpoint, (size_t)s->m.nx * sizeof(double));
+    s->d = s->p;
+    memcpy(s->d, s->m.setpoint, (size_t)nx * sizeof(double));
+    s->rho = s->p[nx] = 1.0;
+    s->rho_prev = 1.0;
+    if (!nh_make_problem(s)) goto fail;
     s->det_nominal = fabs(nh_regularity(s, s->d));
     return s;
 fail:
-    free(xl); free(xu); free(gb);
     nh_destroy(s);
     return NULL;
 }
 
-/* ---------------------------------------------------------------------- setpoint */
+/* ---------------------------------------------------------------------- setpoint, domain */
 static double nh_regularity(nh_solver *s, const double *d)
 {
     double det = NAN;
@@ -309,27 +380,60 @@ static double nh_regularity(nh_solver *s, const double *d)
     return det;
 }
 
-/* A run-time setpoint must be finite and regular: |det A^T(d)| >= NH_REGULAR_TOL |det A^T(d_0)|
- * (the adapted frame stays a basis); a fixed-setpoint controller accepts only its own d.
- * The warm start is kept: the previous plan stays dynamically feasible. */
+/* x inside the vehicle's domain (domain.py): every margin > NH_DOMAIN_TOL */
+static int nh_in_domain(nh_solver *s, const double *x)
+{
+    int i;
+    if (nh_call(s, &s->m.domain, x, NULL, NULL, NULL, s->tmp2, NULL)) return 0;
+    for (i = 0; i < s->m.nd; ++i)
+        if (!(s->tmp2[i] > NH_DOMAIN_TOL)) return 0;
+    return 1;
+}
+
+/* x inside state_bounds (the bounded states only) */
+static int nh_in_bounds(const nh_solver *s, const double *x, int strict)
+{
+    int i;
+    for (i = 0; i < s->m.nc; ++i) {
+        double v = x[s->m.bounded[i]];
+        if (strict ? !(v > s->m.lbx[i] && v < s->m.ubx[i]) : !(v >= s->m.lbx[i] && v <= s->m.ubx[i]))
+            return 0;
+    }
+    return 1;
+}
+
+/* A run-time setpoint must be finite, inside the domain and the state bounds, and regular:
+ * |det A^T(d)| >= NH_REGULAR_TOL |det A^T(d_0)| and finite (the adapted frame stays a basis);
+ * a fixed-setpoint controller accepts only its own d.  The warm start is kept: the stored
+ * plan is re-expressed in the privileged coordinates of the new setpoint. */
 static int nh_set_setpoint(nh_solver *s, const double *d)
 {
-    int i, k;
-    double det;
+    int i, k, nx = s->m.nx, nu = s->m.nu;
+    double det, *dold = s->aux, *xi = s->aux + s->m.nx, rho = s->p[s->m.nx];
     if (d == NULL) return NH_INVALID_SETPOINT;
-    for (i = 0; i < s->m.nx; ++i)
+    for (i = 0; i < nx; ++i)
         if (!isfinite(d[i]) || fabs(d[i]) > NH_MAX_ABS_STATE) return NH_INVALID_SETPOINT;
     if (!s->m.runtime_setpoint) {
-        for (i = 0; i < s->m.nx; ++i)
+        for (i = 0; i < nx; ++i)
             if (d[i] != s->m.setpoint[i]) return NH_INVALID_SETPOINT;
         return NH_OK;
     }
+    if (!nh_in_domain(s, d) || !nh_in_bounds(s, d, 1)) return NH_INVALID_SETPOINT;
     det = nh_regularity(s, d);
-    if (!(fabs(det) >= NH_REGULAR_TOL * s->det_nominal)) return NH_INVALID_SETPOINT;
-    /* keep the stored plan's absolute states: xi_new = xi_old + d_old - d_new */
-    for (k = 0; k < s->m.H; ++k)
-        for (i = 0; i < s->m.nx; ++i) s->pw[k * s->nb + s->m.nu + i] += s->d[i] - d[i];
-    memcpy(s->d, d, (size_t)s->m.nx * sizeof(double));
+    if (!(isfinite(det) && fabs(det) >= NH_REGULAR_TOL * s->det_nominal)) return NH_INVALID_SETPOINT;
+    /* the stored plan (scale rho_prev): absolute states kept, coordinates of the new d */
+    memcpy(dold, s->d, (size_t)nx * sizeof(double));
+    s->p[nx] = s->rho_prev;
+    for (k = 0; k < s->m.H; ++k) {
+        double *zk = s->pw + k * s->nb + nu;
+        memcpy(s->d, dold, (size_t)nx * sizeof(double));
+        nh_call(s, &s->m.chart_inv, zk, s->p, NULL, NULL, xi, NULL);
+        for (i = 0; i < nx; ++i) xi[i] += dold[i] - d[i];
+        memcpy(s->d, d, (size_t)nx * sizeof(double));
+        nh_call(s, &s->m.chart, xi, s->p, NULL, NULL, zk, NULL);
+    }
+    memcpy(s->d, d, (size_t)nx * sizeof(double));
+    s->p[nx] = rho;
     return NH_OK;
 }
 
@@ -337,7 +441,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
 static double nh_stage_cost(nh_solver *s, const double *x, const double *u)
 {
     double v = 0.0;
-    if (nh_call(s, &s->m.l, x, u, s->d, NULL, &v, NULL)) return NAN;
+    if (nh_call(s, &s->m.l, x, u, s->p, NULL, &v, NULL)) return NAN;
     return v;
 }
 
@@ -345,21 +449,21 @@ static double nh_stage_cost(nh_solver *s, const double *x, const double *u)
  * the phase; u = 0 is a KKT point of the tailored OCP at many states), x by forward
  * simulation of that guess through F.  The amplitude of input j balances its cost
  * r_j |u_j|^f_j against the cost of standing still, l(x0, 0) (eq:MPC_cost), capped
- * at 30% of the bound, so the guess shrinks with the state like the optimal inputs do. */
+ * at 30% of the bound, in the scaled variables (so it is O(1) at every scale). */
 static void nh_cold_guess(nh_solver *s, int variant, double l0)
 {
     int k, j, nu = s->m.nu, nx = s->m.nx;
     for (k = 0; k < s->m.H; ++k) {
         double *uk = s->w + k * s->nb;
         for (j = 0; j < nu; ++j) {
-            double bound = s->m.ubu[j] < -s->m.lbu[j] ? s->m.ubu[j] : -s->m.lbu[j];
+            double bound = s->xu[j] < -s->xl[j] ? s->xu[j] : -s->xl[j];
             double a = pow(l0 / (s->m.dt * s->m.input_weights[j]), 1.0 / s->m.input_exponents[j]);
             double ph = 6.283185307179586 * (double)k / (double)s->m.H;
             if (!(a < 0.3 * bound)) a = 0.3 * bound;
             uk[j] = s->opt.zero_initial_guess ? 0.0
                   : a * cos((double)(j + 1) * ph + 1.3 * (double)j + 2.1 * (double)variant);
         }
-        nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->d, NULL, s->w + k * s->nb + nu, NULL);
+        nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->p, NULL, s->w + k * s->nb + nu, NULL);
         for (j = 0; j < nx; ++j)
             if (!isfinite(s->w[k * s->nb + nu + j])) s->w[k * s->nb + nu + j] = s->x0[j];
     }
@@ -369,26 +473,57 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0)
 }
 
 /* shift the last accepted solution by one interval; the appended input is 0 (driftless:
- * the state then stays put), multipliers rescaled to the new objective scale. */
+ * the state then stays put).  The stored plan is in the scale rho_prev: primal variables
+ * are re-dilated, z_hat_i *= (rho_prev/rho)^r_i, u_hat_j *= (rho_prev/rho)^s_j, and the
+ * multipliers follow from the unscaled ones (lambda_i = lambda_hat_i scale rho^(degree-r_i)). */
 static void nh_shift_guess(nh_solver *s)
 {
-    int k, i, nb = s->nb, nu = s->m.nu, nx = s->m.nx, H = s->m.H;
-    double r = s->scale_prev / s->scale;
+    int k, i, nb = s->nb, nu = s->m.nu, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
+    double q = s->rho_prev / s->rho, sr = s->scale_prev / s->scale;
+    double fu[64], fz[64], lz[64], lu[64], lc;
+    int nfu = nu < 64 ? nu : 64, nfz = nx < 64 ? nx : 64;
+    for (i = 0; i < nfu; ++i) {
+        fu[i] = pow(q, (double)s->m.s_deg[i]);
+        lu[i] = sr * pow(q, s->m.degree - (double)s->m.s_deg[i]);
+    }
+    for (i = 0; i < nfz; ++i) {
+        fz[i] = pow(q, (double)s->m.r_deg[i]);
+        lz[i] = sr * pow(q, s->m.degree - (double)s->m.r_deg[i]);
+    }
+    lc = sr * pow(q, s->m.degree);
     for (k = 0; k < H; ++k) {
         int src = k + 1 < H ? k + 1 : H - 1;
         for (i = 0; i < nb; ++i) {
-            s->gw[k * nb + i] = s->pw[src * nb + i];
-            s->gml[k * nb + i] = s->pml[src * nb + i] * r;
-            s->gmu[k * nb + i] = s->pmu[src * nb + i] * r;
+            double f = i < nu ? fu[i] : fz[i - nu], l = i < nu ? lu[i] : 0.0;
+            s->sw[k * nb + i] = s->pw[src * nb + i];
+            s->gw[k * nb + i] = s->pw[src * nb + i] * f;
+            s->gml[k * nb + i] = s->pml[src * nb + i] * l;
+            s->gmu[k * nb + i] = s->pmu[src * nb + i] * l;
         }
-        for (i = 0; i < nx; ++i) s->gmg[k * nx + i] = s->pmg[src * nx + i] * r;
+        for (i = 0; i < nx; ++i) s->gmg[k * nx + i] = s->pmg[src * nx + i] * lz[i];
+        for (i = 0; i < nc; ++i) s->gmg[H * nx + k * nc + i] = s->pmg[H * nx + src * nc + i] * lc;
     }
-    for (i = 0; i < nu; ++i) {
-        double lo = s->m.lbu[i], hi = s->m.ubu[i];
-        s->gw[(H - 1) * nb + i] = nh_clip(0.0, lo, hi);
+    for (i = 0; i < nu; ++i)
+        s->gw[(H - 1) * nb + i] = s->sw[(H - 1) * nb + i] = nh_clip(0.0, s->xl[i], s->xu[i]);
+    for (i = 0; i < nx; ++i) {  /* x_H = F(x_{H-1}, 0) = x_{H-1} */
+        s->gw[(H - 1) * nb + nu + i] = H > 1 ? s->gw[(H - 2) * nb + nu + i] : s->x0[i];
+        s->sw[(H - 1) * nb + nu + i] = H > 1 ? s->sw[(H - 2) * nb + nu + i] : s->x0[i] / fz[i];
     }
-    for (i = 0; i < nx; ++i)  /* x_H = F(x_{H-1}, 0) = x_{H-1} */
-        s->gw[(H - 1) * nb + nu + i] = H > 1 ? s->pw[(H - 1) * nb + nu + i] : s->x0[i];
+}
+
+/* the stored plan and multipliers shifted by one interval in place, in their own scale
+ * (after a fallback: applying it again gives exactly the next stored input) */
+static void nh_shift_stored(nh_solver *s)
+{
+    int k, nb = s->nb, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
+    memcpy(s->pw, s->sw, (size_t)s->n * sizeof(double));
+    for (k = 0; k + 1 < H; ++k) {
+        memmove(s->pml + k * nb, s->pml + (k + 1) * nb, (size_t)nb * sizeof(double));
+        memmove(s->pmu + k * nb, s->pmu + (k + 1) * nb, (size_t)nb * sizeof(double));
+        memmove(s->pmg + k * nx, s->pmg + (k + 1) * nx, (size_t)nx * sizeof(double));
+        if (nc > 0)
+            memmove(s->pmg + H * nx + k * nc, s->pmg + H * nx + (k + 1) * nc, (size_t)nc * sizeof(double));
+    }
 }
 
 static int nh_run_ipopt(nh_solver *s, int warm, double *obj)
@@ -431,27 +566,73 @@ static int nh_plan_is_zero(const nh_solver *s)
     int k, j;
     for (k = 0; k < s->m.H; ++k)
         for (j = 0; j < s->m.nu; ++j)
-            if (fabs(s->w[k * s->nb + j]) > 1e-9 * (s->m.ubu[j] - s->m.lbu[j])) return 0;
+            if (fabs(s->w[k * s->nb + j]) > NH_ZERO_PLAN) return 0;
     return 1;
+}
+
+/* u = rho^s u_hat_0 (clipped); the plan in original units: u_k = rho^s u_hat_k,
+ * x_k = d + xi(z_hat_k) (the exact inverse chart) */
+static void nh_fill_result_at(nh_solver *s, const double *w, double *u, nh_result *res, double rho)
+{
+    int k, i, nx = s->m.nx, nu = s->m.nu;
+    for (i = 0; i < nu; ++i) {
+        double v = w[i] * nh_powi(rho, s->m.s_deg[i]);
+        u[i] = nh_clip(isfinite(v) ? v : 0.0, s->m.lbu[i], s->m.ubu[i]);
+    }
+    if (res == NULL) return;
+    if (res->plan_u)
+        for (k = 0; k < s->m.H; ++k)
+            for (i = 0; i < nu; ++i) res->plan_u[k * nu + i] = w[k * s->nb + i] * nh_powi(rho, s->m.s_deg[i]);
+    if (res->plan_x)
+        for (k = 0; k <= s->m.H; ++k) {
+            double *xk = res->plan_x + k * nx;
+            if (k == 0) memcpy(xk, s->xi0, (size_t)nx * sizeof(double));
+            else nh_call(s, &s->m.chart_inv, nh_xk(s, w, k), s->p, NULL, NULL, xk, NULL);
+            for (i = 0; i < nx; ++i) xk[i] += s->d[i];
+        }
 }
 
 static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *res)
 {
-    int k, i, nx = s->m.nx, nu = s->m.nu;
-    for (i = 0; i < nu; ++i) u[i] = nh_clip(isfinite(w[i]) ? w[i] : 0.0, s->m.lbu[i], s->m.ubu[i]);
-    if (res == NULL) return;
-    if (res->plan_u)
-        for (k = 0; k < s->m.H; ++k)
-            for (i = 0; i < nu; ++i) res->plan_u[k * nu + i] = w[k * s->nb + i];
-    if (res->plan_x)   /* absolute states x = d + xi */
-        for (k = 0; k <= s->m.H; ++k)
-            for (i = 0; i < nx; ++i) res->plan_x[k * nx + i] = s->d[i] + nh_xk(s, w, k)[i];
+    nh_fill_result_at(s, w, u, res, s->rho);
+}
+
+/* the scale of this solve from the measured deviation (see nhmpc_runtime.h); 0 at d */
+static double nh_choose_rho(nh_solver *s)
+{
+    int i, nx = s->m.nx;
+    double rmax = 0.0;
+    s->p[nx] = 1.0;
+    nh_call(s, &s->m.chart, s->xi0, s->p, NULL, NULL, s->x0, NULL);   /* z itself */
+    for (i = 0; i < nx; ++i) {
+        double v = pow(fabs(s->x0[i]), 1.0 / (double)s->m.r_deg[i]);
+        if (!isfinite(v)) return NAN;
+        if (v > rmax) rmax = v;
+    }
+    if (!(rmax >= NH_TINY_RHO)) return 0.0;
+    return rmax;
+}
+
+static void nh_zero_result(nh_solver *s, double *u, nh_result *res, int status)
+{
+    int i, k, nx = s->m.nx, nu = s->m.nu;
+    for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
+    res->status = status;
+    if (res->plan_u) memset(res->plan_u, 0, (size_t)(s->m.H * nu) * sizeof(double));
+    if (res->plan_x) {
+        if (status == NH_OK)   /* at the setpoint: standing still is optimal */
+            for (k = 0; k <= s->m.H; ++k)
+                for (i = 0; i < nx; ++i) res->plan_x[k * nx + i] = s->d[i] + s->xi0[i];
+        else memset(res->plan_x, 0, (size_t)((s->m.H + 1) * nx) * sizeof(double));
+    }
+    res->value = status == NH_OK ? 0.0 : NAN;
+    res->solve_ms = 1e3 * (nh_now() - s->t_start);
 }
 
 static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
-    int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev;
-    double obj = 0.0, value, l0, *zero = s->tmp2;
+    int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0;
+    double obj = 0.0, value, l0, rho, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
     s->t_start = nh_now();
@@ -459,18 +640,33 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     res->iterations = 0;
     for (i = 0; i < nx; ++i)
         if (x == NULL || !isfinite(x[i]) || fabs(x[i]) > NH_MAX_ABS_STATE) {
-            for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
-            res->status = NH_INVALID_INPUT;
-            res->value = NAN;
-            res->solve_ms = 1e3 * (nh_now() - s->t_start);
-            if (res->plan_u) memset(res->plan_u, 0, (size_t)(s->m.H * nu) * sizeof(double));
-            if (res->plan_x) memset(res->plan_x, 0, (size_t)((s->m.H + 1) * nx) * sizeof(double));
+            nh_zero_result(s, u, res, NH_INVALID_INPUT);
             return res->status;
         }
-    for (i = 0; i < nx; ++i) s->x0[i] = x[i] - s->d[i];   /* the NLP works in xi = x - d */
+    if (!nh_in_domain(s, x)) {                /* G(x) singular: no prediction possible */
+        nh_zero_result(s, u, res, NH_INVALID_INPUT);
+        return res->status;
+    }
+    if (!nh_in_bounds(s, x, 0)) {
+        nh_zero_result(s, u, res, NH_STATE_OUT_OF_BOUNDS);
+        return res->status;
+    }
+    for (i = 0; i < nx; ++i) s->xi0[i] = x[i] - s->d[i];   /* the NLP works in xi = x - d */
+    rho = nh_choose_rho(s);
+    if (!(rho > 0.0)) {
+        s->p[nx] = s->rho;
+        nh_zero_result(s, u, res, rho == 0.0 ? NH_OK : NH_INVALID_INPUT);
+        return res->status;
+    }
+    s->rho = s->p[nx] = rho;
+    nh_call(s, &s->m.chart, s->xi0, s->p, NULL, NULL, s->x0, NULL);   /* z_hat(x_0) */
     memset(zero, 0, (size_t)nu * sizeof(double));
-    l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;   /* cost of standing still */
+    l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;   /* cost of standing still (1 if tailored) */
     s->scale = l0 > NH_TINY_SCALE ? l0 : NH_TINY_SCALE;
+    if (!nh_make_problem(s)) {
+        nh_zero_result(s, u, res, NH_SOLVER_FAILURE);
+        return res->status;
+    }
 
     had_prev = s->have_prev;
     if (had_prev) {
@@ -482,20 +678,19 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     }
     status = nh_run_ipopt(s, s->have_prev, &obj);
     iters = s->iters;
-    value = obj * s->scale;
+    value = obj;
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
      * a perturbed non-zero start and keep the better of the two (not after a timeout:
      * the deadline has passed). */
-    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && l0 > 1e3 * NH_TINY_SCALE &&
-        nh_plan_is_zero(s)) {
+    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && nh_plan_is_zero(s)) {
         int st1 = status;
         double v1 = value;
         nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
         nh_cold_guess(s, 1, l0 / s->m.H);
         status = nh_run_ipopt(s, 0, &obj);
         iters += s->iters;
-        value = obj * s->scale;
+        value = obj;
         if (!(status <= NH_ACCEPTABLE && (st1 > NH_ACCEPTABLE || value < v1))) {
             nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 0);
             status = st1;
@@ -522,12 +717,20 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             else nh_cold_guess(s, 0, l0 / s->m.H), nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
             for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
         }
-        memcpy(s->pw, s->gw, (size_t)s->n * sizeof(double));
-        memcpy(s->pmg, s->gmg, (size_t)s->ncon * sizeof(double));
-        memcpy(s->pml, s->gml, (size_t)s->n * sizeof(double));
-        memcpy(s->pmu, s->gmu, (size_t)s->n * sizeof(double));
+        if (had_prev) {   /* the stored plan, shifted, stays in its own scale rho_prev */
+            nh_shift_stored(s);
+            keep_scale = 1;
+        } else {
+            memcpy(s->pw, s->gw, (size_t)s->n * sizeof(double));
+            memcpy(s->pmg, s->gmg, (size_t)s->ncon * sizeof(double));
+            memcpy(s->pml, s->gml, (size_t)s->n * sizeof(double));
+            memcpy(s->pmu, s->gmu, (size_t)s->n * sizeof(double));
+        }
         if (had_prev) {
-            nh_fill_result(s, s->gw, u, res);
+            /* in the previous scale: the applied input is bit for bit the stored plan's */
+            s->p[nx] = s->rho_prev;
+            nh_fill_result_at(s, s->sw, u, res, s->rho_prev);
+            s->p[nx] = s->rho;
         } else {
             double *pu = res->plan_u;
             res->plan_u = NULL;  /* report the stand-still plan */
@@ -541,11 +744,15 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         for (k = 0; k < s->m.H; ++k)
             value += had_prev ? nh_stage_cost(s, nh_xk(s, s->gw, k), s->gw + k * s->nb)
                               : nh_stage_cost(s, s->x0, zero);
+        value /= s->scale;
     }
     s->have_prev = 1;
-    s->scale_prev = s->scale;
+    if (!keep_scale) {
+        s->scale_prev = s->scale;
+        s->rho_prev = s->rho;
+    }
     res->status = status;
-    res->value = value;
+    res->value = value * s->scale * pow(s->rho, s->m.degree);   /* unscaled sum_k l dt */
     res->solve_ms = 1e3 * (nh_now() - s->t_start);
     return status;
 }

@@ -15,6 +15,13 @@ static const double one_trailer_ubu_[ONE_TRAILER_NU] = ONE_TRAILER_UBU;
 static const double one_trailer_setpoint_[ONE_TRAILER_NX] = ONE_TRAILER_SETPOINT;
 static const double one_trailer_r_[ONE_TRAILER_NU] = { 1e-08, 1e-08 };
 static const double one_trailer_f_[ONE_TRAILER_NU] = { 12.0, 12.0 };
+/* dilation degrees of the scaled privileged coordinates (scaling.py) */
+static const int one_trailer_r_deg_[ONE_TRAILER_NX] = { 1, 1, 2, 3 };
+static const int one_trailer_s_deg_[ONE_TRAILER_NU] = { 1, 1 };
+/* state_bounds: path constraints on the bounded states (none: one unused entry) */
+static const int one_trailer_bounded_[1] = { 0 };
+static const double one_trailer_lbx_[1] = { 0.0 };
+static const double one_trailer_ubx_[1] = { 0.0 };
 
 #define ONE_TRAILER_FN(f) { f, f##_work, f##_sparsity_out }
 
@@ -50,12 +57,19 @@ one_trailer_handle *one_trailer_create(const one_trailer_options *opt)
     nh_function lg = ONE_TRAILER_FN(one_trailer_l_grad), Fj = ONE_TRAILER_FN(one_trailer_F_jac);
     nh_function hs = ONE_TRAILER_FN(one_trailer_stage_hess), xd = ONE_TRAILER_FN(one_trailer_xdot);
     nh_function rg = ONE_TRAILER_FN(one_trailer_regularity);
+    nh_function ch = ONE_TRAILER_FN(one_trailer_chart), ci = ONE_TRAILER_FN(one_trailer_chart_inv);
+    nh_function pc = ONE_TRAILER_FN(one_trailer_path), pj = ONE_TRAILER_FN(one_trailer_path_jac);
+    nh_function ph = ONE_TRAILER_FN(one_trailer_path_hess), dm = ONE_TRAILER_FN(one_trailer_domain);
     one_trailer_handle *h;
     if (!one_trailer_nh_options_(opt, &no)) return NULL;
     m.nx = ONE_TRAILER_NX; m.nu = ONE_TRAILER_NU; m.H = ONE_TRAILER_H; m.dt = ONE_TRAILER_DT;
     m.lbu = one_trailer_lbu_; m.ubu = one_trailer_ubu_; m.setpoint = one_trailer_setpoint_;
     m.input_weights = one_trailer_r_; m.input_exponents = one_trailer_f_;
+    m.r_deg = one_trailer_r_deg_; m.s_deg = one_trailer_s_deg_; m.degree = 12.0;
+    m.nc = 0; m.bounded = one_trailer_bounded_; m.lbx = one_trailer_lbx_; m.ubx = one_trailer_ubx_;
+    m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
+    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
     m.runtime_setpoint = ONE_TRAILER_RUNTIME_SETPOINT;
     h = (one_trailer_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
@@ -121,8 +135,8 @@ const char *one_trailer_status_name(int status)
 {
     static const char *const names[] = {"ok", "acceptable", "max_iter", "timeout",
                                          "solver_failure", "invalid_input", "no_memory",
-                                         "invalid_setpoint"};
-    return status >= 0 && status <= 7 ? names[status] : "unknown";
+                                         "invalid_setpoint", "state_out_of_bounds"};
+    return status >= 0 && status <= 8 ? names[status] : "unknown";
 }
 
 void one_trailer_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next)

@@ -13,8 +13,15 @@ struct two_trailers_handle {
 static const double two_trailers_lbu_[TWO_TRAILERS_NU] = TWO_TRAILERS_LBU;
 static const double two_trailers_ubu_[TWO_TRAILERS_NU] = TWO_TRAILERS_UBU;
 static const double two_trailers_setpoint_[TWO_TRAILERS_NX] = TWO_TRAILERS_SETPOINT;
-static const double two_trailers_r_[TWO_TRAILERS_NU] = { 1e-09, 1e-09 };
+static const double two_trailers_r_[TWO_TRAILERS_NU] = { 1e-10, 1e-10 };
 static const double two_trailers_f_[TWO_TRAILERS_NU] = { 12.0, 12.0 };
+/* dilation degrees of the scaled privileged coordinates (scaling.py) */
+static const int two_trailers_r_deg_[TWO_TRAILERS_NX] = { 1, 1, 2, 3, 4 };
+static const int two_trailers_s_deg_[TWO_TRAILERS_NU] = { 1, 1 };
+/* state_bounds: path constraints on the bounded states (none: one unused entry) */
+static const int two_trailers_bounded_[1] = { 0 };
+static const double two_trailers_lbx_[1] = { 0.0 };
+static const double two_trailers_ubx_[1] = { 0.0 };
 
 #define TWO_TRAILERS_FN(f) { f, f##_work, f##_sparsity_out }
 
@@ -50,12 +57,19 @@ two_trailers_handle *two_trailers_create(const two_trailers_options *opt)
     nh_function lg = TWO_TRAILERS_FN(two_trailers_l_grad), Fj = TWO_TRAILERS_FN(two_trailers_F_jac);
     nh_function hs = TWO_TRAILERS_FN(two_trailers_stage_hess), xd = TWO_TRAILERS_FN(two_trailers_xdot);
     nh_function rg = TWO_TRAILERS_FN(two_trailers_regularity);
+    nh_function ch = TWO_TRAILERS_FN(two_trailers_chart), ci = TWO_TRAILERS_FN(two_trailers_chart_inv);
+    nh_function pc = TWO_TRAILERS_FN(two_trailers_path), pj = TWO_TRAILERS_FN(two_trailers_path_jac);
+    nh_function ph = TWO_TRAILERS_FN(two_trailers_path_hess), dm = TWO_TRAILERS_FN(two_trailers_domain);
     two_trailers_handle *h;
     if (!two_trailers_nh_options_(opt, &no)) return NULL;
     m.nx = TWO_TRAILERS_NX; m.nu = TWO_TRAILERS_NU; m.H = TWO_TRAILERS_H; m.dt = TWO_TRAILERS_DT;
     m.lbu = two_trailers_lbu_; m.ubu = two_trailers_ubu_; m.setpoint = two_trailers_setpoint_;
     m.input_weights = two_trailers_r_; m.input_exponents = two_trailers_f_;
+    m.r_deg = two_trailers_r_deg_; m.s_deg = two_trailers_s_deg_; m.degree = 12.0;
+    m.nc = 0; m.bounded = two_trailers_bounded_; m.lbx = two_trailers_lbx_; m.ubx = two_trailers_ubx_;
+    m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
+    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
     m.runtime_setpoint = TWO_TRAILERS_RUNTIME_SETPOINT;
     h = (two_trailers_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
@@ -121,8 +135,8 @@ const char *two_trailers_status_name(int status)
 {
     static const char *const names[] = {"ok", "acceptable", "max_iter", "timeout",
                                          "solver_failure", "invalid_input", "no_memory",
-                                         "invalid_setpoint"};
-    return status >= 0 && status <= 7 ? names[status] : "unknown";
+                                         "invalid_setpoint", "state_out_of_bounds"};
+    return status >= 0 && status <= 8 ? names[status] : "unknown";
 }
 
 void two_trailers_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next)

@@ -4,11 +4,17 @@
  * function here is static and the only exported symbols are the vehicle-prefixed
  * <name>_* wrappers.  All state lives in one nh_solver struct (no globals).
  *
- * OCP (eq:mpc_optprob_specific, discretized with zero-order hold):
- *   variables  w = [u_0, x_1, u_1, x_2, ..., u_{H-1}, x_H]   (block k = [u_k, x_{k+1}])
- *   minimize   sum_k l(x_k, u_k) / scale         (l includes dt, eq:MPC_cost)
- *   subject to g_k = x_{k+1} - F(x_k, u_k) = 0,  lbu <= u_k <= ubu,  x_0 = measured state
- *   scale = max(l(x_0, 0) * H, NH_TINY_SCALE)    (unscaled value reported)
+ * OCP (eq:mpc_optprob_specific, discretized with zero-order hold), solved in the
+ * dilation-scaled privileged coordinates of scaling.py: per solve a scale rho > 0 is taken
+ * from the measured state (a homogeneous norm of z(x_0)), and the variables are
+ *   z_hat_i = z_i / rho^{r_i},  u_hat_j = u_j / rho^{s_j}     (p = [d; rho] for the functions)
+ *   variables  w = [u_0, x_1, u_1, x_2, ..., u_{H-1}, x_H]   (block k = [u_k, x_{k+1}], hats)
+ *   minimize   sum_k l(x_k, u_k) / scale         (l includes dt and 1/rho^degree)
+ *   subject to g_k = x_{k+1} - F(x_k, u_k) = 0,  lbu/rho^s <= u_k <= ubu/rho^s,
+ *              lbx_b <= c(x_k) <= ubx_b (k = 1..H, the bounded states),  x_0 = z_hat(measured)
+ *   rho = max_i |z_i(x_0)|^(1/r_i) (so max_i |z_hat_i(x_0)| = 1), scale = H l(x_0, 0): for
+ *   the tailored cost (eq:MPC_cost is homogeneous) both depend only on the direction of
+ *   x_0 - d, not on its size.  The unscaled value sum_k l dt is reported.
  */
 #ifndef NHMPC_RUNTIME_H
 #define NHMPC_RUNTIME_H
@@ -31,7 +37,14 @@ typedef struct {
     double dt;
     const double *lbu, *ubu, *setpoint;
     const double *input_weights, *input_exponents;  /* r_j, f_j of eq:MPC_cost */
+    const int *r_deg, *s_deg; /* dilation degrees of z (nx) and u (nu) */
+    double degree;            /* of the stage cost (scaling.py): l(delta_lambda) = lambda^degree l */
+    int nc;                   /* bounded states (path constraints on x_1..x_H) */
+    const int *bounded;       /* their indices (nc) */
+    const double *lbx, *ubx;  /* their bounds (nc) */
+    int nd;                   /* domain margins (domain.py) */
     nh_function F, l, l_grad, F_jac, hess, xdot, regularity;
+    nh_function chart, chart_inv, path, path_jac, path_hess, domain;
     int runtime_setpoint;     /* 1: the cost depends on d, set with nh_set_setpoint */
 } nh_model;
 
@@ -50,12 +63,16 @@ enum {
     NH_MAX_ITER = 2,        /* iteration cap hit: fallback input applied */
     NH_TIMEOUT = 3,         /* max_time exceeded: fallback input applied */
     NH_SOLVER_FAILURE = 4,  /* any other Ipopt failure: fallback input applied */
-    NH_INVALID_INPUT = 5,   /* NaN/Inf/|x| > 1e6 in the state: u = 0 (clipped), Ipopt not called */
+    NH_INVALID_INPUT = 5,   /* NaN/Inf/|x| > 1e6 or outside the domain: u = 0 (clipped), no solve */
     NH_NO_MEMORY = 6,       /* allocation failed */
-    NH_INVALID_SETPOINT = 7 /* set_setpoint: d not finite, not regular, or != a fixed setpoint */
+    NH_INVALID_SETPOINT = 7,/* set_setpoint: d not finite, not regular, outside the domain or bounds */
+    NH_STATE_OUT_OF_BOUNDS = 8 /* the measured state violates state_bounds: u = 0, warm start kept */
 };
 
 #define NH_TINY_SCALE 1e-200
+#define NH_TINY_RHO 1e-50      /* homogeneous norm below which x counts as the setpoint */
+#define NH_DOMAIN_TOL 1e-9     /* smallest admissible domain margin (domain.py DOMAIN_TOL) */
+#define NH_ZERO_PLAN 1e-8      /* |u_hat| below which a plan counts as standing still */
 #define NH_MAX_ABS_STATE 1e6
 #define NH_REGULAR_TOL 1e-6
 

@@ -15,6 +15,13 @@ static const double unicycle_ubu_[UNICYCLE_NU] = UNICYCLE_UBU;
 static const double unicycle_setpoint_[UNICYCLE_NX] = UNICYCLE_SETPOINT;
 static const double unicycle_r_[UNICYCLE_NU] = { 0.01, 0.01 };
 static const double unicycle_f_[UNICYCLE_NU] = { 4.0, 4.0 };
+/* dilation degrees of the scaled privileged coordinates (scaling.py) */
+static const int unicycle_r_deg_[UNICYCLE_NX] = { 1, 1, 2 };
+static const int unicycle_s_deg_[UNICYCLE_NU] = { 1, 1 };
+/* state_bounds: path constraints on the bounded states (none: one unused entry) */
+static const int unicycle_bounded_[1] = { 0 };
+static const double unicycle_lbx_[1] = { 0.0 };
+static const double unicycle_ubx_[1] = { 0.0 };
 
 #define UNICYCLE_FN(f) { f, f##_work, f##_sparsity_out }
 
@@ -50,12 +57,19 @@ unicycle_handle *unicycle_create(const unicycle_options *opt)
     nh_function lg = UNICYCLE_FN(unicycle_l_grad), Fj = UNICYCLE_FN(unicycle_F_jac);
     nh_function hs = UNICYCLE_FN(unicycle_stage_hess), xd = UNICYCLE_FN(unicycle_xdot);
     nh_function rg = UNICYCLE_FN(unicycle_regularity);
+    nh_function ch = UNICYCLE_FN(unicycle_chart), ci = UNICYCLE_FN(unicycle_chart_inv);
+    nh_function pc = UNICYCLE_FN(unicycle_path), pj = UNICYCLE_FN(unicycle_path_jac);
+    nh_function ph = UNICYCLE_FN(unicycle_path_hess), dm = UNICYCLE_FN(unicycle_domain);
     unicycle_handle *h;
     if (!unicycle_nh_options_(opt, &no)) return NULL;
     m.nx = UNICYCLE_NX; m.nu = UNICYCLE_NU; m.H = UNICYCLE_H; m.dt = UNICYCLE_DT;
     m.lbu = unicycle_lbu_; m.ubu = unicycle_ubu_; m.setpoint = unicycle_setpoint_;
     m.input_weights = unicycle_r_; m.input_exponents = unicycle_f_;
+    m.r_deg = unicycle_r_deg_; m.s_deg = unicycle_s_deg_; m.degree = 4.0;
+    m.nc = 0; m.bounded = unicycle_bounded_; m.lbx = unicycle_lbx_; m.ubx = unicycle_ubx_;
+    m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
+    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
     m.runtime_setpoint = UNICYCLE_RUNTIME_SETPOINT;
     h = (unicycle_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
@@ -121,8 +135,8 @@ const char *unicycle_status_name(int status)
 {
     static const char *const names[] = {"ok", "acceptable", "max_iter", "timeout",
                                          "solver_failure", "invalid_input", "no_memory",
-                                         "invalid_setpoint"};
-    return status >= 0 && status <= 7 ? names[status] : "unknown";
+                                         "invalid_setpoint", "state_out_of_bounds"};
+    return status >= 0 && status <= 8 ? names[status] : "unknown";
 }
 
 void unicycle_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next)

@@ -31,18 +31,28 @@ extern "C" {
 /* Add prefix to internal symbols */
 #define casadi_f0 CASADI_PREFIX(f0)
 #define casadi_f1 CASADI_PREFIX(f1)
+#define casadi_f10 CASADI_PREFIX(f10)
+#define casadi_f11 CASADI_PREFIX(f11)
+#define casadi_f12 CASADI_PREFIX(f12)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
 #define casadi_f5 CASADI_PREFIX(f5)
 #define casadi_f6 CASADI_PREFIX(f6)
+#define casadi_f7 CASADI_PREFIX(f7)
+#define casadi_f8 CASADI_PREFIX(f8)
+#define casadi_f9 CASADI_PREFIX(f9)
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
+#define casadi_s10 CASADI_PREFIX(s10)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
 #define casadi_s5 CASADI_PREFIX(s5)
 #define casadi_s6 CASADI_PREFIX(s6)
+#define casadi_s7 CASADI_PREFIX(s7)
+#define casadi_s8 CASADI_PREFIX(s8)
+#define casadi_s9 CASADI_PREFIX(s9)
 #define casadi_sq CASADI_PREFIX(sq)
 
 /* Symbol visibility in DLLs */
@@ -73,221 +83,246 @@ CASADI_SYMBOL_EXPORT int unicycle_funcs_casadi_real_size(void) { return (int) si
 
 static const casadi_int casadi_s0[3] = {3, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 1, 1};
-static const casadi_int casadi_s2[3] = {1, 1, 1};
-static const casadi_int casadi_s3[3] = {5, 1, 1};
-static const casadi_int casadi_s4[11] = 
-  {3, 3, 0, 1, 2, 5, 0, 1,
-  0, 1, 2};
-static const casadi_int casadi_s5[10] = 
-  {3, 2, 0, 2, 5, 0, 1, 0,
+static const casadi_int casadi_s2[3] = {4, 1, 1};
+static const casadi_int casadi_s3[3] = {1, 1, 1};
+static const casadi_int casadi_s4[3] = {5, 1, 1};
+static const casadi_int casadi_s5[11] = 
+  {3, 3, 0, 1, 4, 5, 0, 0,
+  1, 2, 2};
+static const casadi_int casadi_s6[10] = 
+  {3, 2, 0, 2, 5, 0, 2, 0,
   1, 2};
-static const casadi_int casadi_s6[17] = 
-  {5, 5, 0, 2, 3, 6, 8, 9,
-  0, 1, 1, 2, 3, 4, 3, 4,
-  4};
+static const casadi_int casadi_s7[16] = 
+  {5, 5, 0, 1, 4, 5, 7, 8,
+  0, 1, 3, 4, 2, 3, 4, 4};
+static const casadi_int casadi_s8[3] = {0, 1, 1};
+static const casadi_int casadi_s9[3] = {0, 3, 1};
+static const casadi_int casadi_s10[6] = {3, 3, 0, 0, 0, 0};
 
-/* unicycle_F:(xi[3],u[2],d[3])->(xi_next[3]) */
+/* unicycle_F:(zh[3],uh[2],p[4])->(zh_next[3]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24;
+  casadi_real a24, a25, a26, a27, a28, a29;
   a00=arg[0]? arg[0][0] : 0;
-  a01=1.0416666666666666e-02;
-  a02=arg[2]? arg[2][2] : 0;
-  a03=arg[0]? arg[0][2] : 0;
-  a04=(a02+a03);
-  a05=cos(a04);
-  a06=arg[1]? arg[1][0] : 0;
-  a05=(a05*a06);
-  a07=(a02+a03);
-  a08=3.1250000000000000e-02;
-  a09=arg[1]? arg[1][1] : 0;
-  a10=(a08*a09);
-  a07=(a07+a10);
-  a10=cos(a07);
-  a10=(a10*a06);
-  a10=(2.*a10);
-  a05=(a05+a10);
-  a10=(a02+a03);
-  a11=(a08*a09);
-  a10=(a10+a11);
-  a11=cos(a10);
-  a11=(a11*a06);
-  a11=(2.*a11);
-  a05=(a05+a11);
-  a11=(a02+a03);
-  a12=6.2500000000000000e-02;
-  a13=(a12*a09);
-  a11=(a11+a13);
-  a13=cos(a11);
-  a13=(a13*a06);
-  a05=(a05+a13);
-  a05=(a01*a05);
-  a00=(a00+a05);
-  a05=3.;
-  a13=(a05*a09);
-  a14=(2.*a09);
-  a13=(a13+a14);
-  a13=(a13+a09);
-  a13=(a01*a13);
-  a03=(a03+a13);
-  a13=(a02+a03);
-  a14=cos(a13);
-  a14=(a14*a06);
-  a15=(a02+a03);
-  a16=(a08*a09);
-  a15=(a15+a16);
-  a16=cos(a15);
-  a16=(a16*a06);
-  a16=(2.*a16);
-  a14=(a14+a16);
-  a16=(a02+a03);
-  a17=(a08*a09);
+  a01=arg[2]? arg[2][3] : 0;
+  a00=(a00*a01);
+  a02=7.0710678118654757e-01;
+  a03=1.0416666666666666e-02;
+  a04=arg[2]? arg[2][2] : 0;
+  a05=arg[0]? arg[0][1] : 0;
+  a05=(a05*a01);
+  a06=(a04+a05);
+  a07=cos(a06);
+  a08=arg[1]? arg[1][0] : 0;
+  a08=(a08*a01);
+  a07=(a07*a08);
+  a09=(a04+a05);
+  a10=3.1250000000000000e-02;
+  a11=arg[1]? arg[1][1] : 0;
+  a11=(a11*a01);
+  a12=(a10*a11);
+  a09=(a09+a12);
+  a12=cos(a09);
+  a12=(a12*a08);
+  a12=(2.*a12);
+  a07=(a07+a12);
+  a12=(a04+a05);
+  a13=(a10*a11);
+  a12=(a12+a13);
+  a13=cos(a12);
+  a13=(a13*a08);
+  a13=(2.*a13);
+  a07=(a07+a13);
+  a13=(a04+a05);
+  a14=6.2500000000000000e-02;
+  a15=(a14*a11);
+  a13=(a13+a15);
+  a15=cos(a13);
+  a15=(a15*a08);
+  a07=(a07+a15);
+  a07=(a03*a07);
+  a15=3.;
+  a16=(a15*a11);
+  a17=(2.*a11);
   a16=(a16+a17);
-  a17=cos(a16);
-  a17=(a17*a06);
-  a17=(2.*a17);
-  a14=(a14+a17);
-  a17=(a02+a03);
-  a18=(a12*a09);
-  a17=(a17+a18);
-  a18=cos(a17);
-  a18=(a18*a06);
-  a14=(a14+a18);
-  a14=(a01*a14);
-  a00=(a00+a14);
-  a14=(a05*a09);
-  a18=(2.*a09);
-  a14=(a14+a18);
-  a14=(a14+a09);
-  a14=(a01*a14);
-  a03=(a03+a14);
-  a14=(a02+a03);
-  a18=cos(a14);
-  a18=(a18*a06);
-  a19=(a02+a03);
-  a20=(a08*a09);
-  a19=(a19+a20);
-  a20=cos(a19);
-  a20=(a20*a06);
-  a20=(2.*a20);
-  a18=(a18+a20);
-  a20=(a02+a03);
-  a21=(a08*a09);
+  a16=(a16+a11);
+  a16=(a03*a16);
+  a17=(a05+a16);
+  a18=(a04+a17);
+  a19=cos(a18);
+  a19=(a19*a08);
+  a20=(a04+a17);
+  a21=(a10*a11);
   a20=(a20+a21);
   a21=cos(a20);
-  a21=(a21*a06);
+  a21=(a21*a08);
   a21=(2.*a21);
-  a18=(a18+a21);
-  a21=(a02+a03);
-  a22=(a12*a09);
+  a19=(a19+a21);
+  a21=(a04+a17);
+  a22=(a10*a11);
   a21=(a21+a22);
   a22=cos(a21);
-  a22=(a22*a06);
-  a18=(a18+a22);
-  a18=(a01*a18);
-  a00=(a00+a18);
-  a18=(a05*a09);
-  a22=(2.*a09);
-  a18=(a18+a22);
-  a18=(a18+a09);
-  a18=(a01*a18);
-  a03=(a03+a18);
-  a18=(a02+a03);
-  a22=cos(a18);
-  a22=(a22*a06);
-  a23=(a02+a03);
-  a24=(a08*a09);
-  a23=(a23+a24);
-  a24=cos(a23);
-  a24=(a24*a06);
+  a22=(a22*a08);
+  a22=(2.*a22);
+  a19=(a19+a22);
+  a17=(a04+a17);
+  a22=(a14*a11);
+  a17=(a17+a22);
+  a22=cos(a17);
+  a22=(a22*a08);
+  a19=(a19+a22);
+  a19=(a03*a19);
+  a07=(a07+a19);
+  a19=(a15*a11);
+  a22=(2.*a11);
+  a19=(a19+a22);
+  a19=(a19+a11);
+  a19=(a03*a19);
+  a16=(a16+a19);
+  a19=(a05+a16);
+  a22=(a04+a19);
+  a23=cos(a22);
+  a23=(a23*a08);
+  a24=(a04+a19);
+  a25=(a10*a11);
+  a24=(a24+a25);
+  a25=cos(a24);
+  a25=(a25*a08);
+  a25=(2.*a25);
+  a23=(a23+a25);
+  a25=(a04+a19);
+  a26=(a10*a11);
+  a25=(a25+a26);
+  a26=cos(a25);
+  a26=(a26*a08);
+  a26=(2.*a26);
+  a23=(a23+a26);
+  a19=(a04+a19);
+  a26=(a14*a11);
+  a19=(a19+a26);
+  a26=cos(a19);
+  a26=(a26*a08);
+  a23=(a23+a26);
+  a23=(a03*a23);
+  a07=(a07+a23);
+  a23=(a15*a11);
+  a26=(2.*a11);
+  a23=(a23+a26);
+  a23=(a23+a11);
+  a23=(a03*a23);
+  a16=(a16+a23);
+  a23=(a05+a16);
+  a26=(a04+a23);
+  a27=cos(a26);
+  a27=(a27*a08);
+  a28=(a04+a23);
+  a29=(a10*a11);
+  a28=(a28+a29);
+  a29=cos(a28);
+  a29=(a29*a08);
+  a29=(2.*a29);
+  a27=(a27+a29);
+  a29=(a04+a23);
+  a10=(a10*a11);
+  a29=(a29+a10);
+  a10=cos(a29);
+  a10=(a10*a08);
+  a10=(2.*a10);
+  a27=(a27+a10);
+  a04=(a04+a23);
+  a14=(a14*a11);
+  a04=(a04+a14);
+  a14=cos(a04);
+  a14=(a14*a08);
+  a27=(a27+a14);
+  a27=(a03*a27);
+  a07=(a07+a27);
+  a27=(a02*a07);
+  a06=sin(a06);
+  a06=(a06*a08);
+  a09=sin(a09);
+  a09=(a09*a08);
+  a09=(2.*a09);
+  a06=(a06+a09);
+  a12=sin(a12);
+  a12=(a12*a08);
+  a12=(2.*a12);
+  a06=(a06+a12);
+  a13=sin(a13);
+  a13=(a13*a08);
+  a06=(a06+a13);
+  a06=(a03*a06);
+  a18=sin(a18);
+  a18=(a18*a08);
+  a20=sin(a20);
+  a20=(a20*a08);
+  a20=(2.*a20);
+  a18=(a18+a20);
+  a21=sin(a21);
+  a21=(a21*a08);
+  a21=(2.*a21);
+  a18=(a18+a21);
+  a17=sin(a17);
+  a17=(a17*a08);
+  a18=(a18+a17);
+  a18=(a03*a18);
+  a06=(a06+a18);
+  a22=sin(a22);
+  a22=(a22*a08);
+  a24=sin(a24);
+  a24=(a24*a08);
   a24=(2.*a24);
   a22=(a22+a24);
-  a24=(a02+a03);
-  a08=(a08*a09);
-  a24=(a24+a08);
-  a08=cos(a24);
-  a08=(a08*a06);
-  a08=(2.*a08);
-  a22=(a22+a08);
-  a02=(a02+a03);
-  a12=(a12*a09);
-  a02=(a02+a12);
-  a12=cos(a02);
-  a12=(a12*a06);
-  a22=(a22+a12);
-  a22=(a01*a22);
-  a00=(a00+a22);
-  if (res[0]!=0) res[0][0]=a00;
-  a00=arg[0]? arg[0][1] : 0;
-  a04=sin(a04);
-  a04=(a04*a06);
-  a07=sin(a07);
-  a07=(a07*a06);
-  a07=(2.*a07);
-  a04=(a04+a07);
-  a10=sin(a10);
-  a10=(a10*a06);
-  a10=(2.*a10);
-  a04=(a04+a10);
-  a11=sin(a11);
-  a11=(a11*a06);
-  a04=(a04+a11);
-  a04=(a01*a04);
-  a00=(a00+a04);
-  a13=sin(a13);
-  a13=(a13*a06);
-  a15=sin(a15);
-  a15=(a15*a06);
-  a15=(2.*a15);
-  a13=(a13+a15);
-  a16=sin(a16);
-  a16=(a16*a06);
-  a16=(2.*a16);
-  a13=(a13+a16);
-  a17=sin(a17);
-  a17=(a17*a06);
-  a13=(a13+a17);
-  a13=(a01*a13);
-  a00=(a00+a13);
-  a14=sin(a14);
-  a14=(a14*a06);
+  a25=sin(a25);
+  a25=(a25*a08);
+  a25=(2.*a25);
+  a22=(a22+a25);
   a19=sin(a19);
-  a19=(a19*a06);
-  a19=(2.*a19);
-  a14=(a14+a19);
-  a20=sin(a20);
-  a20=(a20*a06);
-  a20=(2.*a20);
-  a14=(a14+a20);
-  a21=sin(a21);
-  a21=(a21*a06);
-  a14=(a14+a21);
-  a14=(a01*a14);
-  a00=(a00+a14);
-  a18=sin(a18);
-  a18=(a18*a06);
-  a23=sin(a23);
-  a23=(a23*a06);
-  a23=(2.*a23);
-  a18=(a18+a23);
-  a24=sin(a24);
-  a24=(a24*a06);
-  a24=(2.*a24);
-  a18=(a18+a24);
-  a02=sin(a02);
-  a02=(a02*a06);
-  a18=(a18+a02);
-  a18=(a01*a18);
-  a00=(a00+a18);
-  if (res[0]!=0) res[0][1]=a00;
-  a05=(a05*a09);
-  a00=(2.*a09);
-  a05=(a05+a00);
-  a05=(a05+a09);
-  a01=(a01*a05);
-  a03=(a03+a01);
-  if (res[0]!=0) res[0][2]=a03;
+  a19=(a19*a08);
+  a22=(a22+a19);
+  a22=(a03*a22);
+  a06=(a06+a22);
+  a26=sin(a26);
+  a26=(a26*a08);
+  a28=sin(a28);
+  a28=(a28*a08);
+  a28=(2.*a28);
+  a26=(a26+a28);
+  a29=sin(a29);
+  a29=(a29*a08);
+  a29=(2.*a29);
+  a26=(a26+a29);
+  a04=sin(a04);
+  a04=(a04*a08);
+  a26=(a26+a04);
+  a26=(a03*a26);
+  a06=(a06+a26);
+  a26=(a02*a06);
+  a27=(a27+a26);
+  a00=(a00+a27);
+  a00=(a00/a01);
+  if (res[0]!=0) res[0][0]=a00;
+  a15=(a15*a11);
+  a00=(2.*a11);
+  a15=(a15+a00);
+  a15=(a15+a11);
+  a03=(a03*a15);
+  a16=(a16+a03);
+  a05=(a05+a16);
+  a05=(a05/a01);
+  if (res[0]!=0) res[0][1]=a05;
+  a05=arg[0]? arg[0][2] : 0;
+  a16=casadi_sq(a01);
+  a05=(a05*a16);
+  a02=(a02*a07);
+  a07=-7.0710678118654757e-01;
+  a07=(a07*a06);
+  a02=(a02+a07);
+  a05=(a05+a02);
+  a01=casadi_sq(a01);
+  a05=(a05/a01);
+  if (res[0]!=0) res[0][2]=a05;
   return 0;
 }
 
@@ -320,16 +355,16 @@ CASADI_SYMBOL_EXPORT casadi_real unicycle_F_default_in(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const char* unicycle_F_name_in(casadi_int i) {
   switch (i) {
-    case 0: return "xi";
-    case 1: return "u";
-    case 2: return "d";
+    case 0: return "zh";
+    case 1: return "uh";
+    case 2: return "p";
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* unicycle_F_name_out(casadi_int i) {
   switch (i) {
-    case 0: return "xi_next";
+    case 0: return "zh_next";
     default: return 0;
   }
 }
@@ -338,7 +373,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* unicycle_F_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s0;
+    case 2: return casadi_s2;
     default: return 0;
   }
 }
@@ -366,35 +401,27 @@ CASADI_SYMBOL_EXPORT int unicycle_F_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-/* unicycle_l:(xi[3],u[2],d[3])->(l) */
+/* unicycle_l:(zh[3],uh[2],p[4])->(l) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5, a6;
+  casadi_real a0, a1, a2, a3;
   a0=2.5000000000000000e-01;
-  a1=arg[0]? arg[0][2] : 0;
+  a1=arg[0]? arg[0][0] : 0;
   a1=casadi_sq(a1);
   a1=casadi_sq(a1);
-  a2=7.0710678118654757e-01;
-  a3=arg[0]? arg[0][0] : 0;
-  a4=(a2*a3);
-  a5=arg[0]? arg[0][1] : 0;
-  a6=(a2*a5);
-  a4=(a4+a6);
-  a4=casadi_sq(a4);
-  a4=casadi_sq(a4);
-  a1=(a1+a4);
-  a2=(a2*a3);
-  a3=-7.0710678118654757e-01;
-  a3=(a3*a5);
-  a2=(a2+a3);
+  a2=arg[0]? arg[0][1] : 0;
+  a2=casadi_sq(a2);
+  a2=casadi_sq(a2);
+  a1=(a1+a2);
+  a2=arg[0]? arg[0][2] : 0;
   a2=casadi_sq(a2);
   a1=(a1+a2);
   a2=1.0000000000000000e-02;
-  a3=arg[1]? arg[1][1] : 0;
+  a3=arg[1]? arg[1][0] : 0;
   a3=casadi_sq(a3);
   a3=casadi_sq(a3);
   a3=(a2*a3);
   a1=(a1+a3);
-  a3=arg[1]? arg[1][0] : 0;
+  a3=arg[1]? arg[1][1] : 0;
   a3=casadi_sq(a3);
   a3=casadi_sq(a3);
   a2=(a2*a3);
@@ -433,9 +460,9 @@ CASADI_SYMBOL_EXPORT casadi_real unicycle_l_default_in(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const char* unicycle_l_name_in(casadi_int i) {
   switch (i) {
-    case 0: return "xi";
-    case 1: return "u";
-    case 2: return "d";
+    case 0: return "zh";
+    case 1: return "uh";
+    case 2: return "p";
     default: return 0;
   }
 }
@@ -451,14 +478,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* unicycle_l_sparsity_in(casadi_int i) {
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s0;
+    case 2: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* unicycle_l_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s2;
+    case 0: return casadi_s3;
     default: return 0;
   }
 }
@@ -479,53 +506,38 @@ CASADI_SYMBOL_EXPORT int unicycle_l_work_bytes(casadi_int *sz_arg, casadi_int* s
   return 0;
 }
 
-/* unicycle_l_grad:(xi[3],u[2],d[3])->(grad[5]) */
+/* unicycle_l_grad:(zh[3],uh[2],p[4])->(grad[5]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4, a5;
-  a0=3.5355339059327379e-01;
-  a1=7.0710678118654757e-01;
-  a2=arg[0]? arg[0][0] : 0;
-  a3=(a1*a2);
-  a4=-7.0710678118654757e-01;
-  a5=arg[0]? arg[0][1] : 0;
-  a4=(a4*a5);
-  a3=(a3+a4);
-  a0=(a0*a3);
-  a2=(a1*a2);
-  a5=(a1*a5);
-  a2=(a2+a5);
-  a5=(2.*a2);
-  a4=5.0000000000000000e-01;
-  a2=casadi_sq(a2);
-  a2=(a4*a2);
-  a5=(a5*a2);
-  a2=(a1*a5);
-  a0=(a0+a2);
-  if (res[0]!=0) res[0][0]=a0;
-  a0=-3.5355339059327379e-01;
-  a0=(a0*a3);
-  a1=(a1*a5);
-  a0=(a0+a1);
+  casadi_real a0, a1, a2;
+  a0=arg[0]? arg[0][0] : 0;
+  a1=(2.*a0);
+  a2=5.0000000000000000e-01;
+  a0=casadi_sq(a0);
+  a0=(a2*a0);
+  a1=(a1*a0);
+  if (res[0]!=0) res[0][0]=a1;
+  a1=arg[0]? arg[0][1] : 0;
+  a0=(2.*a1);
+  a1=casadi_sq(a1);
+  a1=(a2*a1);
+  a0=(a0*a1);
   if (res[0]!=0) res[0][1]=a0;
   a0=arg[0]? arg[0][2] : 0;
-  a1=(2.*a0);
+  a2=(a2*a0);
+  if (res[0]!=0) res[0][2]=a2;
+  a2=arg[1]? arg[1][0] : 0;
+  a0=(2.*a2);
+  a1=5.0000000000000001e-03;
+  a2=casadi_sq(a2);
+  a2=(a1*a2);
+  a0=(a0*a2);
+  if (res[0]!=0) res[0][3]=a0;
+  a0=arg[1]? arg[1][1] : 0;
+  a2=(2.*a0);
   a0=casadi_sq(a0);
-  a4=(a4*a0);
-  a1=(a1*a4);
-  if (res[0]!=0) res[0][2]=a1;
-  a1=arg[1]? arg[1][0] : 0;
-  a4=(2.*a1);
-  a0=5.0000000000000001e-03;
-  a1=casadi_sq(a1);
-  a1=(a0*a1);
-  a4=(a4*a1);
-  if (res[0]!=0) res[0][3]=a4;
-  a4=arg[1]? arg[1][1] : 0;
-  a1=(2.*a4);
-  a4=casadi_sq(a4);
-  a0=(a0*a4);
   a1=(a1*a0);
-  if (res[0]!=0) res[0][4]=a1;
+  a2=(a2*a1);
+  if (res[0]!=0) res[0][4]=a2;
   return 0;
 }
 
@@ -558,9 +570,9 @@ CASADI_SYMBOL_EXPORT casadi_real unicycle_l_grad_default_in(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const char* unicycle_l_grad_name_in(casadi_int i) {
   switch (i) {
-    case 0: return "xi";
-    case 1: return "u";
-    case 2: return "d";
+    case 0: return "zh";
+    case 1: return "uh";
+    case 2: return "p";
     default: return 0;
   }
 }
@@ -576,14 +588,14 @@ CASADI_SYMBOL_EXPORT const casadi_int* unicycle_l_grad_sparsity_in(casadi_int i)
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s0;
+    case 2: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* unicycle_l_grad_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s3;
+    case 0: return casadi_s4;
     default: return 0;
   }
 }
@@ -604,456 +616,593 @@ CASADI_SYMBOL_EXPORT int unicycle_l_grad_work_bytes(casadi_int *sz_arg, casadi_i
   return 0;
 }
 
-/* unicycle_F_jac:(xi[3],u[2],d[3])->(F_xi[3x3,5nz],F_u[3x2,5nz]) */
+/* unicycle_F_jac:(zh[3],uh[2],p[4])->(F_zh[3x3,5nz],F_uh[3x2,5nz]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
-  casadi_real a24, a25, a26, a27;
+  casadi_real a24, a25, a26, a27, a28, a29, a30, a31, a32, a33, a34, a35;
+  casadi_real a36, a37, a38, a39;
   a00=1.;
   if (res[0]!=0) res[0][0]=a00;
-  if (res[0]!=0) res[0][1]=a00;
-  a01=1.0416666666666666e-02;
-  a02=arg[1]? arg[1][0] : 0;
-  a03=arg[2]? arg[2][2] : 0;
-  a04=arg[0]? arg[0][2] : 0;
-  a05=(a03+a04);
-  a06=3.1250000000000000e-02;
-  a07=arg[1]? arg[1][1] : 0;
-  a08=(a06*a07);
-  a05=(a05+a08);
-  a08=sin(a05);
-  a08=(a02*a08);
-  a08=(-a08);
-  a08=(2.*a08);
-  a09=(a03+a04);
-  a10=sin(a09);
+  a01=7.0710678118654757e-01;
+  a02=1.0416666666666666e-02;
+  a03=arg[1]? arg[1][0] : 0;
+  a04=arg[2]? arg[2][3] : 0;
+  a03=(a03*a04);
+  a05=arg[2]? arg[2][2] : 0;
+  a06=arg[0]? arg[0][1] : 0;
+  a06=(a06*a04);
+  a07=(a05+a06);
+  a08=3.1250000000000000e-02;
+  a09=arg[1]? arg[1][1] : 0;
+  a09=(a09*a04);
+  a10=(a08*a09);
+  a07=(a07+a10);
+  a10=sin(a07);
+  a10=(a10*a04);
+  a10=(a03*a10);
+  a10=(-a10);
+  a10=(2.*a10);
+  a11=(a05+a06);
+  a12=sin(a11);
+  a12=(a12*a04);
+  a12=(a03*a12);
+  a10=(a10-a12);
+  a12=(a05+a06);
+  a13=(a08*a09);
+  a12=(a12+a13);
+  a13=sin(a12);
+  a13=(a13*a04);
+  a13=(a03*a13);
+  a13=(-a13);
+  a13=(2.*a13);
+  a10=(a10+a13);
+  a13=(a05+a06);
+  a14=6.2500000000000000e-02;
+  a15=(a14*a09);
+  a13=(a13+a15);
+  a15=sin(a13);
+  a15=(a15*a04);
+  a15=(a03*a15);
+  a10=(a10-a15);
   a10=(a02*a10);
-  a08=(a08-a10);
-  a10=(a03+a04);
-  a11=(a06*a07);
-  a10=(a10+a11);
-  a11=sin(a10);
-  a11=(a02*a11);
-  a11=(-a11);
-  a11=(2.*a11);
-  a08=(a08+a11);
-  a11=(a03+a04);
-  a12=6.2500000000000000e-02;
-  a13=(a12*a07);
-  a11=(a11+a13);
-  a13=sin(a11);
-  a13=(a02*a13);
-  a08=(a08-a13);
-  a08=(a01*a08);
-  a13=3.;
-  a14=(a13*a07);
-  a15=(2.*a07);
-  a14=(a14+a15);
-  a14=(a14+a07);
-  a14=(a01*a14);
-  a04=(a04+a14);
-  a14=(a03+a04);
-  a15=(a06*a07);
-  a14=(a14+a15);
-  a15=sin(a14);
-  a15=(a02*a15);
-  a15=(-a15);
-  a15=(2.*a15);
-  a16=(a03+a04);
-  a17=sin(a16);
-  a17=(a02*a17);
-  a15=(a15-a17);
-  a17=(a03+a04);
-  a18=(a06*a07);
-  a17=(a17+a18);
-  a18=sin(a17);
-  a18=(a02*a18);
-  a18=(-a18);
-  a18=(2.*a18);
-  a15=(a15+a18);
-  a18=(a03+a04);
-  a19=(a12*a07);
+  a15=3.;
+  a16=(a15*a09);
+  a17=(2.*a09);
+  a16=(a16+a17);
+  a16=(a16+a09);
+  a16=(a02*a16);
+  a17=(a06+a16);
+  a18=(a05+a17);
+  a19=(a08*a09);
   a18=(a18+a19);
   a19=sin(a18);
-  a19=(a02*a19);
-  a15=(a15-a19);
-  a15=(a01*a15);
-  a08=(a08+a15);
-  a15=(a13*a07);
-  a19=(2.*a07);
-  a15=(a15+a19);
-  a15=(a15+a07);
-  a15=(a01*a15);
-  a04=(a04+a15);
-  a15=(a03+a04);
-  a19=(a06*a07);
-  a15=(a15+a19);
-  a19=sin(a15);
-  a19=(a02*a19);
+  a19=(a19*a04);
+  a19=(a03*a19);
   a19=(-a19);
   a19=(2.*a19);
-  a20=(a03+a04);
+  a20=(a05+a17);
   a21=sin(a20);
-  a21=(a02*a21);
+  a21=(a21*a04);
+  a21=(a03*a21);
   a19=(a19-a21);
-  a21=(a03+a04);
-  a22=(a06*a07);
+  a21=(a05+a17);
+  a22=(a08*a09);
   a21=(a21+a22);
   a22=sin(a21);
-  a22=(a02*a22);
+  a22=(a22*a04);
+  a22=(a03*a22);
   a22=(-a22);
   a22=(2.*a22);
   a19=(a19+a22);
-  a22=(a03+a04);
-  a23=(a12*a07);
+  a17=(a05+a17);
+  a22=(a14*a09);
+  a17=(a17+a22);
+  a22=sin(a17);
+  a22=(a22*a04);
+  a22=(a03*a22);
+  a19=(a19-a22);
+  a19=(a02*a19);
+  a10=(a10+a19);
+  a19=(a15*a09);
+  a22=(2.*a09);
+  a19=(a19+a22);
+  a19=(a19+a09);
+  a19=(a02*a19);
+  a16=(a16+a19);
+  a19=(a06+a16);
+  a22=(a05+a19);
+  a23=(a08*a09);
   a22=(a22+a23);
   a23=sin(a22);
-  a23=(a02*a23);
-  a19=(a19-a23);
-  a19=(a01*a19);
-  a08=(a08+a19);
-  a13=(a13*a07);
-  a19=(2.*a07);
-  a13=(a13+a19);
-  a13=(a13+a07);
-  a13=(a01*a13);
-  a04=(a04+a13);
-  a13=(a03+a04);
-  a19=(a06*a07);
-  a13=(a13+a19);
-  a19=sin(a13);
-  a19=(a02*a19);
-  a19=(-a19);
-  a19=(2.*a19);
-  a23=(a03+a04);
-  a24=sin(a23);
-  a24=(a02*a24);
-  a19=(a19-a24);
-  a24=(a03+a04);
-  a25=(a06*a07);
-  a24=(a24+a25);
+  a23=(a23*a04);
+  a23=(a03*a23);
+  a23=(-a23);
+  a23=(2.*a23);
+  a24=(a05+a19);
   a25=sin(a24);
-  a25=(a02*a25);
-  a25=(-a25);
-  a25=(2.*a25);
-  a19=(a19+a25);
-  a03=(a03+a04);
-  a07=(a12*a07);
-  a03=(a03+a07);
-  a07=sin(a03);
-  a07=(a02*a07);
-  a19=(a19-a07);
-  a19=(a01*a19);
-  a08=(a08+a19);
-  if (res[0]!=0) res[0][2]=a08;
-  a08=cos(a09);
-  a08=(a02*a08);
-  a19=cos(a05);
-  a19=(a02*a19);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=cos(a10);
-  a19=(a02*a19);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=cos(a11);
-  a19=(a02*a19);
-  a08=(a08+a19);
-  a08=(a01*a08);
-  a19=cos(a16);
-  a19=(a02*a19);
-  a07=cos(a14);
-  a07=(a02*a07);
-  a07=(2.*a07);
-  a19=(a19+a07);
-  a07=cos(a17);
-  a07=(a02*a07);
-  a07=(2.*a07);
-  a19=(a19+a07);
-  a07=cos(a18);
-  a07=(a02*a07);
-  a19=(a19+a07);
-  a19=(a01*a19);
-  a08=(a08+a19);
-  a19=cos(a20);
-  a19=(a02*a19);
-  a07=cos(a15);
-  a07=(a02*a07);
-  a07=(2.*a07);
-  a19=(a19+a07);
-  a07=cos(a21);
-  a07=(a02*a07);
-  a07=(2.*a07);
-  a19=(a19+a07);
-  a07=cos(a22);
-  a07=(a02*a07);
-  a19=(a19+a07);
-  a19=(a01*a19);
-  a08=(a08+a19);
-  a19=cos(a23);
-  a19=(a02*a19);
-  a07=cos(a13);
-  a07=(a02*a07);
-  a07=(2.*a07);
-  a19=(a19+a07);
-  a07=cos(a24);
-  a07=(a02*a07);
-  a07=(2.*a07);
-  a19=(a19+a07);
-  a07=cos(a03);
-  a07=(a02*a07);
-  a19=(a19+a07);
-  a19=(a01*a19);
-  a08=(a08+a19);
-  if (res[0]!=0) res[0][3]=a08;
-  if (res[0]!=0) res[0][4]=a00;
-  a00=cos(a09);
-  a08=cos(a05);
-  a08=(2.*a08);
-  a00=(a00+a08);
-  a08=cos(a10);
-  a08=(2.*a08);
-  a00=(a00+a08);
-  a08=cos(a11);
-  a00=(a00+a08);
-  a00=(a01*a00);
-  a08=cos(a16);
-  a19=cos(a14);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=cos(a17);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=cos(a18);
-  a08=(a08+a19);
-  a08=(a01*a08);
-  a00=(a00+a08);
-  a08=cos(a20);
-  a19=cos(a15);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=cos(a21);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=cos(a22);
-  a08=(a08+a19);
-  a08=(a01*a08);
-  a00=(a00+a08);
-  a08=cos(a23);
-  a19=cos(a13);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=cos(a24);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=cos(a03);
-  a08=(a08+a19);
-  a08=(a01*a08);
-  a00=(a00+a08);
-  if (res[1]!=0) res[1][0]=a00;
-  a09=sin(a09);
-  a00=sin(a05);
-  a00=(2.*a00);
-  a09=(a09+a00);
-  a00=sin(a10);
-  a00=(2.*a00);
-  a09=(a09+a00);
-  a00=sin(a11);
-  a09=(a09+a00);
-  a09=(a01*a09);
-  a00=sin(a16);
-  a08=sin(a14);
-  a08=(2.*a08);
-  a00=(a00+a08);
-  a08=sin(a17);
-  a08=(2.*a08);
-  a00=(a00+a08);
-  a08=sin(a18);
-  a00=(a00+a08);
-  a00=(a01*a00);
-  a09=(a09+a00);
-  a00=sin(a20);
-  a08=sin(a15);
-  a08=(2.*a08);
-  a00=(a00+a08);
-  a08=sin(a21);
-  a08=(2.*a08);
-  a00=(a00+a08);
-  a08=sin(a22);
-  a00=(a00+a08);
-  a00=(a01*a00);
-  a09=(a09+a00);
-  a00=sin(a23);
-  a08=sin(a13);
-  a08=(2.*a08);
-  a00=(a00+a08);
-  a08=sin(a24);
-  a08=(2.*a08);
-  a00=(a00+a08);
-  a08=sin(a03);
-  a00=(a00+a08);
-  a00=(a01*a00);
-  a09=(a09+a00);
-  if (res[1]!=0) res[1][1]=a09;
-  a09=sin(a05);
-  a09=(a06*a09);
-  a09=(a02*a09);
-  a09=(-a09);
-  a09=(2.*a09);
-  a00=sin(a10);
-  a00=(a06*a00);
-  a00=(a02*a00);
-  a00=(-a00);
-  a00=(2.*a00);
-  a09=(a09+a00);
-  a00=sin(a11);
-  a00=(a12*a00);
-  a00=(a02*a00);
-  a09=(a09-a00);
-  a09=(a01*a09);
-  a00=9.3750000000000000e-02;
-  a08=sin(a14);
-  a08=(a00*a08);
-  a08=(a02*a08);
-  a08=(-a08);
-  a08=(2.*a08);
-  a19=sin(a16);
-  a19=(a12*a19);
-  a19=(a02*a19);
-  a08=(a08-a19);
-  a19=sin(a17);
-  a19=(a00*a19);
-  a19=(a02*a19);
-  a19=(-a19);
-  a19=(2.*a19);
-  a08=(a08+a19);
-  a19=1.2500000000000000e-01;
-  a07=sin(a18);
-  a07=(a19*a07);
-  a07=(a02*a07);
-  a08=(a08-a07);
-  a08=(a01*a08);
-  a09=(a09+a08);
-  a08=1.5625000000000000e-01;
-  a07=sin(a15);
-  a07=(a08*a07);
-  a07=(a02*a07);
-  a07=(-a07);
-  a07=(2.*a07);
-  a04=sin(a20);
-  a04=(a19*a04);
-  a04=(a02*a04);
-  a07=(a07-a04);
-  a04=sin(a21);
-  a04=(a08*a04);
-  a04=(a02*a04);
-  a04=(-a04);
-  a04=(2.*a04);
-  a07=(a07+a04);
-  a04=1.8750000000000000e-01;
-  a25=sin(a22);
-  a25=(a04*a25);
-  a25=(a02*a25);
-  a07=(a07-a25);
-  a07=(a01*a07);
-  a09=(a09+a07);
-  a07=2.1875000000000000e-01;
-  a25=sin(a13);
-  a25=(a07*a25);
-  a25=(a02*a25);
-  a25=(-a25);
-  a25=(2.*a25);
-  a26=sin(a23);
-  a26=(a04*a26);
-  a26=(a02*a26);
-  a25=(a25-a26);
-  a26=sin(a24);
-  a26=(a07*a26);
-  a26=(a02*a26);
+  a25=(a25*a04);
+  a25=(a03*a25);
+  a23=(a23-a25);
+  a25=(a05+a19);
+  a26=(a08*a09);
+  a25=(a25+a26);
+  a26=sin(a25);
+  a26=(a26*a04);
+  a26=(a03*a26);
   a26=(-a26);
   a26=(2.*a26);
-  a25=(a25+a26);
-  a26=2.5000000000000000e-01;
-  a27=sin(a03);
-  a27=(a26*a27);
-  a27=(a02*a27);
-  a25=(a25-a27);
-  a25=(a01*a25);
-  a09=(a09+a25);
-  if (res[1]!=0) res[1][2]=a09;
-  a05=cos(a05);
-  a05=(a06*a05);
-  a05=(a02*a05);
-  a05=(2.*a05);
-  a10=cos(a10);
-  a06=(a06*a10);
-  a06=(a02*a06);
-  a06=(2.*a06);
+  a23=(a23+a26);
+  a19=(a05+a19);
+  a26=(a14*a09);
+  a19=(a19+a26);
+  a26=sin(a19);
+  a26=(a26*a04);
+  a26=(a03*a26);
+  a23=(a23-a26);
+  a23=(a02*a23);
+  a10=(a10+a23);
+  a23=(a15*a09);
+  a26=(2.*a09);
+  a23=(a23+a26);
+  a23=(a23+a09);
+  a23=(a02*a23);
+  a16=(a16+a23);
+  a06=(a06+a16);
+  a16=(a05+a06);
+  a23=(a08*a09);
+  a16=(a16+a23);
+  a23=sin(a16);
+  a23=(a23*a04);
+  a23=(a03*a23);
+  a23=(-a23);
+  a23=(2.*a23);
+  a26=(a05+a06);
+  a27=sin(a26);
+  a27=(a27*a04);
+  a27=(a03*a27);
+  a23=(a23-a27);
+  a27=(a05+a06);
+  a28=(a08*a09);
+  a27=(a27+a28);
+  a28=sin(a27);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a28=(-a28);
+  a28=(2.*a28);
+  a23=(a23+a28);
   a05=(a05+a06);
-  a11=cos(a11);
-  a11=(a12*a11);
-  a11=(a02*a11);
-  a05=(a05+a11);
-  a05=(a01*a05);
-  a16=cos(a16);
-  a12=(a12*a16);
-  a12=(a02*a12);
-  a14=cos(a14);
-  a14=(a00*a14);
-  a14=(a02*a14);
-  a14=(2.*a14);
-  a12=(a12+a14);
-  a17=cos(a17);
-  a00=(a00*a17);
+  a09=(a14*a09);
+  a05=(a05+a09);
+  a09=sin(a05);
+  a09=(a09*a04);
+  a09=(a03*a09);
+  a23=(a23-a09);
+  a23=(a02*a23);
+  a10=(a10+a23);
+  a23=(a01*a10);
+  a09=cos(a11);
+  a09=(a09*a04);
+  a09=(a03*a09);
+  a06=cos(a07);
+  a06=(a06*a04);
+  a06=(a03*a06);
+  a06=(2.*a06);
+  a09=(a09+a06);
+  a06=cos(a12);
+  a06=(a06*a04);
+  a06=(a03*a06);
+  a06=(2.*a06);
+  a09=(a09+a06);
+  a06=cos(a13);
+  a06=(a06*a04);
+  a06=(a03*a06);
+  a09=(a09+a06);
+  a09=(a02*a09);
+  a06=cos(a20);
+  a06=(a06*a04);
+  a06=(a03*a06);
+  a28=cos(a18);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=cos(a21);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=cos(a17);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a06=(a06+a28);
+  a06=(a02*a06);
+  a09=(a09+a06);
+  a06=cos(a24);
+  a06=(a06*a04);
+  a06=(a03*a06);
+  a28=cos(a22);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=cos(a25);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=cos(a19);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a06=(a06+a28);
+  a06=(a02*a06);
+  a09=(a09+a06);
+  a06=cos(a26);
+  a06=(a06*a04);
+  a06=(a03*a06);
+  a28=cos(a16);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=cos(a27);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=cos(a05);
+  a28=(a28*a04);
+  a28=(a03*a28);
+  a06=(a06+a28);
+  a06=(a02*a06);
+  a09=(a09+a06);
+  a06=(a01*a09);
+  a23=(a23+a06);
+  a23=(a23/a04);
+  if (res[0]!=0) res[0][1]=a23;
+  if (res[0]!=0) res[0][2]=a00;
+  a10=(a01*a10);
+  a23=-7.0710678118654757e-01;
+  a09=(a23*a09);
+  a10=(a10+a09);
+  a09=casadi_sq(a04);
+  a10=(a10/a09);
+  if (res[0]!=0) res[0][3]=a10;
+  if (res[0]!=0) res[0][4]=a00;
+  a00=cos(a11);
+  a00=(a00*a04);
+  a10=cos(a07);
+  a10=(a10*a04);
+  a10=(2.*a10);
+  a00=(a00+a10);
+  a10=cos(a12);
+  a10=(a10*a04);
+  a10=(2.*a10);
+  a00=(a00+a10);
+  a10=cos(a13);
+  a10=(a10*a04);
+  a00=(a00+a10);
   a00=(a02*a00);
+  a10=cos(a20);
+  a10=(a10*a04);
+  a06=cos(a18);
+  a06=(a06*a04);
+  a06=(2.*a06);
+  a10=(a10+a06);
+  a06=cos(a21);
+  a06=(a06*a04);
+  a06=(2.*a06);
+  a10=(a10+a06);
+  a06=cos(a17);
+  a06=(a06*a04);
+  a10=(a10+a06);
+  a10=(a02*a10);
+  a00=(a00+a10);
+  a10=cos(a24);
+  a10=(a10*a04);
+  a06=cos(a22);
+  a06=(a06*a04);
+  a06=(2.*a06);
+  a10=(a10+a06);
+  a06=cos(a25);
+  a06=(a06*a04);
+  a06=(2.*a06);
+  a10=(a10+a06);
+  a06=cos(a19);
+  a06=(a06*a04);
+  a10=(a10+a06);
+  a10=(a02*a10);
+  a00=(a00+a10);
+  a10=cos(a26);
+  a10=(a10*a04);
+  a06=cos(a16);
+  a06=(a06*a04);
+  a06=(2.*a06);
+  a10=(a10+a06);
+  a06=cos(a27);
+  a06=(a06*a04);
+  a06=(2.*a06);
+  a10=(a10+a06);
+  a06=cos(a05);
+  a06=(a06*a04);
+  a10=(a10+a06);
+  a10=(a02*a10);
+  a00=(a00+a10);
+  a10=(a01*a00);
+  a11=sin(a11);
+  a11=(a11*a04);
+  a06=sin(a07);
+  a06=(a06*a04);
+  a06=(2.*a06);
+  a11=(a11+a06);
+  a06=sin(a12);
+  a06=(a06*a04);
+  a06=(2.*a06);
+  a11=(a11+a06);
+  a06=sin(a13);
+  a06=(a06*a04);
+  a11=(a11+a06);
+  a11=(a02*a11);
+  a06=sin(a20);
+  a06=(a06*a04);
+  a28=sin(a18);
+  a28=(a28*a04);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=sin(a21);
+  a28=(a28*a04);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=sin(a17);
+  a28=(a28*a04);
+  a06=(a06+a28);
+  a06=(a02*a06);
+  a11=(a11+a06);
+  a06=sin(a24);
+  a06=(a06*a04);
+  a28=sin(a22);
+  a28=(a28*a04);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=sin(a25);
+  a28=(a28*a04);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=sin(a19);
+  a28=(a28*a04);
+  a06=(a06+a28);
+  a06=(a02*a06);
+  a11=(a11+a06);
+  a06=sin(a26);
+  a06=(a06*a04);
+  a28=sin(a16);
+  a28=(a28*a04);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=sin(a27);
+  a28=(a28*a04);
+  a28=(2.*a28);
+  a06=(a06+a28);
+  a28=sin(a05);
+  a28=(a28*a04);
+  a06=(a06+a28);
+  a06=(a02*a06);
+  a11=(a11+a06);
+  a06=(a01*a11);
+  a10=(a10+a06);
+  a10=(a10/a04);
+  if (res[1]!=0) res[1][0]=a10;
+  a00=(a01*a00);
+  a11=(a23*a11);
+  a00=(a00+a11);
+  a00=(a00/a09);
+  if (res[1]!=0) res[1][1]=a00;
+  a00=sin(a07);
+  a11=(a08*a04);
+  a00=(a00*a11);
+  a00=(a03*a00);
+  a00=(-a00);
   a00=(2.*a00);
-  a12=(a12+a00);
-  a18=cos(a18);
-  a18=(a19*a18);
-  a18=(a02*a18);
-  a12=(a12+a18);
-  a12=(a01*a12);
-  a05=(a05+a12);
-  a20=cos(a20);
-  a19=(a19*a20);
-  a19=(a02*a19);
-  a15=cos(a15);
-  a15=(a08*a15);
-  a15=(a02*a15);
-  a15=(2.*a15);
-  a19=(a19+a15);
-  a21=cos(a21);
-  a08=(a08*a21);
-  a08=(a02*a08);
-  a08=(2.*a08);
-  a19=(a19+a08);
-  a22=cos(a22);
-  a22=(a04*a22);
-  a22=(a02*a22);
-  a19=(a19+a22);
-  a19=(a01*a19);
-  a05=(a05+a19);
-  a23=cos(a23);
-  a04=(a04*a23);
-  a04=(a02*a04);
-  a13=cos(a13);
-  a13=(a07*a13);
-  a13=(a02*a13);
-  a13=(2.*a13);
-  a04=(a04+a13);
-  a24=cos(a24);
-  a07=(a07*a24);
-  a07=(a02*a07);
+  a10=sin(a12);
+  a06=(a08*a04);
+  a10=(a10*a06);
+  a10=(a03*a10);
+  a10=(-a10);
+  a10=(2.*a10);
+  a00=(a00+a10);
+  a10=sin(a13);
+  a28=(a14*a04);
+  a10=(a10*a28);
+  a10=(a03*a10);
+  a00=(a00-a10);
+  a00=(a02*a00);
+  a10=sin(a18);
+  a29=(a15*a04);
+  a30=(2.*a04);
+  a29=(a29+a30);
+  a29=(a29+a04);
+  a29=(a02*a29);
+  a30=(a08*a04);
+  a30=(a29+a30);
+  a10=(a10*a30);
+  a10=(a03*a10);
+  a10=(-a10);
+  a10=(2.*a10);
+  a31=sin(a20);
+  a31=(a31*a29);
+  a31=(a03*a31);
+  a10=(a10-a31);
+  a31=sin(a21);
+  a32=(a08*a04);
+  a32=(a29+a32);
+  a31=(a31*a32);
+  a31=(a03*a31);
+  a31=(-a31);
+  a31=(2.*a31);
+  a10=(a10+a31);
+  a31=sin(a17);
+  a33=(a14*a04);
+  a33=(a29+a33);
+  a31=(a31*a33);
+  a31=(a03*a31);
+  a10=(a10-a31);
+  a10=(a02*a10);
+  a00=(a00+a10);
+  a10=sin(a22);
+  a31=(a15*a04);
+  a34=(2.*a04);
+  a31=(a31+a34);
+  a31=(a31+a04);
+  a31=(a02*a31);
+  a31=(a29+a31);
+  a34=(a08*a04);
+  a34=(a31+a34);
+  a10=(a10*a34);
+  a10=(a03*a10);
+  a10=(-a10);
+  a10=(2.*a10);
+  a35=sin(a24);
+  a35=(a35*a31);
+  a35=(a03*a35);
+  a10=(a10-a35);
+  a35=sin(a25);
+  a36=(a08*a04);
+  a36=(a31+a36);
+  a35=(a35*a36);
+  a35=(a03*a35);
+  a35=(-a35);
+  a35=(2.*a35);
+  a10=(a10+a35);
+  a35=sin(a19);
+  a37=(a14*a04);
+  a37=(a31+a37);
+  a35=(a35*a37);
+  a35=(a03*a35);
+  a10=(a10-a35);
+  a10=(a02*a10);
+  a00=(a00+a10);
+  a10=sin(a16);
+  a35=(a15*a04);
+  a38=(2.*a04);
+  a35=(a35+a38);
+  a35=(a35+a04);
+  a35=(a02*a35);
+  a35=(a31+a35);
+  a38=(a08*a04);
+  a38=(a35+a38);
+  a10=(a10*a38);
+  a10=(a03*a10);
+  a10=(-a10);
+  a10=(2.*a10);
+  a39=sin(a26);
+  a39=(a39*a35);
+  a39=(a03*a39);
+  a10=(a10-a39);
+  a39=sin(a27);
+  a08=(a08*a04);
+  a08=(a35+a08);
+  a39=(a39*a08);
+  a39=(a03*a39);
+  a39=(-a39);
+  a39=(2.*a39);
+  a10=(a10+a39);
+  a39=sin(a05);
+  a14=(a14*a04);
+  a14=(a35+a14);
+  a39=(a39*a14);
+  a39=(a03*a39);
+  a10=(a10-a39);
+  a10=(a02*a10);
+  a00=(a00+a10);
+  a10=(a01*a00);
+  a07=cos(a07);
+  a07=(a07*a11);
+  a07=(a03*a07);
   a07=(2.*a07);
-  a04=(a04+a07);
-  a03=cos(a03);
-  a03=(a26*a03);
-  a02=(a02*a03);
-  a04=(a04+a02);
-  a01=(a01*a04);
-  a05=(a05+a01);
-  if (res[1]!=0) res[1][3]=a05;
-  if (res[1]!=0) res[1][4]=a26;
+  a12=cos(a12);
+  a12=(a12*a06);
+  a12=(a03*a12);
+  a12=(2.*a12);
+  a07=(a07+a12);
+  a13=cos(a13);
+  a13=(a13*a28);
+  a13=(a03*a13);
+  a07=(a07+a13);
+  a07=(a02*a07);
+  a20=cos(a20);
+  a20=(a20*a29);
+  a20=(a03*a20);
+  a18=cos(a18);
+  a18=(a18*a30);
+  a18=(a03*a18);
+  a18=(2.*a18);
+  a20=(a20+a18);
+  a21=cos(a21);
+  a21=(a21*a32);
+  a21=(a03*a21);
+  a21=(2.*a21);
+  a20=(a20+a21);
+  a17=cos(a17);
+  a17=(a17*a33);
+  a17=(a03*a17);
+  a20=(a20+a17);
+  a20=(a02*a20);
+  a07=(a07+a20);
+  a24=cos(a24);
+  a24=(a24*a31);
+  a24=(a03*a24);
+  a22=cos(a22);
+  a22=(a22*a34);
+  a22=(a03*a22);
+  a22=(2.*a22);
+  a24=(a24+a22);
+  a25=cos(a25);
+  a25=(a25*a36);
+  a25=(a03*a25);
+  a25=(2.*a25);
+  a24=(a24+a25);
+  a19=cos(a19);
+  a19=(a19*a37);
+  a19=(a03*a19);
+  a24=(a24+a19);
+  a24=(a02*a24);
+  a07=(a07+a24);
+  a26=cos(a26);
+  a26=(a26*a35);
+  a26=(a03*a26);
+  a16=cos(a16);
+  a16=(a16*a38);
+  a16=(a03*a16);
+  a16=(2.*a16);
+  a26=(a26+a16);
+  a27=cos(a27);
+  a27=(a27*a08);
+  a27=(a03*a27);
+  a27=(2.*a27);
+  a26=(a26+a27);
+  a05=cos(a05);
+  a05=(a05*a14);
+  a03=(a03*a05);
+  a26=(a26+a03);
+  a26=(a02*a26);
+  a07=(a07+a26);
+  a26=(a01*a07);
+  a10=(a10+a26);
+  a10=(a10/a04);
+  if (res[1]!=0) res[1][2]=a10;
+  a15=(a15*a04);
+  a10=(2.*a04);
+  a15=(a15+a10);
+  a15=(a15+a04);
+  a02=(a02*a15);
+  a35=(a35+a02);
+  a35=(a35/a04);
+  if (res[1]!=0) res[1][3]=a35;
+  a01=(a01*a00);
+  a23=(a23*a07);
+  a01=(a01+a23);
+  a01=(a01/a09);
+  if (res[1]!=0) res[1][4]=a01;
   return 0;
 }
 
@@ -1086,17 +1235,17 @@ CASADI_SYMBOL_EXPORT casadi_real unicycle_F_jac_default_in(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const char* unicycle_F_jac_name_in(casadi_int i) {
   switch (i) {
-    case 0: return "xi";
-    case 1: return "u";
-    case 2: return "d";
+    case 0: return "zh";
+    case 1: return "uh";
+    case 2: return "p";
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const char* unicycle_F_jac_name_out(casadi_int i) {
   switch (i) {
-    case 0: return "F_xi";
-    case 1: return "F_u";
+    case 0: return "F_zh";
+    case 1: return "F_uh";
     default: return 0;
   }
 }
@@ -1105,15 +1254,15 @@ CASADI_SYMBOL_EXPORT const casadi_int* unicycle_F_jac_sparsity_in(casadi_int i) 
   switch (i) {
     case 0: return casadi_s0;
     case 1: return casadi_s1;
-    case 2: return casadi_s0;
+    case 2: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* unicycle_F_jac_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s4;
-    case 1: return casadi_s5;
+    case 0: return casadi_s5;
+    case 1: return casadi_s6;
     default: return 0;
   }
 }
@@ -1134,7 +1283,7 @@ CASADI_SYMBOL_EXPORT int unicycle_F_jac_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* unicycle_stage_hess:(xi[3],u[2],lam[3],sigma,d[3])->(hess[5x5,9nz]) */
+/* unicycle_stage_hess:(zh[3],uh[2],lam[3],sigma,p[4])->(hess[5x5,8nz]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -1145,662 +1294,761 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   casadi_real a072, a073, a074, a075, a076, a077, a078, a079, a080, a081, a082, a083;
   casadi_real a084, a085, a086, a087, a088, a089, a090, a091, a092, a093, a094, a095;
   casadi_real a096, a097, a098, a099, a100, a101, a102, a103, a104, a105, a106, a107;
-  casadi_real a108, a109, a110, a111, a112;
-  a000=2.5000000000000006e-01;
-  a001=arg[3]? arg[3][0] : 0;
-  a002=(a000*a001);
-  a003=7.0710678118654757e-01;
-  a004=1.4142135623730951e+00;
-  a005=arg[0]? arg[0][0] : 0;
-  a005=(a003*a005);
-  a006=arg[0]? arg[0][1] : 0;
-  a006=(a003*a006);
-  a005=(a005+a006);
-  a006=casadi_sq(a005);
-  a006=(2.*a006);
-  a007=2.5000000000000000e-01;
-  a008=(a007*a001);
-  a006=(a006*a008);
-  a009=(a004*a006);
-  a010=(2.*a005);
-  a011=2.8284271247461903e+00;
-  a012=(a011*a005);
-  a012=(a008*a012);
-  a012=(a010*a012);
-  a009=(a009+a012);
-  a009=(a003*a009);
-  a002=(a002+a009);
-  if (res[0]!=0) res[0][0]=a002;
-  a002=-2.5000000000000006e-01;
-  a002=(a002*a001);
-  a004=(a004*a006);
-  a011=(a011*a005);
-  a011=(a008*a011);
-  a010=(a010*a011);
-  a004=(a004+a010);
-  a010=(a003*a004);
-  a002=(a002+a010);
-  if (res[0]!=0) res[0][1]=a002;
-  a000=(a000*a001);
-  a003=(a003*a004);
-  a000=(a000+a003);
-  if (res[0]!=0) res[0][2]=a000;
-  a000=arg[1]? arg[1][0] : 0;
-  a003=1.0416666666666666e-02;
-  a004=arg[2]? arg[2][0] : 0;
-  a002=(a003*a004);
-  a010=(a000*a002);
-  a011=arg[4]? arg[4][2] : 0;
-  a005=arg[0]? arg[0][2] : 0;
-  a006=3.;
-  a009=arg[1]? arg[1][1] : 0;
-  a012=(a006*a009);
-  a013=(2.*a009);
-  a012=(a012+a013);
-  a012=(a012+a009);
-  a012=(a003*a012);
-  a012=(a005+a012);
-  a013=(a006*a009);
-  a014=(2.*a009);
-  a013=(a013+a014);
-  a013=(a013+a009);
-  a013=(a003*a013);
-  a013=(a012+a013);
-  a006=(a006*a009);
-  a014=(2.*a009);
-  a006=(a006+a014);
-  a006=(a006+a009);
-  a006=(a003*a006);
-  a006=(a013+a006);
-  a014=(a011+a006);
-  a015=6.2500000000000000e-02;
-  a016=(a015*a009);
-  a014=(a014+a016);
-  a016=cos(a014);
-  a017=(a010*a016);
-  a018=arg[2]? arg[2][1] : 0;
-  a019=(a003*a018);
-  a020=(a000*a019);
-  a021=sin(a014);
-  a022=(a020*a021);
-  a017=(a017+a022);
-  a022=(-a019);
-  a023=(2.*a022);
-  a024=(a000*a023);
-  a025=(a011+a006);
-  a026=3.1250000000000000e-02;
-  a027=(a026*a009);
+  casadi_real a108, a109, a110, a111, a112, a113, a114, a115;
+  a000=arg[0]? arg[0][0] : 0;
+  a001=casadi_sq(a000);
+  a001=(2.*a001);
+  a002=2.5000000000000000e-01;
+  a003=arg[3]? arg[3][0] : 0;
+  a002=(a002*a003);
+  a001=(a001*a002);
+  a001=(2.*a001);
+  a004=(2.*a000);
+  a005=4.;
+  a000=(a005*a000);
+  a000=(a002*a000);
+  a004=(a004*a000);
+  a001=(a001+a004);
+  if (res[0]!=0) res[0][0]=a001;
+  a001=arg[4]? arg[4][3] : 0;
+  a004=arg[1]? arg[1][0] : 0;
+  a000=(a004*a001);
+  a006=1.0416666666666666e-02;
+  a007=7.0710678118654757e-01;
+  a008=arg[2]? arg[2][2] : 0;
+  a009=casadi_sq(a001);
+  a008=(a008/a009);
+  a009=(a007*a008);
+  a010=arg[2]? arg[2][0] : 0;
+  a010=(a010/a001);
+  a011=(a007*a010);
+  a009=(a009+a011);
+  a011=(a006*a009);
+  a012=(a000*a011);
+  a013=arg[4]? arg[4][2] : 0;
+  a014=arg[0]? arg[0][1] : 0;
+  a015=(a014*a001);
+  a016=3.;
+  a017=arg[1]? arg[1][1] : 0;
+  a018=(a017*a001);
+  a019=(a016*a018);
+  a020=(2.*a018);
+  a019=(a019+a020);
+  a019=(a019+a018);
+  a019=(a006*a019);
+  a020=(a016*a018);
+  a021=(2.*a018);
+  a020=(a020+a021);
+  a020=(a020+a018);
+  a020=(a006*a020);
+  a020=(a019+a020);
+  a021=(a016*a018);
+  a022=(2.*a018);
+  a021=(a021+a022);
+  a021=(a021+a018);
+  a021=(a006*a021);
+  a021=(a020+a021);
+  a021=(a015+a021);
+  a022=(a013+a021);
+  a023=6.2500000000000000e-02;
+  a024=(a023*a018);
+  a022=(a022+a024);
+  a024=cos(a022);
+  a025=(a024*a001);
+  a025=(a012*a025);
+  a026=-7.0710678118654757e-01;
+  a026=(a026*a008);
+  a007=(a007*a010);
+  a026=(a026+a007);
+  a007=(a006*a026);
+  a010=(a000*a007);
+  a008=sin(a022);
+  a027=(a008*a001);
+  a027=(a010*a027);
   a025=(a025+a027);
-  a027=sin(a025);
-  a028=(a024*a027);
-  a029=(-a002);
-  a030=(2.*a029);
-  a031=(a000*a030);
-  a032=cos(a025);
-  a033=(a031*a032);
-  a028=(a028+a033);
-  a017=(a017-a028);
-  a022=(2.*a022);
-  a028=(a000*a022);
-  a033=(a011+a006);
-  a034=(a026*a009);
-  a033=(a033+a034);
-  a034=sin(a033);
-  a035=(a028*a034);
-  a029=(2.*a029);
-  a036=(a000*a029);
-  a037=cos(a033);
-  a038=(a036*a037);
-  a035=(a035+a038);
-  a017=(a017-a035);
-  a035=(a000*a002);
-  a006=(a011+a006);
-  a038=cos(a006);
-  a039=(a035*a038);
-  a040=(a000*a019);
-  a041=sin(a006);
-  a042=(a040*a041);
-  a039=(a039+a042);
-  a017=(a017+a039);
-  a039=(a003*a004);
-  a042=(a000*a039);
-  a043=(a011+a013);
-  a044=(a015*a009);
-  a043=(a043+a044);
-  a044=cos(a043);
-  a045=(a042*a044);
-  a046=(a003*a018);
-  a047=(a000*a046);
-  a048=sin(a043);
-  a049=(a047*a048);
-  a045=(a045+a049);
-  a017=(a017+a045);
-  a045=(-a046);
-  a049=(2.*a045);
-  a050=(a000*a049);
-  a051=(a011+a013);
-  a052=(a026*a009);
-  a051=(a051+a052);
-  a052=sin(a051);
-  a053=(a050*a052);
-  a054=(-a039);
+  a027=(-a007);
+  a028=(2.*a027);
+  a029=(a000*a028);
+  a030=(a013+a021);
+  a031=3.1250000000000000e-02;
+  a032=(a031*a018);
+  a030=(a030+a032);
+  a032=sin(a030);
+  a033=(a032*a001);
+  a033=(a029*a033);
+  a034=(-a011);
+  a035=(2.*a034);
+  a036=(a000*a035);
+  a037=cos(a030);
+  a038=(a037*a001);
+  a038=(a036*a038);
+  a033=(a033+a038);
+  a025=(a025-a033);
+  a027=(2.*a027);
+  a033=(a000*a027);
+  a038=(a013+a021);
+  a039=(a031*a018);
+  a038=(a038+a039);
+  a039=sin(a038);
+  a040=(a039*a001);
+  a040=(a033*a040);
+  a034=(2.*a034);
+  a041=(a000*a034);
+  a042=cos(a038);
+  a043=(a042*a001);
+  a043=(a041*a043);
+  a040=(a040+a043);
+  a025=(a025-a040);
+  a040=(a000*a011);
+  a021=(a013+a021);
+  a043=cos(a021);
+  a044=(a043*a001);
+  a044=(a040*a044);
+  a045=(a000*a007);
+  a046=sin(a021);
+  a047=(a046*a001);
+  a047=(a045*a047);
+  a044=(a044+a047);
+  a025=(a025+a044);
+  a044=(a006*a009);
+  a047=(a000*a044);
+  a020=(a015+a020);
+  a048=(a013+a020);
+  a049=(a023*a018);
+  a048=(a048+a049);
+  a049=cos(a048);
+  a050=(a049*a001);
+  a050=(a047*a050);
+  a051=(a006*a026);
+  a052=(a000*a051);
+  a053=sin(a048);
+  a054=(a053*a001);
+  a054=(a052*a054);
+  a050=(a050+a054);
+  a054=(-a051);
   a055=(2.*a054);
   a056=(a000*a055);
-  a057=cos(a051);
-  a058=(a056*a057);
-  a053=(a053+a058);
-  a017=(a017-a053);
-  a045=(2.*a045);
-  a053=(a000*a045);
-  a058=(a011+a013);
-  a059=(a026*a009);
-  a058=(a058+a059);
-  a059=sin(a058);
-  a060=(a053*a059);
+  a057=(a013+a020);
+  a058=(a031*a018);
+  a057=(a057+a058);
+  a058=sin(a057);
+  a059=(a058*a001);
+  a059=(a056*a059);
+  a060=(-a044);
+  a061=(2.*a060);
+  a062=(a000*a061);
+  a063=cos(a057);
+  a064=(a063*a001);
+  a064=(a062*a064);
+  a059=(a059+a064);
+  a050=(a050-a059);
   a054=(2.*a054);
-  a061=(a000*a054);
-  a062=cos(a058);
-  a063=(a061*a062);
-  a060=(a060+a063);
-  a017=(a017-a060);
-  a060=(a000*a039);
-  a013=(a011+a013);
-  a063=cos(a013);
-  a064=(a060*a063);
-  a065=(a000*a046);
-  a066=sin(a013);
-  a067=(a065*a066);
-  a064=(a064+a067);
-  a017=(a017+a064);
-  a064=(a003*a004);
-  a067=(a000*a064);
-  a068=(a011+a012);
-  a069=(a015*a009);
-  a068=(a068+a069);
-  a069=cos(a068);
-  a070=(a067*a069);
-  a071=(a003*a018);
-  a072=(a000*a071);
-  a073=sin(a068);
-  a074=(a072*a073);
-  a070=(a070+a074);
-  a017=(a017+a070);
-  a070=(-a071);
-  a074=(2.*a070);
-  a075=(a000*a074);
-  a076=(a011+a012);
-  a077=(a026*a009);
-  a076=(a076+a077);
-  a077=sin(a076);
-  a078=(a075*a077);
-  a079=(-a064);
+  a059=(a000*a054);
+  a064=(a013+a020);
+  a065=(a031*a018);
+  a064=(a064+a065);
+  a065=sin(a064);
+  a066=(a065*a001);
+  a066=(a059*a066);
+  a060=(2.*a060);
+  a067=(a000*a060);
+  a068=cos(a064);
+  a069=(a068*a001);
+  a069=(a067*a069);
+  a066=(a066+a069);
+  a050=(a050-a066);
+  a066=(a000*a044);
+  a020=(a013+a020);
+  a069=cos(a020);
+  a070=(a069*a001);
+  a070=(a066*a070);
+  a071=(a000*a051);
+  a072=sin(a020);
+  a073=(a072*a001);
+  a073=(a071*a073);
+  a070=(a070+a073);
+  a050=(a050+a070);
+  a025=(a025+a050);
+  a050=(a006*a009);
+  a070=(a000*a050);
+  a019=(a015+a019);
+  a073=(a013+a019);
+  a074=(a023*a018);
+  a073=(a073+a074);
+  a074=cos(a073);
+  a075=(a074*a001);
+  a075=(a070*a075);
+  a076=(a006*a026);
+  a077=(a000*a076);
+  a078=sin(a073);
+  a079=(a078*a001);
+  a079=(a077*a079);
+  a075=(a075+a079);
+  a079=(-a076);
   a080=(2.*a079);
   a081=(a000*a080);
-  a082=cos(a076);
-  a083=(a081*a082);
-  a078=(a078+a083);
-  a017=(a017-a078);
-  a070=(2.*a070);
-  a078=(a000*a070);
-  a083=(a011+a012);
-  a084=(a026*a009);
-  a083=(a083+a084);
-  a084=sin(a083);
-  a085=(a078*a084);
+  a082=(a013+a019);
+  a083=(a031*a018);
+  a082=(a082+a083);
+  a083=sin(a082);
+  a084=(a083*a001);
+  a084=(a081*a084);
+  a085=(-a050);
+  a086=(2.*a085);
+  a087=(a000*a086);
+  a088=cos(a082);
+  a089=(a088*a001);
+  a089=(a087*a089);
+  a084=(a084+a089);
+  a075=(a075-a084);
   a079=(2.*a079);
-  a086=(a000*a079);
-  a087=cos(a083);
-  a088=(a086*a087);
-  a085=(a085+a088);
-  a017=(a017-a085);
-  a085=(a000*a064);
-  a012=(a011+a012);
-  a088=cos(a012);
-  a089=(a085*a088);
-  a090=(a000*a071);
-  a091=sin(a012);
-  a092=(a090*a091);
-  a089=(a089+a092);
-  a017=(a017+a089);
-  a004=(a003*a004);
-  a089=(a000*a004);
-  a092=(a011+a005);
-  a093=(a015*a009);
-  a092=(a092+a093);
-  a093=cos(a092);
-  a094=(a089*a093);
-  a018=(a003*a018);
-  a095=(a000*a018);
-  a096=sin(a092);
-  a097=(a095*a096);
-  a094=(a094+a097);
-  a017=(a017+a094);
-  a094=(-a018);
-  a097=(2.*a094);
-  a098=(a000*a097);
-  a099=(a011+a005);
-  a100=(a026*a009);
-  a099=(a099+a100);
-  a100=sin(a099);
-  a101=(a098*a100);
-  a102=(-a004);
-  a103=(2.*a102);
-  a104=(a000*a103);
-  a105=cos(a099);
-  a106=(a104*a105);
-  a101=(a101+a106);
-  a017=(a017-a101);
-  a094=(2.*a094);
-  a101=(a000*a094);
-  a106=(a011+a005);
-  a107=(a026*a009);
-  a106=(a106+a107);
-  a107=sin(a106);
-  a108=(a101*a107);
-  a102=(2.*a102);
-  a109=(a000*a102);
-  a110=cos(a106);
-  a111=(a109*a110);
-  a108=(a108+a111);
-  a017=(a017-a108);
-  a108=(a000*a004);
-  a011=(a011+a005);
-  a111=cos(a011);
-  a108=(a108*a111);
-  a111=(a000*a018);
-  a112=sin(a011);
-  a111=(a111*a112);
-  a108=(a108+a111);
-  a017=(a017+a108);
-  a108=casadi_sq(a005);
-  a108=(2.*a108);
-  a108=(a108*a008);
-  a108=(2.*a108);
-  a111=(2.*a005);
-  a112=4.;
-  a005=(a112*a005);
-  a008=(a008*a005);
-  a111=(a111*a008);
-  a108=(a108+a111);
-  a017=(a017+a108);
-  if (res[0]!=0) res[0][3]=a017;
-  a017=sin(a014);
-  a017=(a017*a002);
-  a108=cos(a014);
-  a108=(a108*a019);
-  a017=(a017-a108);
-  a108=cos(a025);
-  a108=(a108*a023);
-  a111=sin(a025);
-  a111=(a111*a030);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=cos(a033);
-  a108=(a108*a022);
-  a111=sin(a033);
-  a111=(a111*a029);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=sin(a006);
-  a108=(a108*a002);
-  a111=cos(a006);
-  a111=(a111*a019);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=sin(a043);
-  a108=(a108*a039);
-  a111=cos(a043);
-  a111=(a111*a046);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=cos(a051);
-  a108=(a108*a049);
-  a111=sin(a051);
-  a111=(a111*a055);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=cos(a058);
-  a108=(a108*a045);
-  a111=sin(a058);
-  a111=(a111*a054);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=sin(a013);
-  a108=(a108*a039);
-  a111=cos(a013);
-  a111=(a111*a046);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=sin(a068);
-  a108=(a108*a064);
-  a111=cos(a068);
-  a111=(a111*a071);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=cos(a076);
-  a108=(a108*a074);
-  a111=sin(a076);
-  a111=(a111*a080);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=cos(a083);
-  a108=(a108*a070);
-  a111=sin(a083);
-  a111=(a111*a079);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=sin(a012);
-  a108=(a108*a064);
-  a111=cos(a012);
-  a111=(a111*a071);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=sin(a092);
-  a108=(a108*a004);
-  a111=cos(a092);
-  a111=(a111*a018);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=cos(a099);
-  a108=(a108*a097);
-  a111=sin(a099);
-  a111=(a111*a103);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=cos(a106);
-  a108=(a108*a094);
-  a111=sin(a106);
-  a111=(a111*a102);
-  a108=(a108-a111);
-  a017=(a017+a108);
-  a108=sin(a011);
-  a108=(a108*a004);
-  a011=cos(a011);
-  a011=(a011*a018);
-  a108=(a108-a011);
-  a017=(a017+a108);
-  if (res[0]!=0) res[0][4]=a017;
-  a016=(a007*a016);
-  a010=(a010*a016);
-  a021=(a007*a021);
-  a020=(a020*a021);
-  a010=(a010+a020);
-  a020=2.1875000000000000e-01;
-  a027=(a020*a027);
-  a024=(a024*a027);
-  a032=(a020*a032);
-  a031=(a031*a032);
-  a024=(a024+a031);
-  a031=(a010-a024);
-  a034=(a020*a034);
-  a028=(a028*a034);
-  a037=(a020*a037);
+  a084=(a000*a079);
+  a089=(a013+a019);
+  a090=(a031*a018);
+  a089=(a089+a090);
+  a090=sin(a089);
+  a091=(a090*a001);
+  a091=(a084*a091);
+  a085=(2.*a085);
+  a092=(a000*a085);
+  a093=cos(a089);
+  a094=(a093*a001);
+  a094=(a092*a094);
+  a091=(a091+a094);
+  a075=(a075-a091);
+  a091=(a000*a050);
+  a019=(a013+a019);
+  a094=cos(a019);
+  a095=(a094*a001);
+  a095=(a091*a095);
+  a096=(a000*a076);
+  a097=sin(a019);
+  a098=(a097*a001);
+  a098=(a096*a098);
+  a095=(a095+a098);
+  a075=(a075+a095);
+  a025=(a025+a075);
+  a009=(a006*a009);
+  a075=(a000*a009);
+  a095=(a013+a015);
+  a098=(a023*a018);
+  a095=(a095+a098);
+  a098=cos(a095);
+  a099=(a098*a001);
+  a099=(a075*a099);
+  a026=(a006*a026);
+  a100=(a000*a026);
+  a101=sin(a095);
+  a102=(a101*a001);
+  a102=(a100*a102);
+  a099=(a099+a102);
+  a025=(a025+a099);
+  a099=(-a026);
+  a102=(2.*a099);
+  a103=(a000*a102);
+  a104=(a013+a015);
+  a105=(a031*a018);
+  a104=(a104+a105);
+  a105=sin(a104);
+  a106=(a105*a001);
+  a106=(a103*a106);
+  a107=(-a009);
+  a108=(2.*a107);
+  a109=(a000*a108);
+  a110=cos(a104);
+  a111=(a110*a001);
+  a111=(a109*a111);
+  a106=(a106+a111);
+  a025=(a025-a106);
+  a099=(2.*a099);
+  a106=(a000*a099);
+  a111=(a013+a015);
+  a018=(a031*a018);
+  a111=(a111+a018);
+  a018=sin(a111);
+  a112=(a018*a001);
+  a112=(a106*a112);
+  a107=(2.*a107);
+  a113=(a000*a107);
+  a114=cos(a111);
+  a115=(a114*a001);
+  a115=(a113*a115);
+  a112=(a112+a115);
+  a025=(a025-a112);
+  a112=(a000*a009);
+  a013=(a013+a015);
+  a015=cos(a013);
+  a015=(a015*a001);
+  a112=(a112*a015);
+  a000=(a000*a026);
+  a015=sin(a013);
+  a015=(a015*a001);
+  a000=(a000*a015);
+  a112=(a112+a000);
+  a025=(a025+a112);
+  a025=(a001*a025);
+  a112=casadi_sq(a014);
+  a112=(2.*a112);
+  a112=(a112*a002);
+  a112=(2.*a112);
+  a000=(2.*a014);
+  a014=(a005*a014);
+  a002=(a002*a014);
+  a000=(a000*a002);
+  a112=(a112+a000);
+  a025=(a025+a112);
+  if (res[0]!=0) res[0][1]=a025;
+  a025=sin(a022);
+  a112=(a011*a001);
+  a025=(a025*a112);
+  a112=cos(a022);
+  a000=(a007*a001);
+  a112=(a112*a000);
+  a025=(a025-a112);
+  a112=cos(a030);
+  a000=(a028*a001);
+  a112=(a112*a000);
+  a000=sin(a030);
+  a002=(a035*a001);
+  a000=(a000*a002);
+  a112=(a112-a000);
+  a025=(a025+a112);
+  a112=cos(a038);
+  a000=(a027*a001);
+  a112=(a112*a000);
+  a000=sin(a038);
+  a002=(a034*a001);
+  a000=(a000*a002);
+  a112=(a112-a000);
+  a025=(a025+a112);
+  a112=sin(a021);
+  a000=(a011*a001);
+  a112=(a112*a000);
+  a000=cos(a021);
+  a002=(a007*a001);
+  a000=(a000*a002);
+  a112=(a112-a000);
+  a025=(a025+a112);
+  a112=sin(a048);
+  a000=(a044*a001);
+  a112=(a112*a000);
+  a000=cos(a048);
+  a002=(a051*a001);
+  a000=(a000*a002);
+  a112=(a112-a000);
+  a000=cos(a057);
+  a002=(a055*a001);
+  a000=(a000*a002);
+  a002=sin(a057);
+  a014=(a061*a001);
+  a002=(a002*a014);
+  a000=(a000-a002);
+  a112=(a112+a000);
+  a000=cos(a064);
+  a002=(a054*a001);
+  a000=(a000*a002);
+  a002=sin(a064);
+  a014=(a060*a001);
+  a002=(a002*a014);
+  a000=(a000-a002);
+  a112=(a112+a000);
+  a000=sin(a020);
+  a002=(a044*a001);
+  a000=(a000*a002);
+  a002=cos(a020);
+  a014=(a051*a001);
+  a002=(a002*a014);
+  a000=(a000-a002);
+  a112=(a112+a000);
+  a025=(a025+a112);
+  a112=sin(a073);
+  a000=(a050*a001);
+  a112=(a112*a000);
+  a000=cos(a073);
+  a002=(a076*a001);
+  a000=(a000*a002);
+  a112=(a112-a000);
+  a000=cos(a082);
+  a002=(a080*a001);
+  a000=(a000*a002);
+  a002=sin(a082);
+  a014=(a086*a001);
+  a002=(a002*a014);
+  a000=(a000-a002);
+  a112=(a112+a000);
+  a000=cos(a089);
+  a002=(a079*a001);
+  a000=(a000*a002);
+  a002=sin(a089);
+  a014=(a085*a001);
+  a002=(a002*a014);
+  a000=(a000-a002);
+  a112=(a112+a000);
+  a000=sin(a019);
+  a002=(a050*a001);
+  a000=(a000*a002);
+  a002=cos(a019);
+  a014=(a076*a001);
+  a002=(a002*a014);
+  a000=(a000-a002);
+  a112=(a112+a000);
+  a025=(a025+a112);
+  a112=sin(a095);
+  a000=(a009*a001);
+  a112=(a112*a000);
+  a000=cos(a095);
+  a002=(a026*a001);
+  a000=(a000*a002);
+  a112=(a112-a000);
+  a025=(a025+a112);
+  a112=cos(a104);
+  a000=(a102*a001);
+  a112=(a112*a000);
+  a000=sin(a104);
+  a002=(a108*a001);
+  a000=(a000*a002);
+  a112=(a112-a000);
+  a025=(a025+a112);
+  a112=cos(a111);
+  a000=(a099*a001);
+  a112=(a112*a000);
+  a000=sin(a111);
+  a002=(a107*a001);
+  a000=(a000*a002);
+  a112=(a112-a000);
+  a025=(a025+a112);
+  a112=sin(a013);
+  a000=(a009*a001);
+  a112=(a112*a000);
+  a013=cos(a013);
+  a000=(a026*a001);
+  a013=(a013*a000);
+  a112=(a112-a013);
+  a025=(a025+a112);
+  a025=(a001*a025);
+  if (res[0]!=0) res[0][2]=a025;
+  a025=(a016*a001);
+  a112=(2.*a001);
+  a025=(a025+a112);
+  a025=(a025+a001);
+  a025=(a006*a025);
+  a112=(a016*a001);
+  a013=(2.*a001);
+  a112=(a112+a013);
+  a112=(a112+a001);
+  a112=(a006*a112);
+  a112=(a025+a112);
+  a016=(a016*a001);
+  a013=(2.*a001);
+  a016=(a016+a013);
+  a016=(a016+a001);
+  a016=(a006*a016);
+  a016=(a112+a016);
+  a013=(a023*a001);
+  a013=(a016+a013);
+  a024=(a024*a013);
+  a012=(a012*a024);
+  a008=(a008*a013);
+  a010=(a010*a008);
+  a012=(a012+a010);
+  a010=(a031*a001);
+  a010=(a016+a010);
+  a032=(a032*a010);
+  a029=(a029*a032);
+  a037=(a037*a010);
   a036=(a036*a037);
-  a028=(a028+a036);
-  a031=(a031-a028);
-  a036=1.8750000000000000e-01;
-  a038=(a036*a038);
-  a035=(a035*a038);
-  a041=(a036*a041);
-  a040=(a040*a041);
-  a035=(a035+a040);
-  a031=(a031+a035);
-  a044=(a036*a044);
-  a042=(a042*a044);
-  a048=(a036*a048);
-  a047=(a047*a048);
-  a042=(a042+a047);
-  a047=(a031+a042);
-  a048=1.5625000000000000e-01;
-  a052=(a048*a052);
-  a050=(a050*a052);
-  a057=(a048*a057);
-  a056=(a056*a057);
-  a050=(a050+a056);
-  a047=(a047-a050);
-  a059=(a048*a059);
-  a053=(a053*a059);
-  a062=(a048*a062);
-  a061=(a061*a062);
-  a053=(a053+a061);
-  a047=(a047-a053);
-  a061=1.2500000000000000e-01;
-  a063=(a061*a063);
-  a060=(a060*a063);
-  a066=(a061*a066);
-  a065=(a065*a066);
-  a060=(a060+a065);
-  a047=(a047+a060);
-  a069=(a061*a069);
-  a067=(a067*a069);
-  a073=(a061*a073);
-  a072=(a072*a073);
-  a067=(a067+a072);
-  a072=(a047+a067);
-  a073=9.3750000000000000e-02;
-  a077=(a073*a077);
-  a075=(a075*a077);
-  a082=(a073*a082);
-  a081=(a081*a082);
-  a075=(a075+a081);
-  a072=(a072-a075);
-  a084=(a073*a084);
-  a078=(a078*a084);
-  a087=(a073*a087);
-  a086=(a086*a087);
-  a078=(a078+a086);
-  a072=(a072-a078);
-  a088=(a015*a088);
-  a085=(a085*a088);
-  a091=(a015*a091);
-  a090=(a090*a091);
-  a085=(a085+a090);
-  a072=(a072+a085);
-  a093=(a015*a093);
-  a089=(a089*a093);
-  a096=(a015*a096);
-  a095=(a095*a096);
-  a089=(a089+a095);
-  a095=(a072+a089);
-  a100=(a026*a100);
-  a098=(a098*a100);
-  a105=(a026*a105);
-  a104=(a104*a105);
-  a098=(a098+a104);
-  a095=(a095-a098);
-  a107=(a026*a107);
-  a101=(a101*a107);
-  a110=(a026*a110);
-  a109=(a109*a110);
-  a101=(a101+a109);
-  a095=(a095-a101);
-  if (res[0]!=0) res[0][5]=a095;
-  a095=casadi_sq(a000);
-  a095=(2.*a095);
-  a109=2.5000000000000001e-03;
-  a110=(a109*a001);
-  a095=(a095*a110);
-  a095=(2.*a095);
-  a107=(2.*a000);
-  a000=(a112*a000);
-  a110=(a110*a000);
-  a107=(a107*a110);
-  a095=(a095+a107);
-  if (res[0]!=0) res[0][6]=a095;
-  a095=cos(a025);
-  a095=(a020*a095);
-  a023=(a023*a095);
-  a095=cos(a014);
-  a095=(a007*a095);
-  a095=(a019*a095);
-  a023=(a023-a095);
-  a095=cos(a033);
-  a095=(a020*a095);
-  a022=(a022*a095);
-  a023=(a023+a022);
-  a022=cos(a006);
-  a022=(a036*a022);
-  a019=(a019*a022);
-  a023=(a023-a019);
-  a019=cos(a043);
-  a019=(a036*a019);
-  a019=(a046*a019);
-  a023=(a023-a019);
-  a019=cos(a051);
-  a019=(a048*a019);
-  a049=(a049*a019);
-  a023=(a023+a049);
-  a049=cos(a058);
-  a049=(a048*a049);
-  a045=(a045*a049);
-  a023=(a023+a045);
-  a045=cos(a013);
-  a045=(a061*a045);
-  a046=(a046*a045);
-  a023=(a023-a046);
-  a046=cos(a068);
-  a046=(a061*a046);
-  a046=(a071*a046);
-  a023=(a023-a046);
-  a046=cos(a076);
-  a046=(a073*a046);
-  a074=(a074*a046);
-  a023=(a023+a074);
-  a074=cos(a083);
-  a074=(a073*a074);
+  a029=(a029+a036);
+  a036=(a012-a029);
+  a037=(a031*a001);
+  a037=(a016+a037);
+  a039=(a039*a037);
+  a033=(a033*a039);
+  a042=(a042*a037);
+  a041=(a041*a042);
+  a033=(a033+a041);
+  a036=(a036-a033);
+  a043=(a043*a016);
+  a040=(a040*a043);
+  a046=(a046*a016);
+  a045=(a045*a046);
+  a040=(a040+a045);
+  a036=(a036+a040);
+  a040=(a023*a001);
+  a040=(a112+a040);
+  a049=(a049*a040);
+  a047=(a047*a049);
+  a053=(a053*a040);
+  a052=(a052*a053);
+  a047=(a047+a052);
+  a052=(a031*a001);
+  a052=(a112+a052);
+  a058=(a058*a052);
+  a056=(a056*a058);
+  a063=(a063*a052);
+  a062=(a062*a063);
+  a056=(a056+a062);
+  a062=(a047-a056);
+  a063=(a031*a001);
+  a063=(a112+a063);
+  a065=(a065*a063);
+  a059=(a059*a065);
+  a068=(a068*a063);
+  a067=(a067*a068);
+  a059=(a059+a067);
+  a062=(a062-a059);
+  a069=(a069*a112);
+  a066=(a066*a069);
+  a072=(a072*a112);
+  a071=(a071*a072);
+  a066=(a066+a071);
+  a062=(a062+a066);
+  a066=(a036+a062);
+  a071=(a023*a001);
+  a071=(a025+a071);
+  a074=(a074*a071);
   a070=(a070*a074);
-  a023=(a023+a070);
-  a070=cos(a012);
-  a070=(a015*a070);
-  a071=(a071*a070);
-  a023=(a023-a071);
-  a071=cos(a092);
-  a071=(a015*a071);
-  a018=(a018*a071);
-  a023=(a023-a018);
-  a018=cos(a099);
-  a018=(a026*a018);
-  a097=(a097*a018);
-  a023=(a023+a097);
-  a097=cos(a106);
-  a097=(a026*a097);
-  a094=(a094*a097);
-  a023=(a023+a094);
-  a014=sin(a014);
-  a007=(a007*a014);
-  a007=(a002*a007);
-  a023=(a023+a007);
-  a025=sin(a025);
-  a025=(a020*a025);
-  a030=(a030*a025);
-  a023=(a023-a030);
-  a033=sin(a033);
-  a020=(a020*a033);
-  a029=(a029*a020);
-  a023=(a023-a029);
-  a006=sin(a006);
-  a006=(a036*a006);
-  a002=(a002*a006);
-  a023=(a023+a002);
-  a043=sin(a043);
-  a036=(a036*a043);
-  a036=(a039*a036);
-  a023=(a023+a036);
-  a051=sin(a051);
-  a051=(a048*a051);
-  a055=(a055*a051);
-  a023=(a023-a055);
-  a058=sin(a058);
-  a048=(a048*a058);
-  a054=(a054*a048);
-  a023=(a023-a054);
-  a013=sin(a013);
-  a013=(a061*a013);
-  a039=(a039*a013);
-  a023=(a023+a039);
-  a068=sin(a068);
-  a061=(a061*a068);
-  a061=(a064*a061);
-  a023=(a023+a061);
-  a076=sin(a076);
-  a076=(a073*a076);
-  a080=(a080*a076);
-  a023=(a023-a080);
-  a083=sin(a083);
-  a073=(a073*a083);
-  a079=(a079*a073);
-  a023=(a023-a079);
-  a012=sin(a012);
-  a012=(a015*a012);
-  a064=(a064*a012);
-  a023=(a023+a064);
-  a092=sin(a092);
-  a092=(a015*a092);
-  a004=(a004*a092);
-  a023=(a023+a004);
-  a099=sin(a099);
-  a099=(a026*a099);
-  a103=(a103*a099);
-  a023=(a023-a103);
-  a106=sin(a106);
-  a106=(a026*a106);
-  a102=(a102*a106);
-  a023=(a023-a102);
-  if (res[0]!=0) res[0][7]=a023;
-  a010=(a015*a010);
-  a024=(a026*a024);
-  a010=(a010-a024);
-  a028=(a026*a028);
-  a010=(a010-a028);
-  a028=(a003*a031);
-  a010=(a010+a028);
-  a028=2.0833333333333332e-02;
-  a024=(a028*a031);
-  a010=(a010+a024);
-  a031=(a026*a031);
-  a010=(a010+a031);
-  a042=(a015*a042);
-  a010=(a010+a042);
-  a050=(a026*a050);
-  a010=(a010-a050);
-  a053=(a026*a053);
-  a010=(a010-a053);
-  a053=(a003*a047);
-  a010=(a010+a053);
-  a053=(a028*a047);
-  a010=(a010+a053);
-  a047=(a026*a047);
-  a010=(a010+a047);
-  a067=(a015*a067);
-  a010=(a010+a067);
-  a075=(a026*a075);
-  a010=(a010-a075);
-  a078=(a026*a078);
-  a010=(a010-a078);
-  a003=(a003*a072);
-  a010=(a010+a003);
-  a028=(a028*a072);
-  a010=(a010+a028);
-  a072=(a026*a072);
-  a010=(a010+a072);
-  a015=(a015*a089);
-  a010=(a010+a015);
-  a098=(a026*a098);
-  a010=(a010-a098);
-  a026=(a026*a101);
-  a010=(a010-a026);
-  a026=casadi_sq(a009);
-  a026=(2.*a026);
-  a109=(a109*a001);
-  a026=(a026*a109);
-  a026=(2.*a026);
-  a001=(2.*a009);
-  a112=(a112*a009);
-  a109=(a109*a112);
-  a001=(a001*a109);
-  a026=(a026+a001);
-  a010=(a010+a026);
-  if (res[0]!=0) res[0][8]=a010;
+  a078=(a078*a071);
+  a077=(a077*a078);
+  a070=(a070+a077);
+  a077=(a031*a001);
+  a077=(a025+a077);
+  a083=(a083*a077);
+  a081=(a081*a083);
+  a088=(a088*a077);
+  a087=(a087*a088);
+  a081=(a081+a087);
+  a087=(a070-a081);
+  a088=(a031*a001);
+  a088=(a025+a088);
+  a090=(a090*a088);
+  a084=(a084*a090);
+  a093=(a093*a088);
+  a092=(a092*a093);
+  a084=(a084+a092);
+  a087=(a087-a084);
+  a094=(a094*a025);
+  a091=(a091*a094);
+  a097=(a097*a025);
+  a096=(a096*a097);
+  a091=(a091+a096);
+  a087=(a087+a091);
+  a066=(a066+a087);
+  a091=(a023*a001);
+  a098=(a098*a091);
+  a075=(a075*a098);
+  a101=(a101*a091);
+  a100=(a100*a101);
+  a075=(a075+a100);
+  a066=(a066+a075);
+  a100=(a031*a001);
+  a105=(a105*a100);
+  a103=(a103*a105);
+  a110=(a110*a100);
+  a109=(a109*a110);
+  a103=(a103+a109);
+  a066=(a066-a103);
+  a109=(a031*a001);
+  a018=(a018*a109);
+  a106=(a106*a018);
+  a114=(a114*a109);
+  a113=(a113*a114);
+  a106=(a106+a113);
+  a066=(a066-a106);
+  a066=(a001*a066);
+  if (res[0]!=0) res[0][3]=a066;
+  a066=5.0000000000000000e-01;
+  a066=(a066*a003);
+  if (res[0]!=0) res[0][4]=a066;
+  a066=casadi_sq(a004);
+  a066=(2.*a066);
+  a113=2.5000000000000001e-03;
+  a114=(a113*a003);
+  a066=(a066*a114);
+  a066=(2.*a066);
+  a018=(2.*a004);
+  a004=(a005*a004);
+  a114=(a114*a004);
+  a018=(a018*a114);
+  a066=(a066+a018);
+  if (res[0]!=0) res[0][5]=a066;
+  a066=cos(a030);
+  a066=(a066*a010);
+  a028=(a028*a066);
+  a066=cos(a022);
+  a066=(a066*a013);
+  a066=(a007*a066);
+  a028=(a028-a066);
+  a066=cos(a038);
+  a066=(a066*a037);
+  a027=(a027*a066);
+  a028=(a028+a027);
+  a027=cos(a021);
+  a027=(a027*a016);
+  a007=(a007*a027);
+  a028=(a028-a007);
+  a007=cos(a048);
+  a007=(a007*a040);
+  a007=(a051*a007);
+  a028=(a028-a007);
+  a007=cos(a057);
+  a007=(a007*a052);
+  a055=(a055*a007);
+  a028=(a028+a055);
+  a055=cos(a064);
+  a055=(a055*a063);
+  a054=(a054*a055);
+  a028=(a028+a054);
+  a054=cos(a020);
+  a054=(a054*a112);
+  a051=(a051*a054);
+  a028=(a028-a051);
+  a051=cos(a073);
+  a051=(a051*a071);
+  a051=(a076*a051);
+  a028=(a028-a051);
+  a051=cos(a082);
+  a051=(a051*a077);
+  a080=(a080*a051);
+  a028=(a028+a080);
+  a080=cos(a089);
+  a080=(a080*a088);
+  a079=(a079*a080);
+  a028=(a028+a079);
+  a079=cos(a019);
+  a079=(a079*a025);
+  a076=(a076*a079);
+  a028=(a028-a076);
+  a076=cos(a095);
+  a076=(a076*a091);
+  a026=(a026*a076);
+  a028=(a028-a026);
+  a026=cos(a104);
+  a026=(a026*a100);
+  a102=(a102*a026);
+  a028=(a028+a102);
+  a102=cos(a111);
+  a102=(a102*a109);
+  a099=(a099*a102);
+  a028=(a028+a099);
+  a022=sin(a022);
+  a022=(a022*a013);
+  a022=(a011*a022);
+  a028=(a028+a022);
+  a030=sin(a030);
+  a030=(a030*a010);
+  a035=(a035*a030);
+  a028=(a028-a035);
+  a038=sin(a038);
+  a038=(a038*a037);
+  a034=(a034*a038);
+  a028=(a028-a034);
+  a021=sin(a021);
+  a021=(a021*a016);
+  a011=(a011*a021);
+  a028=(a028+a011);
+  a048=sin(a048);
+  a048=(a048*a040);
+  a048=(a044*a048);
+  a028=(a028+a048);
+  a057=sin(a057);
+  a057=(a057*a052);
+  a061=(a061*a057);
+  a028=(a028-a061);
+  a064=sin(a064);
+  a064=(a064*a063);
+  a060=(a060*a064);
+  a028=(a028-a060);
+  a020=sin(a020);
+  a020=(a020*a112);
+  a044=(a044*a020);
+  a028=(a028+a044);
+  a073=sin(a073);
+  a073=(a073*a071);
+  a073=(a050*a073);
+  a028=(a028+a073);
+  a082=sin(a082);
+  a082=(a082*a077);
+  a086=(a086*a082);
+  a028=(a028-a086);
+  a089=sin(a089);
+  a089=(a089*a088);
+  a085=(a085*a089);
+  a028=(a028-a085);
+  a019=sin(a019);
+  a019=(a019*a025);
+  a050=(a050*a019);
+  a028=(a028+a050);
+  a095=sin(a095);
+  a095=(a095*a091);
+  a009=(a009*a095);
+  a028=(a028+a009);
+  a104=sin(a104);
+  a104=(a104*a100);
+  a108=(a108*a104);
+  a028=(a028-a108);
+  a111=sin(a111);
+  a111=(a111*a109);
+  a107=(a107*a111);
+  a028=(a028-a107);
+  a028=(a001*a028);
+  if (res[0]!=0) res[0][6]=a028;
+  a012=(a023*a012);
+  a029=(a031*a029);
+  a012=(a012-a029);
+  a033=(a031*a033);
+  a012=(a012-a033);
+  a033=(a006*a036);
+  a012=(a012+a033);
+  a033=2.0833333333333332e-02;
+  a029=(a033*a036);
+  a012=(a012+a029);
+  a029=(a031*a036);
+  a012=(a012+a029);
+  a047=(a023*a047);
+  a012=(a012+a047);
+  a056=(a031*a056);
+  a012=(a012-a056);
+  a059=(a031*a059);
+  a012=(a012-a059);
+  a036=(a036+a062);
+  a062=(a006*a036);
+  a012=(a012+a062);
+  a062=(a033*a036);
+  a012=(a012+a062);
+  a062=(a031*a036);
+  a012=(a012+a062);
+  a070=(a023*a070);
+  a012=(a012+a070);
+  a081=(a031*a081);
+  a012=(a012-a081);
+  a084=(a031*a084);
+  a012=(a012-a084);
+  a036=(a036+a087);
+  a006=(a006*a036);
+  a012=(a012+a006);
+  a033=(a033*a036);
+  a012=(a012+a033);
+  a036=(a031*a036);
+  a012=(a012+a036);
+  a023=(a023*a075);
+  a012=(a012+a023);
+  a103=(a031*a103);
+  a012=(a012-a103);
+  a031=(a031*a106);
+  a012=(a012-a031);
+  a001=(a001*a012);
+  a012=casadi_sq(a017);
+  a012=(2.*a012);
+  a113=(a113*a003);
+  a012=(a012*a113);
+  a012=(2.*a012);
+  a003=(2.*a017);
+  a005=(a005*a017);
+  a113=(a113*a005);
+  a003=(a003*a113);
+  a012=(a012+a003);
+  a001=(a001+a012);
+  if (res[0]!=0) res[0][7]=a001;
   return 0;
 }
 
@@ -1833,11 +2081,11 @@ CASADI_SYMBOL_EXPORT casadi_real unicycle_stage_hess_default_in(casadi_int i) {
 
 CASADI_SYMBOL_EXPORT const char* unicycle_stage_hess_name_in(casadi_int i) {
   switch (i) {
-    case 0: return "xi";
-    case 1: return "u";
+    case 0: return "zh";
+    case 1: return "uh";
     case 2: return "lam";
     case 3: return "sigma";
-    case 4: return "d";
+    case 4: return "p";
     default: return 0;
   }
 }
@@ -1854,15 +2102,15 @@ CASADI_SYMBOL_EXPORT const casadi_int* unicycle_stage_hess_sparsity_in(casadi_in
     case 0: return casadi_s0;
     case 1: return casadi_s1;
     case 2: return casadi_s0;
-    case 3: return casadi_s2;
-    case 4: return casadi_s0;
+    case 3: return casadi_s3;
+    case 4: return casadi_s2;
     default: return 0;
   }
 }
 
 CASADI_SYMBOL_EXPORT const casadi_int* unicycle_stage_hess_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s6;
+    case 0: return casadi_s7;
     default: return 0;
   }
 }
@@ -2030,7 +2278,7 @@ CASADI_SYMBOL_EXPORT const casadi_int* unicycle_regularity_sparsity_in(casadi_in
 
 CASADI_SYMBOL_EXPORT const casadi_int* unicycle_regularity_sparsity_out(casadi_int i) {
   switch (i) {
-    case 0: return casadi_s2;
+    case 0: return casadi_s3;
     default: return 0;
   }
 }
@@ -2044,6 +2292,517 @@ CASADI_SYMBOL_EXPORT int unicycle_regularity_work(casadi_int *sz_arg, casadi_int
 }
 
 CASADI_SYMBOL_EXPORT int unicycle_regularity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* unicycle_chart:(xi[3],p[4])->(zh[3]) */
+static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4;
+  a0=7.0710678118654757e-01;
+  a1=arg[0]? arg[0][0] : 0;
+  a2=(a0*a1);
+  a3=arg[0]? arg[0][1] : 0;
+  a4=(a0*a3);
+  a2=(a2+a4);
+  a4=arg[1]? arg[1][3] : 0;
+  a2=(a2/a4);
+  if (res[0]!=0) res[0][0]=a2;
+  a2=arg[0]? arg[0][2] : 0;
+  a2=(a2/a4);
+  if (res[0]!=0) res[0][1]=a2;
+  a0=(a0*a1);
+  a1=-7.0710678118654757e-01;
+  a1=(a1*a3);
+  a0=(a0+a1);
+  a4=casadi_sq(a4);
+  a0=(a0/a4);
+  if (res[0]!=0) res[0][2]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_chart(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f7(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_chart_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_chart_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_chart_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_chart_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_chart_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_chart_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real unicycle_chart_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_chart_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "xi";
+    case 1: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_chart_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "zh";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_chart_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_chart_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_chart_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_chart_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* unicycle_chart_inv:(zh[3],p[4])->(xi[3]) */
+static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2, a3, a4, a5;
+  a0=7.0710678118654757e-01;
+  a1=arg[0]? arg[0][0] : 0;
+  a2=arg[1]? arg[1][3] : 0;
+  a1=(a1*a2);
+  a3=(a0*a1);
+  a4=arg[0]? arg[0][2] : 0;
+  a5=casadi_sq(a2);
+  a4=(a4*a5);
+  a5=(a0*a4);
+  a3=(a3+a5);
+  if (res[0]!=0) res[0][0]=a3;
+  a0=(a0*a1);
+  a1=-7.0710678118654757e-01;
+  a1=(a1*a4);
+  a0=(a0+a1);
+  if (res[0]!=0) res[0][1]=a0;
+  a0=arg[0]? arg[0][1] : 0;
+  a0=(a0*a2);
+  if (res[0]!=0) res[0][2]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_chart_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f8(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_chart_inv_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_chart_inv_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_chart_inv_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_chart_inv_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_chart_inv_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_chart_inv_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real unicycle_chart_inv_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_chart_inv_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "zh";
+    case 1: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_chart_inv_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "xi";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_chart_inv_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_chart_inv_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_chart_inv_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_chart_inv_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* unicycle_path:(zh[3],p[4])->(c[0]) */
+static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f9(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_path_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_path_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real unicycle_path_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_path_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "zh";
+    case 1: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_path_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "c";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_path_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_path_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s8;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* unicycle_path_jac:(zh[3],p[4])->(C[0x3]) */
+static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f10(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_jac_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_jac_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_jac_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_jac_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_path_jac_n_in(void) { return 2;}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_path_jac_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real unicycle_path_jac_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_path_jac_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "zh";
+    case 1: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_path_jac_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "C";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_path_jac_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_path_jac_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s9;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_jac_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 2*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* unicycle_path_hess:(zh[3],nuc[0],p[4])->(hess[3x3,0nz]) */
+static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_hess(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f11(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_hess_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_hess_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_hess_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_path_hess_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_path_hess_n_in(void) { return 3;}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_path_hess_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real unicycle_path_hess_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_path_hess_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "zh";
+    case 1: return "nuc";
+    case 2: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_path_hess_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "hess";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_path_hess_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    case 1: return casadi_s8;
+    case 2: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_path_hess_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s10;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_hess_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_path_hess_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 3*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* unicycle_domain:(x[3])->(margin) */
+static int casadi_f12(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0;
+  a0=1.;
+  if (res[0]!=0) res[0][0]=a0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_domain(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f12(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_domain_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_domain_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_domain_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void unicycle_domain_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_domain_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int unicycle_domain_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real unicycle_domain_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_domain_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "x";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* unicycle_domain_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "margin";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_domain_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s0;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* unicycle_domain_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s3;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_domain_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int unicycle_domain_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
