@@ -17,6 +17,7 @@ the C runtime assembles the multiple-shooting NLP from them:
                                  -> tril(Hessian wrt [zh; uh] of sigma*l - lam^T F)
     <name>_chart(xi, p)          -> zh(x - d)             (scaled privileged coordinates)
     <name>_chart_inv(zh, p)      -> xi = x - d            (the exact polynomial inverse)
+    <name>_chart_jac(p)          -> dz/dxi at xi = 0      (dense nx x nx, resolution guard)
     <name>_path(zh, p)           -> x_b                   (the bounded states, for state_bounds)
     <name>_path_jac(zh, p), <name>_path_hess(zh, nuc, p)  (dc/dzh, tril Hessian of nuc^T c)
     <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
@@ -232,6 +233,12 @@ def stage_functions(spec, cost) -> list:
     Zc = ca.Function(f"{name}_chart", [xi_in, p],
                      [_undilate(z_of_y(ca.mtimes(Ainv, xi_in)), rho, chart.r)], ["xi", "p"], ["zh"])
     Xc = ca.Function(f"{name}_chart_inv", [zh, p], [xi], ["zh", "p"], ["xi"])
+    # dz/dxi at the setpoint (rho = 1): how rounding of the absolute state reaches z (runtime's
+    # floating-point resolution guard)
+    zc = z_of_y(ca.mtimes(Ainv, xi_in))
+    Jc = ca.Function(f"{name}_chart_jac", [p], [ca.densify(ca.substitute(ca.jacobian(zc, xi_in), xi_in,
+                                                                         ca.SX.zeros(nx)))],
+                     ["p"], ["dz_dxi"])
 
     # path constraints: box bounds on original states, c(z_hat) = x_b = d_b + xi_b(z_hat)
     bidx = spec.bounded_states
@@ -252,4 +259,4 @@ def stage_functions(spec, cost) -> list:
     dom = vehicle_domain(spec)
     margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
-    return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm]
+    return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc]
