@@ -1,0 +1,106 @@
+/* Unit-test driver for c_runtime/nh_riccati.c: a double integrator, input box, two path
+ * constraints (one with an infinite bound); variant 1 replaces the second one by a
+ * nonlinear disc constraint (exercises path_hess).  Prints the solution at full precision;
+ * tests/test_riccati.py compares it with an independent solution.
+ *   usage: riccati_lq <variant 0|1> */
+#include <math.h>
+#include <stdio.h>
+#include <stdlib.h>
+
+#include "nh_riccati.c"
+
+#define NX 2
+#define NU 1
+#define NC 2
+#define HOR 20
+#define DT 0.1
+
+static const double Qw[NX] = {1.0, 0.1}, Rw = 0.01, qlin[NX] = {0.05, -0.02};
+static int variant;
+
+static int lq_dyn(void *user, int k, const double *x, const double *u, double *xn,
+                  double *Fx, double *Fu)
+{
+    (void)user; (void)k;
+    xn[0] = x[0] + DT * x[1] + 0.5 * DT * DT * u[0];
+    xn[1] = x[1] + DT * u[0];
+    if (Fx) { Fx[0] = 1.0; Fx[1] = 0.0; Fx[2] = DT; Fx[3] = 1.0; }
+    if (Fu) { Fu[0] = 0.5 * DT * DT; Fu[1] = DT; }
+    return 0;
+}
+
+static int lq_cost(void *user, int k, const double *x, const double *u, double *l, double *g)
+{
+    (void)user; (void)k;
+    *l = 0.5 * (Qw[0] * x[0] * x[0] + Qw[1] * x[1] * x[1] + Rw * u[0] * u[0])
+       + qlin[0] * x[0] + qlin[1] * x[1];
+    if (g) { g[0] = Qw[0] * x[0] + qlin[0]; g[1] = Qw[1] * x[1] + qlin[1]; g[2] = Rw * u[0]; }
+    return 0;
+}
+
+static int lq_hess(void *user, int k, const double *x, const double *u, const double *lam,
+                   double sigma, double *H)
+{
+    int i;
+    (void)user; (void)k; (void)x; (void)u; (void)lam;
+    for (i = 0; i < 9; ++i) H[i] = 0.0;
+    H[0] = sigma * Qw[0]; H[4] = sigma * Qw[1]; H[8] = sigma * Rw;
+    return 0;
+}
+
+static int lq_path(void *user, int k, const double *x, double *c, double *C)
+{
+    (void)user; (void)k;
+    c[0] = x[1];                       /* velocity >= -0.3 */
+    if (variant == 0) {
+        c[1] = x[0] + x[1];            /* -0.5 <= x1 + x2 <= 0.96 */
+        if (C) { C[0] = 0.0; C[1] = 1.0; C[2] = 1.0; C[3] = 1.0; }
+    } else {
+        c[1] = x[0] * x[0] + 4.0 * x[1] * x[1];   /* inside an ellipse */
+        if (C) { C[0] = 0.0; C[1] = 2.0 * x[0]; C[2] = 1.0; C[3] = 8.0 * x[1]; }
+    }
+    return 0;
+}
+
+static int lq_path_hess(void *user, int k, const double *x, const double *nuc, double *Hxx)
+{
+    (void)user; (void)k; (void)x;
+    if (variant == 1) { Hxx[0] += 2.0 * nuc[1]; Hxx[3] += 8.0 * nuc[1]; }
+    return 0;
+}
+
+int main(int argc, char **argv)
+{
+    static const double lbu[NU] = {-0.5}, ubu[NU] = {0.5};
+    double lbc[NC], ubc[NC], x0[NX] = {1.0, 0.0};
+    nhr_dims d = {NX, NU, NC, HOR};
+    nhr_problem p;
+    nhr_options o = {0};
+    nhr_info info;
+    nhr_solver *s;
+    size_t bytes;
+    void *mem;
+    int k, i, st;
+    variant = argc > 1 ? atoi(argv[1]) : 0;
+    lbc[0] = -0.3; ubc[0] = INFINITY;
+    if (variant == 0) { lbc[1] = -0.5; ubc[1] = 0.96; }
+    else { lbc[1] = -INFINITY; ubc[1] = 1.1; }
+    p.user = NULL; p.dyn = lq_dyn; p.cost = lq_cost; p.hess = lq_hess; p.path = lq_path;
+    p.path_hess = lq_path_hess; p.should_stop = NULL;
+    p.lbu = lbu; p.ubu = ubu; p.lbc = lbc; p.ubc = ubc;
+    bytes = nhr_work_size(&d);
+    mem = malloc(bytes + 3);
+    if (nhr_init((char *)mem + 3, bytes - 1, &d) != NULL) { printf("init accepted a short buffer\n"); return 1; }
+    s = nhr_init((char *)mem + 3, bytes, &d);   /* deliberately misaligned */
+    if (s == NULL) { printf("init failed\n"); return 1; }
+    o.max_iter = 100; o.tol = 1e-12; o.mu_init = 0.1;
+    o.print_level = argc > 2 ? atoi(argv[2]) : 0;
+    st = nhr_solve(s, &p, x0, &o, &info);
+    printf("status %d iterations %d kkt %.3e obj %.17g bytes %lu\n", st, info.iterations, info.kkt,
+           info.obj, (unsigned long)bytes);
+    for (k = 0; k < HOR; ++k) printf("u %.17g\n", nhr_u(s)[k]);
+    for (k = 0; k <= HOR; ++k)
+        for (i = 0; i < NX; ++i) printf("x %.17g\n", nhr_x(s)[k * NX + i]);
+    free(mem);
+    return 0;
+}
