@@ -43,11 +43,11 @@ struct nhr_solver {
     double *F, *c, *grad, *A, *B, *Hs, *C, *HP;
     double obj;
     /* condensed LQ stage data (index = stage k; Q, q for k = 1..H; S, R, r, b for k < H) */
-    double *Q, *q, *S, *R, *r, *b;
+    double *Q, *q, *S, *R, *r, *b, *rc;
     /* Riccati */
     double *P, *p, *K, *kff;
     double *PA, *PB, *Rb, *Sb, *pb, *hv, *tmp;
-    double delta, delta_last, mu_step;
+    double delta, delta_last, mu_step, alpha_last;
     int nfact;
     /* filter */
     double fth[NHR_FMAX], fph[NHR_FMAX];
@@ -65,7 +65,7 @@ static size_t nhr_ndoubles(const nhr_dims *d)
     t += (H + 1) * nx + H * nu + H * nc + H * nx + H * nc;                 /* trial */
     t += H * nx + H * nc + H * n + H * nx * nx + H * nx * nu + H * n * n   /* values, derivs */
        + H * nc * nx + H * nx * nx;
-    t += (H + 1) * nx * nx + (H + 1) * nx + H * nu * nx + H * nu * nu + H * nu + H * nx;
+    t += (H + 1) * nx * nx + (H + 1) * nx + H * nu * nx + H * nu * nu + H * nu + H * nx + H * nc;
     t += (H + 1) * nx * nx + (H + 1) * nx + H * nu * nx + H * nu;          /* P p K k */
     t += nx * nx + nx * nu + nu * nu + nu * nx + nx + nu + m * m + 2 * m + n; /* temps */
     return t;
@@ -117,7 +117,7 @@ static nhr_solver *nhr_init(void *mem, size_t bytes, const nhr_dims *d)
     NHR_TAKE(s->C, H * nc * nx); NHR_TAKE(s->HP, H * nx * nx);
     NHR_TAKE(s->Q, (H + 1) * nx * nx); NHR_TAKE(s->q, (H + 1) * nx);
     NHR_TAKE(s->S, H * nu * nx); NHR_TAKE(s->R, H * nu * nu); NHR_TAKE(s->r, H * nu);
-    NHR_TAKE(s->b, H * nx);
+    NHR_TAKE(s->b, H * nx); NHR_TAKE(s->rc, H * nc);
     NHR_TAKE(s->P, (H + 1) * nx * nx); NHR_TAKE(s->p, (H + 1) * nx);
     NHR_TAKE(s->K, H * nu * nx); NHR_TAKE(s->kff, H * nu);
     NHR_TAKE(s->PA, nx * nx); NHR_TAKE(s->PB, nx * nu); NHR_TAKE(s->Rb, nu * nu);
@@ -368,6 +368,8 @@ static double nhr_kkt(const nhr_err *e)
 }
 
 /* ------------------------------------------------------------------------ Newton step */
+static void nhr_assemble_path(nhr_solver *s, const nhr_problem *p, double mu, int withQ);
+
 /* condensed LQ data for barrier parameter mu */
 static void nhr_assemble(nhr_solver *s, const nhr_problem *p, double mu)
 {
@@ -385,16 +387,25 @@ static void nhr_assemble(nhr_solver *s, const nhr_problem *p, double mu)
         }
         for (i = 0; i < nx; ++i) s->b[k * nx + i] = s->F[k * nx + i] - s->x[(k + 1) * nx + i];
     }
+    for (i = 0; i < H * nc; ++i) s->rc[i] = s->c[i] - s->s[i];
+    nhr_assemble_path(s, p, mu, 1);
+}
+
+/* Q_k (if withQ) and q_k for k = 1..H from the path residuals rc */
+static void nhr_assemble_path(nhr_solver *s, const nhr_problem *p, double mu, int withQ)
+{
+    int k, i, j, a, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H, n = nx + nu;
     for (k = 1; k <= H; ++k) {
         double *Qk = s->Q + k * nx * nx, *qk = s->q + k * nx;
         const double *HPk = s->HP + (k - 1) * nx * nx, *Ck = s->C + (k - 1) * nc * nx;
-        for (j = 0; j < nx; ++j)
-            for (i = 0; i < nx; ++i)
-                Qk[i + nx * j] = HPk[i + nx * j] + (k < H ? s->Hs[k * n * n + i + n * j] : 0.0);
+        if (withQ)
+            for (j = 0; j < nx; ++j)
+                for (i = 0; i < nx; ++i)
+                    Qk[i + nx * j] = HPk[i + nx * j] + (k < H ? s->Hs[k * n * n + i + n * j] : 0.0);
         for (i = 0; i < nx; ++i) qk[i] = k < H ? s->grad[k * n + i] : 0.0;
         for (a = 0; a < nc; ++a) {
             int t = (k - 1) * nc + a;
-            double sig = 0.0, rs = 0.0, rc = s->c[t] - s->s[t];
+            double sig = 0.0, rs = 0.0, rc = s->rc[t];
             if (nhr_hasl(p, a)) {
                 double sl = s->s[t] - p->lbc[a];
                 sig += s->vl[t] / sl; rs -= mu / sl;
@@ -405,7 +416,7 @@ static void nhr_assemble(nhr_solver *s, const nhr_problem *p, double mu)
             }
             /* q += C^T (Sigma rc + rs + y) - C^T y: the y terms cancel (primal-dual) */
             for (i = 0; i < nx; ++i) qk[i] += Ck[a + nc * i] * (sig * rc + rs);
-            if (sig != 0.0)
+            if (sig != 0.0 && withQ)
                 for (j = 0; j < nx; ++j)
                     for (i = 0; i < nx; ++i)
                         Qk[i + nx * j] += sig * Ck[a + nc * i] * Ck[a + nc * j];
@@ -536,7 +547,7 @@ static void nhr_forward(nhr_solver *s, const nhr_problem *p, double mu)
         for (a = 0; a < nc; ++a) {
             int t = k * nc + a;
             const double *Ck = s->C + k * nc * nx;
-            double dsv = s->c[t] - s->s[t], nvl = 0.0, nvu = 0.0;
+            double dsv = s->rc[t], nvl = 0.0, nvu = 0.0;
             for (j = 0; j < nx; ++j) dsv += Ck[a + nc * j] * dx1[j];
             s->ds[t] = dsv;
             if (nhr_hasl(p, a)) {
@@ -708,6 +719,21 @@ static void nhr_filter_add(nhr_solver *s, double th, double ph)
 /* a <= b up to Ipopt's relative tolerance 10 eps |ref| */
 static int nhr_le(double a, double b, double ref) { return a - b <= 10.0 * DBL_EPSILON * fabs(ref); }
 
+/* Ipopt's filter acceptance of a trial point (theta_t, phi_t) at step alpha */
+static int nhr_accept(const nhr_solver *s, double th, double ph, double tht, double pht,
+                      double alpha, double dphi, double theta_min, double theta_max, int *ftype)
+{
+    *ftype = 0;
+    if (!nhr_fin(pht) || !nhr_fin(tht) || tht > theta_max) return 0;
+    if (!nhr_filter_ok(s, tht, pht)) return 0;
+    if (dphi < 0.0 && th <= theta_min && alpha * pow(-dphi, 2.3) > pow(th, 1.1)) {
+        /* f-type: Armijo on the barrier objective */
+        if (nhr_le(pht - ph, 1e-8 * alpha * dphi, ph)) { *ftype = 1; return 1; }
+        return 0;
+    }
+    return nhr_le(tht, (1.0 - 1e-5) * th, th) || nhr_le(pht, ph - 1e-8 * th, ph);
+}
+
 /* accept the trial point (xt, ut, st, Ft, ct) as the new primal iterate */
 static void nhr_take_trial(nhr_solver *s)
 {
@@ -789,7 +815,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
 {
     int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
     int iter, status = NHR_FAILURE, nacc = 0, acc_iter, free_mode, tiny = 0, nfail = 0;
-    int nrest = 0, ls_fail_in_row = 0;
+    int nrest = 0, ls_fail_in_row = 0, nsoc = 0;
     double tol = o->tol > 0.0 ? o->tol : 1e-8, acc_tol, mu, mu_min, mu_floor, kkt = 1e300;
     double theta_max = 0.0, theta_min = 0.0, refs[4];
     int nrefs = 0;
@@ -874,8 +900,8 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
         info->iterations = iter;
 #ifdef NHR_DEBUG
         if (o->print_level > 0)
-            fprintf(stderr, "nhr %3d obj %.10e pr %.2e du %.2e co %.2e mu %.2e reg %.1e kkt %.2e nf %d\n",
-                    iter, s->obj, e.pr, e.du / e.sd, e.co / e.sc, mu, s->delta, kkt, s->nf);
+            fprintf(stderr, "nhr %3d obj %.10e pr %.2e du %.2e co %.2e mu %.2e reg %.1e kkt %.2e nf %d a %.2e\n",
+                    iter, s->obj, e.pr, e.du / e.sd, e.co / e.sc, mu, s->delta, kkt, s->nf, s->alpha_last);
 #endif
         if (kkt <= tol) { status = NHR_OK; break; }
         if (acc_tol > 0.0 && kkt <= acc_tol) {
@@ -955,6 +981,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
         if (alpha_min < 1e-14) alpha_min = 1e-14;
         for (alpha = ap;; alpha *= 0.5) {
             double tht, pht, objt;
+            int first = alpha == ap;
             if (alpha < alpha_min && !tiny) break;
             nhr_trial_point(s, alpha);
             if (nhr_eval_values(s, p, s->xt, s->ut, s->Ft, s->ct, &objt)) {
@@ -964,39 +991,66 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
             if (tiny) { accepted = 1; break; }
             tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct);
             pht = objt + nhr_barrier(s, p, s->ut, s->st, mu);
-            if (!nhr_fin(pht) || tht > theta_max) continue;
-            if (!nhr_filter_ok(s, tht, pht)) continue;
-            if (dphi < 0.0 && th <= theta_min && alpha * pow(-dphi, 2.3) > pow(th, 1.1)) {
-                /* f-type: Armijo on the barrier objective */
-                if (nhr_le(pht - ph, 1e-8 * alpha * dphi, ph)) { accepted = 1; ftype = 1; break; }
-                continue;
-            }
-            if (nhr_le(tht, (1.0 - 1e-5) * th, th) || nhr_le(pht, ph - 1e-8 * th, ph)) {
+            if (nhr_accept(s, th, ph, tht, pht, alpha, dphi, theta_min, theta_max, &ftype)) {
                 accepted = 1;
                 break;
+            }
+            if (first && tht >= th) {
+                /* second-order corrections (Ipopt: up to 4, while theta drops by 0.99):
+                 * same factorisation, constraint residual alpha*c(x) + c(x_trial) */
+                double asoc = alpha, thold;
+                int ksoc;
+                for (ksoc = 0; ksoc < 4; ++ksoc) {
+                    for (i = 0; i < H * nx; ++i) s->b[i] = asoc * s->b[i] + (s->Ft[i] - s->xt[nx + i]);
+                    for (i = 0; i < H * nc; ++i) s->rc[i] = asoc * s->rc[i] + (s->ct[i] - s->st[i]);
+                    nhr_assemble_path(s, p, mu, 0);
+                    if (nhr_backward(s, s->delta)) break;
+                    nhr_forward(s, p, mu);
+                    asoc = nhr_alpha_primal(s, p, tau);
+                    nhr_trial_point(s, asoc);
+                    if (nhr_eval_values(s, p, s->xt, s->ut, s->Ft, s->ct, &objt)) break;
+                    thold = tht;
+                    tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct);
+                    pht = objt + nhr_barrier(s, p, s->ut, s->st, mu);
+                    if (nhr_accept(s, th, ph, tht, pht, asoc, dphi, theta_min, theta_max, &ftype)) {
+                        accepted = 1;
+                        break;
+                    }
+                    if (tht > 0.99 * thold) break;
+                }
+                if (accepted) {
+                    ++nsoc;
+                    alpha = asoc;
+                    ad = nhr_alpha_dual(s, tau);
+                    break;
+                }
+                /* back to the original Newton step */
+                nhr_assemble(s, p, mu);
+                nhr_backward(s, s->delta);
+                nhr_forward(s, p, mu);
             }
         }
         if (accepted) {
             if (!ftype && !tiny) nhr_filter_add(s, (1.0 - 1e-5) * th, ph - 1e-8 * th);
             nhr_take_trial(s);
             nhr_update_duals(s, p, alpha, ad, mu);
+            s->alpha_last = alpha;
             ls_fail_in_row = 0;
         } else {
-            /* restoration by forward simulation with the full-step inputs */
+            /* restoration: project onto the dynamics by forward simulation of the
+             * current inputs (a small move when theta is small; the inputs of the
+             * rejected step are not used: on flat costs they can be far off) */
             int ok = 0;
             ++nfail;
             ++ls_fail_in_row;
             if (th > 1e-12 * nhr_max(1.0, fabs(s->obj)) && nrest < 20) {
-                for (alpha = ap; alpha > 1e-3; alpha *= 0.5) {
-                    nhr_trial_point(s, alpha);
-                    if (!nhr_restore(s, p)) { ok = 1; break; }
-                }
+                nhr_trial_point(s, 0.0);
+                ok = !nhr_restore(s, p);
             }
             if (ok) {
                 ++nrest;
                 s->nf = 0;
                 nhr_take_trial(s);
-                nhr_update_duals(s, p, alpha, ad, mu);
             } else if (ls_fail_in_row <= 3) {
                 /* feasible and no acceptable decrease: the barrier problem is solved to
                  * rounding; force a mu decrease (monotone) and retry */
@@ -1025,6 +1079,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
     info->reg = s->delta;
     info->restorations = nrest;
     info->factorizations = s->nfact;
+    info->soc = nsoc;
     (void)nfail;
     return status;
 }

@@ -91,6 +91,7 @@ typedef struct {
     double reg;          /* last Hessian regularisation delta (0: none needed) */
     int restorations;    /* forward-simulation restorations (line search failed) */
     int factorizations;  /* Riccati factorisations incl. retries with larger delta */
+    int soc;             /* accepted second-order corrections */
 } nhr_info;
 
 typedef struct nhr_solver nhr_solver;   /* workspace: everything, incl. the iterate */

@@ -88,3 +88,43 @@ def test_lq_ocp_matches_casadi(lq_driver, variant):
     assert np.max(np.abs(u - uref)) < 1e-8, np.max(np.abs(u - uref))
     assert np.max(np.abs(x - xref)) < 1e-8
     assert abs(info["obj"] - fref) < 1e-8 * max(1.0, abs(fref))
+
+
+# ------------------------------------------------------------------ 2.-5. real stage functions
+import dataclasses  # noqa: E402
+import os  # noqa: E402
+import re  # noqa: E402
+
+EXAMPLES = ROOT / "examples"
+
+
+def _build_vehicle(name: str, outdir: Path, with_ipopt: bool) -> Path:
+    """generate the controller (real pipeline), optionally `make` it (Ipopt backend), and
+    compile tests/c/riccati_car.c against its CasADi stage functions."""
+    from nhmpc_codegen.codegen import generate
+    from nhmpc_codegen.design import derive
+    from nhmpc_codegen.spec import load_spec
+
+    spec = load_spec(EXAMPLES / f"{name}.yaml")
+    spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=10.0))
+    generate(spec, derive(spec).cost, outdir)
+    if with_ipopt:
+        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+        r = subprocess.run(["make", "-j2"], cwd=outdir, capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stdout + r.stderr
+    src = (outdir / f"{name}.c").read_text()
+    arr = lambda tag: re.search(rf"{name}_{tag}_\[[A-Z_]+\] = (\{{[^}}]*\}})", src).group(1)  # noqa: E731
+    up = name.upper()
+    (outdir / "riccati_vehicle.h").write_text(
+        f'#include "{name}.h"\n#include "{name}_funcs.h"\n'
+        f"#define VEH(f) {name}_##f\n"
+        f"#define VEH_NX {up}_NX\n#define VEH_NU {up}_NU\n#define VEH_H {up}_H\n"
+        f"#define VEH_DT {up}_DT\n#define VEH_LBU {up}_LBU\n#define VEH_UBU {up}_UBU\n"
+        f"#define VEH_SETPOINT {up}_SETPOINT\n#define VEH_R {arr('r')}\n#define VEH_FEXP {arr('f')}\n")
+    exe = outdir / "riccati_car"
+    r = subprocess.run(["gcc", "-std=c99", "-O2", "-g", "-Wall", "-Wextra", "-Werror",
+                        f"-I{RUNTIME}", f"-I{outdir}", str(CDIR / "riccati_car.c"),
+                        str(outdir / f"{name}_funcs.c"), "-Wno-unused-parameter", "-lm",
+                        "-o", str(exe)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return exe
