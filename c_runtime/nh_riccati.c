@@ -15,9 +15,10 @@
  *    switching condition + Armijo, fraction to the boundary tau = max(0.99, 1 - mu)).
  *    When the line search fails, a feasibility restoration by forward simulation of the
  *    dynamics (theta_dyn = 0 exactly) replaces Ipopt's restoration phase.
- *  - Barrier: cold -> LOQO rule mu = 0.1 min(0.05 (1-xi)/xi, 2)^3 * avg(compl) while the
- *    KKT error keeps decreasing, monotone Fiacco-McCormick otherwise (Ipopt's adaptive
- *    globalisation "kkt-error"); warm -> monotone from mu_init.
+ *  - Barrier: cold -> adaptive: Mehrotra's probing oracle (one extra Riccati solve with
+ *    mu = 0 per iteration, sigma = (avg compl after the affine step / avg compl)^3) while
+ *    the KKT error keeps decreasing (Ipopt's "kkt-error" globalisation of the free mode),
+ *    monotone Fiacco-McCormick otherwise; warm -> monotone from mu_init.
  */
 #include <float.h>
 #include <math.h>
@@ -801,6 +802,33 @@ static int nhr_restore(nhr_solver *s, const nhr_problem *p)
     return nhr_fin(acc) ? 0 : 1;
 }
 
+/* average complementarity after the step (alpha_p, alpha_d) */
+static double nhr_compl_after(const nhr_solver *s, const nhr_problem *p, double ap, double ad)
+{
+    int k, i, nu = s->d.nu, nc = s->d.nc, H = s->d.H, n = 0;
+    double acc = 0.0;
+    for (k = 0; k < H; ++k) {
+        for (i = 0; i < nu; ++i) {
+            int t = k * nu + i;
+            double sl = s->u[t] - p->lbu[i] + ap * s->du[t], su = p->ubu[i] - s->u[t] - ap * s->du[t];
+            acc += sl * (s->zl[t] + ad * s->dzl[t]) + su * (s->zu[t] + ad * s->dzu[t]);
+            n += 2;
+        }
+        for (i = 0; i < nc; ++i) {
+            int t = k * nc + i;
+            if (nhr_hasl(p, i)) {
+                acc += (s->s[t] + ap * s->ds[t] - p->lbc[i]) * (s->vl[t] + ad * s->dvl[t]);
+                ++n;
+            }
+            if (nhr_hasu(p, i)) {
+                acc += (p->ubc[i] - s->s[t] - ap * s->ds[t]) * (s->vu[t] + ad * s->dvu[t]);
+                ++n;
+            }
+        }
+    }
+    return acc / (double)n;
+}
+
 /* ------------------------------------------------------------------------ solve */
 static void nhr_loqo(const nhr_err *e, double *mu)
 {
@@ -829,7 +857,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
     mu_floor = tol / 11.0;                 /* Ipopt: tol / (barrier_tol_factor + 1) */
     mu_min = nhr_min(1e-11, 0.5 * tol);
     mu = o->mu_init > 0.0 ? o->mu_init : 0.1;
-    free_mode = !o->warm && !o->mu_monotone;
+    free_mode = !o->warm && o->mu_strategy != 1;
     s->delta_last = 0.0; s->delta = 0.0; s->nfact = 0; s->nf = 0;
 
     /* ---- starting point */
@@ -922,7 +950,17 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
             for (j = 0; j < nrefs; ++j) if (kkt <= 0.9999 * refs[j]) ok = 1;
             if (ok) {
                 double mnew;
-                nhr_loqo(&e, &mnew);
+                if (o->mu_strategy == 2) {
+                    nhr_loqo(&e, &mnew);
+                } else if (nhr_newton(s, p, 0.0)) {   /* probing: Mehrotra's affine step */
+                    status = NHR_FAILURE;
+                    break;
+                } else {
+                    double sg = nhr_compl_after(s, p, nhr_alpha_primal(s, p, 1.0),
+                                                nhr_alpha_dual(s, 1.0)) / e.avg;
+                    sg = nhr_min(sg * sg * sg, 100.0);
+                    mnew = sg * e.avg;
+                }
                 mu = nhr_max(mu_min, nhr_min(mnew, 1e5));
                 if (nrefs == 4) { refs[0] = refs[1]; refs[1] = refs[2]; refs[2] = refs[3]; nrefs = 3; }
                 refs[nrefs++] = kkt;
@@ -943,7 +981,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 mu = nhr_max(mu_floor, nhr_min(0.2 * mu, pow(mu, 1.5)));
                 mu_changed = 1;
                 tiny = 0;
-                if (!o->warm && !o->mu_monotone && nrefs > 0 && kkt <= 0.9999 * refs[0]) {
+                if (!o->warm && o->mu_strategy != 1 && nrefs > 0 && kkt <= 0.9999 * refs[0]) {
                     free_mode = 1;   /* sub-problem solved with progress: back to the rule */
                     refs[0] = kkt; nrefs = 1;
                     break;

@@ -73,9 +73,11 @@ typedef struct {
                             * kkt <= acceptable_tol; default max(tol, 1e-5) (the runtime's Ipopt
                             * setting); a negative value disables the acceptable exit */
     int acceptable_iter;   /* default 5 */
-    int mu_monotone;       /* 1: monotone Fiacco-McCormick barrier from mu_init also when cold;
-                            * default 0: cold -> adaptive (LOQO rule with a monotone safeguard),
-                            * warm -> monotone */
+    int mu_strategy;       /* cold solves: 0 (default) adaptive with Mehrotra's probing
+                            * oracle (affine step, sigma = (compl_aff / compl)^3), falling
+                            * back to monotone Fiacco-McCormick when the KKT error stalls;
+                            * 1 monotone from mu_init; 2 adaptive with the LOQO rule.
+                            * Warm solves are always monotone from mu_init. */
 } nhr_options;
 
 enum { NHR_OK = 0, NHR_ACCEPTABLE = 1, NHR_MAX_ITER = 2, NHR_STOPPED = 3, NHR_FAILURE = 4 };

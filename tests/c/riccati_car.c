@@ -195,6 +195,7 @@ static int solve_at(car_user *c, nhr_solver *s, const nhr_problem *p, const doub
     o.max_iter = 500; o.tol = tol;
     o.print_level = getenv("NHR_PRINT") ? 1 : 0;
     if (getenv("NHR_ACC")) o.acceptable_tol = atof(getenv("NHR_ACC"));
+    if (getenv("NHR_MONO")) o.mu_strategy = atoi(getenv("NHR_MONO"));
     if (warm) { shift(s, prev / c->scale); o.warm = 1; o.mu_init = 1e-6; }
     else { cold_guess(c, s, xi0, l0); o.warm = 0; o.mu_init = 0.1; }
     t0 = now();
