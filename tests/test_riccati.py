@@ -128,3 +128,195 @@ def _build_vehicle(name: str, outdir: Path, with_ipopt: bool) -> Path:
                         "-o", str(exe)], capture_output=True, text=True)
     assert r.returncode == 0, r.stdout + r.stderr
     return exe
+
+
+def run_driver(exe: Path, *args, env=None, timeout=60):
+    r = subprocess.run([str(exe), *map(str, args)], capture_output=True, text=True,
+                       timeout=timeout, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    return r.stdout
+
+
+def parse_solves(out: str):
+    """lines 'cold|warm status S iterations N ... x x1..xn u0 u1..um'"""
+    res = []
+    for line in out.strip().splitlines():
+        f = line.split()
+        if f[0] not in ("cold", "warm"):
+            continue
+        ix, iu = f.index("x"), f.index("u0")
+        kv = dict(zip(f[1:ix:2], f[2:ix:2]))
+        res.append(dict(kind=f[0], status=int(kv["status"]), iterations=int(kv["iterations"]),
+                        kkt=float(kv["kkt"]), obj=float(kv["obj"]), ms=float(kv["ms"]),
+                        x=np.array(list(map(float, f[ix + 1:iu]))),
+                        u0=np.array(list(map(float, f[iu + 1:])))))
+    return res
+
+
+@pytest.fixture(scope="module")
+def car(tmp_path_factory):
+    out = tmp_path_factory.mktemp("car")
+    return out, _build_vehicle("kinematic_car", out, with_ipopt=True)
+
+
+@pytest.fixture(scope="module")
+def two_trailers(tmp_path_factory):
+    out = tmp_path_factory.mktemp("two_trailers")
+    return out, _build_vehicle("two_trailers", out, with_ipopt=True)
+
+
+def ipopt_solve(outdir: Path, states, sequence=False):
+    """the Ipopt-backed controller: a fresh (cold) controller per state, or one controller
+    over the sequence (its own shifted warm start)"""
+    from nhmpc_codegen.controller import Controller
+    out, c = [], None
+    try:
+        for x in states:
+            if c is None or not sequence:
+                if c is not None:
+                    c.close()
+                c = Controller(outdir, max_time=10.0)
+            out.append(c.solve(x))
+    finally:
+        if c is not None:
+            c.close()
+    return out
+
+
+# cross-checks converge to tol without the "acceptable" exit (kkt <= 1e-5 five times):
+# on the flat costs that exit leaves u0 uncertain at the 1e-6 level
+TIGHT = {**os.environ, "NHR_ACC": "-1"}
+
+
+# states where the optimal u0 is well determined (far from the setpoint, inputs saturate
+# or the cost is not yet flat): u0 must agree with the Ipopt backend to 1e-6
+CAR_STATES = [(0.0, 0.2, 0.0, 0.0), (0.2, 0.1, -0.3, 0.2)]
+# near the setpoint the cost is ~|z|^12-flat: a KKT tolerance of 1e-10 does not pin u0 to
+# 1e-6 (bench/findings.md); there the Riccati solution must be at least as good as Ipopt's
+CAR_FLAT_STATES = [(0.01, 0.01, 0.02, -0.01), (0.0, 0.05, 0.0, 0.0)]
+
+
+def test_car_u0_matches_ipopt_backend(car):
+    outdir, exe = car
+    ref = ipopt_solve(outdir, CAR_STATES)
+    for x, (ui, st) in zip(CAR_STATES, ref):
+        (r,) = parse_solves(run_driver(exe, "solve", "1e-10", *x, env=TIGHT))
+        assert r["status"] == 0 and st.status <= 1, (r, st.status)
+        assert np.max(np.abs(r["u0"] - ui)) < 1e-6, (x, r["u0"], ui)
+        assert r["kkt"] <= 1e-10
+
+
+def test_car_flat_states_not_worse_than_ipopt(car):
+    outdir, exe = car
+    ref = ipopt_solve(outdir, CAR_FLAT_STATES)
+    for x, (ui, st) in zip(CAR_FLAT_STATES, ref):
+        (r,) = parse_solves(run_driver(exe, "solve", "1e-10", *x, env=TIGHT))
+        assert r["status"] == 0 and st.status <= 1
+        assert r["obj"] <= st.value * (1 + 1e-9), (x, r["obj"], st.value)
+        assert np.max(np.abs(r["u0"] - ui)) < 1e-3   # same local solution, flat cost
+
+
+def test_two_trailers_cold_converges(two_trailers):
+    """the anchor (FATROP) fails here in restoration; the Riccati IP must converge"""
+    outdir, exe = two_trailers
+    x = (-0.4, 0.2, 0.0, 0.0, 0.0)
+    (r,) = parse_solves(run_driver(exe, "solve", "1e-10", *x))
+    assert r["status"] <= 1, r      # the default: acceptable exit on, like the runtime
+    (r,) = parse_solves(run_driver(exe, "solve", "1e-10", *x, env=TIGHT))
+    assert r["status"] == 0, r
+    ((ui, st),) = ipopt_solve(outdir, [x])
+    assert st.status <= 1
+    assert np.max(np.abs(r["u0"] - ui)) < 1e-6, (r["u0"], ui)
+    assert r["obj"] <= st.value * (1 + 1e-4)
+
+
+@pytest.mark.parametrize("which", ["car", "two_trailers"])
+def test_stage_blocks_finite_differences(which, request):
+    outdir, exe = request.getfixturevalue(which)
+    x = (0.0, 0.2, 0.0, 0.0) if which == "car" else (-0.4, 0.2, 0.0, 0.0, 0.0)
+    f = run_driver(exe, "fd", *x).split()
+    first, second = float(f[2]), float(f[4])
+    assert first < 1e-6, f      # F_jac, l_grad vs central differences of F, l
+    assert second < 1e-5, f     # densified stage_hess vs differences of the gradients
+
+
+def test_warm_start_shifted_plan(car):
+    """solve, shift by one stage, re-solve at the model's next state: few iterations; each
+    u0 agrees with the Ipopt backend fed the same states (its own warm start)"""
+    outdir, exe = car
+    res = parse_solves(run_driver(exe, "loop", "1e-10", 4, 0.0, 0.2, 0.0, 0.0, env=TIGHT))
+    assert res[0]["kind"] == "cold" and len(res) == 5
+    warm = res[1:]
+    assert all(r["status"] == 0 for r in warm)
+    assert max(r["iterations"] for r in warm) <= 10, [r["iterations"] for r in warm]
+    # the default (acceptable exit on) also stays short
+    fast = parse_solves(run_driver(exe, "loop", "1e-10", 4, 0.0, 0.2, 0.0, 0.0))[1:]
+    assert all(r["status"] <= 1 for r in fast)
+    assert max(r["iterations"] for r in fast) <= 15, [r["iterations"] for r in fast]
+    ref = ipopt_solve(outdir, [r["x"] for r in res], sequence=True)
+    compared = 0
+    for r, (ui, st) in zip(res, ref):
+        assert st.status <= 1
+        if st.status == 0:      # Ipopt converged to tol: u0 agrees to 1e-6
+            assert np.max(np.abs(r["u0"] - ui)) < 1e-6, (r["x"], r["u0"], ui)
+            compared += 1
+        else:                   # Ipopt stopped at its acceptable level: ours is not worse
+            assert r["obj"] <= st.value * (1 + 1e-6), (r["x"], r["obj"], st.value)
+            assert np.max(np.abs(r["u0"] - ui)) < 1e-5, (r["x"], r["u0"], ui)
+    assert compared + sum(st.status == 1 for _, st in ref) == len(ref)
+
+
+def test_deterministic(car):
+    _, exe = car
+    a = run_driver(exe, "loop", "1e-10", 2, 0.0, 0.2, 0.0, 0.0)
+    b = run_driver(exe, "loop", "1e-10", 2, 0.0, 0.2, 0.0, 0.0)
+    strip = lambda s: [re.sub(r" ms \S+", "", l) for l in s.splitlines()]  # noqa: E731
+    assert strip(a) == strip(b)
+
+
+# ------------------------------------------------------------------ 5. memory, portability
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind not installed")
+def test_valgrind_clean(car, lq_driver):
+    _, exe = car
+    for cmd in ([str(exe), "loop", "1e-10", "1", "0", "0.2", "0", "0"], [str(lq_driver), "1"]):
+        r = subprocess.run(["valgrind", "-q", "--error-exitcode=9", "--leak-check=full",
+                            "--errors-for-leak-kinds=definite", *cmd],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 0, r.stderr[-3000:]
+        assert "ERROR SUMMARY" not in r.stderr or "0 errors" in r.stderr
+
+
+CORE_TU = CDIR / "nhr_compile.c"
+LIBM_AND_STRING = {"sqrt", "log", "pow", "fabs", "memset", "memcpy", "memmove"}
+
+
+def undefined_symbols(obj: Path, nm: str = "nm"):
+    r = subprocess.run([nm, "-u", str(obj)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return {l.split()[-1] for l in r.stdout.splitlines() if l.strip()}
+
+
+def test_core_compiles_pedantic_and_needs_only_libm(tmp_path):
+    obj = tmp_path / "core.o"
+    r = subprocess.run(["gcc", "-std=c99", "-Wall", "-Wextra", "-Werror", "-pedantic", "-O2",
+                        f"-I{RUNTIME}", "-c", str(CORE_TU), "-o", str(obj)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    und = undefined_symbols(obj)
+    assert und <= LIBM_AND_STRING, und - LIBM_AND_STRING   # no malloc, no stdio, no POSIX
+
+
+def test_core_compiles_for_cortex_m7(tmp_path):
+    arm = shutil.which("arm-none-eabi-gcc")
+    if arm is None:
+        pytest.skip("arm-none-eabi-gcc not installed (Debian: gcc-arm-none-eabi libnewlib-arm-none-eabi)")
+    obj = tmp_path / "core_m7.o"
+    r = subprocess.run([arm, "-std=c99", "-mcpu=cortex-m7", "-mthumb", "-mfloat-abi=hard",
+                        "-mfpu=fpv5-d16", "-O2", "-Wall", "-Wextra", "-Werror", f"-I{RUNTIME}",
+                        "-c", str(CORE_TU), "-o", str(obj)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    nm = shutil.which("arm-none-eabi-nm") or "nm"
+    und = undefined_symbols(obj, nm)
+    # the M7 build may call the AEABI double helpers; nothing else beyond libm/string
+    extra = {s for s in und - LIBM_AND_STRING if not s.startswith("__aeabi_")}
+    assert not extra, extra
