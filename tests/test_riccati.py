@@ -26,7 +26,7 @@ def parse(out: str):
     head, *rest = out.strip().splitlines()
     f = head.split()
     info = {f[i]: float(f[i + 1]) for i in range(0, len(f) - 1, 2)}
-    u = np.array([float(l.split()[1]) for l in rest if l.startswith("u ")])
+    u = np.array([float(l.split()[1]) for l in rest if l.startswith("u ")])  # noqa: E741
     x = np.array([float(l.split()[1]) for l in rest if l.startswith("x ")])
     return info, u, x
 
@@ -88,6 +88,10 @@ def test_lq_ocp_matches_casadi(lq_driver, variant):
     assert np.max(np.abs(u - uref)) < 1e-8, np.max(np.abs(u - uref))
     assert np.max(np.abs(x - xref)) < 1e-8
     assert abs(info["obj"] - fref) < 1e-8 * max(1.0, abs(fref))
+    warm = [l.split() for l in r.stdout.splitlines() if l.startswith("warm ")][0]
+    assert int(warm[1]) == 0 and int(warm[2]) <= 3 and float(warm[3]) < 1e-9, warm
+    stop = [l.split() for l in r.stdout.splitlines() if l.startswith("stop ")][0]
+    assert stop[1:] == ["3", "3"], stop     # NHR_STOPPED after 3 iterations
 
 
 # ------------------------------------------------------------------ 2.-5. real stage functions

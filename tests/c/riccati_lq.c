@@ -17,6 +17,13 @@
 
 static const double Qw[NX] = {1.0, 0.1}, Rw = 0.01, qlin[NX] = {0.05, -0.02};
 static int variant;
+static int polls, stop_after = -1;
+
+static int lq_stop(void *user)
+{
+    (void)user;
+    return stop_after >= 0 && ++polls > stop_after;
+}
 
 static int lq_dyn(void *user, int k, const double *x, const double *u, double *xn,
                   double *Fx, double *Fu)
@@ -86,7 +93,7 @@ int main(int argc, char **argv)
     if (variant == 0) { lbc[1] = -0.5; ubc[1] = 0.96; }
     else { lbc[1] = -INFINITY; ubc[1] = 1.1; }
     p.user = NULL; p.dyn = lq_dyn; p.cost = lq_cost; p.hess = lq_hess; p.path = lq_path;
-    p.path_hess = lq_path_hess; p.should_stop = NULL;
+    p.path_hess = lq_path_hess; p.should_stop = lq_stop;
     p.lbu = lbu; p.ubu = ubu; p.lbc = lbc; p.ubc = ubc;
     bytes = nhr_work_size(&d);
     mem = malloc(bytes + 3);
@@ -101,6 +108,18 @@ int main(int argc, char **argv)
     for (k = 0; k < HOR; ++k) printf("u %.17g\n", nhr_u(s)[k]);
     for (k = 0; k <= HOR; ++k)
         for (i = 0; i < NX; ++i) printf("x %.17g\n", nhr_x(s)[k * NX + i]);
+    {   /* warm re-solve from the solution (all multipliers, duals, slacks kept) */
+        double u0 = nhr_u(s)[0];
+        o.warm = 1; o.mu_init = 1e-9;
+        st = nhr_solve(s, &p, x0, &o, &info);
+        printf("warm %d %d %.3e\n", st, info.iterations, fabs(nhr_u(s)[0] - u0));
+    }
+    {   /* deadline hook: stop at the 4th poll */
+        o.warm = 0; o.mu_init = 0.1; polls = 0; stop_after = 3;
+        for (k = 0; k < HOR; ++k) nhr_u(s)[k] = 0.0;
+        st = nhr_solve(s, &p, x0, &o, &info);
+        printf("stop %d %d\n", st, info.iterations);
+    }
     free(mem);
     return 0;
 }
