@@ -31,6 +31,9 @@
 #include "nh_riccati.h"
 
 #define NHR_FMAX 64          /* filter entries */
+#ifndef NHR_SHORT_TRIGGER
+#define NHR_SHORT_TRIGGER 10 /* shortened steps in a row before a projection (0: never) */
+#endif
 
 struct nhr_solver {
     nhr_dims d;
@@ -843,7 +846,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
 {
     int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
     int iter, status = NHR_FAILURE, nacc = 0, acc_iter, free_mode, tiny = 0, nfail = 0;
-    int nrest = 0, ls_fail_in_row = 0, nsoc = 0;
+    int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0;
     double tol = o->tol > 0.0 ? o->tol : 1e-8, acc_tol, mu, mu_min, mu_floor, kkt = 1e300;
     double theta_max = 0.0, theta_min = 0.0, refs[4];
     int nrefs = 0;
@@ -1074,6 +1077,22 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
             nhr_update_duals(s, p, alpha, ad, mu);
             s->alpha_last = alpha;
             ls_fail_in_row = 0;
+            nshort = alpha < 0.5 * ap ? nshort + 1 : 0;
+            if (NHR_SHORT_TRIGGER > 0 && nshort >= NHR_SHORT_TRIGGER && nrest < 20) {
+                /* many shortened steps in a row (filter blocking on a flat cost, cf.
+                 * Ipopt's watchdog trigger of 10): project onto the dynamics, reset
+                 * the filter */
+                double th1 = nhr_theta(s, s->x, s->s, s->Ft, s->ct);
+                nshort = 0;
+                if (th1 > 0.0) {
+                    nhr_trial_point(s, 0.0);
+                    if (!nhr_restore(s, p)) {
+                        ++nrest;
+                        s->nf = 0;
+                        nhr_take_trial(s);
+                    }
+                }
+            }
         } else {
             /* restoration: project onto the dynamics by forward simulation of the
              * current inputs (a small move when theta is small; the inputs of the
