@@ -31,6 +31,9 @@
 #include "nh_riccati.h"
 
 #define NHR_FMAX 64          /* filter entries */
+#ifndef NHR_NREFS
+#define NHR_NREFS 4          /* free mu mode: KKT error must drop against one of the last NREFS (Ipopt: 4) */
+#endif
 #ifndef NHR_SHORT_TRIGGER
 #define NHR_SHORT_TRIGGER 10 /* shortened steps in a row before a projection (0: never) */
 #endif
@@ -848,7 +851,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
     int iter, status = NHR_FAILURE, nacc = 0, acc_iter, free_mode, tiny = 0, nfail = 0;
     int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0;
     double tol = o->tol > 0.0 ? o->tol : 1e-8, acc_tol, mu, mu_min, mu_floor, kkt = 1e300;
-    double theta_max = 0.0, theta_min = 0.0, refs[4];
+    double theta_max = 0.0, theta_min = 0.0, refs[NHR_NREFS];
     int nrefs = 0;
     nhr_err e;
     nhr_info dummy;
@@ -965,7 +968,10 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                     mnew = sg * e.avg;
                 }
                 mu = nhr_max(mu_min, nhr_min(mnew, 1e5));
-                if (nrefs == 4) { refs[0] = refs[1]; refs[1] = refs[2]; refs[2] = refs[3]; nrefs = 3; }
+                if (nrefs == NHR_NREFS) {
+                    for (j = 1; j < NHR_NREFS; ++j) refs[j - 1] = refs[j];
+                    nrefs = NHR_NREFS - 1;
+                }
                 refs[nrefs++] = kkt;
             } else {     /* no progress: monotone mode from the average complementarity */
                 free_mode = 0;
