@@ -27,7 +27,16 @@
  * A cold start (warm = 0) uses x, u as the primal guess (pushed strictly inside the u
  * bounds, s = c(x) pushed inside [lbc, ubc]) and resets all multipliers and duals (lam from
  * the adjoint recursion, y = 0, bound duals 1).  A warm start (warm = 1) uses everything as
- * given, only pushed 1e-9-ish strictly inside the bounds (duals >= 1e-9 mu-relative).
+ * given, only pushed strictly inside the bounds (Ipopt's warm_start_bound_push 1e-9) and
+ * with the bound duals raised to at least 1e-9; non-finite entries are reset.
+ *
+ * Scaling: the solver works on the problem as given (the caller scales the cost, e.g. by
+ * max(l(x0,0) H, 1e-200) as nhmpc_runtime.c does).  Statuses: NHR_OK kkt <= tol;
+ * NHR_ACCEPTABLE kkt <= acceptable_tol on acceptable_iter consecutive iterates (or a
+ * line search that cannot progress at such a point); NHR_MAX_ITER; NHR_STOPPED
+ * (should_stop); NHR_FAILURE (callback error / non-finite values at the iterate, inertia
+ * correction beyond 1e40, or no progress after restorations).  The iterate is left at the
+ * last accepted point in every case.
  */
 #ifndef NH_RICCATI_H
 #define NH_RICCATI_H
