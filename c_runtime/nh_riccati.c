@@ -31,6 +31,9 @@
 #include "nh_riccati.h"
 
 #define NHR_FMAX 64          /* filter entries */
+#ifndef NHR_KMINUS_INV
+#define NHR_KMINUS_INV 3.0   /* Ipopt's 1/kappa_w^-: first delta = delta_last / 3 */
+#endif
 #ifndef NHR_NREFS
 #define NHR_NREFS 4          /* free mu mode: KKT error must drop against one of the last NREFS (Ipopt: 4) */
 #endif
@@ -573,6 +576,10 @@ static void nhr_forward(nhr_solver *s, const nhr_problem *p, double mu)
 }
 
 /* Ipopt's inertia correction schedule around the Riccati factorisation */
+/* Note: the probing oracle calls this twice per iteration on the same matrices; the second
+ * call deliberately restarts the schedule (0, then delta_last/3, ...) instead of reusing the
+ * first call's delta: reusing it (one factorisation less) cost 25 % more cold iterations on
+ * two trailers, because the restart lets delta shrink twice as fast. */
 static int nhr_newton(nhr_solver *s, const nhr_problem *p, double mu)
 {
     double delta = 0.0;
@@ -580,7 +587,7 @@ static int nhr_newton(nhr_solver *s, const nhr_problem *p, double mu)
     for (;;) {
         if (!nhr_backward(s, delta)) break;
         if (delta == 0.0)
-            delta = s->delta_last == 0.0 ? 1e-4 : nhr_max(1e-20, s->delta_last / 3.0);
+            delta = s->delta_last == 0.0 ? 1e-4 : nhr_max(1e-20, s->delta_last / NHR_KMINUS_INV);
         else
             delta *= s->delta_last == 0.0 ? 100.0 : 8.0;
         if (delta > 1e40) return 1;
@@ -847,16 +854,24 @@ static void nhr_loqo(const nhr_err *e, double *mu)
 static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                      const nhr_options *o, nhr_info *info)
 {
-    int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
+    int k, i, nx, nu, nc, H;
     int iter, status = NHR_FAILURE, nacc = 0, acc_iter, free_mode, tiny = 0, nfail = 0;
     int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0;
-    double tol = o->tol > 0.0 ? o->tol : 1e-8, acc_tol, mu, mu_min, mu_floor, kkt = 1e300;
+    double tol, acc_tol, mu, mu_min, mu_floor, kkt = 1e300;
     double theta_max = 0.0, theta_min = 0.0, refs[NHR_NREFS];
     int nrefs = 0;
     nhr_err e;
     nhr_info dummy;
     if (info == NULL) info = &dummy;
     memset(info, 0, sizeof *info);
+    if (s == NULL || p == NULL || o == NULL || x0 == NULL || p->dyn == NULL || p->cost == NULL ||
+        p->hess == NULL || p->lbu == NULL || p->ubu == NULL ||
+        (s->d.nc > 0 && (p->path == NULL || p->lbc == NULL || p->ubc == NULL))) {
+        info->status = NHR_FAILURE;
+        return NHR_FAILURE;
+    }
+    nx = s->d.nx; nu = s->d.nu; nc = s->d.nc; H = s->d.H;
+    tol = o->tol > 0.0 ? o->tol : 1e-8;
     acc_tol = o->acceptable_tol > 0.0 ? o->acceptable_tol
             : (o->acceptable_tol < 0.0 ? -1.0 : nhr_max(tol, 1e-5));
     acc_iter = o->acceptable_iter > 0 ? o->acceptable_iter : 5;
