@@ -21,6 +21,7 @@
  *    monotone Fiacco-McCormick otherwise; warm -> monotone from mu_init.
  */
 #include <float.h>
+#include <limits.h>
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
@@ -81,10 +82,16 @@ static size_t nhr_ndoubles(const nhr_dims *d)
     return t;
 }
 
+/* the stage offsets are int arithmetic and the byte count a size_t (32 bits on the M7):
+ * bound the total, estimated in double (no wrap-around), well inside both */
 static int nhr_dims_ok(const nhr_dims *d)
 {
-    return d != NULL && d->nx >= 1 && d->nu >= 1 && d->nc >= 0 && d->H >= 1 &&
-           d->nx <= 4096 && d->nu <= 4096 && d->nc <= 4096 && d->H <= 1000000;
+    double n, est;
+    if (d == NULL || d->nx < 1 || d->nu < 1 || d->nc < 0 || d->H < 1) return 0;
+    n = (double)d->nx + (double)d->nu;
+    est = ((double)d->H + 1.0) * (8.0 * n * n + 16.0 * n + 12.0 * (double)d->nc +
+                                  (double)d->nc * (double)d->nx) + 4.0 * n * n;
+    return est < (double)INT_MAX / 16.0;
 }
 
 static size_t nhr_work_size(const nhr_dims *d)
