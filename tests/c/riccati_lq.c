@@ -95,6 +95,13 @@ int main(int argc, char **argv)
     p.user = NULL; p.dyn = lq_dyn; p.cost = lq_cost; p.hess = lq_hess; p.path = lq_path;
     p.path_hess = lq_path_hess; p.should_stop = lq_stop;
     p.lbu = lbu; p.ubu = ubu; p.lbc = lbc; p.ubc = ubc;
+    {   /* invalid or absurd dimensions: no workspace */
+        nhr_dims bad = {0, 1, 0, 1}, huge = {4096, 4096, 0, 1000000};
+        if (nhr_work_size(&bad) != 0 || nhr_work_size(&huge) != 0 || nhr_init(x0, sizeof x0, &bad)) {
+            printf("invalid dims accepted\n");
+            return 1;
+        }
+    }
     bytes = nhr_work_size(&d);
     mem = malloc(bytes + 3);
     if (nhr_init((char *)mem + 3, bytes - 1, &d) != NULL) { printf("init accepted a short buffer\n"); return 1; }
