@@ -32,6 +32,9 @@
 #include "nh_riccati.h"
 
 #define NHR_FMAX 64          /* filter entries */
+#ifndef NHR_PIVOT_MIN
+#define NHR_PIVOT_MIN 0.0   /* Cholesky diagonal of R_k + B_k^T P B_k must exceed this */
+#endif
 #ifndef NHR_KMINUS_INV
 #define NHR_KMINUS_INV 3.0   /* Ipopt's 1/kappa_w^-: first delta = delta_last / 3 */
 #endif
@@ -195,7 +198,7 @@ static int nhr_chol(double *a, int n)
     for (j = 0; j < n; ++j) {
         double dj = a[j + n * j];
         for (k = 0; k < j; ++k) dj -= a[j + n * k] * a[j + n * k];
-        if (!(dj > 0.0) || !nhr_fin(dj)) return 1;
+        if (!(dj > NHR_PIVOT_MIN * NHR_PIVOT_MIN) || !nhr_fin(dj)) return 1;
         dj = sqrt(dj);
         a[j + n * j] = dj;
         for (i = j + 1; i < n; ++i) {
