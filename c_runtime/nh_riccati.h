@@ -37,6 +37,9 @@
  * (should_stop); NHR_FAILURE (callback error / non-finite values at the iterate, inertia
  * correction beyond 1e40, or no progress after restorations).  The iterate is left at the
  * last accepted point in every case.
+ *
+ * Compile-time knobs (defaults measured in bench/findings.md, "Riccati interior point"):
+ * NHR_SHORT_TRIGGER (10), NHR_NREFS (4), NHR_KMINUS_INV (3.0), NHR_PIVOT_MIN (0.0).
  */
 #ifndef NH_RICCATI_H
 #define NH_RICCATI_H
@@ -100,7 +103,8 @@ typedef struct {
     double inf_pr;       /* max-norm of the constraint violation (dynamics defects, c - s) */
     double inf_du;       /* scaled max-norm of the Lagrangian gradient */
     double reg;          /* last Hessian regularisation delta (0: none needed) */
-    int restorations;    /* forward-simulation restorations (line search failed) */
+    int restorations;    /* projections onto the dynamics by forward simulation (line
+                          * search failed, or 10 shortened steps in a row) */
     int factorizations;  /* Riccati factorisations incl. retries with larger delta */
     int soc;             /* accepted second-order corrections */
 } nhr_info;
@@ -109,8 +113,8 @@ typedef struct nhr_solver nhr_solver;   /* workspace: everything, incl. the iter
 
 static size_t nhr_work_size(const nhr_dims *d);
 /* lays the solver out in mem (>= nhr_work_size bytes, any alignment handled inside); NULL
- * if too small or the dimensions are invalid (nx >= 1, nu >= 1, nc >= 0, H >= 1).  The
- * iterate is zeroed. */
+ * if too small or the dimensions are invalid (nx >= 1, nu >= 1, nc >= 0, H >= 1, and the
+ * workspace below INT_MAX/2 bytes; nhr_work_size then returns 0).  The iterate is zeroed. */
 static nhr_solver *nhr_init(void *mem, size_t bytes, const nhr_dims *d);
 
 /* the iterate (layouts above), owned by the workspace, read/write between solves */
