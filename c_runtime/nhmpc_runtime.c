@@ -348,6 +348,7 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
         if (nx + s->m.nu > ntmp) ntmp = nx + s->m.nu;
         if (s->m.nd > ntmp) ntmp = s->m.nd;
         if (nx * nx > ntmp) ntmp = nx * nx;
+        if (2 * nx + s->m.nu > ntmp) ntmp = 2 * nx + s->m.nu;
     }
     s->nb = s->m.nu + nx;
     s->n = H * s->nb;
@@ -602,22 +603,32 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
     nh_fill_result_at(s, w, u, res, s->rho);
 }
 
-/* The measured x and the setpoint d are absolute doubles: their rounding, one ulp of
- * max(|x_j|, |d_j|), reaches z through dz/dxi.  When that noise is a sizeable part of
- * z_hat (above NH_RES_TOL in some coordinate), x equals d to floating-point resolution in
- * that direction: at a setpoint away from the origin the weight-r_max coordinates vanish
- * into rounding long before the others (e.g. the car's lateral offset, ~rho^3). */
+/* Floating-point floor of the scaled prediction.  Two roundings reach z_hat: that of the
+ * absolute state (one ulp of max(|x_j|, |d_j|)), and that of the increments of one interval,
+ * dt |G(x)| rho^s, which eq:Trafo1Bellaiche mixes into the high-weight coordinates (their
+ * O(rho^{r_i}) values are differences of O(rho) terms away from axis-aligned frames).  Both
+ * go through dz/dxi; when their sum exceeds NH_RES_TOL rho^{r_i} in some coordinate, x equals
+ * d to floating-point resolution in that direction, and the NLP would only see rounding. */
 static int nh_below_resolution(nh_solver *s, double rho)
 {
-    int i, j, nx = s->m.nx;
-    double *J = s->tmp;
+    int i, j, k, nx = s->m.nx, nu = s->m.nu;
+    double *J = s->tmp, *g = s->aux, *xa = s->tmp2;
+    const double eps = 2.220446049250313e-16;
+    for (j = 0; j < nx; ++j) xa[j] = s->xi0[j] + s->d[j];
+    memset(g, 0, (size_t)nx * sizeof(double));
+    for (k = 0; k < nu; ++k) {            /* |G(x)| rho^s per state: one interval's increment */
+        double *gk = xa + nx, *uk = xa + 2 * nx;
+        for (i = 0; i < nu; ++i) uk[i] = i == k ? nh_powi(rho, s->m.s_deg[k]) : 0.0;
+        if (nh_call(s, &s->m.xdot, xa, uk, NULL, NULL, gk, NULL)) return 0;
+        for (j = 0; j < nx; ++j) g[j] += fabs(gk[j]) * s->m.dt;
+    }
     s->p[nx] = 1.0;
     if (nh_call(s, &s->m.chart_jac, s->p, NULL, NULL, NULL, J, NULL)) return 0;
     for (i = 0; i < nx; ++i) {
         double noise = 0.0;
         for (j = 0; j < nx; ++j) {
-            double a = fabs(s->xi0[j] + s->d[j]), b = fabs(s->d[j]);
-            noise += fabs(J[j * nx + i]) * 2.220446049250313e-16 * (a > b ? a : b);
+            double a = fabs(xa[j]), b = fabs(s->d[j]);
+            noise += fabs(J[j * nx + i]) * eps * ((a > b ? a : b) + NH_RES_INCR * g[j]);
         }
         if (noise > NH_RES_TOL * nh_powi(rho, s->m.r_deg[i])) return 1;
     }
