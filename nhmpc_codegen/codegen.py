@@ -1,7 +1,8 @@
 """Write a stand-alone, buildable C controller directory for one vehicle.
 
 OUTDIR/
-  <name>_funcs.c/.h   CasADi-generated stage functions (size independent of H, see ocp.py)
+  <name>_funcs.c/.h   CasADi-generated stage functions (size independent of H, see ocp.py);
+                      the .c includes its .h and exports only the stage functions
   <name>.c/.h         thin generated API over the runtime (templates/vehicle.*.j2)
   <name>_demo.c       pure-C closed-loop simulation
   nhmpc_runtime.c/.h  copied from c_runtime/
@@ -55,6 +56,8 @@ def generate(spec, cost, outdir) -> None:
         input_exponents=[_c(float(v)) for v in cost.input_exponents],
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
         xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
+        # which solver the Makefile links: "ipopt" (pkg-config ipopt) or "riccati" (libm only)
+        backend=getattr(spec.solver, "backend", "ipopt"),
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -76,12 +79,49 @@ def generate(spec, cost, outdir) -> None:
 
 
 def _casadi_codegen(funcs, basename: str, outdir: Path) -> None:
+    # static_aux: CasADi's helpers (casadi_sq, ...) become static instead of exported
+    # <basename>_sq etc.
     cg = ca.CodeGenerator(f"{basename}.c", {"casadi_int": "int", "casadi_real": "double",
-                                            "with_header": True})
+                                            "with_header": True, "static_aux": True})
     for f in funcs:
         cg.add(f)
     # CodeGenerator writes into the working directory of the given prefix; use a temp dir
     with tempfile.TemporaryDirectory() as tmp:
         cg.generate(tmp + os.sep)
-        for ext in (".c", ".h"):
-            shutil.copyfile(Path(tmp) / f"{basename}{ext}", outdir / f"{basename}{ext}")
+        c_text = (Path(tmp) / f"{basename}.c").read_text(encoding="utf-8")
+        h_text = (Path(tmp) / f"{basename}.h").read_text(encoding="utf-8")
+    c_text, h_text = _postprocess_funcs(c_text, h_text, basename)
+    (outdir / f"{basename}.c").write_text(c_text, encoding="utf-8")
+    (outdir / f"{basename}.h").write_text(h_text, encoding="utf-8")
+
+
+# CasADi's build-configuration queries: not part of the controller's API, and the only
+# non-API symbols CasADi exports (there is no CodeGenerator option to leave them out)
+_CONFIG_QUERIES = ("void {b}_casadi_version(int* major, int* minor, int* patch)",
+                   "int {b}_casadi_int_size(void)", "int {b}_casadi_real_size(void)")
+
+
+def _replace_once(text: str, old: str, new: str, what: str) -> str:
+    if text.count(old) != 1:
+        raise RuntimeError(f"unexpected CasADi output ({what}): {old!r} found "
+                           f"{text.count(old)} times")
+    return text.replace(old, new)
+
+
+def _postprocess_funcs(c_text: str, h_text: str, basename: str) -> tuple:
+    """Deterministic fixes of CasADi's output (fails loudly if CasADi's text changes):
+    the .c includes its own header (prototypes for -Wmissing-prototypes, and the compiler
+    checks the two agree), and exports only the stage functions."""
+    c_text = _replace_once(c_text, "#include <math.h>\n",
+                           f'#include <math.h>\n\n#include "{basename}.h"\n', "include")
+    for proto in _CONFIG_QUERIES:
+        proto = proto.format(b=basename)
+        h_text = _replace_once(h_text, proto + ";\n", "", proto)
+        start = c_text.find("CASADI_SYMBOL_EXPORT " + proto + " {")
+        end = c_text.find("}\n", start)
+        if start < 0 or end < 0:
+            raise RuntimeError(f"unexpected CasADi output: no definition of {proto}")
+        c_text = c_text[:start] + c_text[end + 2:]
+    c_text = _replace_once(c_text, "/* Configuration this file was compiled with */\n", "",
+                           "configuration comment")
+    return c_text, h_text

@@ -143,9 +143,6 @@ int kinematic_car_regularity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define kinematic_car_regularity_SZ_RES 1
 #define kinematic_car_regularity_SZ_IW 0
 #define kinematic_car_regularity_SZ_W 0
-void kinematic_car_funcs_casadi_version(int* major, int* minor, int* patch);
-int kinematic_car_funcs_casadi_int_size(void);
-int kinematic_car_funcs_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

@@ -143,9 +143,6 @@ int one_trailer_regularity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define one_trailer_regularity_SZ_RES 1
 #define one_trailer_regularity_SZ_IW 0
 #define one_trailer_regularity_SZ_W 0
-void one_trailer_funcs_casadi_version(int* major, int* minor, int* patch);
-int one_trailer_funcs_casadi_int_size(void);
-int one_trailer_funcs_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

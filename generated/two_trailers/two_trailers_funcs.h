@@ -143,9 +143,6 @@ int two_trailers_regularity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, c
 #define two_trailers_regularity_SZ_RES 1
 #define two_trailers_regularity_SZ_IW 0
 #define two_trailers_regularity_SZ_W 0
-void two_trailers_funcs_casadi_version(int* major, int* minor, int* patch);
-int two_trailers_funcs_casadi_int_size(void);
-int two_trailers_funcs_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

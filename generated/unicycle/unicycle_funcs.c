@@ -20,6 +20,8 @@ extern "C" {
 
 #include <math.h>
 
+#include "unicycle_funcs.h"
+
 #ifndef casadi_real
 #define casadi_real double
 #endif
@@ -60,16 +62,8 @@ extern "C" {
   #endif
 #endif
 
-casadi_real casadi_sq(casadi_real x) { return x*x;}
+static casadi_real casadi_sq(casadi_real x) { return x*x;}
 
-/* Configuration this file was compiled with */
-CASADI_SYMBOL_EXPORT void unicycle_funcs_casadi_version(int* major, int* minor, int* patch) {
-  *major = 3;
-  *minor = 8;
-  *patch = 2;
-}
-CASADI_SYMBOL_EXPORT int unicycle_funcs_casadi_int_size(void) { return (int) sizeof(casadi_int); }
-CASADI_SYMBOL_EXPORT int unicycle_funcs_casadi_real_size(void) { return (int) sizeof(casadi_real); }
 
 static const casadi_int casadi_s0[3] = {3, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 1, 1};

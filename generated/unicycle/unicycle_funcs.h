@@ -143,9 +143,6 @@ int unicycle_regularity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casad
 #define unicycle_regularity_SZ_RES 1
 #define unicycle_regularity_SZ_IW 0
 #define unicycle_regularity_SZ_W 0
-void unicycle_funcs_casadi_version(int* major, int* minor, int* patch);
-int unicycle_funcs_casadi_int_size(void);
-int unicycle_funcs_casadi_real_size(void);
 #ifdef __cplusplus
 } /* extern "C" */
 #endif
