@@ -6,7 +6,7 @@
 # IPOPT_LIBS are given (given both, pkg-config is never run). Cross build, e.g.:
 #   make CC=aarch64-linux-gnu-gcc AR=aarch64-linux-gnu-ar \
 #     IPOPT_CFLAGS="-I$S/usr/include/coin -DHAVE_CSTDDEF" \
-#     IPOPT_LIBS="-L$S/usr/lib/aarch64-linux-gnu -Wl,-rpath-link,$S/usr/lib/aarch64-linux-gnu -lipopt"
+#     IPOPT_LIBS="-L$S/usr/lib -Wl,-rpath-link,$S/usr/lib:$S/usr/lib/aarch64-linux-gnu -lipopt"
 # with S a sysroot holding Debian's arm64 Ipopt (see the README of nhmpc-codegen).
 NAME       := kinematic_car
 BACKEND    := ipopt
