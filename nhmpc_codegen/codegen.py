@@ -48,6 +48,8 @@ def generate(spec, cost, outdir) -> None:
     xdot = next(f for f in funcs if f.name() == f"{name}_xdot")
     ctx = dict(
         name=name, NAME=name.upper(), nx=spec.n_x, nu=spec.n_u, H=spec.mpc.horizon,
+        # which solver the Makefile links: "ipopt" (pkg-config ipopt) or "riccati" (libm only)
+        backend=getattr(spec.solver, "backend", "ipopt"),
         dt=_c(spec.mpc.sampling_time), substeps=spec.mpc.substeps,
         states=spec.states, inputs=spec.inputs,
         lbu=[_c(lo) for lo, _ in spec.input_bounds], ubu=[_c(hi) for _, hi in spec.input_bounds],
@@ -56,8 +58,6 @@ def generate(spec, cost, outdir) -> None:
         input_exponents=[_c(float(v)) for v in cost.input_exponents],
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
         xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
-        # which solver the Makefile links: "ipopt" (pkg-config ipopt) or "riccati" (libm only)
-        backend=getattr(spec.solver, "backend", "ipopt"),
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
