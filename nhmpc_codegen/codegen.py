@@ -50,6 +50,7 @@ def generate(spec, cost, outdir) -> None:
         name=name, NAME=name.upper(), nx=spec.n_x, nu=spec.n_u, H=spec.mpc.horizon,
         # which solver the Makefile links: "ipopt" (pkg-config ipopt) or "riccati" (libm only)
         backend=getattr(spec.solver, "backend", "ipopt"),
+        runtime_files=list(RUNTIME_FILES),   # copied into OUTDIR, #included by <name>.c
         dt=_c(spec.mpc.sampling_time), substeps=spec.mpc.substeps,
         states=spec.states, inputs=spec.inputs,
         lbu=[_c(lo) for lo, _ in spec.input_bounds], ubu=[_c(hi) for _, hi in spec.input_bounds],

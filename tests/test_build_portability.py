@@ -236,7 +236,7 @@ def test_riccati_makefile_needs_no_pkg_config(outdir, tmp_path):
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(ROOT / "templates")),
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
     (outdir / "Makefile").write_text(env.get_template("Makefile.j2").render(
-        name=NAME, backend="riccati"))
+        name=NAME, backend="riccati", runtime_files=["nhmpc_runtime.c", "nhmpc_runtime.h"]))
     pkg = logging_tool(tmp_path / "pkg-config", tmp_path / "pkg.log")
     dry = make(outdir, "-n", f"PKG_CONFIG={pkg}", "CC=aarch64-linux-gnu-gcc").stdout
     assert not (tmp_path / "pkg.log").exists()

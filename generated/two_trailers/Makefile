@@ -23,6 +23,8 @@ LIBDIR     ?= $(PREFIX)/lib
 INCLUDEDIR ?= $(PREFIX)/include
 BINDIR     ?= $(PREFIX)/bin
 SONAME     := lib$(NAME).so.0
+# the runtime sources <name>.c #includes
+RUNTIME    := nhmpc_runtime.c nhmpc_runtime.h
 
 # pkg-config runs at most once per flag and only when that flag is needed and not given.
 nh_pkg = $(shell $(PKG_CONFIG) $(1) ipopt || echo NH_PKG_CONFIG_FAILED)
@@ -51,13 +53,13 @@ PIC_FUNCS_CFLAGS := -fvisibility=hidden
 
 all: lib$(NAME).a lib$(NAME).so $(NAME)_demo
 
-$(NAME).o: $(NAME).c $(NAME).h $(NAME)_funcs.h nhmpc_runtime.c nhmpc_runtime.h
+$(NAME).o: $(NAME).c $(NAME).h $(NAME)_funcs.h $(RUNTIME)
 	$(CC) $(CPPFLAGS) $(BACKEND_CFLAGS) $(CFLAGS) -c $(NAME).c -o $@
 
 $(NAME)_funcs.o: $(NAME)_funcs.c $(NAME)_funcs.h
 	$(CC) $(CPPFLAGS) $(CFLAGS) $(FUNCS_CFLAGS) -c $(NAME)_funcs.c -o $@
 
-pic/$(NAME).o: $(NAME).c $(NAME).h $(NAME)_funcs.h nhmpc_runtime.c nhmpc_runtime.h
+pic/$(NAME).o: $(NAME).c $(NAME).h $(NAME)_funcs.h $(RUNTIME)
 	@mkdir -p pic
 	$(CC) $(CPPFLAGS) $(BACKEND_CFLAGS) $(CFLAGS) -fPIC -c $(NAME).c -o $@
 
