@@ -293,7 +293,7 @@ def test_demo_bad_options(host_build, args, message):
 @pytest.fixture(scope="session")
 def arm64_sysroot() -> Path:
     """Debian's arm64 Ipopt unpacked by tools/ipopt-arm64-sysroot.sh into build/ (kept
-    between sessions; `make clean` removes it)."""
+    between sessions; `make clean` removes it; absolute paths inside: do not move it)."""
     missing = [t for t in (CROSS_CC, CROSS_AR, QEMU, "apt-get", "dpkg-deb")
                if shutil.which(t) is None]
     if missing:
@@ -305,7 +305,7 @@ def arm64_sysroot() -> Path:
     if r.returncode != 0:
         tail = (r.stderr.strip().splitlines() or ["no output"])[-1]
         pytest.skip(f"no arm64 Ipopt sysroot ({SYSROOT_SCRIPT.name} failed: {tail})")
-    return sysroot
+    return sysroot.resolve()   # the script's flags and pkg-config name the physical path
 
 
 def sysroot_flags(sysroot: Path) -> dict:

@@ -23,10 +23,10 @@ ARCH=${ARCH:-arm64}
 TRIPLET=${TRIPLET:-aarch64-linux-gnu}
 [ $# -ge 1 ] || { echo "usage: $0 SYSROOT [CACHE]" >&2; exit 2; }
 mkdir -p "$1"
-SYSROOT=$(cd "$1" && pwd)
+SYSROOT=$(cd "$1" && pwd -P)
 CACHE=${2:-$SYSROOT.cache}
 mkdir -p "$CACHE"
-CACHE=$(cd "$CACHE" && pwd)
+CACHE=$(cd "$CACHE" && pwd -P)
 if [ -f "$SYSROOT/.complete" ]; then
   cat "$SYSROOT/ipopt-flags.mk"
   exit 0
