@@ -10,7 +10,8 @@
 # libgfortran5, ... as apt's solver picks them), then `dpkg -x` of each into SYSROOT.
 # apt runs with its own state under CACHE (default SYSROOT.cache): the machine's dpkg/apt
 # configuration is not changed (no `dpkg --add-architecture`), and no root is needed
-# for the download itself. Idempotent: a complete SYSROOT is left alone.
+# for the download itself. Idempotent: a complete SYSROOT is not downloaded again (its
+# flags and pkg-config are rewritten, so a moved SYSROOT works after a rerun).
 #
 # Afterwards (printed at the end, also in SYSROOT/ipopt-flags.mk):
 #   make -C OUT CC=aarch64-linux-gnu-gcc AR=aarch64-linux-gnu-ar \
@@ -27,10 +28,8 @@ SYSROOT=$(cd "$1" && pwd -P)
 CACHE=${2:-$SYSROOT.cache}
 mkdir -p "$CACHE"
 CACHE=$(cd "$CACHE" && pwd -P)
-if [ -f "$SYSROOT/.complete" ]; then
-  cat "$SYSROOT/ipopt-flags.mk"
-  exit 0
-fi
+L=$SYSROOT/usr/lib/$TRIPLET
+if [ ! -f "$SYSROOT/.complete" ]; then   # else only the flags and pkg-config are rewritten
 for tool in apt-get dpkg-deb; do
   command -v $tool >/dev/null || { echo "error: $tool not found (needs Debian/Ubuntu)" >&2; exit 1; }
 done
@@ -56,9 +55,8 @@ for deb in "$CACHE/debs/"*.deb; do
 done
 
 # what dpkg's maintainer scripts would have done: the BLAS/LAPACK alternatives
-L=$SYSROOT/usr/lib/$TRIPLET
 for lib in blas/libblas.so.3 lapack/liblapack.so.3; do
-  [ -e "$L/$lib" ] && [ ! -e "$L/${lib#*/}" ] && ln -s "$lib" "$L/${lib#*/}"
+  if [ -e "$L/$lib" ] && [ ! -e "$L/${lib#*/}" ]; then ln -s "$lib" "$L/${lib#*/}"; fi
 done
 # absolute symlinks would point into the build machine's / when the host linker follows them
 find "$SYSROOT" -type l | while read -r link; do
@@ -67,6 +65,9 @@ find "$SYSROOT" -type l | while read -r link; do
 done
 # Debian installs libipopt (not Multi-Arch) into /usr/lib, its dependencies into /usr/lib/$TRIPLET
 [ -e "$SYSROOT/usr/lib/libipopt.so" ] || { echo "error: no libipopt.so after unpacking" >&2; exit 1; }
+
+touch "$SYSROOT/.complete"
+fi
 
 # a pkg-config for the sysroot (use as PKG_CONFIG=$SYSROOT/pkg-config)
 cat > "$SYSROOT/pkg-config" <<WRAP
@@ -79,5 +80,4 @@ cat > "$SYSROOT/ipopt-flags.mk" <<FLAGS
 IPOPT_CFLAGS=-I$SYSROOT/usr/include/coin -DHAVE_CSTDDEF
 IPOPT_LIBS=-L$SYSROOT/usr/lib -Wl,-rpath-link,$RPATH_LINK -lipopt
 FLAGS
-touch "$SYSROOT/.complete"
 cat "$SYSROOT/ipopt-flags.mk"
