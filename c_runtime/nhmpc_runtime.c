@@ -1,5 +1,13 @@
 /* nhmpc runtime core (C99): see nhmpc_runtime.h.  #included by the generated <name>.c,
- * which must define _POSIX_C_SOURCE (clock_gettime) before any system header. */
+ * which must define _POSIX_C_SOURCE (clock_gettime) before any system header.
+ *
+ * Backend-neutral MPC core: scaling (rho), cold and shifted guesses, the zero-plan retry,
+ * fallback, setpoint, domain and bounds checks, deadline and statuses.  The NLP solver is
+ * an adapter #included below (NH_BACKEND_RICCATI: backend_riccati.c over nh_riccati.c,
+ * else backend_ipopt.c, the only file that includes IpStdCInterface.h); both see the same
+ * stage functions and the same per-stage iterate: w = [u_k, x_{k+1}] blocks, mg = the
+ * multipliers of the dynamics (H nx) and of the path rows (H nc), ml/mu = the bound
+ * duals of w. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
@@ -11,7 +19,7 @@ typedef struct {
     nh_model m;
     nh_options opt;
     int nb, n, ncon, nnz_jac, nnz_hess;
-    IpoptProblem prob;
+    void *be;                 /* the backend's own state (backend_*.c) */
     double *xl, *xu, *gl, *gu;  /* NLP bounds of this solve (u bounds scaled by rho^-s) */
     /* CasADi work buffers (sized for the largest stage function) */
     const double **arg;
@@ -59,6 +67,8 @@ static double nh_now(void)
 
 static double nh_regularity(nh_solver *s, const double *d);
 
+#define NH_INF 1e20               /* "no bound" in the NLP box (Ipopt's convention) */
+
 static double nh_clip(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
 /* ---------------------------------------------------------------------- stage functions */
@@ -82,7 +92,6 @@ static const double *nh_xk(const nh_solver *s, const double *w, int k)
     return k == 0 ? s->x0 : w + (k - 1) * s->nb + s->m.nu;
 }
 
-static int nh_xoff(const nh_solver *s, int k) { return (k - 1) * s->nb + s->m.nu; }
 
 /* lambda^e for the integer dilation degrees */
 static double nh_powi(double v, int e)
@@ -93,197 +102,10 @@ static double nh_powi(double v, int e)
     return r;
 }
 
-/* ---------------------------------------------------------------------- Ipopt callbacks */
-static Bool nh_eval_f(Index n, Number *w, Bool new_x, Number *obj, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    double acc = 0.0, lk;
-    int k;
-    (void)n; (void)new_x;
-    for (k = 0; k < s->m.H; ++k) {
-        if (nh_call(s, &s->m.l, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, &lk, NULL)) return FALSE;
-        acc += lk;
-    }
-    *obj = acc / s->scale;
-    return isfinite(*obj) ? TRUE : FALSE;
-}
-
-static Bool nh_eval_grad_f(Index n, Number *w, Bool new_x, Number *grad, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    int k, i, nx = s->m.nx, nu = s->m.nu;
-    (void)new_x;
-    memset(grad, 0, (size_t)n * sizeof(double));
-    for (k = 0; k < s->m.H; ++k) {
-        if (nh_call(s, &s->m.l_grad, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->tmp, NULL))
-            return FALSE;
-        for (i = 0; i < nu; ++i) grad[k * s->nb + i] += s->tmp[nx + i] / s->scale;
-        if (k > 0)
-            for (i = 0; i < nx; ++i) grad[nh_xoff(s, k) + i] += s->tmp[i] / s->scale;
-    }
-    return TRUE;
-}
-
-static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    int k, i, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
-    (void)n; (void)new_x; (void)m;
-    for (k = 0; k < H; ++k) {
-        const double *xn = w + k * s->nb + s->m.nu;
-        if (nh_call(s, &s->m.F, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->tmp, NULL))
-            return FALSE;
-        for (i = 0; i < nx; ++i) g[k * nx + i] = xn[i] - s->tmp[i];
-        /* path constraints c(x_{k+1}) on the bounded states (state_bounds) */
-        if (nc > 0 && nh_call(s, &s->m.path, xn, s->p, NULL, NULL, g + H * nx + k * nc, NULL))
-            return FALSE;
-    }
-    return TRUE;
-}
-
-/* g_k = x_{k+1} - F(x_k, u_k): blocks -F_x (k >= 1), -F_u, +I; patterns from F_jac's CCS;
- * then the path rows c(x_{k+1}) with path_jac's pattern */
-static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, Index *iRow,
-                          Index *jCol, Number *values, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
-    const int *spc = s->m.path_jac.sparsity_out(0);
-    int nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H, k, c, p, i, e = 0;
-    double *vx = s->tmp, *vu = s->tmp + nh_nnz(spx);
-    (void)n; (void)new_x; (void)m; (void)nele;
-    for (k = 0; k < H; ++k) {
-        if (values != NULL &&
-            nh_call(s, &s->m.F_jac, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, vx, vu))
-            return FALSE;
-        if (k > 0)
-            for (c = 0; c < spx[1]; ++c)
-                for (p = spx[2 + c]; p < spx[3 + c]; ++p, ++e) {
-                    if (values) values[e] = -vx[p];
-                    else { iRow[e] = k * nx + spx[3 + spx[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                }
-        for (c = 0; c < spu[1]; ++c)
-            for (p = spu[2 + c]; p < spu[3 + c]; ++p, ++e) {
-                if (values) values[e] = -vu[p];
-                else { iRow[e] = k * nx + spu[3 + spu[1] + p]; jCol[e] = k * s->nb + c; }
-            }
-        for (i = 0; i < nx; ++i, ++e) {
-            if (values) values[e] = 1.0;
-            else { iRow[e] = k * nx + i; jCol[e] = k * s->nb + nu + i; }
-        }
-    }
-    if (nc > 0)
-        for (k = 1; k <= H; ++k) {
-            if (values != NULL &&
-                nh_call(s, &s->m.path_jac, w + nh_xoff(s, k), s->p, NULL, NULL, vx, NULL))
-                return FALSE;
-            for (c = 0; c < spc[1]; ++c)
-                for (p = spc[2 + c]; p < spc[3 + c]; ++p, ++e) {
-                    if (values) values[e] = vx[p];
-                    else { iRow[e] = H * nx + (k - 1) * nc + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                }
-        }
-    return TRUE;
-}
-
-/* stage-wise exact Hessian of the Lagrangian; local [x_k; u_k] maps monotonically onto
- * global indices, so the local lower triangle is the global lower triangle.
- * x_0 is not a variable: stage 0 drops all entries in x columns.  The path constraints
- * add nu_c^T c''(x_k) for k = 1..H as separate entries (Ipopt sums duplicates). */
-static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m, Number *lambda,
-                      Bool new_lambda, Index nele, Index *iRow, Index *jCol, Number *values,
-                      UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    const int *sp = s->m.hess.sparsity_out(0), *spc = s->m.path_hess.sparsity_out(0);
-    int nx = s->m.nx, nc = s->m.nc, H = s->m.H, ncol = sp[1], k, c, p, e = 0;
-    double sigma = obj_factor / s->scale;
-    (void)n; (void)new_x; (void)m; (void)new_lambda; (void)nele;
-    for (k = 0; k < H; ++k) {
-        if (values != NULL &&
-            nh_call(s, &s->m.hess, nh_xk(s, w, k), w + k * s->nb, lambda + k * nx, &sigma,
-                    s->tmp, NULL))
-            return FALSE;
-        for (c = (k == 0 ? nx : 0); c < ncol; ++c)
-            for (p = sp[2 + c]; p < sp[3 + c]; ++p, ++e) {
-                if (values) values[e] = s->tmp[p];
-                else {
-                    int r = sp[3 + ncol + p];
-                    iRow[e] = r < nx ? nh_xoff(s, k) + r : k * s->nb + (r - nx);
-                    jCol[e] = c < nx ? nh_xoff(s, k) + c : k * s->nb + (c - nx);
-                }
-            }
-    }
-    if (nc > 0)
-        for (k = 1; k <= H; ++k) {
-            if (values != NULL &&
-                nh_call(s, &s->m.path_hess, w + nh_xoff(s, k), lambda + H * nx + (k - 1) * nc,
-                        s->p, NULL, s->tmp, NULL))
-                return FALSE;
-            for (c = 0; c < spc[1]; ++c)
-                for (p = spc[2 + c]; p < spc[3 + c]; ++p, ++e) {
-                    if (values) values[e] = s->tmp[p];
-                    else { iRow[e] = nh_xoff(s, k) + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                }
-        }
-    return TRUE;
-}
-
-/* per-solve wall-clock deadline (Ipopt 3.11 has no max_wall_time) */
-static Bool nh_intermediate(Index alg_mod, Index iter, Number obj, Number inf_pr, Number inf_du,
-                            Number mu, Number d_norm, Number reg, Number alpha_du,
-                            Number alpha_pr, Index ls, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    (void)alg_mod; (void)obj; (void)inf_pr; (void)inf_du; (void)mu; (void)d_norm; (void)reg;
-    (void)alpha_du; (void)alpha_pr; (void)ls;
-    s->iters = iter;
-    if (nh_now() - s->t_start > s->opt.max_time) {
-        s->timed_out = 1;
-        return FALSE;
-    }
-    return TRUE;
-}
-
-/* ---------------------------------------------------------------------- create / destroy */
-static void nh_destroy(nh_solver *s)
-{
-    if (s == NULL) return;
-    if (s->prob) FreeIpoptProblem(s->prob);
-    free((void *)s->arg); free(s->res); free(s->iw); free(s->cw); free(s->tmp); free(s->tmp2);
-    free(s->w); free(s->mg); free(s->ml); free(s->mu);
-    free(s->gw); free(s->gmg); free(s->gml); free(s->gmu); free(s->sw);
-    free(s->pw); free(s->pmg); free(s->pml); free(s->pmu);
-    free(s->bw); free(s->bmg); free(s->bml); free(s->bmu);
-    free(s->xl); free(s->xu); free(s->gl); free(s->gu);
-    free(s->x0); free(s->xi0); free(s->p); free(s->aux);
-    free(s);
-}
-
-static void nh_set_static_options(nh_solver *s)
-{
-    /* never read ./ipopt.opt: a stray file in the working directory must not change
-     * (or break) an embedded controller */
-    AddIpoptStrOption(s->prob, "option_file_name", "");
-    AddIpoptIntOption(s->prob, "max_iter", s->opt.max_iter);
-    AddIpoptNumOption(s->prob, "tol", s->opt.tol);
-    /* stop after a few "acceptable" iterates: the filter line search can stall at tiny
-     * steps on the high-order costs (cf. the remark after eq:MPC_cost for two trailers:
-     * larger exponents make eq:mpc_optprob_specific harder to solve) */
-    AddIpoptNumOption(s->prob, "acceptable_tol", s->opt.tol > 1e-5 ? s->opt.tol : 1e-5);
-    AddIpoptIntOption(s->prob, "acceptable_iter", 5);
-    /* an acceptable iterate must meet the state bounds to 1e-4 (Ipopt's default 1e-2) */
-    AddIpoptNumOption(s->prob, "acceptable_constr_viol_tol", 1e-4);
-    AddIpoptIntOption(s->prob, "print_level", s->opt.print_level);
-    AddIpoptStrOption(s->prob, "sb", "yes");
-    AddIpoptStrOption(s->prob, "hessian_approximation", "exact");
-    /* the NLP is scaled by construction (dilation, nhmpc_runtime.h) */
-    AddIpoptStrOption(s->prob, "nlp_scaling_method", "none");
-}
-
-/* (Re)creates the Ipopt problem with this solve's bounds: in the scaled variables the
- * input bounds are lbu/rho^s, ubu/rho^s (Ipopt's C interface copies bounds at creation). */
-static int nh_make_problem(nh_solver *s)
+/* ---------------------------------------------------------------------- backend */
+/* This solve's NLP bounds: in the scaled variables the input bounds are lbu/rho^s,
+ * ubu/rho^s; the path rows (state_bounds) keep their original bounds. */
+static void nh_scale_bounds(nh_solver *s)
 {
     int k, i, j, nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H;
     for (k = 0; k < H; ++k) {
@@ -293,8 +115,8 @@ static int nh_make_problem(nh_solver *s)
             s->xu[k * s->nb + j] = s->m.ubu[j] / f;
         }
         for (i = 0; i < nx; ++i) {
-            s->xl[k * s->nb + nu + i] = -1e20;
-            s->xu[k * s->nb + nu + i] = 1e20;
+            s->xl[k * s->nb + nu + i] = -NH_INF;
+            s->xu[k * s->nb + nu + i] = NH_INF;
         }
         for (i = 0; i < nx; ++i) s->gl[k * nx + i] = s->gu[k * nx + i] = 0.0;
         for (i = 0; i < nc; ++i) {
@@ -302,14 +124,28 @@ static int nh_make_problem(nh_solver *s)
             s->gu[H * nx + k * nc + i] = s->m.ubx[i];
         }
     }
-    if (s->prob) FreeIpoptProblem(s->prob);
-    s->prob = CreateIpoptProblem(s->n, s->xl, s->xu, s->ncon, s->gl, s->gu, s->nnz_jac,
-                                 s->nnz_hess, 0, nh_eval_f, nh_eval_g, nh_eval_grad_f,
-                                 nh_eval_jac_g, nh_eval_h);
-    if (s->prob == NULL) return 0;
-    SetIntermediateCallback(s->prob, nh_intermediate);
-    nh_set_static_options(s);
-    return 1;
+}
+
+/* the solver adapter: nhb_create, nhb_destroy, nhb_prepare, nhb_run, nhb_set_options */
+#if NH_BACKEND_RICCATI
+#include "backend_riccati.c"
+#else
+#include "backend_ipopt.c"
+#endif
+
+/* ---------------------------------------------------------------------- create / destroy */
+static void nh_destroy(nh_solver *s)
+{
+    if (s == NULL) return;
+    nhb_destroy(s);
+    free((void *)s->arg); free(s->res); free(s->iw); free(s->cw); free(s->tmp); free(s->tmp2);
+    free(s->w); free(s->mg); free(s->ml); free(s->mu);
+    free(s->gw); free(s->gmg); free(s->gml); free(s->gmu); free(s->sw);
+    free(s->pw); free(s->pmg); free(s->pml); free(s->pmu);
+    free(s->bw); free(s->bmg); free(s->bml); free(s->bmu);
+    free(s->xl); free(s->xu); free(s->gl); free(s->gu);
+    free(s->x0); free(s->xi0); free(s->p); free(s->aux);
+    free(s);
 }
 
 static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
@@ -368,7 +204,8 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
     memcpy(s->d, s->m.setpoint, (size_t)nx * sizeof(double));
     s->rho = s->p[nx] = 1.0;
     s->rho_prev = 1.0;
-    if (!nh_make_problem(s)) goto fail;
+    nh_scale_bounds(s);
+    if (!nhb_create(s)) goto fail;
     s->det_nominal = fabs(nh_regularity(s, s->d));
     return s;
 fail:
@@ -532,34 +369,6 @@ static void nh_shift_stored(nh_solver *s)
     }
 }
 
-static int nh_run_ipopt(nh_solver *s, int warm, double *obj)
-{
-    enum ApplicationReturnStatus st;
-    AddIpoptStrOption(s->prob, "warm_start_init_point", warm ? "yes" : "no");
-    AddIpoptNumOption(s->prob, "mu_init", warm ? 1e-6 : 0.1);
-    /* cold solves far from the optimum: adaptive mu needs far fewer iterations (two
-     * trailers 203 -> 77, bench/RESULTS.md); warm solves stay monotone from a small mu */
-    AddIpoptStrOption(s->prob, "mu_strategy", warm ? "monotone" : "adaptive");
-    if (warm) {
-        AddIpoptNumOption(s->prob, "warm_start_bound_push", 1e-9);
-        AddIpoptNumOption(s->prob, "warm_start_bound_frac", 1e-9);
-        AddIpoptNumOption(s->prob, "warm_start_slack_bound_push", 1e-9);
-        AddIpoptNumOption(s->prob, "warm_start_slack_bound_frac", 1e-9);
-        AddIpoptNumOption(s->prob, "warm_start_mult_bound_push", 1e-9);
-    }
-    s->timed_out = 0;
-    s->iters = 0;
-    st = IpoptSolve(s->prob, s->w, NULL, obj, s->mg, s->ml, s->mu, s);
-    if (s->timed_out) return NH_TIMEOUT;
-    switch (st) {
-    case Solve_Succeeded: return NH_OK;
-    case Solved_To_Acceptable_Level: return NH_ACCEPTABLE;
-    case Maximum_Iterations_Exceeded: return NH_MAX_ITER;
-    case Maximum_CpuTime_Exceeded: return NH_TIMEOUT;
-    default: return NH_SOLVER_FAILURE;
-    }
-}
-
 static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to)
 {
     size_t n = (size_t)s->n * sizeof(double), m = (size_t)s->ncon * sizeof(double);
@@ -702,7 +511,8 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     memset(zero, 0, (size_t)nu * sizeof(double));
     l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;   /* cost of standing still (1 if tailored) */
     s->scale = l0 > NH_TINY_SCALE ? l0 : NH_TINY_SCALE;
-    if (!nh_make_problem(s)) {
+    nh_scale_bounds(s);
+    if (!nhb_prepare(s)) {
         nh_zero_result(s, u, res, NH_SOLVER_FAILURE);
         return res->status;
     }
@@ -715,19 +525,19 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_cold_guess(s, 0, l0 / s->m.H);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
     }
-    status = nh_run_ipopt(s, s->have_prev, &obj);
+    status = nhb_run(s, s->have_prev, &obj);
     iters = s->iters;
     value = obj;
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
      * a perturbed non-zero start and keep the better of the two (not after a timeout:
      * the deadline has passed). */
-    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && nh_plan_is_zero(s)) {
+    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (nh_plan_is_zero(s) || !had_prev)) {
         int st1 = status;
         double v1 = value;
         nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
         nh_cold_guess(s, 1, l0 / s->m.H);
-        status = nh_run_ipopt(s, 0, &obj);
+        status = nhb_run(s, 0, &obj);
         iters += s->iters;
         value = obj;
         if (!(status <= NH_ACCEPTABLE && (st1 > NH_ACCEPTABLE || value < v1))) {
@@ -802,7 +612,7 @@ static void nh_reset(nh_solver *s) { s->have_prev = 0; s->plan_valid = 0; }
 static void nh_set_options(nh_solver *s, const nh_options *opt)
 {
     s->opt = *opt;
-    nh_set_static_options(s);
+    nhb_set_options(s);
 }
 
 /* RK4 with 'substeps' steps of dt/substeps on x' = G(x) u (plant of the demo) */

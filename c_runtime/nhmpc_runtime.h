@@ -19,8 +19,6 @@
 #ifndef NHMPC_RUNTIME_H
 #define NHMPC_RUNTIME_H
 
-#include <IpStdCInterface.h>
-
 /* signatures of CasADi-generated code with casadi_int = int, casadi_real = double */
 typedef int (*nh_eval_fn)(const double **arg, double **res, int *iw, double *w, int mem);
 typedef int (*nh_work_fn)(int *sz_arg, int *sz_res, int *sz_iw, int *sz_w);

@@ -30,6 +30,9 @@ ROOT = Path(__file__).resolve().parent.parent
 TEMPLATES = ROOT / "templates"
 RUNTIME = ROOT / "c_runtime"
 RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h")
+# the solver adapter each backend adds (nhmpc_runtime.c #includes it)
+BACKEND_FILES = {"ipopt": ("backend_ipopt.c",),
+                 "riccati": ("backend_riccati.c", "nh_riccati.c", "nh_riccati.h")}
 
 
 def _c(v: float) -> str:
@@ -47,11 +50,12 @@ def generate(spec, cost, outdir) -> None:
     _casadi_codegen(funcs, f"{name}_funcs", outdir)
 
     xdot = next(f for f in funcs if f.name() == f"{name}_xdot")
+    runtime_files = list(RUNTIME_FILES) + list(BACKEND_FILES[spec.solver.backend])
     ctx = dict(
         name=name, NAME=name.upper(), nx=spec.n_x, nu=spec.n_u, H=spec.mpc.horizon,
         # which solver the Makefile links: "ipopt" (pkg-config ipopt) or "riccati" (libm only)
-        backend=getattr(spec.solver, "backend", "ipopt"),
-        runtime_files=list(RUNTIME_FILES),   # copied into OUTDIR, #included by <name>.c
+        backend=spec.solver.backend,
+        runtime_files=runtime_files,         # copied into OUTDIR, #included by <name>.c
         dt=_c(spec.mpc.sampling_time), substeps=spec.mpc.substeps,
         states=spec.states, inputs=spec.inputs,
         lbu=[_c(lo) for lo, _ in spec.input_bounds], ubu=[_c(hi) for _, hi in spec.input_bounds],
@@ -74,7 +78,7 @@ def generate(spec, cost, outdir) -> None:
     for tpl, out in (("vehicle.h.j2", f"{name}.h"), ("vehicle.c.j2", f"{name}.c"),
                      ("demo.c.j2", f"{name}_demo.c"), ("Makefile.j2", "Makefile")):
         (outdir / out).write_text(env.get_template(tpl).render(**ctx), encoding="utf-8")
-    for f in RUNTIME_FILES:
+    for f in runtime_files:
         shutil.copyfile(RUNTIME / f, outdir / f)
 
     meta = dict(

@@ -33,9 +33,13 @@ def design_cost(spec) -> StageCost:
     return derive(spec).cost
 
 
-def make_spec(name: str, cost_type: str = "tailored", **mpc):
+BACKENDS = ("ipopt", "riccati")
+
+
+def make_spec(name: str, cost_type: str = "tailored", backend: str = "ipopt", **mpc):
     spec = load_spec(EXAMPLES / f"{name}.yaml")
-    spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=MAX_TIME))
+    spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=MAX_TIME,
+                                                                backend=backend))
     if mpc:
         spec = dataclasses.replace(spec, mpc=dataclasses.replace(spec.mpc, **mpc))
     if cost_type == "quadratic":  # Q = I, R = I
@@ -58,14 +62,20 @@ def build(spec, cost, outdir: Path) -> str:
 _BUILT: dict = {}
 
 
+@pytest.fixture(scope="session", params=BACKENDS)
+def backend(request):
+    """Every closed-loop test runs for both solver backends (same stage functions)."""
+    return request.param
+
+
 @pytest.fixture(scope="session")
-def built(tmp_path_factory):
+def built(tmp_path_factory, backend):
     def get(name: str, cost_type: str = "tailored") -> Path:
-        key = (name, cost_type)
+        key = (name, cost_type, backend)
         if key not in _BUILT:
-            spec = make_spec(name, cost_type)
+            spec = make_spec(name, cost_type, backend)
             cost = design_cost(spec)
-            out = tmp_path_factory.mktemp(f"{name}_{cost_type}")
+            out = tmp_path_factory.mktemp(f"{name}_{cost_type}_{backend}")
             build(spec, cost, out)
             _BUILT[key] = out
         return _BUILT[key]
@@ -155,7 +165,10 @@ def test_quadratic_two_trailers_far_worse(built):
     x0 = [-0.4, 0.2, 0, 0, 0]
     quad = run(built("two_trailers", "quadratic"), x0, 15.0)
     tail = run(built("two_trailers"), x0, 15.0)
-    assert np.linalg.norm(quad["x"][-1]) >= 100 * np.linalg.norm(tail["x"][-1])
+    # the paper's comparison (Sec. 5.4): the hardly controllable directions y, theta1, theta2
+    # (x, weighted 1e-8, is the easy direction and is still being parked at 15 s)
+    hard = [1, 3, 4]
+    assert np.linalg.norm(quad["x"][-1][hard]) >= 100 * np.linalg.norm(tail["x"][-1][hard])
 
 
 # ------------------------------------------------------------------------ robustness
