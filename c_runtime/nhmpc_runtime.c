@@ -532,7 +532,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
      * a perturbed non-zero start and keep the better of the two (not after a timeout:
      * the deadline has passed). */
-    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (nh_plan_is_zero(s) || !had_prev)) {
+    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && nh_plan_is_zero(s)) {
         int st1 = status;
         double v1 = value;
         nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
