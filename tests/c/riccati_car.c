@@ -3,8 +3,9 @@
  * "riccati_vehicle.h" (written by tests/test_riccati.py) that defines
  *   VEH(f)          token-pastes <name>_##f
  *   VEH_NX, VEH_NU, VEH_H, VEH_DT, VEH_LBU, VEH_UBU, VEH_SETPOINT, VEH_R, VEH_FEXP
- * and includes <name>_funcs.h.  Same OCP as c_runtime/nhmpc_runtime.c: states are
- * deviations xi = x - d, the cost is divided by scale = max(l(x0,0)*H, 1e-200) per solve,
+ * and includes <name>_funcs.h.  Same OCP as c_runtime/nhmpc_runtime.c at the dilation
+ * scale rho = 1: states are the privileged coordinates z = <name>_chart(x - d; p) with
+ * p = [d; 1], the cost is divided by scale = max(l(x0,0)*H, 1e-200) per solve,
  * the cold start is nh_cold_guess's deterministic non-zero input pattern (variant 0).
  *
  *   riccati_car solve TOL x...        cold solve; prints status, iterations, u0, ...
@@ -33,7 +34,7 @@ typedef struct {
     double **res;
     int *iw;
     double *w;
-    double d[NX];
+    double d[NX + 1];         /* p = [d; rho] of the stage functions, rho = 1 */
     double scale;
     double tmp[NW * NW + 2 * NX * NW];
 } car_user;
@@ -161,9 +162,10 @@ static void shift(nhr_solver *s, double r)
 static void setup(car_user *c, nhr_problem *p)
 {
     int sz_arg = 5, sz_res = 2, sz_iw = 1, sz_w = 1, a, r, iw, w, i;
-    int (*works[5])(int *, int *, int *, int *) = {VEH(F_work), VEH(F_jac_work), VEH(l_work),
-                                                   VEH(l_grad_work), VEH(stage_hess_work)};
-    for (i = 0; i < 5; ++i) {
+    int (*works[7])(int *, int *, int *, int *) = {VEH(F_work), VEH(F_jac_work), VEH(l_work),
+                                                   VEH(l_grad_work), VEH(stage_hess_work),
+                                                   VEH(chart_work), VEH(chart_inv_work)};
+    for (i = 0; i < 7; ++i) {
         a = r = iw = w = 0;
         works[i](&a, &r, &iw, &w);
         if (a > sz_arg) sz_arg = a;
@@ -175,11 +177,20 @@ static void setup(car_user *c, nhr_problem *p)
     c->res = (double **)calloc((size_t)sz_res, sizeof(double *));
     c->iw = (int *)calloc((size_t)sz_iw, sizeof(int));
     c->w = (double *)calloc((size_t)sz_w, sizeof(double));
-    memcpy(c->d, setp, sizeof c->d);
+    memcpy(c->d, setp, sizeof setp);
+    c->d[NX] = 1.0;
     c->scale = 1.0;
     memset(p, 0, sizeof *p);
     p->user = c; p->dyn = car_dyn; p->cost = car_cost; p->hess = car_hess;
     p->lbu = lbu; p->ubu = ubu;
+}
+
+/* x - d -> z (in place) */
+static void to_z(car_user *c, double *v)
+{
+    double t[NX];
+    memcpy(t, v, sizeof t);
+    call(c, VEH(chart), t, c->d, NULL, NULL, NULL, v, NULL);
 }
 
 static int solve_at(car_user *c, nhr_solver *s, const nhr_problem *p, const double *x,
@@ -189,6 +200,7 @@ static int solve_at(car_user *c, nhr_solver *s, const nhr_problem *p, const doub
     nhr_options o;
     int i, st;
     for (i = 0; i < NX; ++i) xi0[i] = x[i] - c->d[i];
+    to_z(c, xi0);
     l0 = still_cost(c, xi0);
     c->scale = l0 * HOR > 1e-200 ? l0 * HOR : 1e-200;
     memset(&o, 0, sizeof o);
@@ -222,6 +234,7 @@ static int fd_check(car_user *c, nhr_solver *s, const nhr_problem *p, const doub
     double xi0[NX], l0, worst1 = 0.0, worst2 = 0.0;
     int k, i, j;
     for (i = 0; i < NX; ++i) xi0[i] = x[i] - c->d[i];
+    to_z(c, xi0);
     l0 = still_cost(c, xi0);
     c->scale = l0 * HOR > 1e-200 ? l0 * HOR : 1e-200;
     cold_guess(c, s, xi0, l0);
@@ -308,8 +321,10 @@ int main(int argc, char **argv)
         for (step = 0; step < n; ++step) {
             double xn[NX], xi[NX];
             for (i = 0; i < NX; ++i) xi[i] = x[i] - c.d[i];
+            to_z(&c, xi);
             call(&c, VEH(F), xi, nhr_u(s), c.d, NULL, NULL, xn, NULL);  /* plant = model */
-            for (i = 0; i < NX; ++i) x[i] = xn[i] + c.d[i];
+            call(&c, VEH(chart_inv), xn, c.d, NULL, NULL, NULL, xi, NULL);
+            for (i = 0; i < NX; ++i) x[i] = xi[i] + c.d[i];
             st = solve_at(&c, s, &p, x, tol, 1, &info, &ms);
             print_result("warm", st, &info, s, x, ms, c.scale);
         }
