@@ -1,5 +1,6 @@
 /* nhmpc runtime core (C99): see nhmpc_runtime.h.  #included by the generated <name>.c,
- * which must define _POSIX_C_SOURCE (clock_gettime) before any system header.
+ * which defines _POSIX_C_SOURCE (clock_gettime, unless NH_CLOCK is given) before any
+ * system header.
  *
  * Backend-neutral MPC core: scaling (rho), cold and shifted guesses, the zero-plan retry,
  * fallback, setpoint, domain and bounds checks, deadline and statuses.  The NLP solver is
@@ -11,7 +12,9 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#ifndef NH_CLOCK
 #include <time.h>
+#endif
 
 #include "nhmpc_runtime.h"
 
@@ -58,12 +61,21 @@ typedef struct {
     double *plan_u, *plan_x;
 } nh_result;
 
+/* The clock hook: the deadline (max_time) and stats.solve_ms read seconds from a monotonic
+ * clock.  Default: POSIX clock_gettime(CLOCK_MONOTONIC).  On an RTOS or bare metal, compile
+ * <name>.c with -DNH_CLOCK=my_clock and provide  double my_clock(void);  returning seconds
+ * (e.g. a cycle counter divided by the core clock); nothing else in the runtime needs POSIX. */
+#ifdef NH_CLOCK
+double NH_CLOCK(void);
+static double nh_now(void) { return NH_CLOCK(); }
+#else
 static double nh_now(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
+#endif
 
 static double nh_regularity(nh_solver *s, const double *d);
 
