@@ -56,7 +56,7 @@ typedef struct {
 } nh_solver;
 
 typedef struct {
-    int status, iterations, fallback;
+    int status, iterations, fallback, anytime;
     double solve_ms, value;
     double *plan_u, *plan_x;
 } nh_result;
@@ -388,6 +388,31 @@ static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, dou
     else { memcpy(s->w, w, n); memcpy(s->mg, mg, m); memcpy(s->ml, ml, n); memcpy(s->mu, mu, n); }
 }
 
+/* src's inputs clipped to this solve's box, rolled out through F from x_0 into dst (may
+ * be src): a consistent plan.  Returns its scaled cost, or INFINITY if it is not finite or
+ * leaves the state bounds (by more than NH_BOUND_TOL). */
+static double nh_rollout(nh_solver *s, const double *src, double *dst)
+{
+    int k, j, nu = s->m.nu, nc = s->m.nc, nb = s->nb;
+    double J = 0.0, *c = s->tmp2;
+    for (k = 0; k < s->m.H; ++k) {
+        double *uk = dst + k * nb, *xn = dst + k * nb + nu;
+        const double *xk = k == 0 ? s->x0 : dst + (k - 1) * nb + nu;
+        for (j = 0; j < nu; ++j) uk[j] = nh_clip(src[k * nb + j], s->xl[j], s->xu[j]);
+        J += nh_stage_cost(s, xk, uk);
+        if (nh_call(s, &s->m.F, xk, uk, s->p, NULL, xn, NULL)) return INFINITY;
+        if (nc > 0) {
+            if (nh_call(s, &s->m.path, xn, s->p, NULL, NULL, c, NULL)) return INFINITY;
+            for (j = 0; j < nc; ++j) {
+                double tol = NH_BOUND_TOL * (s->m.ubx[j] - s->m.lbx[j]);
+                if (!(c[j] >= s->m.lbx[j] - tol && c[j] <= s->m.ubx[j] + tol)) return INFINITY;
+            }
+        }
+    }
+    J /= s->scale;
+    return isfinite(J) ? J : INFINITY;
+}
+
 static int nh_plan_is_zero(const nh_solver *s)
 {
     int k, j;
@@ -497,6 +522,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
     s->t_start = nh_now();
     res->fallback = 0;
+    res->anytime = 0;
     res->iterations = 0;
     for (i = 0; i < nx; ++i)
         if (x == NULL || !isfinite(x[i]) || fabs(x[i]) > NH_MAX_ABS_STATE) {
@@ -565,47 +591,57 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_fill_result(s, s->w, u, res);
         s->plan_valid = 1;
     } else {
-        /* fallback (flagged): the first input of the shifted previous plan is applied and
-         * that plan stays the warm start.  Without a previous *accepted* plan: u = 0 (an
-         * unconverged iterate is never applied), and Ipopt's last iterate (if finite)
-         * becomes the warm start so the next solve continues from it. */
-        int k, finite = 1;
-        res->fallback = 1;
+        /* Anytime rule (<name>.h): A = the unconverged iterate's inputs, clipped to the box
+         * and rolled out through F from x_0; B = the shifted previous plan rolled out the same
+         * way, or standing still without one.  The cheaper one is applied (A: anytime, B:
+         * fallback) and is the next step's warm start and previous plan -- except that
+         * without a previous plan A (if finite and within the state bounds) is the warm start
+         * even when standing still was cheaper: a solve cut by the deadline or the iteration
+         * cap is never thrown away, and the applied cost never exceeds the shifted plan's. */
+        int k, finite = 1, use_a;
+        double ja = INFINITY, jb, jstill = 0.0;
         had_prev = had_prev && s->plan_valid;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
-        if (!had_prev) {
-            if (finite) nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
-            else nh_cold_guess(s, 0, l0 / s->m.H), nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
-            for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
+        if (finite) ja = nh_rollout(s, s->w, s->bw);
+        for (k = 0; k < s->m.H; ++k) jstill += nh_stage_cost(s, s->x0, zero);
+        jstill /= s->scale;
+        jb = had_prev ? nh_rollout(s, s->gw, s->gw) : jstill;
+        use_a = ja < jb;
+        if (ja < INFINITY && (use_a || !had_prev)) {    /* A becomes the warm start */
+            memcpy(s->w, s->bw, (size_t)s->n * sizeof(double));
+            nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
+            s->plan_valid = 1;
         }
-        if (had_prev) {   /* the stored plan, shifted, stays in its own scale rho_prev */
-            nh_shift_stored(s);
+        if (use_a) {
+            res->anytime = 1;
+            nh_fill_result(s, s->w, u, res);
+            value = ja;
+        } else if (had_prev) {
+            res->fallback = 1;
+            nh_shift_stored(s);         /* B stays the warm start, in its scale rho_prev */
             keep_scale = 1;
-        } else {
-            memcpy(s->pw, s->gw, (size_t)s->n * sizeof(double));
-            memcpy(s->pmg, s->gmg, (size_t)s->ncon * sizeof(double));
-            memcpy(s->pml, s->gml, (size_t)s->n * sizeof(double));
-            memcpy(s->pmu, s->gmu, (size_t)s->n * sizeof(double));
-        }
-        if (had_prev) {
             /* in the previous scale: the applied input is bit for bit the stored plan's */
             s->p[nx] = s->rho_prev;
             nh_fill_result_at(s, s->sw, u, res, s->rho_prev);
             s->p[nx] = s->rho;
+            value = jb;
         } else {
             double *pu = res->plan_u;
+            res->fallback = 1;
+            if (ja == INFINITY) {       /* no usable iterate: start the next solve cold */
+                nh_cold_guess(s, 0, l0 / s->m.H);
+                nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
+                s->plan_valid = 0;
+            }
+            for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
             res->plan_u = NULL;  /* report the stand-still plan */
-            nh_fill_result(s, s->gw, s->tmp, res);
+            nh_fill_result(s, s->w, s->tmp, res);
             res->plan_u = pu;
             if (pu) memset(pu, 0, (size_t)(s->m.H * nu) * sizeof(double));
             if (res->plan_x)
                 for (k = 1; k <= s->m.H; ++k) memcpy(res->plan_x + k * nx, x, (size_t)nx * sizeof(double));
+            value = jstill;
         }
-        value = 0.0;
-        for (k = 0; k < s->m.H; ++k)
-            value += had_prev ? nh_stage_cost(s, nh_xk(s, s->gw, k), s->gw + k * s->nb)
-                              : nh_stage_cost(s, s->x0, zero);
-        value /= s->scale;
     }
     s->have_prev = 1;
     if (!keep_scale) {

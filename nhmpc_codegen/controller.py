@@ -14,7 +14,7 @@ OPTION_NAMES = ("max_iter", "tol", "max_time", "print_level", "zero_initial_gues
 _CDEF = """
 typedef struct {{ int max_iter; double tol; double max_time; int print_level;
                   int zero_initial_guess; }} {n}_options;
-typedef struct {{ int status; int fallback; int iterations; double solve_ms; double value;
+typedef struct {{ int status; int fallback; int anytime; int iterations; double solve_ms; double value;
                   double plan_u[{pu}]; double plan_x[{px}]; double setpoint[{nx}]; }} {n}_stats;
 typedef struct {n}_handle {n}_handle;
 void {n}_default_options({n}_options *opt);
@@ -39,6 +39,7 @@ class SolveStats:
     plan_u: np.ndarray      # (H, nu)
     plan_x: np.ndarray      # (H+1, nx)
     setpoint: np.ndarray = None   # the setpoint d this solve steered to
+    anytime: bool = False   # the applied plan is the cut solve's rolled-out iterate
 
 
 def read_metadata(outdir) -> dict:
@@ -109,6 +110,7 @@ class Controller:
         plan_x = np.frombuffer(ffi.buffer(st.plan_x), dtype=float).copy().reshape(self.H + 1, self.nx)
         name = STATUS_NAMES[st.status] if 0 <= st.status < len(STATUS_NAMES) else "unknown"
         return u, SolveStats(status=int(st.status), status_name=name, fallback=bool(st.fallback),
+                             anytime=bool(st.anytime),
                              iterations=int(st.iterations), solve_ms=float(st.solve_ms),
                              value=float(st.value), plan_u=plan_u, plan_x=plan_x,
                              setpoint=np.array([st.setpoint[i] for i in range(self.nx)]))

@@ -12,6 +12,12 @@ from nhmpc_codegen.sim import plot_run
 
 from test_closed_loop import built, run  # noqa: F401  (session fixture and cached closed loops)
 
+
+@pytest.fixture(scope="session")
+def backend():
+    """The figures are plumbing: one backend (the closed loops themselves run for both)."""
+    return "ipopt"
+
 SCENARIOS = {
     "unicycle": ([0, 0, 0], 15.0),
     "kinematic_car": ([0, 0.2, 0, 0], 15.0),

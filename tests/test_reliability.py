@@ -23,7 +23,7 @@ import pytest
 
 from nhmpc_codegen.controller import OPTION_NAMES, Controller
 
-from test_closed_loop import MAX_TIME, build, built, design_cost, make_spec  # noqa: F401
+from test_closed_loop import MAX_TIME, backend, build, built, design_cost, make_spec  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
 SUPP = Path(__file__).resolve().parent / "valgrind.supp"
@@ -300,7 +300,7 @@ def test_deadline_1ms(built, name, x0):
             u, st = c.solve(x0)
             elapsed.append(time.perf_counter() - t)
             assert st.status == STATUS_TIMEOUT and st.status_name == "timeout"
-            assert st.fallback
+            assert st.fallback + st.anytime == 1     # anytime rule (test_anytime.py)
             assert_in_bounds(c, u)
     print(f"\n{name}: 1 ms deadline, solve returned after min {1e3 * min(elapsed):.2f} ms "
           f"(all: {', '.join(f'{1e3 * e:.2f}' for e in elapsed)} ms)")
@@ -337,7 +337,8 @@ def test_inputs_always_within_bounds(built):
                 u, st = c.solve(x)
                 assert_in_bounds(c, u)
                 assert (st.status == STATUS_INVALID) == (not np.all(np.abs(x) <= 1e6))
-                assert st.fallback == (STATUS_MAX_ITER <= st.status <= 4)
+                # statuses 2..4: the anytime rule applies the cut iterate or the fallback
+                assert st.fallback + st.anytime == (1 if STATUS_MAX_ITER <= st.status <= 4 else 0)
 
 
 # ------------------------------------------------------------------------ no global state

@@ -27,7 +27,7 @@ from nhmpc_codegen.design import derive
 from nhmpc_codegen.ocp import stage_functions
 from nhmpc_codegen.spec import load_spec
 
-from test_closed_loop import MAX_TIME, build, built, make_spec, design_cost  # noqa: F401
+from test_closed_loop import MAX_TIME, backend, build, built, make_spec, design_cost  # noqa: F401
 from test_runtime_setpoint import runtime_controllers, spec_with  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -24,7 +24,7 @@ INCLUDEDIR ?= $(PREFIX)/include
 BINDIR     ?= $(PREFIX)/bin
 SONAME     := lib$(NAME).so.0
 # the runtime sources <name>.c #includes
-RUNTIME    := nhmpc_runtime.c nhmpc_runtime.h
+RUNTIME    := nhmpc_runtime.c nhmpc_runtime.h backend_ipopt.c
 
 # pkg-config runs at most once per flag and only when that flag is needed and not given.
 nh_pkg = $(shell $(PKG_CONFIG) $(1) ipopt || echo NH_PKG_CONFIG_FAILED)

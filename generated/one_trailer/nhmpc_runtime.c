@@ -1,9 +1,20 @@
 /* nhmpc runtime core (C99): see nhmpc_runtime.h.  #included by the generated <name>.c,
- * which must define _POSIX_C_SOURCE (clock_gettime) before any system header. */
+ * which defines _POSIX_C_SOURCE (clock_gettime, unless NH_CLOCK is given) before any
+ * system header.
+ *
+ * Backend-neutral MPC core: scaling (rho), cold and shifted guesses, the zero-plan retry,
+ * fallback, setpoint, domain and bounds checks, deadline and statuses.  The NLP solver is
+ * an adapter #included below (NH_BACKEND_RICCATI: backend_riccati.c over nh_riccati.c,
+ * else backend_ipopt.c, the only file that includes IpStdCInterface.h); both see the same
+ * stage functions and the same per-stage iterate: w = [u_k, x_{k+1}] blocks, mg = the
+ * multipliers of the dynamics (H nx) and of the path rows (H nc), ml/mu = the bound
+ * duals of w. */
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#ifndef NH_CLOCK
 #include <time.h>
+#endif
 
 #include "nhmpc_runtime.h"
 
@@ -11,7 +22,7 @@ typedef struct {
     nh_model m;
     nh_options opt;
     int nb, n, ncon, nnz_jac, nnz_hess;
-    IpoptProblem prob;
+    void *be;                 /* the backend's own state (backend_*.c) */
     double *xl, *xu, *gl, *gu;  /* NLP bounds of this solve (u bounds scaled by rho^-s) */
     /* CasADi work buffers (sized for the largest stage function) */
     const double **arg;
@@ -45,19 +56,30 @@ typedef struct {
 } nh_solver;
 
 typedef struct {
-    int status, iterations, fallback;
+    int status, iterations, fallback, anytime;
     double solve_ms, value;
     double *plan_u, *plan_x;
 } nh_result;
 
+/* The clock hook: the deadline (max_time) and stats.solve_ms read seconds from a monotonic
+ * clock.  Default: POSIX clock_gettime(CLOCK_MONOTONIC).  On an RTOS or bare metal, compile
+ * <name>.c with -DNH_CLOCK=my_clock and provide  double my_clock(void);  returning seconds
+ * (e.g. a cycle counter divided by the core clock); nothing else in the runtime needs POSIX. */
+#ifdef NH_CLOCK
+double NH_CLOCK(void);
+static double nh_now(void) { return NH_CLOCK(); }
+#else
 static double nh_now(void)
 {
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
 }
+#endif
 
 static double nh_regularity(nh_solver *s, const double *d);
+
+#define NH_INF 1e20               /* "no bound" in the NLP box (Ipopt's convention) */
 
 static double nh_clip(double v, double lo, double hi) { return v < lo ? lo : (v > hi ? hi : v); }
 
@@ -82,7 +104,6 @@ static const double *nh_xk(const nh_solver *s, const double *w, int k)
     return k == 0 ? s->x0 : w + (k - 1) * s->nb + s->m.nu;
 }
 
-static int nh_xoff(const nh_solver *s, int k) { return (k - 1) * s->nb + s->m.nu; }
 
 /* lambda^e for the integer dilation degrees */
 static double nh_powi(double v, int e)
@@ -93,163 +114,42 @@ static double nh_powi(double v, int e)
     return r;
 }
 
-/* ---------------------------------------------------------------------- Ipopt callbacks */
-static Bool nh_eval_f(Index n, Number *w, Bool new_x, Number *obj, UserDataPtr ud)
+/* ---------------------------------------------------------------------- backend */
+/* This solve's NLP bounds: in the scaled variables the input bounds are lbu/rho^s,
+ * ubu/rho^s; the path rows (state_bounds) keep their original bounds. */
+static void nh_scale_bounds(nh_solver *s)
 {
-    nh_solver *s = (nh_solver *)ud;
-    double acc = 0.0, lk;
-    int k;
-    (void)n; (void)new_x;
-    for (k = 0; k < s->m.H; ++k) {
-        if (nh_call(s, &s->m.l, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, &lk, NULL)) return FALSE;
-        acc += lk;
-    }
-    *obj = acc / s->scale;
-    return isfinite(*obj) ? TRUE : FALSE;
-}
-
-static Bool nh_eval_grad_f(Index n, Number *w, Bool new_x, Number *grad, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    int k, i, nx = s->m.nx, nu = s->m.nu;
-    (void)new_x;
-    memset(grad, 0, (size_t)n * sizeof(double));
-    for (k = 0; k < s->m.H; ++k) {
-        if (nh_call(s, &s->m.l_grad, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->tmp, NULL))
-            return FALSE;
-        for (i = 0; i < nu; ++i) grad[k * s->nb + i] += s->tmp[nx + i] / s->scale;
-        if (k > 0)
-            for (i = 0; i < nx; ++i) grad[nh_xoff(s, k) + i] += s->tmp[i] / s->scale;
-    }
-    return TRUE;
-}
-
-static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    int k, i, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
-    (void)n; (void)new_x; (void)m;
+    int k, i, j, nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H;
     for (k = 0; k < H; ++k) {
-        const double *xn = w + k * s->nb + s->m.nu;
-        if (nh_call(s, &s->m.F, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->tmp, NULL))
-            return FALSE;
-        for (i = 0; i < nx; ++i) g[k * nx + i] = xn[i] - s->tmp[i];
-        /* path constraints c(x_{k+1}) on the bounded states (state_bounds) */
-        if (nc > 0 && nh_call(s, &s->m.path, xn, s->p, NULL, NULL, g + H * nx + k * nc, NULL))
-            return FALSE;
-    }
-    return TRUE;
-}
-
-/* g_k = x_{k+1} - F(x_k, u_k): blocks -F_x (k >= 1), -F_u, +I; patterns from F_jac's CCS;
- * then the path rows c(x_{k+1}) with path_jac's pattern */
-static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, Index *iRow,
-                          Index *jCol, Number *values, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
-    const int *spc = s->m.path_jac.sparsity_out(0);
-    int nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H, k, c, p, i, e = 0;
-    double *vx = s->tmp, *vu = s->tmp + nh_nnz(spx);
-    (void)n; (void)new_x; (void)m; (void)nele;
-    for (k = 0; k < H; ++k) {
-        if (values != NULL &&
-            nh_call(s, &s->m.F_jac, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, vx, vu))
-            return FALSE;
-        if (k > 0)
-            for (c = 0; c < spx[1]; ++c)
-                for (p = spx[2 + c]; p < spx[3 + c]; ++p, ++e) {
-                    if (values) values[e] = -vx[p];
-                    else { iRow[e] = k * nx + spx[3 + spx[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                }
-        for (c = 0; c < spu[1]; ++c)
-            for (p = spu[2 + c]; p < spu[3 + c]; ++p, ++e) {
-                if (values) values[e] = -vu[p];
-                else { iRow[e] = k * nx + spu[3 + spu[1] + p]; jCol[e] = k * s->nb + c; }
-            }
-        for (i = 0; i < nx; ++i, ++e) {
-            if (values) values[e] = 1.0;
-            else { iRow[e] = k * nx + i; jCol[e] = k * s->nb + nu + i; }
+        for (j = 0; j < nu; ++j) {
+            double f = nh_powi(s->rho, s->m.s_deg[j]);
+            s->xl[k * s->nb + j] = s->m.lbu[j] / f;
+            s->xu[k * s->nb + j] = s->m.ubu[j] / f;
+        }
+        for (i = 0; i < nx; ++i) {
+            s->xl[k * s->nb + nu + i] = -NH_INF;
+            s->xu[k * s->nb + nu + i] = NH_INF;
+        }
+        for (i = 0; i < nx; ++i) s->gl[k * nx + i] = s->gu[k * nx + i] = 0.0;
+        for (i = 0; i < nc; ++i) {
+            s->gl[H * nx + k * nc + i] = s->m.lbx[i];
+            s->gu[H * nx + k * nc + i] = s->m.ubx[i];
         }
     }
-    if (nc > 0)
-        for (k = 1; k <= H; ++k) {
-            if (values != NULL &&
-                nh_call(s, &s->m.path_jac, w + nh_xoff(s, k), s->p, NULL, NULL, vx, NULL))
-                return FALSE;
-            for (c = 0; c < spc[1]; ++c)
-                for (p = spc[2 + c]; p < spc[3 + c]; ++p, ++e) {
-                    if (values) values[e] = vx[p];
-                    else { iRow[e] = H * nx + (k - 1) * nc + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                }
-        }
-    return TRUE;
 }
 
-/* stage-wise exact Hessian of the Lagrangian; local [x_k; u_k] maps monotonically onto
- * global indices, so the local lower triangle is the global lower triangle.
- * x_0 is not a variable: stage 0 drops all entries in x columns.  The path constraints
- * add nu_c^T c''(x_k) for k = 1..H as separate entries (Ipopt sums duplicates). */
-static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m, Number *lambda,
-                      Bool new_lambda, Index nele, Index *iRow, Index *jCol, Number *values,
-                      UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    const int *sp = s->m.hess.sparsity_out(0), *spc = s->m.path_hess.sparsity_out(0);
-    int nx = s->m.nx, nc = s->m.nc, H = s->m.H, ncol = sp[1], k, c, p, e = 0;
-    double sigma = obj_factor / s->scale;
-    (void)n; (void)new_x; (void)m; (void)new_lambda; (void)nele;
-    for (k = 0; k < H; ++k) {
-        if (values != NULL &&
-            nh_call(s, &s->m.hess, nh_xk(s, w, k), w + k * s->nb, lambda + k * nx, &sigma,
-                    s->tmp, NULL))
-            return FALSE;
-        for (c = (k == 0 ? nx : 0); c < ncol; ++c)
-            for (p = sp[2 + c]; p < sp[3 + c]; ++p, ++e) {
-                if (values) values[e] = s->tmp[p];
-                else {
-                    int r = sp[3 + ncol + p];
-                    iRow[e] = r < nx ? nh_xoff(s, k) + r : k * s->nb + (r - nx);
-                    jCol[e] = c < nx ? nh_xoff(s, k) + c : k * s->nb + (c - nx);
-                }
-            }
-    }
-    if (nc > 0)
-        for (k = 1; k <= H; ++k) {
-            if (values != NULL &&
-                nh_call(s, &s->m.path_hess, w + nh_xoff(s, k), lambda + H * nx + (k - 1) * nc,
-                        s->p, NULL, s->tmp, NULL))
-                return FALSE;
-            for (c = 0; c < spc[1]; ++c)
-                for (p = spc[2 + c]; p < spc[3 + c]; ++p, ++e) {
-                    if (values) values[e] = s->tmp[p];
-                    else { iRow[e] = nh_xoff(s, k) + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                }
-        }
-    return TRUE;
-}
-
-/* per-solve wall-clock deadline (Ipopt 3.11 has no max_wall_time) */
-static Bool nh_intermediate(Index alg_mod, Index iter, Number obj, Number inf_pr, Number inf_du,
-                            Number mu, Number d_norm, Number reg, Number alpha_du,
-                            Number alpha_pr, Index ls, UserDataPtr ud)
-{
-    nh_solver *s = (nh_solver *)ud;
-    (void)alg_mod; (void)obj; (void)inf_pr; (void)inf_du; (void)mu; (void)d_norm; (void)reg;
-    (void)alpha_du; (void)alpha_pr; (void)ls;
-    s->iters = iter;
-    if (nh_now() - s->t_start > s->opt.max_time) {
-        s->timed_out = 1;
-        return FALSE;
-    }
-    return TRUE;
-}
+/* the solver adapter: nhb_create, nhb_destroy, nhb_prepare, nhb_run, nhb_set_options */
+#if NH_BACKEND_RICCATI
+#include "backend_riccati.c"
+#else
+#include "backend_ipopt.c"
+#endif
 
 /* ---------------------------------------------------------------------- create / destroy */
 static void nh_destroy(nh_solver *s)
 {
     if (s == NULL) return;
-    if (s->prob) FreeIpoptProblem(s->prob);
+    nhb_destroy(s);
     free((void *)s->arg); free(s->res); free(s->iw); free(s->cw); free(s->tmp); free(s->tmp2);
     free(s->w); free(s->mg); free(s->ml); free(s->mu);
     free(s->gw); free(s->gmg); free(s->gml); free(s->gmu); free(s->sw);
@@ -260,59 +160,9 @@ static void nh_destroy(nh_solver *s)
     free(s);
 }
 
-static void nh_set_static_options(nh_solver *s)
-{
-    /* never read ./ipopt.opt: a stray file in the working directory must not change
-     * (or break) an embedded controller */
-    AddIpoptStrOption(s->prob, "option_file_name", "");
-    AddIpoptIntOption(s->prob, "max_iter", s->opt.max_iter);
-    AddIpoptNumOption(s->prob, "tol", s->opt.tol);
-    /* stop after a few "acceptable" iterates: the filter line search can stall at tiny
-     * steps on the high-order costs (cf. the remark after eq:MPC_cost for two trailers:
-     * larger exponents make eq:mpc_optprob_specific harder to solve) */
-    AddIpoptNumOption(s->prob, "acceptable_tol", s->opt.tol > 1e-5 ? s->opt.tol : 1e-5);
-    AddIpoptIntOption(s->prob, "acceptable_iter", 5);
-    AddIpoptIntOption(s->prob, "print_level", s->opt.print_level);
-    AddIpoptStrOption(s->prob, "sb", "yes");
-    AddIpoptStrOption(s->prob, "hessian_approximation", "exact");
-    /* the NLP is scaled by construction (dilation, nhmpc_runtime.h) */
-    AddIpoptStrOption(s->prob, "nlp_scaling_method", "none");
-}
-
-/* (Re)creates the Ipopt problem with this solve's bounds: in the scaled variables the
- * input bounds are lbu/rho^s, ubu/rho^s (Ipopt's C interface copies bounds at creation). */
-static int nh_make_problem(nh_solver *s)
-{
-    int k, i, j, nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H;
-    for (k = 0; k < H; ++k) {
-        for (j = 0; j < nu; ++j) {
-            double f = nh_powi(s->rho, s->m.s_deg[j]);
-            s->xl[k * s->nb + j] = s->m.lbu[j] / f;
-            s->xu[k * s->nb + j] = s->m.ubu[j] / f;
-        }
-        for (i = 0; i < nx; ++i) {
-            s->xl[k * s->nb + nu + i] = -1e20;
-            s->xu[k * s->nb + nu + i] = 1e20;
-        }
-        for (i = 0; i < nx; ++i) s->gl[k * nx + i] = s->gu[k * nx + i] = 0.0;
-        for (i = 0; i < nc; ++i) {
-            s->gl[H * nx + k * nc + i] = s->m.lbx[i];
-            s->gu[H * nx + k * nc + i] = s->m.ubx[i];
-        }
-    }
-    if (s->prob) FreeIpoptProblem(s->prob);
-    s->prob = CreateIpoptProblem(s->n, s->xl, s->xu, s->ncon, s->gl, s->gu, s->nnz_jac,
-                                 s->nnz_hess, 0, nh_eval_f, nh_eval_g, nh_eval_grad_f,
-                                 nh_eval_jac_g, nh_eval_h);
-    if (s->prob == NULL) return 0;
-    SetIntermediateCallback(s->prob, nh_intermediate);
-    nh_set_static_options(s);
-    return 1;
-}
-
 static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
 {
-    nh_function *fs[13];
+    nh_function *fs[14];
     nh_solver *s = (nh_solver *)calloc(1, sizeof(nh_solver));
     int sz_arg = 5, sz_res = 2, sz_iw = 1, sz_w = 1, i, ntmp, nx, nc, H;
     if (s == NULL) return NULL;
@@ -322,8 +172,8 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
     fs[0] = &s->m.F; fs[1] = &s->m.l; fs[2] = &s->m.l_grad;
     fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot; fs[6] = &s->m.regularity;
     fs[7] = &s->m.chart; fs[8] = &s->m.chart_inv; fs[9] = &s->m.path; fs[10] = &s->m.path_jac;
-    fs[11] = &s->m.path_hess; fs[12] = &s->m.domain;
-    for (i = 0; i < 13; ++i) {
+    fs[11] = &s->m.path_hess; fs[12] = &s->m.domain; fs[13] = &s->m.chart_jac;
+    for (i = 0; i < 14; ++i) {
         int a = 0, r = 0, iw = 0, w = 0;
         fs[i]->work(&a, &r, &iw, &w);
         if (a > sz_arg) sz_arg = a;
@@ -345,6 +195,8 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
         if (nh_nnz(spch) > ntmp) ntmp = nh_nnz(spch);
         if (nx + s->m.nu > ntmp) ntmp = nx + s->m.nu;
         if (s->m.nd > ntmp) ntmp = s->m.nd;
+        if (nx * nx > ntmp) ntmp = nx * nx;
+        if (2 * nx + s->m.nu > ntmp) ntmp = 2 * nx + s->m.nu;
     }
     s->nb = s->m.nu + nx;
     s->n = H * s->nb;
@@ -364,7 +216,8 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
     memcpy(s->d, s->m.setpoint, (size_t)nx * sizeof(double));
     s->rho = s->p[nx] = 1.0;
     s->rho_prev = 1.0;
-    if (!nh_make_problem(s)) goto fail;
+    nh_scale_bounds(s);
+    if (!nhb_create(s)) goto fail;
     s->det_nominal = fabs(nh_regularity(s, s->d));
     return s;
 fail:
@@ -390,13 +243,15 @@ static int nh_in_domain(nh_solver *s, const double *x)
     return 1;
 }
 
-/* x inside state_bounds (the bounded states only) */
+/* x inside state_bounds (the bounded states only); a measured state may exceed a bound by
+ * NH_BOUND_TOL (hi - lo): the predicted x_1 meets it to the solver's tolerance, the plant
+ * integrates more finely than the prediction */
 static int nh_in_bounds(const nh_solver *s, const double *x, int strict)
 {
     int i;
     for (i = 0; i < s->m.nc; ++i) {
-        double v = x[s->m.bounded[i]];
-        if (strict ? !(v > s->m.lbx[i] && v < s->m.ubx[i]) : !(v >= s->m.lbx[i] && v <= s->m.ubx[i]))
+        double v = x[s->m.bounded[i]], lo = s->m.lbx[i], hi = s->m.ubx[i], tol = NH_BOUND_TOL * (hi - lo);
+        if (strict ? !(v > lo && v < hi) : !(v >= lo - tol && v <= hi + tol))
             return 0;
     }
     return 1;
@@ -526,39 +381,36 @@ static void nh_shift_stored(nh_solver *s)
     }
 }
 
-static int nh_run_ipopt(nh_solver *s, int warm, double *obj)
-{
-    enum ApplicationReturnStatus st;
-    AddIpoptStrOption(s->prob, "warm_start_init_point", warm ? "yes" : "no");
-    AddIpoptNumOption(s->prob, "mu_init", warm ? 1e-6 : 0.1);
-    /* cold solves far from the optimum: adaptive mu needs far fewer iterations (two
-     * trailers 203 -> 77, bench/RESULTS.md); warm solves stay monotone from a small mu */
-    AddIpoptStrOption(s->prob, "mu_strategy", warm ? "monotone" : "adaptive");
-    if (warm) {
-        AddIpoptNumOption(s->prob, "warm_start_bound_push", 1e-9);
-        AddIpoptNumOption(s->prob, "warm_start_bound_frac", 1e-9);
-        AddIpoptNumOption(s->prob, "warm_start_slack_bound_push", 1e-9);
-        AddIpoptNumOption(s->prob, "warm_start_slack_bound_frac", 1e-9);
-        AddIpoptNumOption(s->prob, "warm_start_mult_bound_push", 1e-9);
-    }
-    s->timed_out = 0;
-    s->iters = 0;
-    st = IpoptSolve(s->prob, s->w, NULL, obj, s->mg, s->ml, s->mu, s);
-    if (s->timed_out) return NH_TIMEOUT;
-    switch (st) {
-    case Solve_Succeeded: return NH_OK;
-    case Solved_To_Acceptable_Level: return NH_ACCEPTABLE;
-    case Maximum_Iterations_Exceeded: return NH_MAX_ITER;
-    case Maximum_CpuTime_Exceeded: return NH_TIMEOUT;
-    default: return NH_SOLVER_FAILURE;
-    }
-}
-
 static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to)
 {
     size_t n = (size_t)s->n * sizeof(double), m = (size_t)s->ncon * sizeof(double);
     if (to) { memcpy(w, s->w, n); memcpy(mg, s->mg, m); memcpy(ml, s->ml, n); memcpy(mu, s->mu, n); }
     else { memcpy(s->w, w, n); memcpy(s->mg, mg, m); memcpy(s->ml, ml, n); memcpy(s->mu, mu, n); }
+}
+
+/* src's inputs clipped to this solve's box, rolled out through F from x_0 into dst (may
+ * be src): a consistent plan.  Returns its scaled cost, or INFINITY if it is not finite or
+ * leaves the state bounds (by more than NH_BOUND_TOL). */
+static double nh_rollout(nh_solver *s, const double *src, double *dst)
+{
+    int k, j, nu = s->m.nu, nc = s->m.nc, nb = s->nb;
+    double J = 0.0, *c = s->tmp2;
+    for (k = 0; k < s->m.H; ++k) {
+        double *uk = dst + k * nb, *xn = dst + k * nb + nu;
+        const double *xk = k == 0 ? s->x0 : dst + (k - 1) * nb + nu;
+        for (j = 0; j < nu; ++j) uk[j] = nh_clip(src[k * nb + j], s->xl[j], s->xu[j]);
+        J += nh_stage_cost(s, xk, uk);
+        if (nh_call(s, &s->m.F, xk, uk, s->p, NULL, xn, NULL)) return INFINITY;
+        if (nc > 0) {
+            if (nh_call(s, &s->m.path, xn, s->p, NULL, NULL, c, NULL)) return INFINITY;
+            for (j = 0; j < nc; ++j) {
+                double tol = NH_BOUND_TOL * (s->m.ubx[j] - s->m.lbx[j]);
+                if (!(c[j] >= s->m.lbx[j] - tol && c[j] <= s->m.ubx[j] + tol)) return INFINITY;
+            }
+        }
+    }
+    J /= s->scale;
+    return isfinite(J) ? J : INFINITY;
 }
 
 static int nh_plan_is_zero(const nh_solver *s)
@@ -597,6 +449,38 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
     nh_fill_result_at(s, w, u, res, s->rho);
 }
 
+/* Floating-point floor of the scaled prediction.  Two roundings reach z_hat: that of the
+ * absolute state (one ulp of max(|x_j|, |d_j|)), and that of the increments of one interval,
+ * dt |G(x)| rho^s, which eq:Trafo1Bellaiche mixes into the high-weight coordinates (their
+ * O(rho^{r_i}) values are differences of O(rho) terms away from axis-aligned frames).  Both
+ * go through dz/dxi; when their sum exceeds NH_RES_TOL rho^{r_i} in some coordinate, x equals
+ * d to floating-point resolution in that direction, and the NLP would only see rounding. */
+static int nh_below_resolution(nh_solver *s, double rho)
+{
+    int i, j, k, nx = s->m.nx, nu = s->m.nu;
+    double *J = s->tmp, *g = s->aux, *xa = s->tmp2;
+    const double eps = 2.220446049250313e-16;
+    for (j = 0; j < nx; ++j) xa[j] = s->xi0[j] + s->d[j];
+    memset(g, 0, (size_t)nx * sizeof(double));
+    for (k = 0; k < nu; ++k) {            /* |G(x)| rho^s per state: one interval's increment */
+        double *gk = xa + nx, *uk = xa + 2 * nx;
+        for (i = 0; i < nu; ++i) uk[i] = i == k ? nh_powi(rho, s->m.s_deg[k]) : 0.0;
+        if (nh_call(s, &s->m.xdot, xa, uk, NULL, NULL, gk, NULL)) return 0;
+        for (j = 0; j < nx; ++j) g[j] += fabs(gk[j]) * s->m.dt;
+    }
+    s->p[nx] = 1.0;
+    if (nh_call(s, &s->m.chart_jac, s->p, NULL, NULL, NULL, J, NULL)) return 0;
+    for (i = 0; i < nx; ++i) {
+        double noise = 0.0;
+        for (j = 0; j < nx; ++j) {
+            double a = fabs(xa[j]), b = fabs(s->d[j]);
+            noise += fabs(J[j * nx + i]) * eps * ((a > b ? a : b) + NH_RES_INCR * g[j]);
+        }
+        if (noise > NH_RES_TOL * nh_powi(rho, s->m.r_deg[i])) return 1;
+    }
+    return 0;
+}
+
 /* the scale of this solve from the measured deviation (see nhmpc_runtime.h); 0 at d */
 static double nh_choose_rho(nh_solver *s)
 {
@@ -610,6 +494,7 @@ static double nh_choose_rho(nh_solver *s)
         if (v > rmax) rmax = v;
     }
     if (!(rmax >= NH_TINY_RHO)) return 0.0;
+    if (nh_below_resolution(s, rmax)) return 0.0;
     return rmax;
 }
 
@@ -637,6 +522,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
     s->t_start = nh_now();
     res->fallback = 0;
+    res->anytime = 0;
     res->iterations = 0;
     for (i = 0; i < nx; ++i)
         if (x == NULL || !isfinite(x[i]) || fabs(x[i]) > NH_MAX_ABS_STATE) {
@@ -663,7 +549,8 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     memset(zero, 0, (size_t)nu * sizeof(double));
     l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;   /* cost of standing still (1 if tailored) */
     s->scale = l0 > NH_TINY_SCALE ? l0 : NH_TINY_SCALE;
-    if (!nh_make_problem(s)) {
+    nh_scale_bounds(s);
+    if (!nhb_prepare(s)) {
         nh_zero_result(s, u, res, NH_SOLVER_FAILURE);
         return res->status;
     }
@@ -676,7 +563,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_cold_guess(s, 0, l0 / s->m.H);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
     }
-    status = nh_run_ipopt(s, s->have_prev, &obj);
+    status = nhb_run(s, s->have_prev, &obj);
     iters = s->iters;
     value = obj;
 
@@ -688,7 +575,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         double v1 = value;
         nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
         nh_cold_guess(s, 1, l0 / s->m.H);
-        status = nh_run_ipopt(s, 0, &obj);
+        status = nhb_run(s, 0, &obj);
         iters += s->iters;
         value = obj;
         if (!(status <= NH_ACCEPTABLE && (st1 > NH_ACCEPTABLE || value < v1))) {
@@ -704,47 +591,57 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_fill_result(s, s->w, u, res);
         s->plan_valid = 1;
     } else {
-        /* fallback (flagged): the first input of the shifted previous plan is applied and
-         * that plan stays the warm start.  Without a previous *accepted* plan: u = 0 (an
-         * unconverged iterate is never applied), and Ipopt's last iterate (if finite)
-         * becomes the warm start so the next solve continues from it. */
-        int k, finite = 1;
-        res->fallback = 1;
+        /* Anytime rule (<name>.h): A = the unconverged iterate's inputs, clipped to the box
+         * and rolled out through F from x_0; B = the shifted previous plan rolled out the same
+         * way, or standing still without one.  The cheaper one is applied (A: anytime, B:
+         * fallback) and is the next step's warm start and previous plan -- except that
+         * without a previous plan A (if finite and within the state bounds) is the warm start
+         * even when standing still was cheaper: a solve cut by the deadline or the iteration
+         * cap is never thrown away, and the applied cost never exceeds the shifted plan's. */
+        int k, finite = 1, use_a;
+        double ja = INFINITY, jb, jstill = 0.0;
         had_prev = had_prev && s->plan_valid;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
-        if (!had_prev) {
-            if (finite) nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
-            else nh_cold_guess(s, 0, l0 / s->m.H), nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
-            for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
+        if (finite) ja = nh_rollout(s, s->w, s->bw);
+        for (k = 0; k < s->m.H; ++k) jstill += nh_stage_cost(s, s->x0, zero);
+        jstill /= s->scale;
+        jb = had_prev ? nh_rollout(s, s->gw, s->gw) : jstill;
+        use_a = ja < jb;
+        if (ja < INFINITY && (use_a || !had_prev)) {    /* A becomes the warm start */
+            memcpy(s->w, s->bw, (size_t)s->n * sizeof(double));
+            nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
+            s->plan_valid = 1;
         }
-        if (had_prev) {   /* the stored plan, shifted, stays in its own scale rho_prev */
-            nh_shift_stored(s);
+        if (use_a) {
+            res->anytime = 1;
+            nh_fill_result(s, s->w, u, res);
+            value = ja;
+        } else if (had_prev) {
+            res->fallback = 1;
+            nh_shift_stored(s);         /* B stays the warm start, in its scale rho_prev */
             keep_scale = 1;
-        } else {
-            memcpy(s->pw, s->gw, (size_t)s->n * sizeof(double));
-            memcpy(s->pmg, s->gmg, (size_t)s->ncon * sizeof(double));
-            memcpy(s->pml, s->gml, (size_t)s->n * sizeof(double));
-            memcpy(s->pmu, s->gmu, (size_t)s->n * sizeof(double));
-        }
-        if (had_prev) {
             /* in the previous scale: the applied input is bit for bit the stored plan's */
             s->p[nx] = s->rho_prev;
             nh_fill_result_at(s, s->sw, u, res, s->rho_prev);
             s->p[nx] = s->rho;
+            value = jb;
         } else {
             double *pu = res->plan_u;
+            res->fallback = 1;
+            if (ja == INFINITY) {       /* no usable iterate: start the next solve cold */
+                nh_cold_guess(s, 0, l0 / s->m.H);
+                nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
+                s->plan_valid = 0;
+            }
+            for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
             res->plan_u = NULL;  /* report the stand-still plan */
-            nh_fill_result(s, s->gw, s->tmp, res);
+            nh_fill_result(s, s->w, s->tmp, res);
             res->plan_u = pu;
             if (pu) memset(pu, 0, (size_t)(s->m.H * nu) * sizeof(double));
             if (res->plan_x)
                 for (k = 1; k <= s->m.H; ++k) memcpy(res->plan_x + k * nx, x, (size_t)nx * sizeof(double));
+            value = jstill;
         }
-        value = 0.0;
-        for (k = 0; k < s->m.H; ++k)
-            value += had_prev ? nh_stage_cost(s, nh_xk(s, s->gw, k), s->gw + k * s->nb)
-                              : nh_stage_cost(s, s->x0, zero);
-        value /= s->scale;
     }
     s->have_prev = 1;
     if (!keep_scale) {
@@ -763,7 +660,7 @@ static void nh_reset(nh_solver *s) { s->have_prev = 0; s->plan_valid = 0; }
 static void nh_set_options(nh_solver *s, const nh_options *opt)
 {
     s->opt = *opt;
-    nh_set_static_options(s);
+    nhb_set_options(s);
 }
 
 /* RK4 with 'substeps' steps of dt/substeps on x' = G(x) u (plant of the demo) */

@@ -24,16 +24,26 @@ extern "C" {
 #define ONE_TRAILER_RUNTIME_SETPOINT 0   /* 1: d may be changed with one_trailer_set_setpoint */
 
 /* status returned by one_trailer_solve (and in stats.status).  Whatever the status, u is
- * finite and within [LBU, UBU]; stats.fallback = 1 exactly for statuses 2..4.
- * Fallback: u = first input of the previous plan shifted by one interval, i.e. that plan's
- * second input, clipped; stats.plan_* report the shifted plan, which stays the warm start
- * (no previous plan: u = 0 clipped, a stand-still plan is reported and Ipopt's last iterate
- * becomes the warm start).  Status 5 keeps the warm start. */
+ * finite and within [LBU, UBU].
+ * Anytime rule, for statuses 2..4 (a solve cut by max_iter or max_time, or failed): two
+ * candidate plans from the measured state, both rolled out through the model so that they
+ * are consistent, and both within the input bounds:
+ *   A  the cut solve's iterate (its inputs, clipped to the bounds), and
+ *   B  the previous plan shifted by one interval (its last input 0), or standing still
+ *      when there is none.
+ * A counts only if it is finite and keeps every predicted state inside state_bounds (to
+ * 1e-3 of their range).  The cheaper of A and B is applied: stats.anytime = 1 for A,
+ * stats.fallback = 1 for B (B's first input is the previous plan's second, bit for bit).
+ * The applied plan is the next solve's warm start and previous plan; without a previous
+ * plan, A (when it counts) is the warm start even if standing still was applied: the work
+ * done before a deadline carries over to the next step, and the applied cost never exceeds
+ * the shifted previous plan's.  stats.plan_* and stats.value report the applied plan.
+ * Statuses 5 and 8 keep the warm start. */
 #define ONE_TRAILER_STATUS_OK 0             /* converged to tol */
 #define ONE_TRAILER_STATUS_ACCEPTABLE 1     /* converged to the acceptable level */
-#define ONE_TRAILER_STATUS_MAX_ITER 2       /* max_iter hit: fallback */
-#define ONE_TRAILER_STATUS_TIMEOUT 3        /* max_time exceeded (checked once per iteration): fallback */
-#define ONE_TRAILER_STATUS_SOLVER_FAILURE 4 /* any other Ipopt failure: fallback */
+#define ONE_TRAILER_STATUS_MAX_ITER 2       /* max_iter hit: anytime rule */
+#define ONE_TRAILER_STATUS_TIMEOUT 3        /* max_time exceeded (checked once per iteration): anytime rule */
+#define ONE_TRAILER_STATUS_SOLVER_FAILURE 4 /* any other solver failure: anytime rule */
 #define ONE_TRAILER_STATUS_INVALID_INPUT 5  /* NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u), or x
                                             * outside the vehicle's domain (design.json "domain"):
                                             * u = 0 (clipped), no solve, warm start kept */
@@ -54,7 +64,8 @@ typedef struct {
 
 typedef struct {
     int status;              /* ONE_TRAILER_STATUS_* */
-    int fallback;            /* 1 if the returned input is the fallback */
+    int fallback;            /* 1 if the returned input is the fallback (shifted previous plan or u = 0) */
+    int anytime;             /* 1 if it is the cut solve's iterate, rolled out (anytime rule) */
     int iterations;          /* Ipopt iterations (all attempts) */
     double solve_ms;         /* wall-clock time of the call */
     double value;            /* unscaled optimal cost sum_k l(x_k,u_k) dt (value function) */
