@@ -13,9 +13,9 @@ homogeneous norm rho(x) = max_i |z_i(x)|^(1/r_i) is computed from HEAD's design
 Brockett's integrator (tests/fixtures/brockett.yaml, cold solves from delta_lambda(x0)).
 
 Section 2 -- Riccati vs Ipopt backend (issue 11), interleaved on the same states (HEAD's
-worktree, run alone after section 1): the
-closed loop is driven by the riccati controller; at every state it visits a separate
-ipopt-backend controller (own warm start) solves the same state.  The order of the two
+worktree, run alone after section 1): the closed loop is driven by the riccati
+controller; at every state it visits a separate ipopt-backend controller (own warm
+start) solves the same state.  The order of the two
 calls alternates step by step so that machine load hits both alike.  Times are the
 runtime's own solve_ms.
 
@@ -338,6 +338,18 @@ def section2_md(res: dict, art: dict, new: dict, norms: dict, load: str, load_en
         L.append(f"| {name} | {rm:.1f}x | {rx:.1f}x | {mx:.2f} | "
                  + ", ".join(f"{s} {v:.1e}" for s, v in zip(states, dev)) + " | "
                  + ", ".join(f"{s} {v:.1e}" for s, v in zip(states, devi)) + " |")
+    L.append("")
+    for name, *_ in SCENARIOS:
+        rec = res[name]
+        slow = [(k, ms, it) for k, (ms, it) in enumerate(zip(rec["riccati"]["ms"], rec["riccati"]["it"]))
+                if ms > 25]
+        bad = [(k, st, it) for k, (st, it) in enumerate(zip(rec["ipopt"]["st"], rec["ipopt"]["it"]))
+               if st not in (0, 1)]
+        over = sum(1 for i in rec["riccati"]["it"][1:] if i > 30)
+        L.append(f"- {name}: riccati steps over 25 ms (step: ms, iterations): "
+                 + (", ".join(f"{k}: {ms:.1f}, {it}" for k, ms, it in slow) or "none")
+                 + f"; riccati steps after the first with > 30 iterations: {over}; ipopt non-ok steps "
+                 "(step: status, iterations): " + (", ".join(f"{k}: {st}, {it}" for k, st, it in bad) or "none"))
     tgt_med = all(rm >= 10 for _, rm, _, _, _ in summary)
     tgt_5 = all(rm >= 5 for _, rm, _, _, _ in summary)
     tgt_max = all(mx <= 25 for _, _, _, mx, _ in summary)
@@ -369,7 +381,9 @@ def write_results(lines: list) -> None:
     text = path.read_text(encoding="utf-8")
     text = re.sub(re.escape(BEGIN) + r".*?" + re.escape(END) + r"\n*", "", text, flags=re.S)
     head, _, rest = text.partition("\n")
-    block = "\n".join([BEGIN, ""] + lines + [END, ""])
+    tail = ["---", "", "*Below: the earlier `make bench` run (2026-12-13, before the scaled OCP and the riccati "
+            "backend), unchanged.*", ""]
+    block = "\n".join([BEGIN, ""] + lines + tail + [END, ""])
     path.write_text(head + "\n\n" + block + "\n" + rest.lstrip("\n"), encoding="utf-8")
 
 

@@ -20,6 +20,7 @@ typedef struct {n}_handle {n}_handle;
 void {n}_default_options({n}_options *opt);
 {n}_handle *{n}_create(const {n}_options *opt);
 int {n}_solve({n}_handle *h, const double *x, double *u, {n}_stats *stats);
+int {n}_prepare({n}_handle *h, const double *x0, double budget_s, {n}_stats *stats);
 void {n}_reset({n}_handle *h);
 void {n}_destroy({n}_handle *h);
 int {n}_set_setpoint({n}_handle *h, const double *d);
@@ -114,6 +115,17 @@ class Controller:
                              iterations=int(st.iterations), solve_ms=float(st.solve_ms),
                              value=float(st.value), plan_u=plan_u, plan_x=plan_x,
                              setpoint=np.array([st.setpoint[i] for i in range(self.nx)]))
+
+    def prepare(self, x0, budget: float = 10.0) -> int:
+        """The first-solve budget (<name>_prepare): a cold solve from x0 with ``budget``
+        seconds before the loop starts; it warm-starts the first solve(x0).  Returns its status."""
+        if self._h is None:
+            raise RuntimeError("controller is closed")
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        if x0.size != self.nx:
+            raise ValueError(f"expected {self.nx} state values, got {x0.size}")
+        buf = self._ffi.new("double[]", [float(v) for v in x0])
+        return int(getattr(self._lib, f"{self.name}_prepare")(self._h, buf, float(budget), self._ffi.NULL))
 
     def plant_step(self, x, u, dt=None, substeps=None):
         """The library's reference plant: RK4 on x' = G(x) u (bit-identical to the C demo)."""

@@ -80,3 +80,18 @@ def test_capped_closed_loop_still_parks(built, k):
     assert first_move is not None and first_move <= 5, first_move
     assert values[-1] <= 1e-15 * values[0], values[::10]
     assert abs(x[1]) <= 1e-5, x
+
+
+def test_prepare_gives_a_warm_first_step(built):
+    """<name>_prepare: the first-solve budget before the loop; the first period's solve then
+    starts warm from it (few iterations) and reaches the same first input as a cold solve."""
+    out = built("kinematic_car")
+    with Controller(out, max_time=MAX_TIME) as c:
+        u_cold, cold = c.solve(X0)
+    with Controller(out, max_time=MAX_TIME) as c:
+        assert c.prepare(X0, budget=MAX_TIME) in (0, 1)
+        u, st = c.solve(X0)
+    assert st.status in (0, 1)
+    assert st.iterations <= 10 < cold.iterations
+    np.testing.assert_allclose(u, u_cold, atol=1e-4)
+    assert abs(st.value - cold.value) <= 1e-6 * cold.value

@@ -107,6 +107,25 @@ int kinematic_car_solve(kinematic_car_handle *h, const double *x, double *u, kin
     return r.status;
 }
 
+int kinematic_car_prepare(kinematic_car_handle *h, const double *x0, double budget_s, kinematic_car_stats *stats)
+{
+    nh_result r;
+    if (h == NULL || x0 == NULL || !(budget_s > 0.0)) return KINEMATIC_CAR_STATUS_INVALID_INPUT;
+    r.plan_u = stats ? stats->plan_u : NULL;
+    r.plan_x = stats ? stats->plan_x : NULL;
+    nh_prepare(h->s, x0, budget_s, &r);
+    if (stats) {
+        stats->status = r.status;
+        stats->fallback = r.fallback;
+        stats->anytime = r.anytime;
+        stats->iterations = r.iterations;
+        stats->solve_ms = r.solve_ms;
+        stats->value = r.value;
+        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
+    }
+    return r.status;
+}
+
 int kinematic_car_set_setpoint(kinematic_car_handle *h, const double *d)
 {
     return h == NULL ? KINEMATIC_CAR_STATUS_INVALID_SETPOINT : nh_set_setpoint(h->s, d);

@@ -83,6 +83,10 @@ kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt);
 /* one MPC step from the measured state x[NX]; writes u[NU] (always within the bounds);
  * stats may be NULL; returns the status */
 int kinematic_car_solve(kinematic_car_handle *h, const double *x, double *u, kinematic_car_stats *stats);
+/* the first-solve budget, for before the control loop starts: a cold solve from x0 with
+ * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
+ * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
+int kinematic_car_prepare(kinematic_car_handle *h, const double *x0, double budget_s, kinematic_car_stats *stats);
 /* forget the warm start (next solve starts cold) */
 void kinematic_car_reset(kinematic_car_handle *h);
 /* options for the next solves (warm start kept); returns 0, or -1 if invalid (unchanged) */

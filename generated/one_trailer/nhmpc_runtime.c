@@ -40,6 +40,7 @@ typedef struct {
     /* retry bookkeeping */
     double *bw, *bmg, *bml, *bmu;
     int have_prev;
+    int unshifted;            /* the stored plan starts at the coming state (after prepare) */
     int plan_valid;           /* the stored plan comes from an accepted (converged) solve */
     double scale_prev, rho_prev;
     /* per-solve data passed to the callbacks through user_data */
@@ -331,7 +332,7 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0)
  * the state then stays put).  The stored plan is in the scale rho_prev: primal variables
  * are re-dilated, z_hat_i *= (rho_prev/rho)^r_i, u_hat_j *= (rho_prev/rho)^s_j, and the
  * multipliers follow from the unscaled ones (lambda_i = lambda_hat_i scale rho^(degree-r_i)). */
-static void nh_shift_guess(nh_solver *s)
+static void nh_shift_guess(nh_solver *s, int shift)
 {
     int k, i, nb = s->nb, nu = s->m.nu, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
     double q = s->rho_prev / s->rho, sr = s->scale_prev / s->scale;
@@ -347,7 +348,7 @@ static void nh_shift_guess(nh_solver *s)
     }
     lc = sr * pow(q, s->m.degree);
     for (k = 0; k < H; ++k) {
-        int src = k + 1 < H ? k + 1 : H - 1;
+        int src = k + shift < H ? k + shift : H - 1;
         for (i = 0; i < nb; ++i) {
             double f = i < nu ? fu[i] : fz[i - nu], l = i < nu ? lu[i] : 0.0;
             s->sw[k * nb + i] = s->pw[src * nb + i];
@@ -358,9 +359,10 @@ static void nh_shift_guess(nh_solver *s)
         for (i = 0; i < nx; ++i) s->gmg[k * nx + i] = s->pmg[src * nx + i] * lz[i];
         for (i = 0; i < nc; ++i) s->gmg[H * nx + k * nc + i] = s->pmg[H * nx + src * nc + i] * lc;
     }
-    for (i = 0; i < nu; ++i)
-        s->gw[(H - 1) * nb + i] = s->sw[(H - 1) * nb + i] = nh_clip(0.0, s->xl[i], s->xu[i]);
-    for (i = 0; i < nx; ++i) {  /* x_H = F(x_{H-1}, 0) = x_{H-1} */
+    if (shift)
+        for (i = 0; i < nu; ++i)
+            s->gw[(H - 1) * nb + i] = s->sw[(H - 1) * nb + i] = nh_clip(0.0, s->xl[i], s->xu[i]);
+    for (i = 0; i < nx && shift; ++i) {  /* x_H = F(x_{H-1}, 0) = x_{H-1} */
         s->gw[(H - 1) * nb + nu + i] = H > 1 ? s->gw[(H - 2) * nb + nu + i] : s->x0[i];
         s->sw[(H - 1) * nb + nu + i] = H > 1 ? s->sw[(H - 2) * nb + nu + i] : s->x0[i] / fz[i];
     }
@@ -557,7 +559,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 
     had_prev = s->have_prev;
     if (had_prev) {
-        nh_shift_guess(s);
+        nh_shift_guess(s, !s->unshifted);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 0);
     } else {
         nh_cold_guess(s, 0, l0 / s->m.H);
@@ -644,6 +646,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         }
     }
     s->have_prev = 1;
+    s->unshifted = 0;
     if (!keep_scale) {
         s->scale_prev = s->scale;
         s->rho_prev = s->rho;
@@ -654,7 +657,28 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     return status;
 }
 
-static void nh_reset(nh_solver *s) { s->have_prev = 0; s->plan_valid = 0; }
+static void nh_reset(nh_solver *s) { s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; }
+
+/* The first-solve budget: a cold solve from x0 with max_time = budget_s (and a generous
+ * iteration cap) before the control loop starts.  Its plan (or, if the budget runs out,
+ * the anytime rule's) becomes the warm start of the first solve from x0, unshifted: the
+ * first period then starts warm.  Returns the status of that solve. */
+static int nh_prepare(nh_solver *s, const double *x0, double budget_s, nh_result *res)
+{
+    nh_options saved = s->opt;
+    double u[64];
+    int st;
+    if (s->m.nu > 64) return NH_SOLVER_FAILURE;
+    nh_reset(s);
+    s->opt.max_time = budget_s;
+    if (s->opt.max_iter < 3000) s->opt.max_iter = 3000;
+    nhb_set_options(s);
+    st = nh_solve(s, x0, u, res);
+    s->opt = saved;
+    nhb_set_options(s);
+    if (st != NH_INVALID_INPUT && st != NH_STATE_OUT_OF_BOUNDS) s->unshifted = 1;
+    return st;
+}
 
 /* new options for the next solves (the warm start is kept) */
 static void nh_set_options(nh_solver *s, const nh_options *opt)

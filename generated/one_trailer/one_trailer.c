@@ -107,6 +107,25 @@ int one_trailer_solve(one_trailer_handle *h, const double *x, double *u, one_tra
     return r.status;
 }
 
+int one_trailer_prepare(one_trailer_handle *h, const double *x0, double budget_s, one_trailer_stats *stats)
+{
+    nh_result r;
+    if (h == NULL || x0 == NULL || !(budget_s > 0.0)) return ONE_TRAILER_STATUS_INVALID_INPUT;
+    r.plan_u = stats ? stats->plan_u : NULL;
+    r.plan_x = stats ? stats->plan_x : NULL;
+    nh_prepare(h->s, x0, budget_s, &r);
+    if (stats) {
+        stats->status = r.status;
+        stats->fallback = r.fallback;
+        stats->anytime = r.anytime;
+        stats->iterations = r.iterations;
+        stats->solve_ms = r.solve_ms;
+        stats->value = r.value;
+        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
+    }
+    return r.status;
+}
+
 int one_trailer_set_setpoint(one_trailer_handle *h, const double *d)
 {
     return h == NULL ? ONE_TRAILER_STATUS_INVALID_SETPOINT : nh_set_setpoint(h->s, d);

@@ -83,6 +83,10 @@ one_trailer_handle *one_trailer_create(const one_trailer_options *opt);
 /* one MPC step from the measured state x[NX]; writes u[NU] (always within the bounds);
  * stats may be NULL; returns the status */
 int one_trailer_solve(one_trailer_handle *h, const double *x, double *u, one_trailer_stats *stats);
+/* the first-solve budget, for before the control loop starts: a cold solve from x0 with
+ * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
+ * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
+int one_trailer_prepare(one_trailer_handle *h, const double *x0, double budget_s, one_trailer_stats *stats);
 /* forget the warm start (next solve starts cold) */
 void one_trailer_reset(one_trailer_handle *h);
 /* options for the next solves (warm start kept); returns 0, or -1 if invalid (unchanged) */

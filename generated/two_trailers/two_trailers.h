@@ -83,6 +83,10 @@ two_trailers_handle *two_trailers_create(const two_trailers_options *opt);
 /* one MPC step from the measured state x[NX]; writes u[NU] (always within the bounds);
  * stats may be NULL; returns the status */
 int two_trailers_solve(two_trailers_handle *h, const double *x, double *u, two_trailers_stats *stats);
+/* the first-solve budget, for before the control loop starts: a cold solve from x0 with
+ * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
+ * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
+int two_trailers_prepare(two_trailers_handle *h, const double *x0, double budget_s, two_trailers_stats *stats);
 /* forget the warm start (next solve starts cold) */
 void two_trailers_reset(two_trailers_handle *h);
 /* options for the next solves (warm start kept); returns 0, or -1 if invalid (unchanged) */

@@ -107,6 +107,25 @@ int unicycle_solve(unicycle_handle *h, const double *x, double *u, unicycle_stat
     return r.status;
 }
 
+int unicycle_prepare(unicycle_handle *h, const double *x0, double budget_s, unicycle_stats *stats)
+{
+    nh_result r;
+    if (h == NULL || x0 == NULL || !(budget_s > 0.0)) return UNICYCLE_STATUS_INVALID_INPUT;
+    r.plan_u = stats ? stats->plan_u : NULL;
+    r.plan_x = stats ? stats->plan_x : NULL;
+    nh_prepare(h->s, x0, budget_s, &r);
+    if (stats) {
+        stats->status = r.status;
+        stats->fallback = r.fallback;
+        stats->anytime = r.anytime;
+        stats->iterations = r.iterations;
+        stats->solve_ms = r.solve_ms;
+        stats->value = r.value;
+        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
+    }
+    return r.status;
+}
+
 int unicycle_set_setpoint(unicycle_handle *h, const double *d)
 {
     return h == NULL ? UNICYCLE_STATUS_INVALID_SETPOINT : nh_set_setpoint(h->s, d);
