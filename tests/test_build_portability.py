@@ -254,7 +254,7 @@ def test_demo_options_reach_the_controller(host_build):
     closed loop equals the cffi controller's with the same options (no deadline hit)."""
     opts = dict(max_time=float(NO_DEADLINE), max_iter=4, tol=1e-6)
     out = subprocess.run([f"./{NAME}_demo", "--max-time", NO_DEADLINE, "--max-iter=4",
-                          "--tol", "1e-6", X0, "4"], cwd=host_build, capture_output=True,
+                          "--tol", "1e-6", "--budget", "0", X0, "4"], cwd=host_build, capture_output=True,
                          text=True, check=True).stdout
     rows = csv_rows(out)
     assert len(rows) == 4
@@ -277,6 +277,7 @@ def test_demo_options_reach_the_controller(host_build):
     (["--max-iter", "1.5", X0, "3"], "--max-iter"),
     (["--tol", "-1", X0, "3"], "--tol"),
     (["--tol"], "--tol"),
+    (["--budget", "-1", X0, "3"], "--budget"),
     (["--frobnicate", "1", X0, "3"], "--frobnicate"),
     ([X0], "expected"),
     ([X0, "3", "4"], "unexpected"),
@@ -354,3 +355,38 @@ def test_aarch64_pkg_config_route_keeps_host_dirs_out(arm64_sysroot, outdir):
         dirs = re.findall(r"-L(\S+)", ln)
         assert dirs and all(p.startswith(str(arm64_sysroot) + "/") for p in dirs), ln
         assert "/gcc/" not in ln and "/../" not in ln, ln
+
+
+def test_aarch64_riccati_cross_build_matches_host(tmp_path):
+    """The riccati backend needs no sysroot: `make CC=aarch64-linux-gnu-gcc AR=...` alone,
+    run under qemu-aarch64 -L /usr/aarch64-linux-gnu; its first 10 steps match the host
+    build's to 1e-9."""
+    missing = [t for t in (CROSS_CC, CROSS_AR, QEMU) if shutil.which(t) is None]
+    if missing:
+        pytest.skip(f"aarch64 cross build needs {', '.join(missing)} "
+                    "(apt-get install gcc-aarch64-linux-gnu qemu-user)")
+    text = (ROOT / "examples" / "kinematic_car.yaml").read_text()
+    text = text.replace("max_time: 0.25}", "max_time: 0.25, backend: riccati}")
+    assert "backend: riccati" in text
+    (tmp_path / "car.yaml").write_text(text)
+    host, cross = tmp_path / "host", tmp_path / "cross"
+    generate_outdir(tmp_path / "car.yaml", host)
+    shutil.copytree(host, cross)
+    make(host, "-j2")
+    make(cross, "-j2", f"CC={CROSS_CC}", f"AR={CROSS_AR}", "PKG_CONFIG=/nonexistent")
+    assert "AArch64" in subprocess.run(["readelf", "-h", "kinematic_car_demo"], cwd=cross,
+                                       capture_output=True, text=True, check=True).stdout
+    demo = ["./kinematic_car_demo", "--max-time", NO_DEADLINE, "0,0.2,0,0", "10"]
+    a_rows = csv_rows(subprocess.run(demo, cwd=host, capture_output=True, text=True,
+                                     check=True, timeout=300).stdout)
+    r = subprocess.run([QEMU, "-L", "/usr/aarch64-linux-gnu", *demo], cwd=cross,
+                       capture_output=True, text=True, timeout=900)
+    assert r.returncode == 0, r.stderr
+    b_rows = csv_rows(r.stdout)
+    cols = ["x", "y", "theta", "phi", "v", "omega"]
+    a = np.array([[float(row[c]) for c in cols] for row in a_rows])
+    b = np.array([[float(row[c]) for c in cols] for row in b_rows])
+    assert a.shape == b.shape == (10, 6)
+    np.testing.assert_allclose(b, a, rtol=0, atol=1e-9)
+    assert [row["status"] for row in b_rows] == [row["status"] for row in a_rows]
+    assert np.max(np.abs(a[:, 4:])) > 1e-3

@@ -71,6 +71,7 @@ def test_demo_matches_cffi(tmp_path):
     demo_u = np.array([[float(r["v"]), float(r["omega"])] for r in rows])
     with Controller(tmp_path, max_time=MAX_TIME) as c:
         x, us = np.array([0, 0.2, 0, 0], float), []
+        c.prepare(x, 10.0)           # the demo's default first-solve budget (--budget 10)
         for _ in range(10):
             u, st = c.solve(x)
             us.append(u)
