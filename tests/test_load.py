@@ -19,6 +19,7 @@ from nhmpc_codegen.sim import simulate
 from test_closed_loop import backend, built  # noqa: F401
 
 DEG = math.pi / 180
+SHIPPED_MAX_TIME = 0.25  # examples/*.yaml solver.max_time (the tests build with 10 s)
 BURN_LIMIT_S = 600      # the burners stop themselves after this, whatever happens
 
 
@@ -37,8 +38,7 @@ def cpu_burners(n=2):
 
 
 def loaded_run(outdir, x0, duration):
-    with Controller(outdir) as c:            # the spec's options: max_time 0.25 s
-        assert c.options["max_time"] == pytest.approx(0.25)
+    with Controller(outdir, max_time=SHIPPED_MAX_TIME) as c:   # the examples' deadline
         with cpu_burners():
             c.prepare(x0, budget=10.0)        # what an embedded loop does before it starts
             res = simulate(c, x0, duration)
