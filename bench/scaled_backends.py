@@ -15,9 +15,10 @@ Brockett's integrator (tests/fixtures/brockett.yaml, cold solves from delta_lamb
 Section 2 -- Riccati vs Ipopt backend (issue 11), interleaved on the same states (HEAD's
 worktree, run alone after section 1): the closed loop is driven by the riccati
 controller; at every state it visits a separate ipopt-backend controller (own warm
-start) solves the same state.  The order of the two
-calls alternates step by step so that machine load hits both alike.  Times are the
-runtime's own solve_ms.
+start) and the CasADi-Python FATROP anchor on the same scaled NLP (bench/fatrop_anchor.py)
+solve the same state.  The order of the three calls rotates step by step so that machine
+load hits all alike.  Times are the runtime's own solve_ms (FATROP: wall clock around the
+nlpsol call).  Also ldd of the riccati demo and `size` of lib<name>.a for both builds.
 
 The sections are written into bench/RESULTS.md (at the top, between markers; the rest of
 the file is kept).  max_time = 10 s everywhere, so the deadline never truncates a solve.
@@ -108,19 +109,32 @@ _CHILD = textwrap.dedent(r'''
             if r.returncode:
                 raise RuntimeError(r.stdout + r.stderr)
             outs[b] = out
-        rec = {b: {"ms": [], "it": [], "st": []} for b in outs}
+        anchor = None
+        if job.get("anchor"):      # bench/fatrop_anchor.py over this tree's stage functions
+            sys.path.insert(0, job["anchor"])
+            from fatrop_anchor import FatropAnchor
+            from nhmpc_codegen.ocp import stage_functions
+            spec = load_spec(job["spec"])
+            anchor = FatropAnchor(spec, derive(spec).cost, stage_functions)
+        rec = {b: {"ms": [], "it": [], "st": [], "u": []} for b in list(outs) + (["fatrop"] if anchor else [])}
         with Controller(outs["riccati"], max_time=MAX_TIME) as cr, \
                 Controller(outs["ipopt"], max_time=MAX_TIME) as ci:
+            calls = [("riccati", cr), ("ipopt", ci)] + ([("fatrop", anchor)] if anchor else [])
             x = np.asarray(job["x0"], float)
             steps = int(round(job["duration"] / cr.dt))
             for k in range(steps + 1):
-                order = (("riccati", cr), ("ipopt", ci)) if k % 2 == 0 else (("ipopt", ci), ("riccati", cr))
-                for b, c in order:       # alternate which backend goes first
-                    u, st = c.solve(x)
+                j = k % len(calls)
+                for b, c in calls[j:] + calls[:j]:       # rotate which solver goes first
+                    if b == "fatrop":
+                        u, info = c.solve(x)
+                        ms, it, stc = info["t"] * 1e3, info["iterations"], info["status"]
+                    else:
+                        u, st = c.solve(x)
+                        ms, it, stc = st.solve_ms, st.iterations, st.status
                     if b == "riccati":
                         ur = u
-                    rec[b]["ms"].append(st.solve_ms); rec[b]["it"].append(st.iterations)
-                    rec[b]["st"].append(st.status)
+                    rec[b]["ms"].append(ms); rec[b]["it"].append(it)
+                    rec[b]["st"].append(stc); rec[b]["u"].append(np.asarray(u, float).tolist())
                 if k < steps:
                     x = cr.plant_step(x, ur)
             rec["dev"] = (x - np.asarray(cr.setpoint, float)).tolist()
@@ -308,26 +322,41 @@ def section2_md(res: dict, art: dict, new: dict, norms: dict, load: str, load_en
          f"- date: 2026-12-14; load average (`uptime`) {load} at the start of this section, {load_end} at its end "
          f"(2 cores, other work running); section wall time {wall:.0f} s.",
          "- the closed loop is driven by the riccati controller (`solver.backend: riccati`); at every state it "
-         "visits a separate ipopt-backend controller (same stage functions, its own warm start) solves the same "
-         "state; the two calls alternate order step by step. Times: the runtime's own `solve_ms`; all steps, the "
-         "first (cold) solve included; ms/it = total solve_ms / total iterations. max_time = 10 s.",
-         "- the CasADi-Python FATROP anchor was NOT rerun: bench/casadi_ref.py still replicates the pre-scaling "
-         "(unscaled x-space) NLP, so it is no longer the same NLP; rebuilding it in scaled z-coordinates did not "
-         "fit in this run. The older anchor numbers (issue 11) are for the unscaled NLP.",
+         "visits, a separate ipopt-backend controller (same stage functions, its own warm start) and the "
+         "CasADi-Python FATROP anchor (bench/fatrop_anchor.py: the same scaled NLP from the same stage functions, "
+         "`nlpsol('fatrop')`, cold guess and shifted, re-dilated warm start as the runtime) solve the same state; "
+         "the order of the three calls rotates step by step. Times: the runtime's own `solve_ms` for the two "
+         "compiled backends, wall clock around the `nlpsol` call for FATROP. All steps count, the first (cold) "
+         "solve included; ms/it = total ms / total iterations; max_time = 10 s. "
+         "max |du0| = max over the steps where both are ok/acceptable of |u0 - u0(riccati)|, and on how many of "
+         "those steps they agree to 1e-6 (each solver keeps its own warm start, so they may sit in different "
+         "local minima).",
+         "- the anchor is new: bench/casadi_ref.py (the earlier Ipopt/FATROP replica) still builds the pre-scaling "
+         "NLP, so the older anchor numbers of issue 11 are for a different NLP.",
          "",
-         "| scenario | steps | backend | median / p95 / max solve_ms | first solve [ms] | median / max it (first) | ms per it | non-ok |",
-         "|---|---|---|---|---|---|---|---|"]
-    summary = []
+         "| scenario | steps | solver | median / p95 / max step [ms] | first solve [ms] | median / max it (first) | ms per it | non-ok | max \\|du0\\| vs riccati |",
+         "|---|---|---|---|---|---|---|---|---|"]
+    summary, fsum = [], []
     for name, x0, _, d2 in SCENARIOS:
         rec = res[name]
-        for b in ("riccati", "ipopt"):
+        ur, okr = np.asarray(rec["riccati"]["u"]), np.isin(rec["riccati"]["st"], (0, 1))
+        for b in [k for k in ("riccati", "ipopt", "fatrop") if k in rec]:
             ms, it, st = np.asarray(rec[b]["ms"]), np.asarray(rec[b]["it"]), np.asarray(rec[b]["st"])
+            both = okr & np.isin(st, (0, 1))
+            du = np.max(np.abs(np.asarray(rec[b]["u"]) - ur), axis=1)[both] if b != "riccati" else None
+            dus = "-" if du is None else (f"{du.max():.1e}; {int(np.sum(du <= 1e-6))} of {du.size} steps "
+                                          "<= 1e-6" if du.size else "-")
             L.append(f"| {name} {d2:g} s | {len(ms)} | {b} | {np.median(ms):.2f} / {pct(ms, 95):.2f} / "
                      f"{ms.max():.2f} | {ms[0]:.2f} | {np.median(it):g} / {it.max()} ({it[0]}) | "
-                     f"{ms.sum() / max(it.sum(), 1):.3f} | {int(np.sum((st != 0) & (st != 1)))} |")
+                     f"{ms.sum() / max(it.sum(), 1):.3f} | {int(np.sum((st != 0) & (st != 1)))} | {dus} |")
         mr, mi = np.asarray(rec["riccati"]["ms"]), np.asarray(rec["ipopt"]["ms"])
         summary.append((name, np.median(mi) / np.median(mr), mi.max() / mr.max(), mr.max(),
                         int(np.sum((np.asarray(rec["riccati"]["st"]) > 1)))))
+        if "fatrop" in rec:
+            mf = np.asarray(rec["fatrop"]["ms"])
+            fsum.append(f"{name}: fatrop/riccati median {np.median(mf) / np.median(mr):.1f}x, max "
+                        f"{mf.max() / mr.max():.1f}x; ipopt/fatrop median {np.median(mi) / np.median(mf):.2f}x; "
+                        f"fatrop non-ok {int(np.sum(np.asarray(rec['fatrop']['st']) > 1))}")
     L += ["", "| scenario | ipopt/riccati: median step | max step | riccati max step [ms] | final deviation of the riccati closed loop | ipopt closed loop at the same time (section 1, after) |",
           "|---|---|---|---|---|---|"]
     for (name, rm, rx, mx, _), (n2, x0, _, d2) in zip(summary, SCENARIOS):
@@ -350,6 +379,8 @@ def section2_md(res: dict, art: dict, new: dict, norms: dict, load: str, load_en
                  + (", ".join(f"{k}: {ms:.1f}, {it}" for k, ms, it in slow) or "none")
                  + f"; riccati steps after the first with > 30 iterations: {over}; ipopt non-ok steps "
                  "(step: status, iterations): " + (", ".join(f"{k}: {st}, {it}" for k, st, it in bad) or "none"))
+    if fsum:
+        L += ["", "Anchor ratios: " + "; ".join(fsum) + "."]
     tgt_med = all(rm >= 10 for _, rm, _, _, _ in summary)
     tgt_5 = all(rm >= 5 for _, rm, _, _, _ in summary)
     tgt_max = all(mx <= 25 for _, _, _, mx, _ in summary)
@@ -361,7 +392,9 @@ def section2_md(res: dict, art: dict, new: dict, norms: dict, load: str, load_en
           + f" | {'met' if tgt_med else ('not met (5x must-have met)' if tgt_5 else 'not met')} |",
           "| every step, the first included, <= 25 ms | max "
           + ", ".join(f"{n} {mx:.1f} ms" for n, _, _, mx, _ in summary) + f" | {'met' if tgt_max else 'not met'} |",
-          f"| two trailers must not fail like the anchor | riccati non-ok steps on two trailers: {tt[4]} | "
+          f"| two trailers must not fail like the anchor | riccati non-ok steps on two trailers: {tt[4]}"
+          + (f" (anchor: {int(np.sum(np.asarray(res['two_trailers']['fatrop']['st']) > 1))})"
+             if "fatrop" in res["two_trailers"] else "") + " | "
           f"{'met' if tt[4] == 0 else 'not met'} |", ""]
     L += ["### Riccati demo binary and library sizes (kinematic_car)", "",
           "`ldd kinematic_car_demo` (riccati backend):", "", "```", art["ldd_r"], "```", "",
@@ -413,7 +446,7 @@ def main(argv=None) -> int:
         t2 = time.perf_counter()
         nt = trees["new"]
         jobs = [dict(kind="interleaved", tag=n, spec=str(nt / "examples" / f"{n}.yaml"), x0=list(x0),
-                     duration=d2) for n, x0, _, d2 in SCENARIOS]
+                     duration=d2, anchor=str(ROOT / "bench")) for n, x0, _, d2 in SCENARIOS]
         res = finish_child(start_child(nt, tmp / "s2", jobs), tmp / "s2", nt)
         wall2 = time.perf_counter() - t2
         load3 = load_avg()

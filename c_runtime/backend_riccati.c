@@ -3,7 +3,7 @@
  * callbacks of nh_riccati.c (plain C99, libm only) and maps the core's per-stage iterate
  * (w = [u_k, x_{k+1}], mg, ml, mu) onto the solver's (x, u, lam, zl, zu, y); the path
  * slacks and their duals stay in the solver's workspace between solves.  The workspace is
- * allocated once, in nhb_create; a solve allocates nothing. */
+ * part of the handle's block (nh_create / nh_create_in); a solve allocates nothing. */
 #include "nh_riccati.c"
 
 /* cold solves: monotone barrier (nhr_options.mu_strategy 1).  Mehrotra's oracle (0) needs
@@ -103,30 +103,34 @@ static int nhb_should_stop(void *user)
     return 0;
 }
 
-static int nhb_create(nh_solver *s)
+static nhr_dims nhb_dims(const nh_solver *s)
 {
     nhr_dims d;
-    size_t bytes;
-    nhb_riccati *b = (nhb_riccati *)calloc(1, sizeof(nhb_riccati));
-    if (b == NULL) return 0;
-    s->be = b;
     d.nx = s->m.nx; d.nu = s->m.nu; d.nc = s->m.nc; d.H = s->m.H;
-    bytes = nhr_work_size(&d);
-    if (bytes == 0) return 0;
-    b->mem = malloc(bytes);
+    return d;
+}
+
+/* the adapter's state and the solver's workspace, from the handle's block */
+static size_t nhb_work_size(const nh_solver *s)
+{
+    nhr_dims d = nhb_dims(s);
+    return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d);
+}
+
+static int nhb_create(nh_solver *s, nh_arena *a)
+{
+    nhr_dims d = nhb_dims(s);
+    size_t bytes = nhr_work_size(&d);
+    nhb_riccati *b = (nhb_riccati *)nh_take(a, 1, sizeof(nhb_riccati));
+    if (b == NULL || bytes == 0) return 0;
+    s->be = b;
+    b->mem = nh_take(a, bytes, 1);
     if (b->mem == NULL) return 0;
     b->ws = nhr_init(b->mem, bytes, &d);
     return b->ws != NULL;
 }
 
-static void nhb_destroy(nh_solver *s)
-{
-    nhb_riccati *b = (nhb_riccati *)s->be;
-    if (b == NULL) return;
-    free(b->mem);
-    free(b);
-    s->be = NULL;
-}
+static void nhb_destroy(nh_solver *s) { s->be = NULL; }   /* all in the handle's block */
 
 static int nhb_prepare(nh_solver *s) { (void)s; return 1; }   /* bounds are read per solve */
 

@@ -193,7 +193,10 @@ static int nhb_prepare(nh_solver *s)
     return 1;
 }
 
-static int nhb_create(nh_solver *s) { return nhb_prepare(s); }
+/* Ipopt allocates its own memory (inside CreateIpoptProblem and every IpoptSolve) */
+static size_t nhb_work_size(const nh_solver *s) { (void)s; return 1; }
+
+static int nhb_create(nh_solver *s, nh_arena *a) { (void)a; return nhb_prepare(s); }
 
 static void nhb_destroy(nh_solver *s)
 {

@@ -12,6 +12,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include <stdint.h>
 #ifndef NH_CLOCK
 #include <time.h>
 #endif
@@ -22,6 +23,8 @@ typedef struct {
     nh_model m;
     nh_options opt;
     int nb, n, ncon, nnz_jac, nnz_hess;
+    int sz_arg, sz_res, sz_iw, sz_w, ntmp;   /* CasADi work sizes, scratch length */
+    void *owned;              /* the block nh_create allocated (NULL: the caller's memory) */
     void *be;                 /* the backend's own state (backend_*.c) */
     double *xl, *xu, *gl, *gu;  /* NLP bounds of this solve (u bounds scaled by rho^-s) */
     /* CasADi work buffers (sized for the largest stage function) */
@@ -115,6 +118,32 @@ static double nh_powi(double v, int e)
     return r;
 }
 
+/* ---------------------------------------------------------------------- memory */
+/* Everything a handle needs lives in one block, carved by a bump allocator: nh_create
+ * mallocs it once, nh_create_in takes the caller's (e.g. a static buffer on a
+ * microcontroller).  A solve allocates nothing (the Ipopt backend aside: Ipopt allocates
+ * inside its own solves). */
+typedef struct {
+    unsigned char *base;      /* NULL: only count (nh_work_size) */
+    size_t size, used;
+    int failed;
+} nh_arena;
+
+#define NH_ALIGN 16
+
+static void *nh_take(nh_arena *a, size_t count, size_t elem)
+{
+    size_t off = (a->used + NH_ALIGN - 1) / NH_ALIGN * NH_ALIGN;
+    size_t bytes = (count > 0 ? count : 1) * elem;
+    a->used = off + bytes;
+    if (a->base == NULL || a->used > a->size) {
+        a->failed = 1;
+        return NULL;
+    }
+    memset(a->base + off, 0, bytes);
+    return a->base + off;
+}
+
 /* ---------------------------------------------------------------------- backend */
 /* This solve's NLP bounds: in the scaled variables the input bounds are lbu/rho^s,
  * ubu/rho^s; the path rows (state_bounds) keep their original bounds. */
@@ -149,44 +178,36 @@ static void nh_scale_bounds(nh_solver *s)
 /* ---------------------------------------------------------------------- create / destroy */
 static void nh_destroy(nh_solver *s)
 {
+    void *owned;
     if (s == NULL) return;
     nhb_destroy(s);
-    free((void *)s->arg); free(s->res); free(s->iw); free(s->cw); free(s->tmp); free(s->tmp2);
-    free(s->w); free(s->mg); free(s->ml); free(s->mu);
-    free(s->gw); free(s->gmg); free(s->gml); free(s->gmu); free(s->sw);
-    free(s->pw); free(s->pmg); free(s->pml); free(s->pmu);
-    free(s->bw); free(s->bmg); free(s->bml); free(s->bmu);
-    free(s->xl); free(s->xu); free(s->gl); free(s->gu);
-    free(s->x0); free(s->xi0); free(s->p); free(s->aux);
-    free(s);
+    owned = s->owned;
+    free(owned);              /* s lives inside it when nh_create made it */
 }
 
-static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
+/* sizes that follow from the model: CasADi work arrays, scratch, the NLP's dimensions */
+static void nh_dims(nh_solver *s)
 {
-    nh_function *fs[14];
-    nh_solver *s = (nh_solver *)calloc(1, sizeof(nh_solver));
-    int sz_arg = 5, sz_res = 2, sz_iw = 1, sz_w = 1, i, ntmp, nx, nc, H;
-    if (s == NULL) return NULL;
-    s->m = *model;
-    s->opt = *opt;
-    nx = s->m.nx; nc = s->m.nc; H = s->m.H;
+    const nh_function *fs[14];
+    int i, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
     fs[0] = &s->m.F; fs[1] = &s->m.l; fs[2] = &s->m.l_grad;
     fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot; fs[6] = &s->m.regularity;
     fs[7] = &s->m.chart; fs[8] = &s->m.chart_inv; fs[9] = &s->m.path; fs[10] = &s->m.path_jac;
     fs[11] = &s->m.path_hess; fs[12] = &s->m.domain; fs[13] = &s->m.chart_jac;
+    s->sz_arg = 5; s->sz_res = 2; s->sz_iw = 1; s->sz_w = 1;
     for (i = 0; i < 14; ++i) {
         int a = 0, r = 0, iw = 0, w = 0;
         fs[i]->work(&a, &r, &iw, &w);
-        if (a > sz_arg) sz_arg = a;
-        if (r > sz_res) sz_res = r;
-        if (iw > sz_iw) sz_iw = iw;
-        if (w > sz_w) sz_w = w;
+        if (a > s->sz_arg) s->sz_arg = a;
+        if (r > s->sz_res) s->sz_res = r;
+        if (iw > s->sz_iw) s->sz_iw = iw;
+        if (w > s->sz_w) s->sz_w = w;
     }
     {
         const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
         const int *sph = s->m.hess.sparsity_out(0);
         const int *spc = s->m.path_jac.sparsity_out(0), *spch = s->m.path_hess.sparsity_out(0);
-        int nh = nh_nnz(sph), nh0 = 0, c;
+        int nh = nh_nnz(sph), nh0 = 0, c, ntmp;
         for (c = nx; c < sph[1]; ++c) nh0 += sph[3 + c] - sph[2 + c];
         s->nnz_jac = H * (nh_nnz(spu) + nx) + (H - 1) * nh_nnz(spx) + (nc > 0 ? H * nh_nnz(spc) : 0);
         s->nnz_hess = (H - 1) * nh + nh0 + (nc > 0 ? H * nh_nnz(spch) : 0);
@@ -198,32 +219,90 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
         if (s->m.nd > ntmp) ntmp = s->m.nd;
         if (nx * nx > ntmp) ntmp = nx * nx;
         if (2 * nx + s->m.nu > ntmp) ntmp = 2 * nx + s->m.nu;
+        s->ntmp = ntmp;
     }
     s->nb = s->m.nu + nx;
     s->n = H * s->nb;
     s->ncon = H * (nx + nc);
-#define NH_ALLOC(p, cnt) if (((p) = calloc((size_t)(cnt), sizeof(*(p)))) == NULL) goto fail
-    NH_ALLOC(s->arg, sz_arg); NH_ALLOC(s->res, sz_res); NH_ALLOC(s->iw, sz_iw);
-    NH_ALLOC(s->cw, sz_w); NH_ALLOC(s->tmp, ntmp); NH_ALLOC(s->tmp2, ntmp);
-    NH_ALLOC(s->w, s->n); NH_ALLOC(s->mg, s->ncon); NH_ALLOC(s->ml, s->n); NH_ALLOC(s->mu, s->n);
-    NH_ALLOC(s->gw, s->n); NH_ALLOC(s->gmg, s->ncon); NH_ALLOC(s->gml, s->n); NH_ALLOC(s->gmu, s->n);
-    NH_ALLOC(s->sw, s->n);
-    NH_ALLOC(s->pw, s->n); NH_ALLOC(s->pmg, s->ncon); NH_ALLOC(s->pml, s->n); NH_ALLOC(s->pmu, s->n);
-    NH_ALLOC(s->bw, s->n); NH_ALLOC(s->bmg, s->ncon); NH_ALLOC(s->bml, s->n); NH_ALLOC(s->bmu, s->n);
-    NH_ALLOC(s->xl, s->n); NH_ALLOC(s->xu, s->n); NH_ALLOC(s->gl, s->ncon); NH_ALLOC(s->gu, s->ncon);
-    NH_ALLOC(s->x0, nx); NH_ALLOC(s->xi0, nx); NH_ALLOC(s->p, nx + 1); NH_ALLOC(s->aux, 2 * nx);
-#undef NH_ALLOC
+}
+
+/* every array of the handle, from the arena (a counting arena leaves them NULL) */
+static void nh_carve(nh_solver *s, nh_arena *a)
+{
+    int nx = s->m.nx;
+#define NH_TAKE(p, cnt) (p) = nh_take(a, (size_t)(cnt), sizeof(*(p)))
+    NH_TAKE(s->arg, s->sz_arg); NH_TAKE(s->res, s->sz_res); NH_TAKE(s->iw, s->sz_iw);
+    NH_TAKE(s->cw, s->sz_w); NH_TAKE(s->tmp, s->ntmp); NH_TAKE(s->tmp2, s->ntmp);
+    NH_TAKE(s->w, s->n); NH_TAKE(s->mg, s->ncon); NH_TAKE(s->ml, s->n); NH_TAKE(s->mu, s->n);
+    NH_TAKE(s->gw, s->n); NH_TAKE(s->gmg, s->ncon); NH_TAKE(s->gml, s->n); NH_TAKE(s->gmu, s->n);
+    NH_TAKE(s->sw, s->n);
+    NH_TAKE(s->pw, s->n); NH_TAKE(s->pmg, s->ncon); NH_TAKE(s->pml, s->n); NH_TAKE(s->pmu, s->n);
+    NH_TAKE(s->bw, s->n); NH_TAKE(s->bmg, s->ncon); NH_TAKE(s->bml, s->n); NH_TAKE(s->bmu, s->n);
+    NH_TAKE(s->xl, s->n); NH_TAKE(s->xu, s->n); NH_TAKE(s->gl, s->ncon); NH_TAKE(s->gu, s->ncon);
+    NH_TAKE(s->x0, nx); NH_TAKE(s->xi0, nx); NH_TAKE(s->p, nx + 1); NH_TAKE(s->aux, 2 * nx);
+#undef NH_TAKE
+}
+
+/* bytes nh_create_in needs for this model (any alignment of the caller's block) */
+static size_t nh_work_size(const nh_model *model)
+{
+    nh_solver s0;
+    nh_arena a = {NULL, 0, 0, 0};
+    memset(&s0, 0, sizeof s0);
+    s0.m = *model;
+    nh_dims(&s0);
+    nh_take(&a, 1, sizeof(nh_solver));
+    nh_carve(&s0, &a);
+    nh_take(&a, 1, nhb_work_size(&s0));
+    return a.used + NH_ALIGN;
+}
+
+/* the handle inside the caller's block mem[bytes] (>= nh_work_size); NULL if too small */
+static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, void *mem, size_t bytes)
+{
+    nh_arena a;
+    nh_solver *s;
+    size_t adj;
+    int nx;
+    if (mem == NULL || bytes < NH_ALIGN) return NULL;
+    adj = (size_t)((NH_ALIGN - (uintptr_t)mem % NH_ALIGN) % NH_ALIGN);
+    a.base = (unsigned char *)mem + adj;
+    a.size = bytes - adj;
+    a.used = 0;
+    a.failed = 0;
+    s = (nh_solver *)nh_take(&a, 1, sizeof(nh_solver));
+    if (s == NULL) return NULL;
+    s->m = *model;
+    s->opt = *opt;
+    nh_dims(s);
+    nh_carve(s, &a);
+    if (a.failed) return NULL;
+    nx = s->m.nx;
     s->d = s->p;
     memcpy(s->d, s->m.setpoint, (size_t)nx * sizeof(double));
     s->rho = s->p[nx] = 1.0;
     s->rho_prev = 1.0;
     nh_scale_bounds(s);
-    if (!nhb_create(s)) goto fail;
+    if (!nhb_create(s, &a)) {
+        nhb_destroy(s);
+        return NULL;
+    }
     s->det_nominal = fabs(nh_regularity(s, s->d));
     return s;
-fail:
-    nh_destroy(s);
-    return NULL;
+}
+
+/* allocates the handle's block once (the only malloc of the runtime) */
+static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
+{
+    size_t bytes = nh_work_size(model);
+    void *mem = malloc(bytes);
+    nh_solver *s = mem ? nh_create_in(model, opt, mem, bytes) : NULL;
+    if (s == NULL) {
+        free(mem);
+        return NULL;
+    }
+    s->owned = mem;
+    return s;
 }
 
 /* ---------------------------------------------------------------------- setpoint, domain */
