@@ -175,6 +175,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     s->timed_out = 0;
     st = nhr_solve(ws, &pr, s->x0, &o, &info);
     s->iters = info.iterations;
+    s->kkt = info.kkt;          /* nh_riccati's scaled KKT error */
     *obj = info.obj;
     for (k = 0; k < H; ++k) {
         memcpy(s->w + k * nb, u + k * nu, (size_t)nu * sizeof(double));
