@@ -6,7 +6,8 @@ OUTDIR/
   <name>_demo.c       pure-C closed-loop simulation
   nhmpc_runtime.c/.h  copied from c_runtime/
   Makefile            `make` -> lib<name>.a, lib<name>.so, <name>_demo
-  controller.json     name, dims, bounds, setpoint, dt, H, G(x) as strings (for Python)
+  controller.json     name, dims, bounds, setpoint, dt, H, G(x) as strings, and the C
+                      interface (cffi declarations, statuses, errors, options; interface.py)
 
 Output is deterministic: no timestamps, no absolute paths.
 """
@@ -22,6 +23,7 @@ from pathlib import Path
 import casadi as ca
 import jinja2
 
+from . import interface
 from .ocp import stage_functions
 
 RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h")
@@ -70,6 +72,7 @@ def generate(spec, cost, outdir) -> None:
         input_exponents=[_c(float(v)) for v in cost.input_exponents],
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
         xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
+        **interface.template_context(name),   # statuses, errors, options, stats, functions
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -86,6 +89,8 @@ def generate(spec, cost, outdir) -> None:
         cost_type=cost.type, runtime_setpoint=spec.runtime_setpoint,
         drawing=None if spec.drawing is None else dataclasses.asdict(spec.drawing),
         G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
+        # the same tables that filled <name>.h: controller.py declares the C API from this
+        interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u),
     )
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
 

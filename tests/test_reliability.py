@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nhmpc_codegen.controller import OPTION_NAMES, Controller
+from nhmpc_codegen.controller import Controller
 
 from test_closed_loop import MAX_TIME, build, built, design_cost, make_spec  # noqa: F401
 
@@ -37,21 +37,6 @@ VALGRIND_STEPS = int(os.environ.get("NHMPC_VALGRIND_STEPS", "40"))
 
 
 # ------------------------------------------------------------------------ helpers
-def set_options(c: Controller, **changes) -> None:
-    """<name>_set_options on a live Controller (declared on its own cffi instance)."""
-    n, ffi = c.name, c._ffi
-    if not getattr(c, "_set_options_declared", False):
-        ffi.cdef(f"int {n}_set_options({n}_handle *h, const {n}_options *opt);")
-        c._set_options_declared = True
-    opt = ffi.new(f"{n}_options *")
-    for k in OPTION_NAMES:
-        setattr(opt, k, c.options[k])
-    for k, v in changes.items():
-        setattr(opt, k, v)
-    assert getattr(c._lib, f"{n}_set_options")(c._h, opt) == 0
-    c.options = {k: getattr(opt, k) for k in OPTION_NAMES}
-
-
 def assert_in_bounds(c: Controller, u) -> None:
     assert np.all(np.isfinite(u)), u
     assert np.all(u >= c.bounds[:, 0]) and np.all(u <= c.bounds[:, 1]), (u, c.bounds)
@@ -124,8 +109,9 @@ static int null_checks(void)
     ok = ok && kinematic_car_solve(h, x, NULL, NULL) == KINEMATIC_CAR_STATUS_INVALID_INPUT;
     kinematic_car_default_options(&o);
     o.max_iter = 0;
-    ok = ok && kinematic_car_set_options(h, &o) == -1;
-    ok = ok && kinematic_car_set_options(NULL, NULL) == -1;
+    ok = ok && kinematic_car_set_options(h, &o) == KINEMATIC_CAR_ERROR_INVALID_OPTIONS;
+    ok = ok && kinematic_car_set_options(NULL, NULL) == KINEMATIC_CAR_ERROR_NULL_HANDLE;
+    ok = ok && kinematic_car_set_options(h, NULL) == KINEMATIC_CAR_ERROR_NONE;
     ok = ok && kinematic_car_create(&o) == NULL;
     kinematic_car_destroy(h);
     kinematic_car_destroy(NULL);
@@ -237,7 +223,7 @@ def test_invalid_state_safe_and_warm_start_kept(built):
         x2 = c.plant_step(x1, r1[0])
         same_result(c.solve(x2), ref.solve(x2))
         # |x_i| = 1e6 exactly is still a state (no rejection at the limit)
-        set_options(c, max_iter=2)
+        c.set_options(max_iter=2)
         assert c.solve([1e6, 0, 0, -1e6])[1].status != STATUS_INVALID
 
 
@@ -261,7 +247,7 @@ def test_max_iter_fallback_after_good_solve(built):
         assert st0.status in (STATUS_OK, STATUS_ACCEPTABLE) and not st0.fallback
         prev_plan = st0.plan_u.copy()
         x1 = c.plant_step(CAR_X0, u0)
-        set_options(c, max_iter=1)
+        c.set_options(max_iter=1)
         u1, st1 = c.solve(x1)
         assert st1.status == STATUS_MAX_ITER and st1.status_name == "max_iter"
         assert st1.fallback and st1.iterations == 1
@@ -274,7 +260,7 @@ def test_max_iter_fallback_after_good_solve(built):
         u2, st2 = c.solve(c.plant_step(x1, u1))
         assert st2.status == STATUS_MAX_ITER and st2.fallback
         assert u2.tobytes() == np.clip(prev_plan[2], c.bounds[:, 0], c.bounds[:, 1]).tobytes()
-        set_options(c, max_iter=500)
+        c.set_options(max_iter=500)
         _, st3 = c.solve(c.plant_step(x1, u1))
         assert st3.status in (STATUS_OK, STATUS_ACCEPTABLE) and not st3.fallback
 
@@ -311,7 +297,7 @@ def test_deadline_after_warm_start(built):
     """A tight deadline set on a warmed-up controller: timeout + shifted plan, bounded."""
     with Controller(built("two_trailers"), max_time=MAX_TIME) as c:
         u0, st0 = c.solve(TRAILERS_X0)
-        set_options(c, max_time=1e-9)
+        c.set_options(max_time=1e-9)
         u1, st1 = c.solve(c.plant_step(TRAILERS_X0, u0))
         assert st1.status == STATUS_TIMEOUT and st1.fallback
         expect = np.clip(st0.plan_u[1], c.bounds[:, 0], c.bounds[:, 1])
@@ -328,7 +314,7 @@ def test_inputs_always_within_bounds(built):
             settings = [dict(max_iter=1), dict(max_iter=2), dict(max_iter=3),
                         dict(max_iter=500, max_time=0.02), dict(max_iter=500, max_time=1e-6)]
             for k in range(40):
-                set_options(c, **settings[k % len(settings)])
+                c.set_options(**settings[k % len(settings)])
                 x = rng.uniform(-3, 3, c.nx) * (10.0 ** rng.integers(-6, 4))
                 if k % 7 == 3:
                     x[rng.integers(c.nx)] = INVALID[k % len(INVALID)]

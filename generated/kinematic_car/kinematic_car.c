@@ -18,6 +18,16 @@ static const double kinematic_car_f_[KINEMATIC_CAR_NU] = { 12.0, 12.0 };
 
 #define KINEMATIC_CAR_FN(f) { f, f##_work, f##_sparsity_out }
 
+/* the statuses of kinematic_car.h are the runtime's codes (compile-time check) */
+typedef char kinematic_car_statuses_match_runtime_[(1
+    && KINEMATIC_CAR_STATUS_OK == NH_OK
+    && KINEMATIC_CAR_STATUS_ACCEPTABLE == NH_ACCEPTABLE
+    && KINEMATIC_CAR_STATUS_MAX_ITER == NH_MAX_ITER
+    && KINEMATIC_CAR_STATUS_TIMEOUT == NH_TIMEOUT
+    && KINEMATIC_CAR_STATUS_SOLVER_FAILURE == NH_SOLVER_FAILURE
+    && KINEMATIC_CAR_STATUS_INVALID_INPUT == NH_INVALID_INPUT
+    && KINEMATIC_CAR_STATUS_INVALID_SETPOINT == NH_INVALID_SETPOINT) ? 1 : -1];
+
 void kinematic_car_default_options(kinematic_car_options *opt)
 {
     if (opt == NULL) return;
@@ -105,9 +115,10 @@ void kinematic_car_reset(kinematic_car_handle *h)
 int kinematic_car_set_options(kinematic_car_handle *h, const kinematic_car_options *opt)
 {
     nh_options no;
-    if (h == NULL || !kinematic_car_nh_options_(opt, &no)) return -1;
+    if (h == NULL) return KINEMATIC_CAR_ERROR_NULL_HANDLE;
+    if (!kinematic_car_nh_options_(opt, &no)) return KINEMATIC_CAR_ERROR_INVALID_OPTIONS;
     nh_set_options(h->s, &no);
-    return 0;
+    return KINEMATIC_CAR_ERROR_NONE;
 }
 
 void kinematic_car_destroy(kinematic_car_handle *h)
@@ -119,10 +130,16 @@ void kinematic_car_destroy(kinematic_car_handle *h)
 
 const char *kinematic_car_status_name(int status)
 {
-    static const char *const names[] = {"ok", "acceptable", "max_iter", "timeout",
-                                         "solver_failure", "invalid_input", "no_memory",
-                                         "invalid_setpoint"};
-    return status >= 0 && status <= 7 ? names[status] : "unknown";
+    switch (status) {
+    case KINEMATIC_CAR_STATUS_OK: return "ok";
+    case KINEMATIC_CAR_STATUS_ACCEPTABLE: return "acceptable";
+    case KINEMATIC_CAR_STATUS_MAX_ITER: return "max_iter";
+    case KINEMATIC_CAR_STATUS_TIMEOUT: return "timeout";
+    case KINEMATIC_CAR_STATUS_SOLVER_FAILURE: return "solver_failure";
+    case KINEMATIC_CAR_STATUS_INVALID_INPUT: return "invalid_input";
+    case KINEMATIC_CAR_STATUS_INVALID_SETPOINT: return "invalid_setpoint";
+    default: return "unknown";
+    }
 }
 
 void kinematic_car_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next)

@@ -28,58 +28,72 @@ extern "C" {
  * second input, clipped; stats.plan_* report the shifted plan, which stays the warm start
  * (no previous plan: u = 0 clipped, a stand-still plan is reported and Ipopt's last iterate
  * becomes the warm start).  Status 5 keeps the warm start. */
-#define KINEMATIC_CAR_STATUS_OK 0             /* converged to tol */
-#define KINEMATIC_CAR_STATUS_ACCEPTABLE 1     /* converged to the acceptable level */
-#define KINEMATIC_CAR_STATUS_MAX_ITER 2       /* max_iter hit: fallback */
-#define KINEMATIC_CAR_STATUS_TIMEOUT 3        /* max_time exceeded (checked once per iteration): fallback */
-#define KINEMATIC_CAR_STATUS_SOLVER_FAILURE 4 /* any other Ipopt failure: fallback */
-#define KINEMATIC_CAR_STATUS_INVALID_INPUT 5  /* NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u):
-                                            * u = 0 (clipped), Ipopt not called */
-#define KINEMATIC_CAR_STATUS_INVALID_SETPOINT 7 /* kinematic_car_set_setpoint: d not finite, not a regular
-                                            * point, or != SETPOINT of a fixed-setpoint controller */
+#define KINEMATIC_CAR_STATUS_OK 0               /* converged to tol */
+#define KINEMATIC_CAR_STATUS_ACCEPTABLE 1       /* converged to the acceptable level */
+#define KINEMATIC_CAR_STATUS_MAX_ITER 2         /* max_iter hit: fallback */
+#define KINEMATIC_CAR_STATUS_TIMEOUT 3          /* max_time exceeded (checked once per
+                                                 * iteration): fallback */
+#define KINEMATIC_CAR_STATUS_SOLVER_FAILURE 4   /* any other Ipopt failure: fallback */
+#define KINEMATIC_CAR_STATUS_INVALID_INPUT 5    /* NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL
+                                                 * h/x/u): u = 0 (clipped), Ipopt not called */
+#define KINEMATIC_CAR_STATUS_INVALID_SETPOINT 7 /* kinematic_car_set_setpoint: d not finite, not
+                                                 * a regular point, or != SETPOINT of a
+                                                 * fixed-setpoint controller */
 #define KINEMATIC_CAR_MAX_ABS_STATE 1e6
 
+/* API errors, returned by kinematic_car_set_options (never by kinematic_car_solve) */
+#define KINEMATIC_CAR_ERROR_NONE 0            /* success */
+#define KINEMATIC_CAR_ERROR_INVALID_OPTIONS 1 /* max_iter <= 0, tol <= 0 or max_time <= 0 */
+#define KINEMATIC_CAR_ERROR_NULL_HANDLE 2     /* h == NULL */
+
 typedef struct {
-    int max_iter;            /* Ipopt iteration cap per solve */
-    double tol;              /* Ipopt tol (objective normalized by l(x0,0)*H*dt) */
-    double max_time;         /* wall-clock deadline per solve, seconds */
-    int print_level;         /* Ipopt print level (0 = silent) */
-    int zero_initial_guess;  /* 1: first solve starts from u = 0 and never retries */
+    int max_iter;           /* Ipopt iteration cap per solve */
+    double tol;             /* Ipopt tol (objective normalized by l(x0,0)*H*dt) */
+    double max_time;        /* wall-clock deadline per solve, seconds */
+    int print_level;        /* Ipopt print level (0 = silent) */
+    int zero_initial_guess; /* 1: first solve starts from u = 0 and never retries */
 } kinematic_car_options;
 
 typedef struct {
-    int status;              /* KINEMATIC_CAR_STATUS_* */
-    int fallback;            /* 1 if the returned input is the fallback */
-    int iterations;          /* Ipopt iterations (all attempts) */
-    double solve_ms;         /* wall-clock time of the call */
-    double value;            /* unscaled optimal cost sum_k l(x_k,u_k) dt (value function) */
-    double plan_u[KINEMATIC_CAR_H * KINEMATIC_CAR_NU];        /* predicted inputs, row-major H x NU */
-    double plan_x[(KINEMATIC_CAR_H + 1) * KINEMATIC_CAR_NX];  /* predicted states, (H+1) x NX, row 0 = x */
-    double setpoint[KINEMATIC_CAR_NX];                    /* the setpoint d this solve steered to */
+    int status;                                              /* KINEMATIC_CAR_STATUS_* */
+    int fallback;                                            /* 1 if the returned input is the
+                                                              * fallback */
+    int iterations;                                          /* Ipopt iterations (all attempts) */
+    double solve_ms;                                         /* wall-clock time of the call */
+    double value;                                            /* unscaled optimal cost sum_k
+                                                              * l(x_k,u_k) dt (value function) */
+    double plan_u[KINEMATIC_CAR_H * KINEMATIC_CAR_NU];       /* predicted inputs, row-major H x
+                                                              * NU */
+    double plan_x[(KINEMATIC_CAR_H + 1) * KINEMATIC_CAR_NX]; /* predicted states, (H+1) x NX, row
+                                                              * 0 = x */
+    double setpoint[KINEMATIC_CAR_NX];                       /* the setpoint d this solve steered
+                                                              * to */
 } kinematic_car_stats;
 
 typedef struct kinematic_car_handle kinematic_car_handle;
 
 /* defaults from the vehicle spec */
 void kinematic_car_default_options(kinematic_car_options *opt);
-/* allocates the solver once; opt == NULL -> defaults; returns NULL on failure */
+/* allocates the solver once; opt == NULL -> defaults; returns NULL on failure (invalid
+ * options or out of memory) */
 kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt);
 /* one MPC step from the measured state x[NX]; writes u[NU] (always within the bounds);
- * stats may be NULL; returns the status */
+ * stats may be NULL; returns the status (KINEMATIC_CAR_STATUS_*) */
 int kinematic_car_solve(kinematic_car_handle *h, const double *x, double *u, kinematic_car_stats *stats);
 /* forget the warm start (next solve starts cold) */
 void kinematic_car_reset(kinematic_car_handle *h);
-/* options for the next solves (warm start kept); returns 0, or -1 if invalid (unchanged) */
+/* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns
+ * KINEMATIC_CAR_ERROR_NONE, or KINEMATIC_CAR_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged) */
 int kinematic_car_set_options(kinematic_car_handle *h, const kinematic_car_options *opt);
 void kinematic_car_destroy(kinematic_car_handle *h);
 /* change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or
- * STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point
+ * KINEMATIC_CAR_STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point
  * (|det A^T(d)| >= 1e-6 |det A^T(SETPOINT)|, see design.json "regular_if"); a controller
  * generated for a fixed setpoint accepts only that one. */
 int kinematic_car_set_setpoint(kinematic_car_handle *h, const double *d);
 /* the current setpoint -> d[NX] */
 void kinematic_car_get_setpoint(const kinematic_car_handle *h, double *d);
-/* human-readable status name */
+/* human-readable status name ("unknown" for a code that is not a status) */
 const char *kinematic_car_status_name(int status);
 /* RK4 with 'substeps' steps on x' = G(x) u over dt (reference plant) */
 void kinematic_car_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next);

@@ -18,6 +18,16 @@ static const double one_trailer_f_[ONE_TRAILER_NU] = { 12.0, 12.0 };
 
 #define ONE_TRAILER_FN(f) { f, f##_work, f##_sparsity_out }
 
+/* the statuses of one_trailer.h are the runtime's codes (compile-time check) */
+typedef char one_trailer_statuses_match_runtime_[(1
+    && ONE_TRAILER_STATUS_OK == NH_OK
+    && ONE_TRAILER_STATUS_ACCEPTABLE == NH_ACCEPTABLE
+    && ONE_TRAILER_STATUS_MAX_ITER == NH_MAX_ITER
+    && ONE_TRAILER_STATUS_TIMEOUT == NH_TIMEOUT
+    && ONE_TRAILER_STATUS_SOLVER_FAILURE == NH_SOLVER_FAILURE
+    && ONE_TRAILER_STATUS_INVALID_INPUT == NH_INVALID_INPUT
+    && ONE_TRAILER_STATUS_INVALID_SETPOINT == NH_INVALID_SETPOINT) ? 1 : -1];
+
 void one_trailer_default_options(one_trailer_options *opt)
 {
     if (opt == NULL) return;
@@ -105,9 +115,10 @@ void one_trailer_reset(one_trailer_handle *h)
 int one_trailer_set_options(one_trailer_handle *h, const one_trailer_options *opt)
 {
     nh_options no;
-    if (h == NULL || !one_trailer_nh_options_(opt, &no)) return -1;
+    if (h == NULL) return ONE_TRAILER_ERROR_NULL_HANDLE;
+    if (!one_trailer_nh_options_(opt, &no)) return ONE_TRAILER_ERROR_INVALID_OPTIONS;
     nh_set_options(h->s, &no);
-    return 0;
+    return ONE_TRAILER_ERROR_NONE;
 }
 
 void one_trailer_destroy(one_trailer_handle *h)
@@ -119,10 +130,16 @@ void one_trailer_destroy(one_trailer_handle *h)
 
 const char *one_trailer_status_name(int status)
 {
-    static const char *const names[] = {"ok", "acceptable", "max_iter", "timeout",
-                                         "solver_failure", "invalid_input", "no_memory",
-                                         "invalid_setpoint"};
-    return status >= 0 && status <= 7 ? names[status] : "unknown";
+    switch (status) {
+    case ONE_TRAILER_STATUS_OK: return "ok";
+    case ONE_TRAILER_STATUS_ACCEPTABLE: return "acceptable";
+    case ONE_TRAILER_STATUS_MAX_ITER: return "max_iter";
+    case ONE_TRAILER_STATUS_TIMEOUT: return "timeout";
+    case ONE_TRAILER_STATUS_SOLVER_FAILURE: return "solver_failure";
+    case ONE_TRAILER_STATUS_INVALID_INPUT: return "invalid_input";
+    case ONE_TRAILER_STATUS_INVALID_SETPOINT: return "invalid_setpoint";
+    default: return "unknown";
+    }
 }
 
 void one_trailer_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next)

@@ -28,58 +28,70 @@ extern "C" {
  * second input, clipped; stats.plan_* report the shifted plan, which stays the warm start
  * (no previous plan: u = 0 clipped, a stand-still plan is reported and Ipopt's last iterate
  * becomes the warm start).  Status 5 keeps the warm start. */
-#define ONE_TRAILER_STATUS_OK 0             /* converged to tol */
-#define ONE_TRAILER_STATUS_ACCEPTABLE 1     /* converged to the acceptable level */
-#define ONE_TRAILER_STATUS_MAX_ITER 2       /* max_iter hit: fallback */
-#define ONE_TRAILER_STATUS_TIMEOUT 3        /* max_time exceeded (checked once per iteration): fallback */
-#define ONE_TRAILER_STATUS_SOLVER_FAILURE 4 /* any other Ipopt failure: fallback */
-#define ONE_TRAILER_STATUS_INVALID_INPUT 5  /* NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u):
-                                            * u = 0 (clipped), Ipopt not called */
-#define ONE_TRAILER_STATUS_INVALID_SETPOINT 7 /* one_trailer_set_setpoint: d not finite, not a regular
-                                            * point, or != SETPOINT of a fixed-setpoint controller */
+#define ONE_TRAILER_STATUS_OK 0               /* converged to tol */
+#define ONE_TRAILER_STATUS_ACCEPTABLE 1       /* converged to the acceptable level */
+#define ONE_TRAILER_STATUS_MAX_ITER 2         /* max_iter hit: fallback */
+#define ONE_TRAILER_STATUS_TIMEOUT 3          /* max_time exceeded (checked once per iteration):
+                                               * fallback */
+#define ONE_TRAILER_STATUS_SOLVER_FAILURE 4   /* any other Ipopt failure: fallback */
+#define ONE_TRAILER_STATUS_INVALID_INPUT 5    /* NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL
+                                               * h/x/u): u = 0 (clipped), Ipopt not called */
+#define ONE_TRAILER_STATUS_INVALID_SETPOINT 7 /* one_trailer_set_setpoint: d not finite, not a
+                                               * regular point, or != SETPOINT of a
+                                               * fixed-setpoint controller */
 #define ONE_TRAILER_MAX_ABS_STATE 1e6
 
+/* API errors, returned by one_trailer_set_options (never by one_trailer_solve) */
+#define ONE_TRAILER_ERROR_NONE 0            /* success */
+#define ONE_TRAILER_ERROR_INVALID_OPTIONS 1 /* max_iter <= 0, tol <= 0 or max_time <= 0 */
+#define ONE_TRAILER_ERROR_NULL_HANDLE 2     /* h == NULL */
+
 typedef struct {
-    int max_iter;            /* Ipopt iteration cap per solve */
-    double tol;              /* Ipopt tol (objective normalized by l(x0,0)*H*dt) */
-    double max_time;         /* wall-clock deadline per solve, seconds */
-    int print_level;         /* Ipopt print level (0 = silent) */
-    int zero_initial_guess;  /* 1: first solve starts from u = 0 and never retries */
+    int max_iter;           /* Ipopt iteration cap per solve */
+    double tol;             /* Ipopt tol (objective normalized by l(x0,0)*H*dt) */
+    double max_time;        /* wall-clock deadline per solve, seconds */
+    int print_level;        /* Ipopt print level (0 = silent) */
+    int zero_initial_guess; /* 1: first solve starts from u = 0 and never retries */
 } one_trailer_options;
 
 typedef struct {
-    int status;              /* ONE_TRAILER_STATUS_* */
-    int fallback;            /* 1 if the returned input is the fallback */
-    int iterations;          /* Ipopt iterations (all attempts) */
-    double solve_ms;         /* wall-clock time of the call */
-    double value;            /* unscaled optimal cost sum_k l(x_k,u_k) dt (value function) */
-    double plan_u[ONE_TRAILER_H * ONE_TRAILER_NU];        /* predicted inputs, row-major H x NU */
-    double plan_x[(ONE_TRAILER_H + 1) * ONE_TRAILER_NX];  /* predicted states, (H+1) x NX, row 0 = x */
-    double setpoint[ONE_TRAILER_NX];                    /* the setpoint d this solve steered to */
+    int status;                                          /* ONE_TRAILER_STATUS_* */
+    int fallback;                                        /* 1 if the returned input is the
+                                                          * fallback */
+    int iterations;                                      /* Ipopt iterations (all attempts) */
+    double solve_ms;                                     /* wall-clock time of the call */
+    double value;                                        /* unscaled optimal cost sum_k
+                                                          * l(x_k,u_k) dt (value function) */
+    double plan_u[ONE_TRAILER_H * ONE_TRAILER_NU];       /* predicted inputs, row-major H x NU */
+    double plan_x[(ONE_TRAILER_H + 1) * ONE_TRAILER_NX]; /* predicted states, (H+1) x NX, row 0 =
+                                                          * x */
+    double setpoint[ONE_TRAILER_NX];                     /* the setpoint d this solve steered to */
 } one_trailer_stats;
 
 typedef struct one_trailer_handle one_trailer_handle;
 
 /* defaults from the vehicle spec */
 void one_trailer_default_options(one_trailer_options *opt);
-/* allocates the solver once; opt == NULL -> defaults; returns NULL on failure */
+/* allocates the solver once; opt == NULL -> defaults; returns NULL on failure (invalid
+ * options or out of memory) */
 one_trailer_handle *one_trailer_create(const one_trailer_options *opt);
 /* one MPC step from the measured state x[NX]; writes u[NU] (always within the bounds);
- * stats may be NULL; returns the status */
+ * stats may be NULL; returns the status (ONE_TRAILER_STATUS_*) */
 int one_trailer_solve(one_trailer_handle *h, const double *x, double *u, one_trailer_stats *stats);
 /* forget the warm start (next solve starts cold) */
 void one_trailer_reset(one_trailer_handle *h);
-/* options for the next solves (warm start kept); returns 0, or -1 if invalid (unchanged) */
+/* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns
+ * ONE_TRAILER_ERROR_NONE, or ONE_TRAILER_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged) */
 int one_trailer_set_options(one_trailer_handle *h, const one_trailer_options *opt);
 void one_trailer_destroy(one_trailer_handle *h);
 /* change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or
- * STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point
+ * ONE_TRAILER_STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point
  * (|det A^T(d)| >= 1e-6 |det A^T(SETPOINT)|, see design.json "regular_if"); a controller
  * generated for a fixed setpoint accepts only that one. */
 int one_trailer_set_setpoint(one_trailer_handle *h, const double *d);
 /* the current setpoint -> d[NX] */
 void one_trailer_get_setpoint(const one_trailer_handle *h, double *d);
-/* human-readable status name */
+/* human-readable status name ("unknown" for a code that is not a status) */
 const char *one_trailer_status_name(int status);
 /* RK4 with 'substeps' steps on x' = G(x) u over dt (reference plant) */
 void one_trailer_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next);

@@ -18,6 +18,16 @@ static const double two_trailers_f_[TWO_TRAILERS_NU] = { 12.0, 12.0 };
 
 #define TWO_TRAILERS_FN(f) { f, f##_work, f##_sparsity_out }
 
+/* the statuses of two_trailers.h are the runtime's codes (compile-time check) */
+typedef char two_trailers_statuses_match_runtime_[(1
+    && TWO_TRAILERS_STATUS_OK == NH_OK
+    && TWO_TRAILERS_STATUS_ACCEPTABLE == NH_ACCEPTABLE
+    && TWO_TRAILERS_STATUS_MAX_ITER == NH_MAX_ITER
+    && TWO_TRAILERS_STATUS_TIMEOUT == NH_TIMEOUT
+    && TWO_TRAILERS_STATUS_SOLVER_FAILURE == NH_SOLVER_FAILURE
+    && TWO_TRAILERS_STATUS_INVALID_INPUT == NH_INVALID_INPUT
+    && TWO_TRAILERS_STATUS_INVALID_SETPOINT == NH_INVALID_SETPOINT) ? 1 : -1];
+
 void two_trailers_default_options(two_trailers_options *opt)
 {
     if (opt == NULL) return;
@@ -105,9 +115,10 @@ void two_trailers_reset(two_trailers_handle *h)
 int two_trailers_set_options(two_trailers_handle *h, const two_trailers_options *opt)
 {
     nh_options no;
-    if (h == NULL || !two_trailers_nh_options_(opt, &no)) return -1;
+    if (h == NULL) return TWO_TRAILERS_ERROR_NULL_HANDLE;
+    if (!two_trailers_nh_options_(opt, &no)) return TWO_TRAILERS_ERROR_INVALID_OPTIONS;
     nh_set_options(h->s, &no);
-    return 0;
+    return TWO_TRAILERS_ERROR_NONE;
 }
 
 void two_trailers_destroy(two_trailers_handle *h)
@@ -119,10 +130,16 @@ void two_trailers_destroy(two_trailers_handle *h)
 
 const char *two_trailers_status_name(int status)
 {
-    static const char *const names[] = {"ok", "acceptable", "max_iter", "timeout",
-                                         "solver_failure", "invalid_input", "no_memory",
-                                         "invalid_setpoint"};
-    return status >= 0 && status <= 7 ? names[status] : "unknown";
+    switch (status) {
+    case TWO_TRAILERS_STATUS_OK: return "ok";
+    case TWO_TRAILERS_STATUS_ACCEPTABLE: return "acceptable";
+    case TWO_TRAILERS_STATUS_MAX_ITER: return "max_iter";
+    case TWO_TRAILERS_STATUS_TIMEOUT: return "timeout";
+    case TWO_TRAILERS_STATUS_SOLVER_FAILURE: return "solver_failure";
+    case TWO_TRAILERS_STATUS_INVALID_INPUT: return "invalid_input";
+    case TWO_TRAILERS_STATUS_INVALID_SETPOINT: return "invalid_setpoint";
+    default: return "unknown";
+    }
 }
 
 void two_trailers_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next)

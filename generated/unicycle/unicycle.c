@@ -18,6 +18,16 @@ static const double unicycle_f_[UNICYCLE_NU] = { 4.0, 4.0 };
 
 #define UNICYCLE_FN(f) { f, f##_work, f##_sparsity_out }
 
+/* the statuses of unicycle.h are the runtime's codes (compile-time check) */
+typedef char unicycle_statuses_match_runtime_[(1
+    && UNICYCLE_STATUS_OK == NH_OK
+    && UNICYCLE_STATUS_ACCEPTABLE == NH_ACCEPTABLE
+    && UNICYCLE_STATUS_MAX_ITER == NH_MAX_ITER
+    && UNICYCLE_STATUS_TIMEOUT == NH_TIMEOUT
+    && UNICYCLE_STATUS_SOLVER_FAILURE == NH_SOLVER_FAILURE
+    && UNICYCLE_STATUS_INVALID_INPUT == NH_INVALID_INPUT
+    && UNICYCLE_STATUS_INVALID_SETPOINT == NH_INVALID_SETPOINT) ? 1 : -1];
+
 void unicycle_default_options(unicycle_options *opt)
 {
     if (opt == NULL) return;
@@ -105,9 +115,10 @@ void unicycle_reset(unicycle_handle *h)
 int unicycle_set_options(unicycle_handle *h, const unicycle_options *opt)
 {
     nh_options no;
-    if (h == NULL || !unicycle_nh_options_(opt, &no)) return -1;
+    if (h == NULL) return UNICYCLE_ERROR_NULL_HANDLE;
+    if (!unicycle_nh_options_(opt, &no)) return UNICYCLE_ERROR_INVALID_OPTIONS;
     nh_set_options(h->s, &no);
-    return 0;
+    return UNICYCLE_ERROR_NONE;
 }
 
 void unicycle_destroy(unicycle_handle *h)
@@ -119,10 +130,16 @@ void unicycle_destroy(unicycle_handle *h)
 
 const char *unicycle_status_name(int status)
 {
-    static const char *const names[] = {"ok", "acceptable", "max_iter", "timeout",
-                                         "solver_failure", "invalid_input", "no_memory",
-                                         "invalid_setpoint"};
-    return status >= 0 && status <= 7 ? names[status] : "unknown";
+    switch (status) {
+    case UNICYCLE_STATUS_OK: return "ok";
+    case UNICYCLE_STATUS_ACCEPTABLE: return "acceptable";
+    case UNICYCLE_STATUS_MAX_ITER: return "max_iter";
+    case UNICYCLE_STATUS_TIMEOUT: return "timeout";
+    case UNICYCLE_STATUS_SOLVER_FAILURE: return "solver_failure";
+    case UNICYCLE_STATUS_INVALID_INPUT: return "invalid_input";
+    case UNICYCLE_STATUS_INVALID_SETPOINT: return "invalid_setpoint";
+    default: return "unknown";
+    }
 }
 
 void unicycle_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next)

@@ -28,58 +28,68 @@ extern "C" {
  * second input, clipped; stats.plan_* report the shifted plan, which stays the warm start
  * (no previous plan: u = 0 clipped, a stand-still plan is reported and Ipopt's last iterate
  * becomes the warm start).  Status 5 keeps the warm start. */
-#define UNICYCLE_STATUS_OK 0             /* converged to tol */
-#define UNICYCLE_STATUS_ACCEPTABLE 1     /* converged to the acceptable level */
-#define UNICYCLE_STATUS_MAX_ITER 2       /* max_iter hit: fallback */
-#define UNICYCLE_STATUS_TIMEOUT 3        /* max_time exceeded (checked once per iteration): fallback */
-#define UNICYCLE_STATUS_SOLVER_FAILURE 4 /* any other Ipopt failure: fallback */
-#define UNICYCLE_STATUS_INVALID_INPUT 5  /* NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u):
+#define UNICYCLE_STATUS_OK 0               /* converged to tol */
+#define UNICYCLE_STATUS_ACCEPTABLE 1       /* converged to the acceptable level */
+#define UNICYCLE_STATUS_MAX_ITER 2         /* max_iter hit: fallback */
+#define UNICYCLE_STATUS_TIMEOUT 3          /* max_time exceeded (checked once per iteration):
+                                            * fallback */
+#define UNICYCLE_STATUS_SOLVER_FAILURE 4   /* any other Ipopt failure: fallback */
+#define UNICYCLE_STATUS_INVALID_INPUT 5    /* NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u):
                                             * u = 0 (clipped), Ipopt not called */
 #define UNICYCLE_STATUS_INVALID_SETPOINT 7 /* unicycle_set_setpoint: d not finite, not a regular
-                                            * point, or != SETPOINT of a fixed-setpoint controller */
+                                            * point, or != SETPOINT of a fixed-setpoint
+                                            * controller */
 #define UNICYCLE_MAX_ABS_STATE 1e6
 
+/* API errors, returned by unicycle_set_options (never by unicycle_solve) */
+#define UNICYCLE_ERROR_NONE 0            /* success */
+#define UNICYCLE_ERROR_INVALID_OPTIONS 1 /* max_iter <= 0, tol <= 0 or max_time <= 0 */
+#define UNICYCLE_ERROR_NULL_HANDLE 2     /* h == NULL */
+
 typedef struct {
-    int max_iter;            /* Ipopt iteration cap per solve */
-    double tol;              /* Ipopt tol (objective normalized by l(x0,0)*H*dt) */
-    double max_time;         /* wall-clock deadline per solve, seconds */
-    int print_level;         /* Ipopt print level (0 = silent) */
-    int zero_initial_guess;  /* 1: first solve starts from u = 0 and never retries */
+    int max_iter;           /* Ipopt iteration cap per solve */
+    double tol;             /* Ipopt tol (objective normalized by l(x0,0)*H*dt) */
+    double max_time;        /* wall-clock deadline per solve, seconds */
+    int print_level;        /* Ipopt print level (0 = silent) */
+    int zero_initial_guess; /* 1: first solve starts from u = 0 and never retries */
 } unicycle_options;
 
 typedef struct {
-    int status;              /* UNICYCLE_STATUS_* */
-    int fallback;            /* 1 if the returned input is the fallback */
-    int iterations;          /* Ipopt iterations (all attempts) */
-    double solve_ms;         /* wall-clock time of the call */
-    double value;            /* unscaled optimal cost sum_k l(x_k,u_k) dt (value function) */
-    double plan_u[UNICYCLE_H * UNICYCLE_NU];        /* predicted inputs, row-major H x NU */
-    double plan_x[(UNICYCLE_H + 1) * UNICYCLE_NX];  /* predicted states, (H+1) x NX, row 0 = x */
-    double setpoint[UNICYCLE_NX];                    /* the setpoint d this solve steered to */
+    int status;                                    /* UNICYCLE_STATUS_* */
+    int fallback;                                  /* 1 if the returned input is the fallback */
+    int iterations;                                /* Ipopt iterations (all attempts) */
+    double solve_ms;                               /* wall-clock time of the call */
+    double value;                                  /* unscaled optimal cost sum_k l(x_k,u_k) dt
+                                                    * (value function) */
+    double plan_u[UNICYCLE_H * UNICYCLE_NU];       /* predicted inputs, row-major H x NU */
+    double plan_x[(UNICYCLE_H + 1) * UNICYCLE_NX]; /* predicted states, (H+1) x NX, row 0 = x */
+    double setpoint[UNICYCLE_NX];                  /* the setpoint d this solve steered to */
 } unicycle_stats;
 
 typedef struct unicycle_handle unicycle_handle;
 
 /* defaults from the vehicle spec */
 void unicycle_default_options(unicycle_options *opt);
-/* allocates the solver once; opt == NULL -> defaults; returns NULL on failure */
+/* allocates the solver once; opt == NULL -> defaults; returns NULL on failure (invalid
+ * options or out of memory) */
 unicycle_handle *unicycle_create(const unicycle_options *opt);
 /* one MPC step from the measured state x[NX]; writes u[NU] (always within the bounds);
- * stats may be NULL; returns the status */
+ * stats may be NULL; returns the status (UNICYCLE_STATUS_*) */
 int unicycle_solve(unicycle_handle *h, const double *x, double *u, unicycle_stats *stats);
 /* forget the warm start (next solve starts cold) */
 void unicycle_reset(unicycle_handle *h);
-/* options for the next solves (warm start kept); returns 0, or -1 if invalid (unchanged) */
+/* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns
+ * UNICYCLE_ERROR_NONE, or UNICYCLE_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged) */
 int unicycle_set_options(unicycle_handle *h, const unicycle_options *opt);
 void unicycle_destroy(unicycle_handle *h);
 /* change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or
- * STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point
+ * UNICYCLE_STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point
  * (|det A^T(d)| >= 1e-6 |det A^T(SETPOINT)|, see design.json "regular_if"); a controller
  * generated for a fixed setpoint accepts only that one. */
 int unicycle_set_setpoint(unicycle_handle *h, const double *d);
 /* the current setpoint -> d[NX] */
 void unicycle_get_setpoint(const unicycle_handle *h, double *d);
-/* human-readable status name */
+/* human-readable status name ("unknown" for a code that is not a status) */
 const char *unicycle_status_name(int status);
 /* RK4 with 'substeps' steps on x' = G(x) u over dt (reference plant) */
 void unicycle_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next);

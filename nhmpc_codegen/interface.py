@@ -1,0 +1,183 @@
+"""The C interface of a generated controller, as data: one source for <name>.h and Python.
+
+codegen.py renders these tables into OUTDIR/<name>.h (templates/vehicle.h.j2), into
+<name>_status_name (templates/vehicle.c.j2) and into the "interface" section of
+controller.json: the cffi declarations (with the struct sizes of this vehicle), the status
+and error tables and the option names.  controller.py reads only controller.json, so the
+Python side never copies the C interface by hand (tests/test_interface.py compiles a C
+program against <name>.h and compares every struct's layout with cffi's).
+
+Solve outcomes and API errors are kept apart, like OSQP's osqp_status_type and
+osqp_error_type: <name>_solve returns a STATUS (u is always usable), the functions that
+change a handle's configuration return an ERROR code (0 = none).
+"""
+from __future__ import annotations
+
+from typing import NamedTuple
+
+
+class Code(NamedTuple):
+    code: int
+    name: str
+    comment: str
+
+
+class Field(NamedTuple):
+    ctype: str
+    name: str
+    comment: str
+    dims: tuple = ()        # product of named dimensions (H, H1 = H + 1, NX, NU); () = scalar
+
+
+# returned by <name>_solve and in stats.status; <name>_set_setpoint returns 0 or
+# INVALID_SETPOINT.  Numbers are part of the ABI: never renumber, only append.
+# (6 was "no_memory", which was never returned: allocation failure is <name>_create
+# returning NULL.)  Each code equals the runtime's NH_<NAME> (checked when <name>.c compiles).
+STATUSES = (
+    Code(0, "ok", "converged to tol"),
+    Code(1, "acceptable", "converged to the acceptable level"),
+    Code(2, "max_iter", "max_iter hit: fallback"),
+    Code(3, "timeout", "max_time exceeded (checked once per iteration): fallback"),
+    Code(4, "solver_failure", "any other Ipopt failure: fallback"),
+    Code(5, "invalid_input", "NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u): "
+                             "u = 0 (clipped), Ipopt not called"),
+    Code(7, "invalid_setpoint", "{name}_set_setpoint: d not finite, not a regular point, "
+                                "or != SETPOINT of a fixed-setpoint controller"),
+)
+
+# returned by <name>_set_options (the handle is unchanged on an error)
+ERRORS = (
+    Code(0, "none", "success"),
+    Code(1, "invalid_options", "max_iter <= 0, tol <= 0 or max_time <= 0"),
+    Code(2, "null_handle", "h == NULL"),
+)
+
+OPTIONS = (
+    Field("int", "max_iter", "Ipopt iteration cap per solve"),
+    Field("double", "tol", "Ipopt tol (objective normalized by l(x0,0)*H*dt)"),
+    Field("double", "max_time", "wall-clock deadline per solve, seconds"),
+    Field("int", "print_level", "Ipopt print level (0 = silent)"),
+    Field("int", "zero_initial_guess", "1: first solve starts from u = 0 and never retries"),
+)
+
+STATS = (
+    Field("int", "status", "{NAME}_STATUS_*"),
+    Field("int", "fallback", "1 if the returned input is the fallback"),
+    Field("int", "iterations", "Ipopt iterations (all attempts)"),
+    Field("double", "solve_ms", "wall-clock time of the call"),
+    Field("double", "value", "unscaled optimal cost sum_k l(x_k,u_k) dt (value function)"),
+    Field("double", "plan_u", "predicted inputs, row-major H x NU", ("H", "NU")),
+    Field("double", "plan_x", "predicted states, (H+1) x NX, row 0 = x", ("H1", "NX")),
+    Field("double", "setpoint", "the setpoint d this solve steered to", ("NX",)),
+)
+
+# the functions, with {n} for the vehicle name: (comment in <name>.h, prototype)
+FUNCTIONS = (
+    ("defaults from the vehicle spec",
+     "void {n}_default_options({n}_options *opt);"),
+    ("allocates the solver once; opt == NULL -> defaults; returns NULL on failure (invalid\n"
+     " * options or out of memory)",
+     "{n}_handle *{n}_create(const {n}_options *opt);"),
+    ("one MPC step from the measured state x[NX]; writes u[NU] (always within the bounds);\n"
+     " * stats may be NULL; returns the status ({NAME}_STATUS_*)",
+     "int {n}_solve({n}_handle *h, const double *x, double *u, {n}_stats *stats);"),
+    ("forget the warm start (next solve starts cold)",
+     "void {n}_reset({n}_handle *h);"),
+    ("options for the next solves (warm start kept); opt == NULL -> defaults.  Returns\n"
+     " * {NAME}_ERROR_NONE, or {NAME}_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged)",
+     "int {n}_set_options({n}_handle *h, const {n}_options *opt);"),
+    (None,
+     "void {n}_destroy({n}_handle *h);"),
+    ("change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or\n"
+     " * {NAME}_STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point\n"
+     " * (|det A^T(d)| >= 1e-6 |det A^T(SETPOINT)|, see design.json \"regular_if\"); a controller\n"
+     " * generated for a fixed setpoint accepts only that one.",
+     "int {n}_set_setpoint({n}_handle *h, const double *d);"),
+    ("the current setpoint -> d[NX]",
+     "void {n}_get_setpoint(const {n}_handle *h, double *d);"),
+    ("human-readable status name (\"unknown\" for a code that is not a status)",
+     "const char *{n}_status_name(int status);"),
+    ("RK4 with 'substeps' steps on x' = G(x) u over dt (reference plant)",
+     "void {n}_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next);"),
+)
+
+_C_DIM = {"H": "{NAME}_H", "H1": "({NAME}_H + 1)", "NX": "{NAME}_NX", "NU": "{NAME}_NU"}
+
+
+def c_length(field: Field, NAME: str) -> str:
+    """The array length of ``field`` in terms of the header's macros ('' for a scalar)."""
+    return " * ".join(_C_DIM[d].format(NAME=NAME) for d in field.dims)
+
+
+def length(field: Field, H: int, nx: int, nu: int) -> int:
+    n = 1
+    for d in field.dims:
+        n *= {"H": H, "H1": H + 1, "NX": nx, "NU": nu}[d]
+    return n
+
+
+def _struct(fields, tag: str, H: int, nx: int, nu: int) -> str:
+    members = " ".join(f"{f.ctype} {f.name}" + (f"[{length(f, H, nx, nu)}]" if f.dims else "") + ";"
+                       for f in fields)
+    return f"typedef struct {{ {members} }} {tag};"
+
+
+def cdef(name: str, H: int, nx: int, nu: int) -> str:
+    """cffi declarations of the whole header (numeric array lengths, no macros)."""
+    lines = [_struct(OPTIONS, f"{name}_options", H, nx, nu),
+             _struct(STATS, f"{name}_stats", H, nx, nu),
+             f"typedef struct {name}_handle {name}_handle;"]
+    lines += [proto.format(n=name) for _, proto in FUNCTIONS]
+    return "\n".join(lines) + "\n"
+
+
+def interface_json(name: str, H: int, nx: int, nu: int) -> dict:
+    """The "interface" section of controller.json."""
+    return {
+        "cdef": cdef(name, H, nx, nu),
+        "statuses": {str(c.code): c.name for c in STATUSES},
+        "errors": {str(c.code): c.name for c in ERRORS},
+        "options": {f.name: f.ctype for f in OPTIONS},
+    }
+
+
+def _aligned(decls, comments, width: int = 100) -> list:
+    """C lines ``decl  /* comment */`` with the comments in one column, wrapped at ``width``."""
+    col = max(len(d) for d in decls) + 1
+    out = []
+    for d, c in zip(decls, comments):
+        words, lines, cur = c.split(), [], ""
+        for w in words:
+            if cur and col + 3 + len(cur) + 1 + len(w) + 3 > width:
+                lines.append(cur)
+                cur = w
+            else:
+                cur = f"{cur} {w}" if cur else w
+        lines.append(cur)
+        text = d.ljust(col) + "/* " + lines[0]
+        for ln in lines[1:]:
+            text += "\n" + " " * col + " * " + ln
+        out.append(text + " */")
+    return out
+
+
+def template_context(name: str) -> dict:
+    """What templates/vehicle.{h,c}.j2 need to render the same tables: the names, and the
+    header's lines (declaration + aligned comment)."""
+    NAME = name.upper()
+    fmt = dict(name=name, NAME=NAME)
+    stats_decl = [f"    {f.ctype} {f.name}" + (f"[{c_length(f, NAME)}]" if f.dims else "") + ";"
+                  for f in STATS]
+    return dict(
+        statuses=list(STATUSES),
+        options=list(OPTIONS),
+        status_lines=_aligned([f"#define {NAME}_STATUS_{c.name.upper()} {c.code}" for c in STATUSES],
+                              [c.comment.format(**fmt) for c in STATUSES]),
+        error_lines=_aligned([f"#define {NAME}_ERROR_{c.name.upper()} {c.code}" for c in ERRORS],
+                             [c.comment for c in ERRORS]),
+        option_lines=_aligned([f"    {f.ctype} {f.name};" for f in OPTIONS],
+                              [f.comment for f in OPTIONS]),
+        stats_lines=_aligned(stats_decl, [f.comment.format(**fmt) for f in STATS]),
+        functions=[(None if c is None else c.format(n=name, NAME=NAME), proto.format(n=name))
+                   for c, proto in FUNCTIONS],
+    )
