@@ -1,8 +1,8 @@
 """Closed-loop simulation of a generated controller against a finer plant.
 
-The plant integrates the true x' = G(x) u (G read as strings from controller.json,
-parsed with the spec's AST whitelist, never eval) with RK4 and ``plant_substeps``
-steps per sampling interval (default: 10x the controller's).
+The plant is the library's own reference plant, ``Controller.plant_step``: the generated
+RK4 on x' = G(x) u (the CasADi xdot of ocp.py, the same code as the C demo's plant), with
+``plant_substeps`` steps per sampling interval (default: 10x the controller's).
 """
 from __future__ import annotations
 
@@ -13,39 +13,27 @@ import sys
 from pathlib import Path
 
 import numpy as np
-import sympy as sp
 
 from .controller import Controller
-from .ocp import to_callable
 from .spec import SpecError, parse_expression
 
 
-class Plant:
-    def __init__(self, meta: dict):
-        states = list(meta["states"])
-        syms = {s: sp.Symbol(s, real=True) for s in states}
-        G = meta["G"]
-        self.nx, self.nu = len(states), len(meta["inputs"])
-        self._g = [[to_callable(parse_expression(G[i][j], syms, f"G[{i}][{j}]"), tuple(states))
-                    for j in range(self.nu)] for i in range(self.nx)]
-
-    def xdot(self, x, u):
-        xs = [float(v) for v in x]
-        return np.array([sum(g(xs) * u[j] for j, g in enumerate(row)) for row in self._g])
-
-    def step(self, x, u, dt, substeps, trace=None):
-        """RK4 over one sampling interval; appends every substep's state to ``trace``."""
-        h = dt / substeps
-        x = np.asarray(x, dtype=float)
-        for _ in range(substeps):
-            k1 = self.xdot(x, u)
-            k2 = self.xdot(x + h / 2 * k1, u)
-            k3 = self.xdot(x + h / 2 * k2, u)
-            k4 = self.xdot(x + h * k3, u)
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            if trace is not None:
-                trace.append(x)
-        return x
+def parse_vector(text: str, option: str) -> list:
+    """``--x0``/``--setpoint`` values: comma-separated constant expressions, read like the
+    YAML's (numbers, pi, + - * / **, the whitelisted functions; never eval)."""
+    values = []
+    for i, part in enumerate(text.split(",")):
+        path = f"{option}[{i}]"
+        if not part.strip():
+            raise SpecError(path, f"empty entry in {text!r} (expected comma-separated numbers)")
+        try:
+            v = float(parse_expression(part, {}, path))
+        except TypeError:
+            raise SpecError(path, f"{part.strip()!r} is not a number") from None
+        if not math.isfinite(v):
+            raise SpecError(path, f"must be finite, got {part.strip()!r}")
+        values.append(v)
+    return values
 
 
 def simulate(controller: Controller, x0, duration: float, plant_substeps: int | None = None) -> dict:
@@ -57,8 +45,8 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
     """
     dt = controller.dt
     steps = int(round(duration / dt))
-    plant = Plant(controller.meta)
     sub = plant_substeps or 10 * controller.substeps
+    h = dt / sub
     x = np.asarray(x0, dtype=float).reshape(-1)
     if x.size != controller.nx:
         raise ValueError(f"x0 needs {controller.nx} entries, got {x.size}")
@@ -71,7 +59,11 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
                          ("status", st.status)):
             out[key].append(val)
         if k < steps:
-            x = plant.step(x, u, dt, sub, trace=fine)
+            # sub single RK4 steps of h = dt/sub: the same arithmetic as one call with
+            # substeps = sub, but every substep's state is kept for drawing
+            for _ in range(sub):
+                x = controller.plant_step(x, u, h, 1)
+                fine.append(x)
     res = {k: np.array(v) for k, v in out.items()}
     res["x_fine"] = np.array(fine)
     return res
@@ -122,13 +114,16 @@ def main(argv=None) -> int:
     [--plot fig.png] [--compare OTHER_OUTDIR] [--animate movie.gif]"""
     p = _Parser(prog="nhmpc-sim", description="closed-loop simulation of a generated controller")
     p.add_argument("outdir")
-    p.add_argument("--x0", required=True, help="comma-separated initial state")
+    p.add_argument("--x0", required=True,
+                   help="comma-separated initial state; entries may be expressions as in the "
+                        "YAML, e.g. 0,0.2,pi/8,0")
     p.add_argument("--duration", type=float, default=15.0)
     p.add_argument("--csv", default=None)
     p.add_argument("--plant-substeps", type=int, default=None)
     p.add_argument("--max-time", type=float, default=None, help="per-solve deadline in s")
     p.add_argument("--setpoint", default=None,
-                   help="comma-separated setpoint d (controllers generated with setpoint: runtime)")
+                   help="comma-separated setpoint d, entries as in --x0 (controllers generated "
+                        "with setpoint: runtime), e.g. 0.5,0.3,pi/4")
     p.add_argument("--plot", default=None, help="write the paper-style figure (PNG/PDF/SVG)")
     p.add_argument("--compare", default=None, metavar="OTHER_OUTDIR",
                    help="also run this controller from the same x0 and overlay it in --plot")
@@ -144,12 +139,8 @@ def main(argv=None) -> int:
         outdir = Path(a.outdir)
         if not (outdir / "controller.json").is_file():
             raise ValueError(f"{outdir}: no controller.json (run the generator first)")
-        try:
-            x0 = [float(v) for v in a.x0.split(",")]
-        except ValueError:
-            raise ValueError(f"--x0: expected comma-separated numbers, got {a.x0!r}") from None
-        if not all(math.isfinite(v) for v in x0):
-            raise ValueError("--x0: values must be finite")
+        x0 = parse_vector(a.x0, "--x0")
+        d = None if a.setpoint is None else parse_vector(a.setpoint, "--setpoint")
         if not (math.isfinite(a.duration) and a.duration > 0):
             raise ValueError("--duration must be > 0")
         if a.plant_substeps is not None and a.plant_substeps < 1:
@@ -166,11 +157,7 @@ def main(argv=None) -> int:
         with Controller(outdir, **overrides) as c:
             if len(x0) != c.nx:
                 raise ValueError(f"--x0: expected {c.nx} values ({', '.join(c.states)}), got {len(x0)}")
-            if a.setpoint is not None:
-                try:
-                    d = [float(v) for v in a.setpoint.split(",")]
-                except ValueError:
-                    raise ValueError(f"--setpoint: expected comma-separated numbers, got {a.setpoint!r}") from None
+            if d is not None:
                 try:
                     c.set_setpoint(d)
                 except ValueError as exc:

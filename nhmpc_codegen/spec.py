@@ -396,7 +396,8 @@ def spec_from_dict(data: Any) -> VehicleSpec:
         if not isinstance(col, list):
             raise SpecError(f"vector_fields.{u}", f"expected a list of {len(states)} expressions, got {_typename(col)}")
         if len(col) != len(states):
-            raise SpecError(f"vector_fields.{u}", f"expected {len(states)} entries (one per state), got {len(col)}")
+            raise SpecError(f"vector_fields.{u}", f"expected {len(states)} entries (one per state), "
+                                                  f"got {len(col)}{_comma_split_hint(col)}")
         exprs = []
         for i, e in enumerate(col):
             ex = parse_expression(e, symbols, f"vector_fields.{u}[{i}]")
@@ -421,7 +422,8 @@ def spec_from_dict(data: Any) -> VehicleSpec:
             raise SpecError("setpoint", f"expected a list of {len(states)} numbers or 'runtime', "
                                         f"got {_typename(sp_raw)}")
         if len(sp_raw) != len(states):
-            raise SpecError("setpoint", f"expected {len(states)} entries (one per state), got {len(sp_raw)}")
+            raise SpecError("setpoint", f"expected {len(states)} entries (one per state), "
+                                        f"got {len(sp_raw)}{_comma_split_hint(sp_raw)}")
         const_syms = dict(params)
         setpoint = []
         for i, v in enumerate(sp_raw):
@@ -468,6 +470,22 @@ def spec_from_dict(data: Any) -> VehicleSpec:
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing)
+
+
+def _comma_split_hint(entries: list) -> str:
+    """If a YAML flow list split an expression at a comma inside parentheses (an unquoted
+    ``atan2(phi, l)`` becomes 'atan2(phi' and 'l)'), say so and show the quoted form."""
+    for i, e in enumerate(entries):
+        if isinstance(e, str) and e.count("(") > e.count(")"):
+            parts = [e]
+            for nxt in entries[i + 1:]:
+                parts.append(str(nxt))
+                joined = ", ".join(parts)
+                if joined.count("(") <= joined.count(")"):
+                    return (f" (entry {i} {e!r} looks like an expression split at a comma by YAML: "
+                            f"quote it, \"{joined}\")")
+            return f" (entry {i} {e!r} has an unclosed parenthesis)"
+    return ""
 
 
 def _per_input(data: Mapping, field: str, inputs: tuple, missing: str) -> list:
