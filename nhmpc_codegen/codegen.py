@@ -24,23 +24,10 @@ import casadi as ca
 import jinja2
 
 from . import interface
+from ._resources import data_dir
 from .ocp import stage_functions
 
 RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h")
-
-
-def data_dir(kind: str) -> Path:
-    """``templates`` or ``c_runtime``: inside an installed wheel they are package data
-    (nhmpc_codegen/_data/<kind>, mapped there by pyproject.toml); in a checkout (or an
-    editable install) they are the top-level directories of the repository."""
-    from importlib.resources import files
-    installed = files("nhmpc_codegen").joinpath("_data", kind)
-    if installed.is_dir():
-        return Path(str(installed))
-    checkout = Path(__file__).resolve().parent.parent / kind
-    if checkout.is_dir():
-        return checkout
-    raise FileNotFoundError(f"nhmpc_codegen: {kind}/ is neither package data nor in a checkout")
 
 
 TEMPLATES = data_dir("templates")
