@@ -88,3 +88,20 @@ def test_comma_split_yaml_entry_gets_a_quoting_hint():
     data["vector_fields"]["v"][3] = "sin(phi, l)"
     with pytest.raises(SpecError, match=r"vector_fields\.v\[3\]: function 'sin' takes exactly one"):
         parse_spec(yaml.safe_dump(data))
+
+
+def test_sim_plant_is_the_library_plant(unicycle_rt):
+    """simulate() integrates with Controller.plant_step (the generated RK4, bit-identical to
+    the C demo's plant): its substeps compose to exactly one call over the whole interval."""
+    import numpy as np
+
+    from nhmpc_codegen.controller import Controller
+    from nhmpc_codegen.sim import simulate
+    built, _ = unicycle_rt
+    with Controller(built, max_time=10.0) as c:
+        c.set_setpoint([0.5, 0.3, np.pi / 4])
+        res = simulate(c, [0.0, 0.0, 0.0], 2 * c.dt)
+        x1 = c.plant_step(res["x"][0], res["u"][0], c.dt, 10 * c.substeps)
+    assert np.array_equal(res["x"][1], x1)
+    assert len(res["x_fine"]) == 1 + 2 * 10 * c.substeps
+    assert np.linalg.norm(res["x"][2]) > 1e-3   # it moved
