@@ -39,10 +39,14 @@ STATUSES = (
     Code(2, "max_iter", "max_iter hit: fallback"),
     Code(3, "timeout", "max_time exceeded (checked once per iteration): fallback"),
     Code(4, "solver_failure", "any other Ipopt failure: fallback"),
-    Code(5, "invalid_input", "NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u): "
-                             "u = 0 (clipped), Ipopt not called"),
-    Code(7, "invalid_setpoint", "{name}_set_setpoint: d not finite, not a regular point, "
-                                "or != SETPOINT of a fixed-setpoint controller"),
+    Code(5, "invalid_input", "NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u), or x outside "
+                             "the vehicle's domain (design.json \"domain\"): u = 0 (clipped), "
+                             "no solve, warm start kept"),
+    Code(7, "invalid_setpoint", "{name}_set_setpoint: d not finite, not a regular point, outside "
+                                "the domain or the state bounds, or != SETPOINT of a "
+                                "fixed-setpoint controller"),
+    Code(8, "state_out_of_bounds", "x violates the spec's state_bounds: u = 0 (clipped), no solve, "
+                                   "warm start kept"),
 )
 
 # returned by <name>_set_options (the handle is unchanged on an error)

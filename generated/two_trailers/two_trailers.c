@@ -15,6 +15,13 @@ static const double two_trailers_ubu_[TWO_TRAILERS_NU] = TWO_TRAILERS_UBU;
 static const double two_trailers_setpoint_[TWO_TRAILERS_NX] = TWO_TRAILERS_SETPOINT;
 static const double two_trailers_r_[TWO_TRAILERS_NU] = { 1e-09, 1e-09 };
 static const double two_trailers_f_[TWO_TRAILERS_NU] = { 12.0, 12.0 };
+/* dilation degrees of the scaled privileged coordinates (scaling.py) */
+static const int two_trailers_r_deg_[TWO_TRAILERS_NX] = { 1, 1, 2, 3, 4 };
+static const int two_trailers_s_deg_[TWO_TRAILERS_NU] = { 1, 1 };
+/* state_bounds: path constraints on the bounded states (none: one unused entry) */
+static const int two_trailers_bounded_[1] = { 0 };
+static const double two_trailers_lbx_[1] = { 0.0 };
+static const double two_trailers_ubx_[1] = { 0.0 };
 
 #define TWO_TRAILERS_FN(f) { f, f##_work, f##_sparsity_out }
 
@@ -26,7 +33,8 @@ typedef char two_trailers_statuses_match_runtime_[(1
     && TWO_TRAILERS_STATUS_TIMEOUT == NH_TIMEOUT
     && TWO_TRAILERS_STATUS_SOLVER_FAILURE == NH_SOLVER_FAILURE
     && TWO_TRAILERS_STATUS_INVALID_INPUT == NH_INVALID_INPUT
-    && TWO_TRAILERS_STATUS_INVALID_SETPOINT == NH_INVALID_SETPOINT) ? 1 : -1];
+    && TWO_TRAILERS_STATUS_INVALID_SETPOINT == NH_INVALID_SETPOINT
+    && TWO_TRAILERS_STATUS_STATE_OUT_OF_BOUNDS == NH_STATE_OUT_OF_BOUNDS) ? 1 : -1];
 
 void two_trailers_default_options(two_trailers_options *opt)
 {
@@ -60,12 +68,19 @@ two_trailers_handle *two_trailers_create(const two_trailers_options *opt)
     nh_function lg = TWO_TRAILERS_FN(two_trailers_l_grad), Fj = TWO_TRAILERS_FN(two_trailers_F_jac);
     nh_function hs = TWO_TRAILERS_FN(two_trailers_stage_hess), xd = TWO_TRAILERS_FN(two_trailers_xdot);
     nh_function rg = TWO_TRAILERS_FN(two_trailers_regularity);
+    nh_function ch = TWO_TRAILERS_FN(two_trailers_chart), ci = TWO_TRAILERS_FN(two_trailers_chart_inv);
+    nh_function pc = TWO_TRAILERS_FN(two_trailers_path), pj = TWO_TRAILERS_FN(two_trailers_path_jac);
+    nh_function ph = TWO_TRAILERS_FN(two_trailers_path_hess), dm = TWO_TRAILERS_FN(two_trailers_domain);
     two_trailers_handle *h;
     if (!two_trailers_nh_options_(opt, &no)) return NULL;
     m.nx = TWO_TRAILERS_NX; m.nu = TWO_TRAILERS_NU; m.H = TWO_TRAILERS_H; m.dt = TWO_TRAILERS_DT;
     m.lbu = two_trailers_lbu_; m.ubu = two_trailers_ubu_; m.setpoint = two_trailers_setpoint_;
     m.input_weights = two_trailers_r_; m.input_exponents = two_trailers_f_;
+    m.r_deg = two_trailers_r_deg_; m.s_deg = two_trailers_s_deg_; m.degree = 12.0;
+    m.nc = 0; m.bounded = two_trailers_bounded_; m.lbx = two_trailers_lbx_; m.ubx = two_trailers_ubx_;
+    m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
+    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
     m.runtime_setpoint = TWO_TRAILERS_RUNTIME_SETPOINT;
     h = (two_trailers_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
@@ -138,6 +153,7 @@ const char *two_trailers_status_name(int status)
     case TWO_TRAILERS_STATUS_SOLVER_FAILURE: return "solver_failure";
     case TWO_TRAILERS_STATUS_INVALID_INPUT: return "invalid_input";
     case TWO_TRAILERS_STATUS_INVALID_SETPOINT: return "invalid_setpoint";
+    case TWO_TRAILERS_STATUS_STATE_OUT_OF_BOUNDS: return "state_out_of_bounds";
     default: return "unknown";
     }
 }

@@ -15,6 +15,13 @@ static const double unicycle_ubu_[UNICYCLE_NU] = UNICYCLE_UBU;
 static const double unicycle_setpoint_[UNICYCLE_NX] = UNICYCLE_SETPOINT;
 static const double unicycle_r_[UNICYCLE_NU] = { 0.01, 0.01 };
 static const double unicycle_f_[UNICYCLE_NU] = { 4.0, 4.0 };
+/* dilation degrees of the scaled privileged coordinates (scaling.py) */
+static const int unicycle_r_deg_[UNICYCLE_NX] = { 1, 1, 2 };
+static const int unicycle_s_deg_[UNICYCLE_NU] = { 1, 1 };
+/* state_bounds: path constraints on the bounded states (none: one unused entry) */
+static const int unicycle_bounded_[1] = { 0 };
+static const double unicycle_lbx_[1] = { 0.0 };
+static const double unicycle_ubx_[1] = { 0.0 };
 
 #define UNICYCLE_FN(f) { f, f##_work, f##_sparsity_out }
 
@@ -26,7 +33,8 @@ typedef char unicycle_statuses_match_runtime_[(1
     && UNICYCLE_STATUS_TIMEOUT == NH_TIMEOUT
     && UNICYCLE_STATUS_SOLVER_FAILURE == NH_SOLVER_FAILURE
     && UNICYCLE_STATUS_INVALID_INPUT == NH_INVALID_INPUT
-    && UNICYCLE_STATUS_INVALID_SETPOINT == NH_INVALID_SETPOINT) ? 1 : -1];
+    && UNICYCLE_STATUS_INVALID_SETPOINT == NH_INVALID_SETPOINT
+    && UNICYCLE_STATUS_STATE_OUT_OF_BOUNDS == NH_STATE_OUT_OF_BOUNDS) ? 1 : -1];
 
 void unicycle_default_options(unicycle_options *opt)
 {
@@ -60,12 +68,19 @@ unicycle_handle *unicycle_create(const unicycle_options *opt)
     nh_function lg = UNICYCLE_FN(unicycle_l_grad), Fj = UNICYCLE_FN(unicycle_F_jac);
     nh_function hs = UNICYCLE_FN(unicycle_stage_hess), xd = UNICYCLE_FN(unicycle_xdot);
     nh_function rg = UNICYCLE_FN(unicycle_regularity);
+    nh_function ch = UNICYCLE_FN(unicycle_chart), ci = UNICYCLE_FN(unicycle_chart_inv);
+    nh_function pc = UNICYCLE_FN(unicycle_path), pj = UNICYCLE_FN(unicycle_path_jac);
+    nh_function ph = UNICYCLE_FN(unicycle_path_hess), dm = UNICYCLE_FN(unicycle_domain);
     unicycle_handle *h;
     if (!unicycle_nh_options_(opt, &no)) return NULL;
     m.nx = UNICYCLE_NX; m.nu = UNICYCLE_NU; m.H = UNICYCLE_H; m.dt = UNICYCLE_DT;
     m.lbu = unicycle_lbu_; m.ubu = unicycle_ubu_; m.setpoint = unicycle_setpoint_;
     m.input_weights = unicycle_r_; m.input_exponents = unicycle_f_;
+    m.r_deg = unicycle_r_deg_; m.s_deg = unicycle_s_deg_; m.degree = 4.0;
+    m.nc = 0; m.bounded = unicycle_bounded_; m.lbx = unicycle_lbx_; m.ubx = unicycle_ubx_;
+    m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
+    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
     m.runtime_setpoint = UNICYCLE_RUNTIME_SETPOINT;
     h = (unicycle_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
@@ -138,6 +153,7 @@ const char *unicycle_status_name(int status)
     case UNICYCLE_STATUS_SOLVER_FAILURE: return "solver_failure";
     case UNICYCLE_STATUS_INVALID_INPUT: return "invalid_input";
     case UNICYCLE_STATUS_INVALID_SETPOINT: return "invalid_setpoint";
+    case UNICYCLE_STATUS_STATE_OUT_OF_BOUNDS: return "state_out_of_bounds";
     default: return "unknown";
     }
 }
