@@ -50,11 +50,7 @@ SYMPY_RESERVED = frozenset({"I", "E", "S", "N", "O", "Q", "oo", "zoo", "nan", "b
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 IDENT_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 
-TOP_LEVEL_FIELDS = ("name", "description", "states", "inputs", "parameters", "vector_fields",
-                    "setpoint", "input_bounds", "state_bounds", "cost", "mpc", "solver", "drawing")
-
-DEFAULT_MPC = {"sampling_time": 0.25, "horizon": 60, "substeps": 4}
-DEFAULT_SOLVER = {"max_iter": 500, "tol": 1.0e-10, "max_time": 0.25, "backend": "ipopt"}
+# the structure (fields, types, ranges, defaults) is spec_model.SpecDocument
 BACKENDS = ("ipopt", "riccati")
 
 
@@ -257,25 +253,9 @@ def _convert(node: ast.AST, symbols: Mapping[str, sp.Expr], path: str, text: str
 
 
 # --------------------------------------------------------------------------- fields
-def _require_mapping(value: Any, path: str) -> Mapping:
-    if not isinstance(value, dict):
-        raise SpecError(path, f"expected a mapping, got {_typename(value)}")
-    return value
-
-
 def _typename(value: Any) -> str:
     return {type(None): "nothing", dict: "a mapping", list: "a list", str: "a string",
             bool: "a boolean", int: "an integer", float: "a number"}.get(type(value), type(value).__name__)
-
-
-def _check_keys(mapping: Mapping, allowed: tuple, path: str) -> None:
-    for key in mapping:
-        if not isinstance(key, str):
-            raise SpecError(path, f"field names must be strings, got {key!r}")
-        if key not in allowed:
-            label = key if IDENT_RE.match(key) else repr(key)
-            raise SpecError(f"{path}.{label}" if path else label,
-                            f"unknown field (allowed: {', '.join(allowed)})")
 
 
 def _float(value: Any, path: str, *, positive: bool = False) -> float:
@@ -287,19 +267,6 @@ def _float(value: Any, path: str, *, positive: bool = False) -> float:
     if positive and f <= 0:
         raise SpecError(path, f"must be > 0, got {value!r}")
     return f
-
-
-def _int(value: Any, path: str, *, minimum: int = 1, maximum: int = 10**6) -> int:
-    if isinstance(value, bool) or not isinstance(value, int):
-        if isinstance(value, float) and value.is_integer():
-            value = int(value)
-        else:
-            raise SpecError(path, f"expected an integer, got {_typename(value)}")
-    if value < minimum:
-        raise SpecError(path, f"must be >= {minimum}, got {value}")
-    if value > maximum:
-        raise SpecError(path, f"must be <= {maximum}, got {value}")
-    return value
 
 
 def _names(value: Any, path: str) -> tuple:
@@ -325,13 +292,12 @@ def _identifier(n: Any, path: str) -> str:
 
 
 def _weights(value: Any, n: int, path: str) -> tuple:
+    """Weights already checked > 0 and finite by the model; here: one per state/input."""
     if value is None:
         return (1.0,) * n
-    if not isinstance(value, list):
-        raise SpecError(path, f"expected a list of {n} numbers, got {_typename(value)}")
     if len(value) != n:
         raise SpecError(path, f"expected {n} weights, got {len(value)}")
-    return tuple(_float(v, f"{path}[{i}]", positive=True) for i, v in enumerate(value))
+    return tuple(float(v) for v in value)
 
 
 def load_spec(path: str | Path) -> VehicleSpec:
@@ -359,37 +325,43 @@ def parse_spec(text: str) -> VehicleSpec:
 
 
 def spec_from_dict(data: Any) -> VehicleSpec:
+    """Validate a parsed YAML document: its structure by the pydantic model
+    (spec_model.SpecDocument, extra="forbid", strict types), whose after-validator is
+    :func:`vehicle_from_document`; the first problem is raised as one SpecError."""
     if not isinstance(data, dict):
         raise SpecError("spec", f"the document must be a mapping of fields, got {_typename(data)}")
-    _check_keys(data, TOP_LEVEL_FIELDS, "")
-    for req in ("name", "states", "inputs", "vector_fields", "input_bounds"):
-        if req not in data:
-            raise SpecError(req, "required field is missing")
+    from pydantic import ValidationError
 
-    name = data["name"]
-    if not isinstance(name, str) or not NAME_RE.match(name) or len(name) > 48:
-        raise SpecError("name", f"{name!r} must match [a-z][a-z0-9_]* (at most 48 characters)")
-    if name in C_KEYWORDS or keyword.iskeyword(name):
-        raise SpecError("name", f"'{name}' is a C keyword")
+    from .spec_model import SpecDocument, check_field_names, spec_error
+    check_field_names(data)
+    try:
+        return SpecDocument.model_validate(data, context=_context(data)).vehicle
+    except ValidationError as exc:
+        raise spec_error(exc, data) from None
 
-    description = data.get("description", "")
-    if description is None:
-        description = ""
-    if not isinstance(description, str):
-        raise SpecError("description", f"expected text, got {_typename(description)}")
 
-    states = _names(data["states"], "states")
-    inputs = _names(data["inputs"], "inputs")
+def _context(data: dict) -> dict:
+    """What nested validators need from other fields: the state and input names."""
+    def names(v):
+        return tuple(v) if isinstance(v, list) and all(isinstance(n, str) for n in v) else None
+    return {"states": names(data.get("states")), "inputs": names(data.get("inputs"))}
+
+
+def vehicle_from_document(doc) -> VehicleSpec:
+    """The semantic checks of a structurally valid document (a SpecDocument): names used
+    in expressions, one vector field and one bound per input, lengths = number of states,
+    bounds and setpoint consistent.  Raises SpecError with the field path."""
+    name = doc.name
+    description = doc.description or ""
+    states, inputs = tuple(doc.states), tuple(doc.inputs)
     clash = set(states) & set(inputs)
     if clash:
         raise SpecError("inputs", f"name '{sorted(clash)[0]}' is also a state")
     if len(inputs) >= len(states):
         raise SpecError("inputs", f"need fewer inputs than states (got {len(inputs)} inputs, {len(states)} states)")
 
-    params_raw = data.get("parameters") or {}
-    params_raw = _require_mapping(params_raw, "parameters")
     params = []
-    for k, v in params_raw.items():
+    for k, v in (doc.parameters or {}).items():
         _identifier(k, f"parameters.{k}")
         if k in states or k in inputs:
             raise SpecError(f"parameters.{k}", f"name '{k}' is also a state or input")
@@ -401,9 +373,8 @@ def spec_from_dict(data: Any) -> VehicleSpec:
     symbols.update(dict(params))
 
     fields = []
-    for u, col in zip(inputs, _per_input(data, "vector_fields", inputs, "missing vector field for this input")):
-        if not isinstance(col, list):
-            raise SpecError(f"vector_fields.{u}", f"expected a list of {len(states)} expressions, got {_typename(col)}")
+    for u, col in zip(inputs, _per_input(doc.vector_fields, "vector_fields", inputs,
+                                         "missing vector field for this input")):
         if len(col) != len(states):
             raise SpecError(f"vector_fields.{u}", f"expected {len(states)} entries (one per state), "
                                                   f"got {len(col)}{_comma_split_hint(col)}")
@@ -416,7 +387,7 @@ def spec_from_dict(data: Any) -> VehicleSpec:
         fields.append(tuple(exprs))
     fields = tuple(fields)
 
-    sp_raw = data.get("setpoint")
+    sp_raw = doc.setpoint
     if sp_raw is None:
         setpoint = (sp.Integer(0),) * len(states)
     elif sp_raw == "runtime":
@@ -427,9 +398,6 @@ def spec_from_dict(data: Any) -> VehicleSpec:
                                             f"but it is already a state or parameter")
         setpoint = tuple(sp.Symbol(n, real=True) for n in names)
     else:
-        if not isinstance(sp_raw, list):
-            raise SpecError("setpoint", f"expected a list of {len(states)} numbers or 'runtime', "
-                                        f"got {_typename(sp_raw)}")
         if len(sp_raw) != len(states):
             raise SpecError("setpoint", f"expected {len(states)} entries (one per state), "
                                         f"got {len(sp_raw)}{_comma_split_hint(sp_raw)}")
@@ -456,9 +424,8 @@ def spec_from_dict(data: Any) -> VehicleSpec:
                 raise SpecError(f"vector_fields.{inputs[j]}[{i}]", "is not finite and real at the setpoint")
 
     bounds = []
-    for u, b in zip(inputs, _per_input(data, "input_bounds", inputs, "missing bounds for this input")):
-        if not isinstance(b, list) or len(b) != 2:
-            raise SpecError(f"input_bounds.{u}", "expected [lower, upper]")
+    for u, b in zip(inputs, _per_input(doc.input_bounds, "input_bounds", inputs,
+                                       "missing bounds for this input")):
         lo = float(parse_expression(b[0], dict(params), f"input_bounds.{u}[0]").evalf())
         hi = float(parse_expression(b[1], dict(params), f"input_bounds.{u}[1]").evalf())
         for k, v in ((0, lo), (1, hi)):
@@ -470,12 +437,15 @@ def spec_from_dict(data: Any) -> VehicleSpec:
             raise SpecError(f"input_bounds.{u}", "bounds must contain 0 (the vehicle must be able to stand still)")
         bounds.append((lo, hi))
     bounds = tuple(bounds)
-    state_bounds = _state_bounds(data.get("state_bounds"), states, dict(params), setpoint)
+    state_bounds = _state_bounds(doc.state_bounds, states, dict(params), setpoint)
 
-    cost = _cost(data.get("cost"), len(states), len(inputs))
-    mpc = _mpc(data.get("mpc"))
-    solver = _solver(data.get("solver"))
-    drawing = _drawing(data.get("drawing"), states, dict(params))
+    from .spec_model import CostModel, MpcModel, SolverModel
+    cost = _cost(doc.cost or CostModel(), len(states), len(inputs))
+    mpc, solver = doc.mpc or MpcModel(), doc.solver or SolverModel()
+    mpc = MpcSpec(sampling_time=float(mpc.sampling_time), horizon=mpc.horizon, substeps=mpc.substeps)
+    solver = SolverSpec(max_iter=solver.max_iter, tol=float(solver.tol),
+                        max_time=float(solver.max_time), backend=solver.backend)
+    drawing = _drawing(doc.drawing, states, dict(params))
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
@@ -499,9 +469,8 @@ def _comma_split_hint(entries: list) -> str:
     return ""
 
 
-def _per_input(data: Mapping, field: str, inputs: tuple, missing: str) -> list:
+def _per_input(raw: Mapping, field: str, inputs: tuple, missing: str) -> list:
     """The values of a mapping keyed by input name, in input order."""
-    raw = _require_mapping(data[field], field)
     for key in raw:
         if key not in inputs:
             raise SpecError(f"{field}.{key}", f"'{key}' is not an input")
@@ -518,13 +487,10 @@ def _state_bounds(raw: Any, states: tuple, params: dict, setpoint: tuple) -> tup
     out = [(-math.inf, math.inf)] * len(states)
     if raw is None:
         return tuple(out)
-    raw = _require_mapping(raw, "state_bounds")
     for key, b in raw.items():
-        label = key if isinstance(key, str) and IDENT_RE.match(key) else repr(key)
+        label = key if IDENT_RE.match(key) else repr(key)
         if key not in states:
             raise SpecError(f"state_bounds.{label}", f"'{key}' is not a state")
-        if not isinstance(b, list) or len(b) != 2:
-            raise SpecError(f"state_bounds.{key}", "expected [lower, upper]")
         lo = float(parse_expression(b[0], params, f"state_bounds.{key}[0]").evalf())
         hi = float(parse_expression(b[1], params, f"state_bounds.{key}[1]").evalf())
         for k, v in ((0, lo), (1, hi)):
@@ -541,11 +507,10 @@ def _state_bounds(raw: Any, states: tuple, params: dict, setpoint: tuple) -> tup
     return tuple(out)
 
 
-def _drawing(raw: Any, states: tuple, params: dict):
+def _drawing(raw, states: tuple, params: dict):
+    """raw: a spec_model.DrawingModel (structure checked) or None."""
     if raw is None:
         return None
-    raw = _require_mapping(raw, "drawing")
-    _check_keys(raw, ("position", "heading", "body", "steering", "trailers"), "drawing")
 
     def state(v, path):
         if v not in states:
@@ -562,72 +527,32 @@ def _drawing(raw: Any, states: tuple, params: dict):
             raise SpecError(path, "must be > 0")
         return f
 
-    pos = raw.get("position", list(states[:2]))
-    if not isinstance(pos, list) or len(pos) != 2:
-        raise SpecError("drawing.position", "expected [x_state, y_state]")
+    pos = list(states[:2]) if raw.position is None else raw.position
     pos = tuple(state(v, f"drawing.position[{i}]") for i, v in enumerate(pos))
-    heading = raw.get("heading")
-    heading = None if heading is None else state(heading, "drawing.heading")
-    body = _require_mapping(raw.get("body") or {}, "drawing.body")
-    _check_keys(body, ("length", "width"), "drawing.body")
-    bl = length(body.get("length", 0.3), "drawing.body.length")
-    bw = length(body.get("width", 0.6 * bl), "drawing.body.width")
-    steering = raw.get("steering")
-    if steering is not None:
-        steering = _require_mapping(steering, "drawing.steering")
-        _check_keys(steering, ("angle", "wheelbase"), "drawing.steering")
-        steering = (state(steering.get("angle"), "drawing.steering.angle"),
-                    length(steering.get("wheelbase"), "drawing.steering.wheelbase"))
-    trailers = raw.get("trailers") or []
-    if not isinstance(trailers, list):
-        raise SpecError("drawing.trailers", "expected a list of {heading, length}")
-    tr = []
-    for i, t in enumerate(trailers):
-        t = _require_mapping(t, f"drawing.trailers[{i}]")
-        _check_keys(t, ("heading", "length"), f"drawing.trailers[{i}]")
-        tr.append((state(t.get("heading"), f"drawing.trailers[{i}].heading"),
-                   length(t.get("length"), f"drawing.trailers[{i}].length")))
+    heading = None if raw.heading is None else state(raw.heading, "drawing.heading")
+    body = raw.body
+    bl = length(0.3 if body is None or body.length is None else body.length, "drawing.body.length")
+    bw = length(0.6 * bl if body is None or body.width is None else body.width, "drawing.body.width")
+    steering = None
+    if raw.steering is not None:
+        steering = (state(raw.steering.angle, "drawing.steering.angle"),
+                    length(raw.steering.wheelbase, "drawing.steering.wheelbase"))
+    tr = [(state(t.heading, f"drawing.trailers[{i}].heading"),
+           length(t.length, f"drawing.trailers[{i}].length"))
+          for i, t in enumerate(raw.trailers or [])]
     if (steering or tr) and heading is None:
         raise SpecError("drawing.heading", "required when steering or trailers are drawn")
     return DrawingSpec(position=pos, heading=heading, body_length=bl, body_width=bw,
                        steering=steering, trailers=tuple(tr))
 
 
-def _cost(raw: Any, n_x: int, n_u: int) -> CostSpec:
-    raw = {} if raw is None else _require_mapping(raw, "cost")
-    _check_keys(raw, ("type", "state_weights", "input_weights", "degree"), "cost")
-    ctype = raw.get("type", "tailored")
-    if ctype not in ("tailored", "quadratic"):
-        raise SpecError("cost.type", f"must be 'tailored' or 'quadratic', got {ctype!r}")
-    q = _weights(raw.get("state_weights"), n_x, "cost.state_weights")
-    r = _weights(raw.get("input_weights"), n_u, "cost.input_weights")
-    degree = raw.get("degree", "minimal")
+def _cost(raw, n_x: int, n_u: int) -> CostSpec:
+    """raw: a spec_model.CostModel (types and signs checked)."""
+    q = _weights(raw.state_weights, n_x, "cost.state_weights")
+    r = _weights(raw.input_weights, n_u, "cost.input_weights")
+    degree = raw.degree
     if degree != "minimal":
-        if ctype == "quadratic":
+        if raw.type == "quadratic":
             raise SpecError("cost.degree", "only applies to the tailored cost")
-        if isinstance(degree, str):
-            raise SpecError("cost.degree", f"must be 'minimal' or a number > 0, got {degree!r}")
-        _float(degree, "cost.degree", positive=True)
         degree = _number(degree, "cost.degree")
-    return CostSpec(type=ctype, state_weights=q, input_weights=r, degree=degree)
-
-
-def _mpc(raw: Any) -> MpcSpec:
-    raw = {} if raw is None else _require_mapping(raw, "mpc")
-    _check_keys(raw, tuple(DEFAULT_MPC), "mpc")
-    vals = dict(DEFAULT_MPC, **raw)
-    return MpcSpec(sampling_time=_float(vals["sampling_time"], "mpc.sampling_time", positive=True),
-                   horizon=_int(vals["horizon"], "mpc.horizon", minimum=1, maximum=1000),
-                   substeps=_int(vals["substeps"], "mpc.substeps", minimum=1, maximum=100))
-
-
-def _solver(raw: Any) -> SolverSpec:
-    raw = {} if raw is None else _require_mapping(raw, "solver")
-    _check_keys(raw, tuple(DEFAULT_SOLVER), "solver")
-    vals = dict(DEFAULT_SOLVER, **raw)
-    if vals["backend"] not in BACKENDS:
-        raise SpecError("solver.backend", f"must be one of {', '.join(BACKENDS)}, got {vals['backend']!r}")
-    return SolverSpec(max_iter=_int(vals["max_iter"], "solver.max_iter", minimum=1, maximum=100000),
-                      tol=_float(vals["tol"], "solver.tol", positive=True),
-                      max_time=_float(vals["max_time"], "solver.max_time", positive=True),
-                      backend=vals["backend"])
+    return CostSpec(type=raw.type, state_weights=q, input_weights=r, degree=degree)
