@@ -38,10 +38,11 @@ test: setup
 bench: setup
 	$(PY) -m bench
 
-# regenerate the committed output for the example vehicles
+# regenerate the committed output for the example vehicles (and the shipped spec schema)
 generated: setup
 	for v in unicycle kinematic_car one_trailer two_trailers; do \
 	  $(VENV)/bin/nhmpc-gen examples/$$v.yaml -o generated/$$v || exit 1; done
+	$(VENV)/bin/nhmpc-gen --schema > nhmpc_codegen/vehicle.schema.json
 
 clean:
 	rm -rf $(OUT) build

@@ -57,16 +57,32 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False)
     write_outdir(outdir, write)
 
 
+def schema_text() -> str:
+    """The JSON Schema of a vehicle YAML, as shipped in nhmpc_codegen/vehicle.schema.json."""
+    import json
+
+    from .spec_model import json_schema
+    return json.dumps(json_schema(), indent=2) + "\n"
+
+
 def gen_main(argv=None) -> int:
     parser = argparse.ArgumentParser(
         prog="nhmpc-gen",
         description="Derive the tailored MPC cost of a driftless vehicle (privileged coordinates, "
                     "nilpotent approximation) and generate its C controller.")
-    parser.add_argument("spec", type=Path, help="vehicle YAML file")
-    parser.add_argument("-o", "--outdir", type=Path, required=True, help="output directory")
+    parser.add_argument("spec", type=Path, nargs="?", help="vehicle YAML file")
+    parser.add_argument("-o", "--outdir", type=Path, help="output directory")
     parser.add_argument("--derive-only", action="store_true",
                         help="write design.json and report.md only, no C code")
+    parser.add_argument("--schema", action="store_true",
+                        help="print the JSON Schema of the vehicle YAML and exit (for editors: "
+                             "'# yaml-language-server: $schema=<file>')")
     args = parser.parse_args(argv)
+    if args.schema:
+        print(schema_text(), end="")
+        return 0
+    if args.spec is None or args.outdir is None:
+        parser.error("the spec file and -o/--outdir are required (or --schema)")
     try:
         generate_outdir(args.spec, args.outdir, derive_only=args.derive_only)
     except SpecError as exc:

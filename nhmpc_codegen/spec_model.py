@@ -20,7 +20,7 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr
 from pydantic_core import PydanticCustomError
 from typing_extensions import Annotated
 
-SCHEMA_ID = "https://github.com/nhmpc-codegen/nhmpc-codegen/vehicle.schema.json"
+SCHEMA_ID = "urn:nhmpc-codegen:vehicle-spec"
 
 
 def _typename(value: Any) -> str:
@@ -104,13 +104,18 @@ def _parameter(value: Any) -> Any:
     return value
 
 
-def _identifier_schema():
-    from .spec import C_KEYWORDS, CONSTANTS, FUNCTIONS, SYMPY_RESERVED
+def _reserved() -> tuple:
     import keyword
-    reserved = sorted(set(C_KEYWORDS) | set(keyword.kwlist) | set(FUNCTIONS) | set(CONSTANTS)
-                      | set(SYMPY_RESERVED))
-    return {"type": "string", "pattern": r"^[A-Za-z_][A-Za-z0-9_]*$", "maxLength": 64,
-            "not": {"enum": reserved}}
+
+    from .spec import C_KEYWORDS, CONSTANTS, FUNCTIONS, SYMPY_RESERVED
+    c_keywords = sorted(set(C_KEYWORDS) | set(keyword.kwlist))
+    names = sorted(set(c_keywords) | set(FUNCTIONS) | set(CONSTANTS) | set(SYMPY_RESERVED))
+    return c_keywords, names
+
+
+_C_KEYWORDS, _RESERVED = _reserved()
+_IDENTIFIER_SCHEMA = {"type": "string", "pattern": r"^[A-Za-z_][A-Za-z0-9_]*$", "maxLength": 64,
+                      "not": {"enum": _RESERVED}}
 
 
 class _Strict(BaseModel):
@@ -181,14 +186,14 @@ class DrawingModel(_Strict):
 
 Names = Annotated[List[StrictStr], Field(min_length=1), BeforeValidator(_names),
                   WithJsonSchema({"type": "array", "minItems": 1, "uniqueItems": True,
-                                  "items": {"$ref": "#/$defs/identifier"}})]
+                                  "items": _IDENTIFIER_SCHEMA})]
 
 
 class SpecDocument(_Strict):
     """A vehicle x' = G(x) u (eq:system), as written in the YAML file."""
     name: Annotated[StrictStr, BeforeValidator(_name),
                     WithJsonSchema({"type": "string", "pattern": "^[a-z][a-z0-9_]*$",
-                                    "maxLength": 48, "not": {"$ref": "#/$defs/c_keyword"},
+                                    "maxLength": 48, "not": {"enum": _C_KEYWORDS},
                                     "description": "C identifier, prefix of every symbol"})]
     description: Optional[StrictStr] = None
     states: Names
@@ -500,12 +505,8 @@ def spec_error(exc: ValidationError, data: dict):
 
 
 def json_schema() -> dict:
-    """JSON Schema of a vehicle YAML (``nhmpc-gen --schema``)."""
-    from .spec import C_KEYWORDS
-    import keyword
+    """JSON Schema (draft 2020-12) of a vehicle YAML: what ``nhmpc-gen --schema`` prints and
+    nhmpc_codegen/vehicle.schema.json ships.  It checks the structure; the cross-field
+    rules (names in expressions, lengths = number of states, ...) need nhmpc-gen."""
     schema = SpecDocument.model_json_schema()
-    schema.setdefault("$defs", {})
-    schema["$defs"]["identifier"] = _identifier_schema()
-    schema["$defs"]["c_keyword"] = {"enum": sorted(set(C_KEYWORDS) | set(keyword.kwlist))}
-    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID,
-            "title": "nhmpc-codegen vehicle spec", **schema}
+    return {"$schema": "https://json-schema.org/draft/2020-12/schema", "$id": SCHEMA_ID, **schema}

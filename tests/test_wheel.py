@@ -36,6 +36,7 @@ def test_wheel_and_sdist_from_clean_clone(tmp_path):
     names = set(zipfile.ZipFile(wheel).namelist())
     for f in DATA:
         assert f"nhmpc_codegen/_data/{f}" in names, f
+    assert "nhmpc_codegen/vehicle.schema.json" in names
     with tarfile.open(sdist) as tar:
         snames = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
     for f in DATA + ("examples/unicycle.yaml", "pyproject.toml"):
@@ -51,6 +52,8 @@ def test_wheel_and_sdist_from_clean_clone(tmp_path):
     work = tmp_path / "elsewhere"
     work.mkdir()
     _run([venv / "bin" / "nhmpc-gen", clone / "examples" / "unicycle.yaml", "-o", "out"], cwd=work)
+    assert _run([venv / "bin" / "nhmpc-gen", "--schema"], cwd=work) == \
+        (ROOT / "nhmpc_codegen" / "vehicle.schema.json").read_text()
     _run(["make", "-s", "-C", "out"], cwd=work)
     loop = textwrap.dedent("""
         import sys
