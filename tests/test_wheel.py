@@ -30,17 +30,22 @@ def _run(cmd, **kw):
 def test_wheel_and_sdist_from_clean_clone(tmp_path):
     clone, dist = tmp_path / "clone", tmp_path / "dist"
     _run(["git", "clone", "-q", "--no-hardlinks", ROOT, clone])
-    _run([sys.executable, "-m", "build", "-q", "--sdist", "--wheel", "--outdir", dist, clone])
+    # the wheel as the issue built it, and a wheel built from the sdist: both carry the data
+    _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", dist, clone])
     wheel, = dist.glob("*.whl")
-    sdist, = dist.glob("*.tar.gz")
-    names = set(zipfile.ZipFile(wheel).namelist())
-    for f in DATA:
-        assert f"nhmpc_codegen/_data/{f}" in names, f
-    assert "nhmpc_codegen/vehicle.schema.json" in names
+    _run([sys.executable, "-m", "build", "-q", "--sdist", "--outdir", tmp_path / "sdist", clone])
+    sdist, = (tmp_path / "sdist").glob("*.tar.gz")
     with tarfile.open(sdist) as tar:
         snames = {n.split("/", 1)[1] for n in tar.getnames() if "/" in n}
-    for f in DATA + ("examples/unicycle.yaml", "pyproject.toml"):
+    for f in DATA + ("examples/unicycle.yaml", "pyproject.toml", "MANIFEST.in"):
         assert f in snames, f
+    _run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "-w", tmp_path / "from_sdist",
+          sdist])
+    for whl in (wheel, *(tmp_path / "from_sdist").glob("*.whl")):
+        names = set(zipfile.ZipFile(whl).namelist())
+        for f in DATA:
+            assert f"nhmpc_codegen/_data/{f}" in names, (whl.name, f)
+        assert "nhmpc_codegen/vehicle.schema.json" in names
 
     # a fresh venv that sees neither the repository nor the development venv; the
     # dependencies come from pip's configured index / local cache
