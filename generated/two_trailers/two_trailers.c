@@ -13,7 +13,7 @@ struct two_trailers_handle {
 static const double two_trailers_lbu_[TWO_TRAILERS_NU] = TWO_TRAILERS_LBU;
 static const double two_trailers_ubu_[TWO_TRAILERS_NU] = TWO_TRAILERS_UBU;
 static const double two_trailers_setpoint_[TWO_TRAILERS_NX] = TWO_TRAILERS_SETPOINT;
-static const double two_trailers_r_[TWO_TRAILERS_NU] = { 1e-09, 1e-09 };
+static const double two_trailers_r_[TWO_TRAILERS_NU] = { 1e-10, 1e-10 };
 static const double two_trailers_f_[TWO_TRAILERS_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int two_trailers_r_deg_[TWO_TRAILERS_NX] = { 1, 1, 2, 3, 4 };

@@ -786,6 +786,14 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a2=casadi_sq(a2);
   a2=casadi_sq(a2);
   a1=(a1+a2);
+  a2=1.0000000000000000e-03;
+  a3=arg[0]? arg[0][1] : 0;
+  a4=casadi_sq(a3);
+  a3=(a3*a4);
+  a3=casadi_sq(a3);
+  a3=casadi_sq(a3);
+  a2=(a2*a3);
+  a1=(a1+a2);
   a2=1.0000000000000000e-08;
   a3=arg[0]? arg[0][0] : 0;
   a4=casadi_sq(a3);
@@ -794,7 +802,7 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a3=casadi_sq(a3);
   a2=(a2*a3);
   a1=(a1+a2);
-  a2=1.0000000000000001e-09;
+  a2=1.0000000000000000e-10;
   a3=arg[1]? arg[1][0] : 0;
   a4=casadi_sq(a3);
   a3=(a3*a4);
@@ -803,14 +811,6 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a3=(a2*a3);
   a1=(a1+a3);
   a3=arg[1]? arg[1][1] : 0;
-  a4=casadi_sq(a3);
-  a3=(a3*a4);
-  a3=casadi_sq(a3);
-  a3=casadi_sq(a3);
-  a2=(a2*a3);
-  a1=(a1+a2);
-  a2=1.0000000000000000e-02;
-  a3=arg[0]? arg[0][1] : 0;
   a4=casadi_sq(a3);
   a3=(a3*a4);
   a3=casadi_sq(a3);
@@ -923,7 +923,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a4=casadi_sq(a1);
   a0=(a1*a4);
   a3=(2.*a0);
-  a2=5.0000000000000001e-03;
+  a2=5.0000000000000001e-04;
   a0=casadi_sq(a0);
   a2=(a2*a0);
   a3=(a3*a2);
@@ -966,7 +966,7 @@ static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a4=casadi_sq(a1);
   a2=(a1*a4);
   a0=(2.*a2);
-  a3=5.0000000000000003e-10;
+  a3=5.0000000000000002e-11;
   a2=casadi_sq(a2);
   a2=(a3*a2);
   a0=(a0*a2);
@@ -5876,7 +5876,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a266=(2.*a426);
   a270=casadi_sq(a426);
   a270=(2.*a270);
-  a427=2.5000000000000001e-03;
+  a427=2.5000000000000001e-04;
   a427=(a427*a006);
   a270=(a270*a427);
   a428=(a266*a270);
@@ -10299,7 +10299,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a497=(2.*a493);
   a448=casadi_sq(a493);
   a448=(2.*a448);
-  a472=2.5000000000000002e-10;
+  a472=2.5000000000000001e-11;
   a506=(a472*a006);
   a448=(a448*a506);
   a434=(a497*a448);
