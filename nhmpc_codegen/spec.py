@@ -353,20 +353,10 @@ def vehicle_from_document(doc) -> VehicleSpec:
     bounds and setpoint consistent.  Raises SpecError with the field path."""
     name = doc.name
     description = doc.description or ""
+    # names, their clashes and the keys of the per-input mappings were checked by the
+    # model's field validators (spec_model.SpecDocument)
     states, inputs = tuple(doc.states), tuple(doc.inputs)
-    clash = set(states) & set(inputs)
-    if clash:
-        raise SpecError("inputs", f"name '{sorted(clash)[0]}' is also a state")
-    if len(inputs) >= len(states):
-        raise SpecError("inputs", f"need fewer inputs than states (got {len(inputs)} inputs, {len(states)} states)")
-
-    params = []
-    for k, v in (doc.parameters or {}).items():
-        _identifier(k, f"parameters.{k}")
-        if k in states or k in inputs:
-            raise SpecError(f"parameters.{k}", f"name '{k}' is also a state or input")
-        params.append((k, _number(v, f"parameters.{k}")))
-    params = tuple(params)
+    params = tuple((k, _number(v, f"parameters.{k}")) for k, v in (doc.parameters or {}).items())
 
     x_syms = {s: sp.Symbol(s, real=True) for s in states}
     symbols = dict(x_syms)
@@ -470,10 +460,7 @@ def _comma_split_hint(entries: list) -> str:
 
 
 def _per_input(raw: Mapping, field: str, inputs: tuple, missing: str) -> list:
-    """The values of a mapping keyed by input name, in input order."""
-    for key in raw:
-        if key not in inputs:
-            raise SpecError(f"{field}.{key}", f"'{key}' is not an input")
+    """The values of a mapping keyed by input name, in input order (keys checked by the model)."""
     for u in inputs:
         if u not in raw:
             raise SpecError(f"{field}.{u}", missing)

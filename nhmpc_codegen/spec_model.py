@@ -5,7 +5,8 @@ ranges and defaults, and (context-free) the expression whitelist of spec.parse_e
 What relates fields to each other (names used in expressions, one vector field per input,
 list lengths = number of states, the setpoint inside the bounds, ...) is spec.py's
 semantic validation, run as this model's after-validator.  :func:`spec_error` turns a
-pydantic error into today's ``<field path>: <what is wrong>`` (one SpecError), and
+pydantic error into the one-line ``<field path>: <what is wrong>`` SpecError that spec.py has
+always raised (same paths, same words), and
 :func:`json_schema` is what ``nhmpc-gen --schema`` prints.
 """
 from __future__ import annotations
@@ -24,8 +25,8 @@ SCHEMA_ID = "urn:nhmpc-codegen:vehicle-spec"
 
 
 def _typename(value: Any) -> str:
-    return {type(None): "nothing", dict: "a mapping", list: "a list", str: "a string",
-            bool: "a boolean", int: "an integer", float: "a number"}.get(type(value), type(value).__name__)
+    from .spec import _typename as typename
+    return typename(value)
 
 
 def _fail(kind: str, message: str):
@@ -68,7 +69,6 @@ _EXPR_SCHEMA = {"anyOf": [{"type": "number"}, {"type": "string"}],
 Expr = Annotated[Union[StrictInt, StrictFloat, StrictStr], BeforeValidator(_expression),
                  WithJsonSchema(_EXPR_SCHEMA)]
 StateName = Annotated[StrictStr, BeforeValidator(_state_name)]
-Finite = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
 Pair = Annotated[List[Expr], Field(min_length=2, max_length=2)]
 
@@ -123,7 +123,7 @@ class _Strict(BaseModel):
 
 
 def _weights_check(value: Any, info: ValidationInfo) -> Any:
-    """Today's order: a list, of the right length, then each weight (by the model)."""
+    """spec.py's order: a list, of the right length, then each weight (by the model)."""
     key = "states" if info.field_name == "state_weights" else "inputs"
     names = (info.context or {}).get(key)
     if value is None or names is None:
@@ -410,7 +410,7 @@ def _list_message(loc, data):
 
 
 def _message(err: dict, loc: tuple, data: dict) -> tuple:
-    """(path, message) of one pydantic error, in today's words."""
+    """(path, message) of one pydantic error, in spec.py's words."""
     kind, value, ctx = err["type"], err.get("input"), err.get("ctx") or {}
     if kind == "extra_forbidden":
         key = loc[-1]
@@ -472,7 +472,7 @@ def check_field_names(data, loc=()) -> None:
 
 
 def spec_error(exc: ValidationError, data: dict):
-    """The one SpecError to report for ``exc`` (today's path and wording)."""
+    """The one SpecError to report for ``exc`` (spec.py's paths and wording)."""
     from .spec import SpecError
     errors = exc.errors(include_url=False)
     for err in errors:   # a semantic check's own SpecError (absolute path) wins as it is
