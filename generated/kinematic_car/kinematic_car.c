@@ -71,6 +71,7 @@ kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt)
     nh_function ch = KINEMATIC_CAR_FN(kinematic_car_chart), ci = KINEMATIC_CAR_FN(kinematic_car_chart_inv);
     nh_function pc = KINEMATIC_CAR_FN(kinematic_car_path), pj = KINEMATIC_CAR_FN(kinematic_car_path_jac);
     nh_function ph = KINEMATIC_CAR_FN(kinematic_car_path_hess), dm = KINEMATIC_CAR_FN(kinematic_car_domain);
+    nh_function cj = KINEMATIC_CAR_FN(kinematic_car_chart_jac);
     kinematic_car_handle *h;
     if (!kinematic_car_nh_options_(opt, &no)) return NULL;
     m.nx = KINEMATIC_CAR_NX; m.nu = KINEMATIC_CAR_NU; m.H = KINEMATIC_CAR_H; m.dt = KINEMATIC_CAR_DT;
@@ -81,6 +82,7 @@ kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt)
     m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
     m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
+    m.chart_jac = cj;
     m.runtime_setpoint = KINEMATIC_CAR_RUNTIME_SETPOINT;
     h = (kinematic_car_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;

@@ -143,6 +143,132 @@ int kinematic_car_regularity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define kinematic_car_regularity_SZ_RES 1
 #define kinematic_car_regularity_SZ_IW 0
 #define kinematic_car_regularity_SZ_W 0
+int kinematic_car_chart(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int kinematic_car_chart_checkout(void);
+void kinematic_car_chart_release(int mem);
+void kinematic_car_chart_incref(void);
+void kinematic_car_chart_decref(void);
+casadi_int kinematic_car_chart_n_in(void);
+casadi_int kinematic_car_chart_n_out(void);
+casadi_real kinematic_car_chart_default_in(casadi_int i);
+const char* kinematic_car_chart_name_in(casadi_int i);
+const char* kinematic_car_chart_name_out(casadi_int i);
+const casadi_int* kinematic_car_chart_sparsity_in(casadi_int i);
+const casadi_int* kinematic_car_chart_sparsity_out(casadi_int i);
+int kinematic_car_chart_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int kinematic_car_chart_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define kinematic_car_chart_SZ_ARG 2
+#define kinematic_car_chart_SZ_RES 1
+#define kinematic_car_chart_SZ_IW 0
+#define kinematic_car_chart_SZ_W 0
+int kinematic_car_chart_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int kinematic_car_chart_inv_checkout(void);
+void kinematic_car_chart_inv_release(int mem);
+void kinematic_car_chart_inv_incref(void);
+void kinematic_car_chart_inv_decref(void);
+casadi_int kinematic_car_chart_inv_n_in(void);
+casadi_int kinematic_car_chart_inv_n_out(void);
+casadi_real kinematic_car_chart_inv_default_in(casadi_int i);
+const char* kinematic_car_chart_inv_name_in(casadi_int i);
+const char* kinematic_car_chart_inv_name_out(casadi_int i);
+const casadi_int* kinematic_car_chart_inv_sparsity_in(casadi_int i);
+const casadi_int* kinematic_car_chart_inv_sparsity_out(casadi_int i);
+int kinematic_car_chart_inv_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int kinematic_car_chart_inv_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define kinematic_car_chart_inv_SZ_ARG 2
+#define kinematic_car_chart_inv_SZ_RES 1
+#define kinematic_car_chart_inv_SZ_IW 0
+#define kinematic_car_chart_inv_SZ_W 0
+int kinematic_car_path(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int kinematic_car_path_checkout(void);
+void kinematic_car_path_release(int mem);
+void kinematic_car_path_incref(void);
+void kinematic_car_path_decref(void);
+casadi_int kinematic_car_path_n_in(void);
+casadi_int kinematic_car_path_n_out(void);
+casadi_real kinematic_car_path_default_in(casadi_int i);
+const char* kinematic_car_path_name_in(casadi_int i);
+const char* kinematic_car_path_name_out(casadi_int i);
+const casadi_int* kinematic_car_path_sparsity_in(casadi_int i);
+const casadi_int* kinematic_car_path_sparsity_out(casadi_int i);
+int kinematic_car_path_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int kinematic_car_path_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define kinematic_car_path_SZ_ARG 2
+#define kinematic_car_path_SZ_RES 1
+#define kinematic_car_path_SZ_IW 0
+#define kinematic_car_path_SZ_W 0
+int kinematic_car_path_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int kinematic_car_path_jac_checkout(void);
+void kinematic_car_path_jac_release(int mem);
+void kinematic_car_path_jac_incref(void);
+void kinematic_car_path_jac_decref(void);
+casadi_int kinematic_car_path_jac_n_in(void);
+casadi_int kinematic_car_path_jac_n_out(void);
+casadi_real kinematic_car_path_jac_default_in(casadi_int i);
+const char* kinematic_car_path_jac_name_in(casadi_int i);
+const char* kinematic_car_path_jac_name_out(casadi_int i);
+const casadi_int* kinematic_car_path_jac_sparsity_in(casadi_int i);
+const casadi_int* kinematic_car_path_jac_sparsity_out(casadi_int i);
+int kinematic_car_path_jac_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int kinematic_car_path_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define kinematic_car_path_jac_SZ_ARG 2
+#define kinematic_car_path_jac_SZ_RES 1
+#define kinematic_car_path_jac_SZ_IW 0
+#define kinematic_car_path_jac_SZ_W 0
+int kinematic_car_path_hess(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int kinematic_car_path_hess_checkout(void);
+void kinematic_car_path_hess_release(int mem);
+void kinematic_car_path_hess_incref(void);
+void kinematic_car_path_hess_decref(void);
+casadi_int kinematic_car_path_hess_n_in(void);
+casadi_int kinematic_car_path_hess_n_out(void);
+casadi_real kinematic_car_path_hess_default_in(casadi_int i);
+const char* kinematic_car_path_hess_name_in(casadi_int i);
+const char* kinematic_car_path_hess_name_out(casadi_int i);
+const casadi_int* kinematic_car_path_hess_sparsity_in(casadi_int i);
+const casadi_int* kinematic_car_path_hess_sparsity_out(casadi_int i);
+int kinematic_car_path_hess_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int kinematic_car_path_hess_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define kinematic_car_path_hess_SZ_ARG 3
+#define kinematic_car_path_hess_SZ_RES 1
+#define kinematic_car_path_hess_SZ_IW 0
+#define kinematic_car_path_hess_SZ_W 0
+int kinematic_car_domain(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int kinematic_car_domain_checkout(void);
+void kinematic_car_domain_release(int mem);
+void kinematic_car_domain_incref(void);
+void kinematic_car_domain_decref(void);
+casadi_int kinematic_car_domain_n_in(void);
+casadi_int kinematic_car_domain_n_out(void);
+casadi_real kinematic_car_domain_default_in(casadi_int i);
+const char* kinematic_car_domain_name_in(casadi_int i);
+const char* kinematic_car_domain_name_out(casadi_int i);
+const casadi_int* kinematic_car_domain_sparsity_in(casadi_int i);
+const casadi_int* kinematic_car_domain_sparsity_out(casadi_int i);
+int kinematic_car_domain_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int kinematic_car_domain_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define kinematic_car_domain_SZ_ARG 1
+#define kinematic_car_domain_SZ_RES 1
+#define kinematic_car_domain_SZ_IW 0
+#define kinematic_car_domain_SZ_W 0
+int kinematic_car_chart_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int kinematic_car_chart_jac_checkout(void);
+void kinematic_car_chart_jac_release(int mem);
+void kinematic_car_chart_jac_incref(void);
+void kinematic_car_chart_jac_decref(void);
+casadi_int kinematic_car_chart_jac_n_in(void);
+casadi_int kinematic_car_chart_jac_n_out(void);
+casadi_real kinematic_car_chart_jac_default_in(casadi_int i);
+const char* kinematic_car_chart_jac_name_in(casadi_int i);
+const char* kinematic_car_chart_jac_name_out(casadi_int i);
+const casadi_int* kinematic_car_chart_jac_sparsity_in(casadi_int i);
+const casadi_int* kinematic_car_chart_jac_sparsity_out(casadi_int i);
+int kinematic_car_chart_jac_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int kinematic_car_chart_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define kinematic_car_chart_jac_SZ_ARG 1
+#define kinematic_car_chart_jac_SZ_RES 1
+#define kinematic_car_chart_jac_SZ_IW 0
+#define kinematic_car_chart_jac_SZ_W 0
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

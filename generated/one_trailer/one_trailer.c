@@ -71,6 +71,7 @@ one_trailer_handle *one_trailer_create(const one_trailer_options *opt)
     nh_function ch = ONE_TRAILER_FN(one_trailer_chart), ci = ONE_TRAILER_FN(one_trailer_chart_inv);
     nh_function pc = ONE_TRAILER_FN(one_trailer_path), pj = ONE_TRAILER_FN(one_trailer_path_jac);
     nh_function ph = ONE_TRAILER_FN(one_trailer_path_hess), dm = ONE_TRAILER_FN(one_trailer_domain);
+    nh_function cj = ONE_TRAILER_FN(one_trailer_chart_jac);
     one_trailer_handle *h;
     if (!one_trailer_nh_options_(opt, &no)) return NULL;
     m.nx = ONE_TRAILER_NX; m.nu = ONE_TRAILER_NU; m.H = ONE_TRAILER_H; m.dt = ONE_TRAILER_DT;
@@ -81,6 +82,7 @@ one_trailer_handle *one_trailer_create(const one_trailer_options *opt)
     m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
     m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
+    m.chart_jac = cj;
     m.runtime_setpoint = ONE_TRAILER_RUNTIME_SETPOINT;
     h = (one_trailer_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;

@@ -36,6 +36,7 @@ extern "C" {
 #define casadi_f10 CASADI_PREFIX(f10)
 #define casadi_f11 CASADI_PREFIX(f11)
 #define casadi_f12 CASADI_PREFIX(f12)
+#define casadi_f13 CASADI_PREFIX(f13)
 #define casadi_f2 CASADI_PREFIX(f2)
 #define casadi_f3 CASADI_PREFIX(f3)
 #define casadi_f4 CASADI_PREFIX(f4)
@@ -47,6 +48,7 @@ extern "C" {
 #define casadi_s0 CASADI_PREFIX(s0)
 #define casadi_s1 CASADI_PREFIX(s1)
 #define casadi_s10 CASADI_PREFIX(s10)
+#define casadi_s11 CASADI_PREFIX(s11)
 #define casadi_s2 CASADI_PREFIX(s2)
 #define casadi_s3 CASADI_PREFIX(s3)
 #define casadi_s4 CASADI_PREFIX(s4)
@@ -94,6 +96,7 @@ static const casadi_int casadi_s7[25] =
 static const casadi_int casadi_s8[3] = {0, 1, 1};
 static const casadi_int casadi_s9[3] = {0, 4, 1};
 static const casadi_int casadi_s10[7] = {4, 4, 0, 0, 0, 0, 0};
+static const casadi_int casadi_s11[3] = {4, 4, 1};
 
 /* one_trailer_F:(zh[4],uh[2],p[5])->(zh_next[4]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
@@ -5617,6 +5620,104 @@ CASADI_SYMBOL_EXPORT int one_trailer_domain_work(casadi_int *sz_arg, casadi_int*
 }
 
 CASADI_SYMBOL_EXPORT int one_trailer_domain_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
+  if (sz_res) *sz_res = 1*sizeof(casadi_real*);
+  if (sz_iw) *sz_iw = 0*sizeof(casadi_int);
+  if (sz_w) *sz_w = 0*sizeof(casadi_real);
+  return 0;
+}
+
+/* one_trailer_chart_jac:(p[5])->(dz_dxi[4x4]) */
+static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
+  casadi_real a0, a1, a2;
+  a0=1.;
+  if (res[0]!=0) res[0][0]=a0;
+  a1=0.;
+  if (res[0]!=0) res[0][1]=a1;
+  if (res[0]!=0) res[0][2]=a1;
+  if (res[0]!=0) res[0][3]=a1;
+  if (res[0]!=0) res[0][4]=a1;
+  if (res[0]!=0) res[0][5]=a1;
+  a2=-1.;
+  if (res[0]!=0) res[0][6]=a2;
+  a2=1.9000000000000000e-01;
+  if (res[0]!=0) res[0][7]=a2;
+  if (res[0]!=0) res[0][8]=a1;
+  if (res[0]!=0) res[0][9]=a0;
+  if (res[0]!=0) res[0][10]=a1;
+  if (res[0]!=0) res[0][11]=a1;
+  if (res[0]!=0) res[0][12]=a1;
+  if (res[0]!=0) res[0][13]=a1;
+  if (res[0]!=0) res[0][14]=a1;
+  a1=-3.6100000000000000e-02;
+  if (res[0]!=0) res[0][15]=a1;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int one_trailer_chart_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem){
+  return casadi_f13(arg, res, iw, w, mem);
+}
+
+CASADI_SYMBOL_EXPORT int one_trailer_chart_jac_checkout(void) {
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT void one_trailer_chart_jac_release(int mem) {
+}
+
+CASADI_SYMBOL_EXPORT void one_trailer_chart_jac_incref(void) {
+}
+
+CASADI_SYMBOL_EXPORT void one_trailer_chart_jac_decref(void) {
+}
+
+CASADI_SYMBOL_EXPORT casadi_int one_trailer_chart_jac_n_in(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_int one_trailer_chart_jac_n_out(void) { return 1;}
+
+CASADI_SYMBOL_EXPORT casadi_real one_trailer_chart_jac_default_in(casadi_int i) {
+  switch (i) {
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* one_trailer_chart_jac_name_in(casadi_int i) {
+  switch (i) {
+    case 0: return "p";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const char* one_trailer_chart_jac_name_out(casadi_int i) {
+  switch (i) {
+    case 0: return "dz_dxi";
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* one_trailer_chart_jac_sparsity_in(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s2;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT const casadi_int* one_trailer_chart_jac_sparsity_out(casadi_int i) {
+  switch (i) {
+    case 0: return casadi_s11;
+    default: return 0;
+  }
+}
+
+CASADI_SYMBOL_EXPORT int one_trailer_chart_jac_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
+  if (sz_arg) *sz_arg = 1;
+  if (sz_res) *sz_res = 1;
+  if (sz_iw) *sz_iw = 0;
+  if (sz_w) *sz_w = 0;
+  return 0;
+}
+
+CASADI_SYMBOL_EXPORT int one_trailer_chart_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w) {
   if (sz_arg) *sz_arg = 1*sizeof(const casadi_real*);
   if (sz_res) *sz_res = 1*sizeof(casadi_real*);
   if (sz_iw) *sz_iw = 0*sizeof(casadi_int);

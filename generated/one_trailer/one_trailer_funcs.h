@@ -143,6 +143,132 @@ int one_trailer_regularity_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define one_trailer_regularity_SZ_RES 1
 #define one_trailer_regularity_SZ_IW 0
 #define one_trailer_regularity_SZ_W 0
+int one_trailer_chart(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int one_trailer_chart_checkout(void);
+void one_trailer_chart_release(int mem);
+void one_trailer_chart_incref(void);
+void one_trailer_chart_decref(void);
+casadi_int one_trailer_chart_n_in(void);
+casadi_int one_trailer_chart_n_out(void);
+casadi_real one_trailer_chart_default_in(casadi_int i);
+const char* one_trailer_chart_name_in(casadi_int i);
+const char* one_trailer_chart_name_out(casadi_int i);
+const casadi_int* one_trailer_chart_sparsity_in(casadi_int i);
+const casadi_int* one_trailer_chart_sparsity_out(casadi_int i);
+int one_trailer_chart_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int one_trailer_chart_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define one_trailer_chart_SZ_ARG 2
+#define one_trailer_chart_SZ_RES 1
+#define one_trailer_chart_SZ_IW 0
+#define one_trailer_chart_SZ_W 0
+int one_trailer_chart_inv(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int one_trailer_chart_inv_checkout(void);
+void one_trailer_chart_inv_release(int mem);
+void one_trailer_chart_inv_incref(void);
+void one_trailer_chart_inv_decref(void);
+casadi_int one_trailer_chart_inv_n_in(void);
+casadi_int one_trailer_chart_inv_n_out(void);
+casadi_real one_trailer_chart_inv_default_in(casadi_int i);
+const char* one_trailer_chart_inv_name_in(casadi_int i);
+const char* one_trailer_chart_inv_name_out(casadi_int i);
+const casadi_int* one_trailer_chart_inv_sparsity_in(casadi_int i);
+const casadi_int* one_trailer_chart_inv_sparsity_out(casadi_int i);
+int one_trailer_chart_inv_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int one_trailer_chart_inv_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define one_trailer_chart_inv_SZ_ARG 2
+#define one_trailer_chart_inv_SZ_RES 1
+#define one_trailer_chart_inv_SZ_IW 0
+#define one_trailer_chart_inv_SZ_W 0
+int one_trailer_path(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int one_trailer_path_checkout(void);
+void one_trailer_path_release(int mem);
+void one_trailer_path_incref(void);
+void one_trailer_path_decref(void);
+casadi_int one_trailer_path_n_in(void);
+casadi_int one_trailer_path_n_out(void);
+casadi_real one_trailer_path_default_in(casadi_int i);
+const char* one_trailer_path_name_in(casadi_int i);
+const char* one_trailer_path_name_out(casadi_int i);
+const casadi_int* one_trailer_path_sparsity_in(casadi_int i);
+const casadi_int* one_trailer_path_sparsity_out(casadi_int i);
+int one_trailer_path_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int one_trailer_path_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define one_trailer_path_SZ_ARG 2
+#define one_trailer_path_SZ_RES 1
+#define one_trailer_path_SZ_IW 0
+#define one_trailer_path_SZ_W 0
+int one_trailer_path_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int one_trailer_path_jac_checkout(void);
+void one_trailer_path_jac_release(int mem);
+void one_trailer_path_jac_incref(void);
+void one_trailer_path_jac_decref(void);
+casadi_int one_trailer_path_jac_n_in(void);
+casadi_int one_trailer_path_jac_n_out(void);
+casadi_real one_trailer_path_jac_default_in(casadi_int i);
+const char* one_trailer_path_jac_name_in(casadi_int i);
+const char* one_trailer_path_jac_name_out(casadi_int i);
+const casadi_int* one_trailer_path_jac_sparsity_in(casadi_int i);
+const casadi_int* one_trailer_path_jac_sparsity_out(casadi_int i);
+int one_trailer_path_jac_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int one_trailer_path_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define one_trailer_path_jac_SZ_ARG 2
+#define one_trailer_path_jac_SZ_RES 1
+#define one_trailer_path_jac_SZ_IW 0
+#define one_trailer_path_jac_SZ_W 0
+int one_trailer_path_hess(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int one_trailer_path_hess_checkout(void);
+void one_trailer_path_hess_release(int mem);
+void one_trailer_path_hess_incref(void);
+void one_trailer_path_hess_decref(void);
+casadi_int one_trailer_path_hess_n_in(void);
+casadi_int one_trailer_path_hess_n_out(void);
+casadi_real one_trailer_path_hess_default_in(casadi_int i);
+const char* one_trailer_path_hess_name_in(casadi_int i);
+const char* one_trailer_path_hess_name_out(casadi_int i);
+const casadi_int* one_trailer_path_hess_sparsity_in(casadi_int i);
+const casadi_int* one_trailer_path_hess_sparsity_out(casadi_int i);
+int one_trailer_path_hess_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int one_trailer_path_hess_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define one_trailer_path_hess_SZ_ARG 3
+#define one_trailer_path_hess_SZ_RES 1
+#define one_trailer_path_hess_SZ_IW 0
+#define one_trailer_path_hess_SZ_W 0
+int one_trailer_domain(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int one_trailer_domain_checkout(void);
+void one_trailer_domain_release(int mem);
+void one_trailer_domain_incref(void);
+void one_trailer_domain_decref(void);
+casadi_int one_trailer_domain_n_in(void);
+casadi_int one_trailer_domain_n_out(void);
+casadi_real one_trailer_domain_default_in(casadi_int i);
+const char* one_trailer_domain_name_in(casadi_int i);
+const char* one_trailer_domain_name_out(casadi_int i);
+const casadi_int* one_trailer_domain_sparsity_in(casadi_int i);
+const casadi_int* one_trailer_domain_sparsity_out(casadi_int i);
+int one_trailer_domain_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int one_trailer_domain_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define one_trailer_domain_SZ_ARG 1
+#define one_trailer_domain_SZ_RES 1
+#define one_trailer_domain_SZ_IW 0
+#define one_trailer_domain_SZ_W 0
+int one_trailer_chart_jac(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int one_trailer_chart_jac_checkout(void);
+void one_trailer_chart_jac_release(int mem);
+void one_trailer_chart_jac_incref(void);
+void one_trailer_chart_jac_decref(void);
+casadi_int one_trailer_chart_jac_n_in(void);
+casadi_int one_trailer_chart_jac_n_out(void);
+casadi_real one_trailer_chart_jac_default_in(casadi_int i);
+const char* one_trailer_chart_jac_name_in(casadi_int i);
+const char* one_trailer_chart_jac_name_out(casadi_int i);
+const casadi_int* one_trailer_chart_jac_sparsity_in(casadi_int i);
+const casadi_int* one_trailer_chart_jac_sparsity_out(casadi_int i);
+int one_trailer_chart_jac_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int one_trailer_chart_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define one_trailer_chart_jac_SZ_ARG 1
+#define one_trailer_chart_jac_SZ_RES 1
+#define one_trailer_chart_jac_SZ_IW 0
+#define one_trailer_chart_jac_SZ_W 0
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

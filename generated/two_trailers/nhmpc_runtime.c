@@ -272,6 +272,8 @@ static void nh_set_static_options(nh_solver *s)
      * larger exponents make eq:mpc_optprob_specific harder to solve) */
     AddIpoptNumOption(s->prob, "acceptable_tol", s->opt.tol > 1e-5 ? s->opt.tol : 1e-5);
     AddIpoptIntOption(s->prob, "acceptable_iter", 5);
+    /* an acceptable iterate must meet the state bounds to 1e-4 (Ipopt's default 1e-2) */
+    AddIpoptNumOption(s->prob, "acceptable_constr_viol_tol", 1e-4);
     AddIpoptIntOption(s->prob, "print_level", s->opt.print_level);
     AddIpoptStrOption(s->prob, "sb", "yes");
     AddIpoptStrOption(s->prob, "hessian_approximation", "exact");
@@ -312,7 +314,7 @@ static int nh_make_problem(nh_solver *s)
 
 static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
 {
-    nh_function *fs[13];
+    nh_function *fs[14];
     nh_solver *s = (nh_solver *)calloc(1, sizeof(nh_solver));
     int sz_arg = 5, sz_res = 2, sz_iw = 1, sz_w = 1, i, ntmp, nx, nc, H;
     if (s == NULL) return NULL;
@@ -322,8 +324,8 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
     fs[0] = &s->m.F; fs[1] = &s->m.l; fs[2] = &s->m.l_grad;
     fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot; fs[6] = &s->m.regularity;
     fs[7] = &s->m.chart; fs[8] = &s->m.chart_inv; fs[9] = &s->m.path; fs[10] = &s->m.path_jac;
-    fs[11] = &s->m.path_hess; fs[12] = &s->m.domain;
-    for (i = 0; i < 13; ++i) {
+    fs[11] = &s->m.path_hess; fs[12] = &s->m.domain; fs[13] = &s->m.chart_jac;
+    for (i = 0; i < 14; ++i) {
         int a = 0, r = 0, iw = 0, w = 0;
         fs[i]->work(&a, &r, &iw, &w);
         if (a > sz_arg) sz_arg = a;
@@ -345,6 +347,8 @@ static nh_solver *nh_create(const nh_model *model, const nh_options *opt)
         if (nh_nnz(spch) > ntmp) ntmp = nh_nnz(spch);
         if (nx + s->m.nu > ntmp) ntmp = nx + s->m.nu;
         if (s->m.nd > ntmp) ntmp = s->m.nd;
+        if (nx * nx > ntmp) ntmp = nx * nx;
+        if (2 * nx + s->m.nu > ntmp) ntmp = 2 * nx + s->m.nu;
     }
     s->nb = s->m.nu + nx;
     s->n = H * s->nb;
@@ -390,13 +394,15 @@ static int nh_in_domain(nh_solver *s, const double *x)
     return 1;
 }
 
-/* x inside state_bounds (the bounded states only) */
+/* x inside state_bounds (the bounded states only); a measured state may exceed a bound by
+ * NH_BOUND_TOL (hi - lo): the predicted x_1 meets it to the solver's tolerance, the plant
+ * integrates more finely than the prediction */
 static int nh_in_bounds(const nh_solver *s, const double *x, int strict)
 {
     int i;
     for (i = 0; i < s->m.nc; ++i) {
-        double v = x[s->m.bounded[i]];
-        if (strict ? !(v > s->m.lbx[i] && v < s->m.ubx[i]) : !(v >= s->m.lbx[i] && v <= s->m.ubx[i]))
+        double v = x[s->m.bounded[i]], lo = s->m.lbx[i], hi = s->m.ubx[i], tol = NH_BOUND_TOL * (hi - lo);
+        if (strict ? !(v > lo && v < hi) : !(v >= lo - tol && v <= hi + tol))
             return 0;
     }
     return 1;
@@ -597,6 +603,38 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
     nh_fill_result_at(s, w, u, res, s->rho);
 }
 
+/* Floating-point floor of the scaled prediction.  Two roundings reach z_hat: that of the
+ * absolute state (one ulp of max(|x_j|, |d_j|)), and that of the increments of one interval,
+ * dt |G(x)| rho^s, which eq:Trafo1Bellaiche mixes into the high-weight coordinates (their
+ * O(rho^{r_i}) values are differences of O(rho) terms away from axis-aligned frames).  Both
+ * go through dz/dxi; when their sum exceeds NH_RES_TOL rho^{r_i} in some coordinate, x equals
+ * d to floating-point resolution in that direction, and the NLP would only see rounding. */
+static int nh_below_resolution(nh_solver *s, double rho)
+{
+    int i, j, k, nx = s->m.nx, nu = s->m.nu;
+    double *J = s->tmp, *g = s->aux, *xa = s->tmp2;
+    const double eps = 2.220446049250313e-16;
+    for (j = 0; j < nx; ++j) xa[j] = s->xi0[j] + s->d[j];
+    memset(g, 0, (size_t)nx * sizeof(double));
+    for (k = 0; k < nu; ++k) {            /* |G(x)| rho^s per state: one interval's increment */
+        double *gk = xa + nx, *uk = xa + 2 * nx;
+        for (i = 0; i < nu; ++i) uk[i] = i == k ? nh_powi(rho, s->m.s_deg[k]) : 0.0;
+        if (nh_call(s, &s->m.xdot, xa, uk, NULL, NULL, gk, NULL)) return 0;
+        for (j = 0; j < nx; ++j) g[j] += fabs(gk[j]) * s->m.dt;
+    }
+    s->p[nx] = 1.0;
+    if (nh_call(s, &s->m.chart_jac, s->p, NULL, NULL, NULL, J, NULL)) return 0;
+    for (i = 0; i < nx; ++i) {
+        double noise = 0.0;
+        for (j = 0; j < nx; ++j) {
+            double a = fabs(xa[j]), b = fabs(s->d[j]);
+            noise += fabs(J[j * nx + i]) * eps * ((a > b ? a : b) + NH_RES_INCR * g[j]);
+        }
+        if (noise > NH_RES_TOL * nh_powi(rho, s->m.r_deg[i])) return 1;
+    }
+    return 0;
+}
+
 /* the scale of this solve from the measured deviation (see nhmpc_runtime.h); 0 at d */
 static double nh_choose_rho(nh_solver *s)
 {
@@ -610,6 +648,7 @@ static double nh_choose_rho(nh_solver *s)
         if (v > rmax) rmax = v;
     }
     if (!(rmax >= NH_TINY_RHO)) return 0.0;
+    if (nh_below_resolution(s, rmax)) return 0.0;
     return rmax;
 }
 

@@ -44,7 +44,7 @@ typedef struct {
     const double *lbx, *ubx;  /* their bounds (nc) */
     int nd;                   /* domain margins (domain.py) */
     nh_function F, l, l_grad, F_jac, hess, xdot, regularity;
-    nh_function chart, chart_inv, path, path_jac, path_hess, domain;
+    nh_function chart, chart_inv, path, path_jac, path_hess, domain, chart_jac;
     int runtime_setpoint;     /* 1: the cost depends on d, set with nh_set_setpoint */
 } nh_model;
 
@@ -72,6 +72,13 @@ enum {
 #define NH_TINY_SCALE 1e-200
 #define NH_TINY_RHO 1e-50      /* homogeneous norm below which x counts as the setpoint */
 #define NH_DOMAIN_TOL 1e-9     /* smallest admissible domain margin (domain.py DOMAIN_TOL) */
+#define NH_RES_TOL 1e-3        /* rounding of x and of one interval's increments seen in z_hat
+                                * above this: x equals d to floating-point resolution (u = 0,
+                                * ok); measured in bench/findings.md */
+#define NH_RES_INCR 1.6e4      /* weight of the increments' rounding: the dynamics must be
+                                * consistent to ~1e-6 (16 roundings in the RK4 stages) for the
+                                * solver, the state itself only to ~1e-3 */
+#define NH_BOUND_TOL 1e-3      /* relative slack of state_bounds for a measured state */
 #define NH_ZERO_PLAN 1e-8      /* |u_hat| below which a plan counts as standing still */
 #define NH_MAX_ABS_STATE 1e6
 #define NH_REGULAR_TOL 1e-6

@@ -71,6 +71,7 @@ two_trailers_handle *two_trailers_create(const two_trailers_options *opt)
     nh_function ch = TWO_TRAILERS_FN(two_trailers_chart), ci = TWO_TRAILERS_FN(two_trailers_chart_inv);
     nh_function pc = TWO_TRAILERS_FN(two_trailers_path), pj = TWO_TRAILERS_FN(two_trailers_path_jac);
     nh_function ph = TWO_TRAILERS_FN(two_trailers_path_hess), dm = TWO_TRAILERS_FN(two_trailers_domain);
+    nh_function cj = TWO_TRAILERS_FN(two_trailers_chart_jac);
     two_trailers_handle *h;
     if (!two_trailers_nh_options_(opt, &no)) return NULL;
     m.nx = TWO_TRAILERS_NX; m.nu = TWO_TRAILERS_NU; m.H = TWO_TRAILERS_H; m.dt = TWO_TRAILERS_DT;
@@ -81,6 +82,7 @@ two_trailers_handle *two_trailers_create(const two_trailers_options *opt)
     m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
     m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
+    m.chart_jac = cj;
     m.runtime_setpoint = TWO_TRAILERS_RUNTIME_SETPOINT;
     h = (two_trailers_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;

@@ -71,6 +71,7 @@ unicycle_handle *unicycle_create(const unicycle_options *opt)
     nh_function ch = UNICYCLE_FN(unicycle_chart), ci = UNICYCLE_FN(unicycle_chart_inv);
     nh_function pc = UNICYCLE_FN(unicycle_path), pj = UNICYCLE_FN(unicycle_path_jac);
     nh_function ph = UNICYCLE_FN(unicycle_path_hess), dm = UNICYCLE_FN(unicycle_domain);
+    nh_function cj = UNICYCLE_FN(unicycle_chart_jac);
     unicycle_handle *h;
     if (!unicycle_nh_options_(opt, &no)) return NULL;
     m.nx = UNICYCLE_NX; m.nu = UNICYCLE_NU; m.H = UNICYCLE_H; m.dt = UNICYCLE_DT;
@@ -81,6 +82,7 @@ unicycle_handle *unicycle_create(const unicycle_options *opt)
     m.nd = 1;
     m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
     m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
+    m.chart_jac = cj;
     m.runtime_setpoint = UNICYCLE_RUNTIME_SETPOINT;
     h = (unicycle_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
