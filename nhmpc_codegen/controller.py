@@ -39,10 +39,12 @@ class SolveStats:
     plan_u: np.ndarray      # (H, nu)
     plan_x: np.ndarray      # (H+1, nx)
     setpoint: np.ndarray = None   # the setpoint d this solve steered to
+    anytime: bool = False   # the applied plan is the cut solve's rolled-out iterate
 
     def __repr__(self):  # compact: the plans are summarised by their shapes
         sp = "None" if self.setpoint is None else _plain(self.setpoint)
         return (f"SolveStats(status={self.status} ({self.status_name}), fallback={self.fallback}, "
+                f"anytime={self.anytime}, "
                 f"iterations={self.iterations}, solve_ms={self.solve_ms:.3f}, "
                 f"value={self.value:.6g}, plan_u=<{'x'.join(map(str, self.plan_u.shape))}>, "
                 f"plan_x=<{'x'.join(map(str, self.plan_x.shape))}>, setpoint={sp})")
@@ -153,9 +155,21 @@ class Controller:
         plan_x = np.frombuffer(ffi.buffer(st.plan_x), dtype=float).copy().reshape(self.H + 1, self.nx)
         name = self.status_names.get(int(st.status), "unknown")
         return u, SolveStats(status=int(st.status), status_name=name, fallback=bool(st.fallback),
+                             anytime=bool(st.anytime),
                              iterations=int(st.iterations), solve_ms=float(st.solve_ms),
                              value=float(st.value), plan_u=plan_u, plan_x=plan_x,
                              setpoint=np.array([st.setpoint[i] for i in range(self.nx)]))
+
+    def prepare(self, x0, budget: float = 10.0) -> int:
+        """The first-solve budget (<name>_prepare): a cold solve from x0 with ``budget``
+        seconds before the loop starts; it warm-starts the first solve(x0).  Returns its status."""
+        if self._h is None:
+            raise RuntimeError("controller is closed")
+        x0 = np.asarray(x0, dtype=float).reshape(-1)
+        if x0.size != self.nx:
+            raise ValueError(f"expected {self.nx} state values, got {x0.size}")
+        buf = self._ffi.new("double[]", [float(v) for v in x0])
+        return int(getattr(self._lib, f"{self.name}_prepare")(self._h, buf, float(budget), self._ffi.NULL))
 
     def plant_step(self, x, u, dt=None, substeps=None):
         """The library's reference plant: RK4 on x' = G(x) u (bit-identical to the C demo)."""

@@ -36,9 +36,9 @@ class Field(NamedTuple):
 STATUSES = (
     Code(0, "ok", "converged to tol"),
     Code(1, "acceptable", "converged to the acceptable level"),
-    Code(2, "max_iter", "max_iter hit: fallback"),
-    Code(3, "timeout", "max_time exceeded (checked once per iteration): fallback"),
-    Code(4, "solver_failure", "any other Ipopt failure: fallback"),
+    Code(2, "max_iter", "max_iter hit: anytime rule"),
+    Code(3, "timeout", "max_time exceeded (checked once per iteration): anytime rule"),
+    Code(4, "solver_failure", "any other solver failure: anytime rule"),
     Code(5, "invalid_input", "NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u), or x outside "
                              "the vehicle's domain (design.json \"domain\"): u = 0 (clipped), "
                              "no solve, warm start kept"),
@@ -66,7 +66,9 @@ OPTIONS = (
 
 STATS = (
     Field("int", "status", "{NAME}_STATUS_*"),
-    Field("int", "fallback", "1 if the returned input is the fallback"),
+    Field("int", "fallback", "1 if the returned input is the fallback (shifted previous plan or "
+                             "u = 0)"),
+    Field("int", "anytime", "1 if it is the cut solve's iterate, rolled out (anytime rule)"),
     Field("int", "iterations", "Ipopt iterations (all attempts)"),
     Field("double", "solve_ms", "wall-clock time of the call"),
     Field("double", "value", "unscaled optimal cost sum_k l(x_k,u_k) dt (value function)"),
@@ -85,6 +87,10 @@ FUNCTIONS = (
     ("one MPC step from the measured state x[NX]; writes u[NU] (always within the bounds);\n"
      " * stats may be NULL; returns the status ({NAME}_STATUS_*)",
      "int {n}_solve({n}_handle *h, const double *x, double *u, {n}_stats *stats);"),
+    ("the first-solve budget, for before the control loop starts: a cold solve from x0 with\n"
+     " * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-\n"
+     " * starts the first solve from x0.  stats may be NULL; returns the status of that solve",
+     "int {n}_prepare({n}_handle *h, const double *x0, double budget_s, {n}_stats *stats);"),
     ("forget the warm start (next solve starts cold)",
      "void {n}_reset({n}_handle *h);"),
     ("options for the next solves (warm start kept); opt == NULL -> defaults.  Returns\n"
