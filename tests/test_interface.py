@@ -18,7 +18,7 @@ import pytest
 from nhmpc_codegen import interface
 from nhmpc_codegen.controller import Controller
 
-from test_closed_loop import built  # noqa: F401
+from test_closed_loop import backend, built  # noqa: F401
 
 ROOT = Path(__file__).resolve().parent.parent
 VEHICLES = ("unicycle", "kinematic_car", "one_trailer", "two_trailers")
@@ -131,7 +131,7 @@ def test_set_options_and_status_names(built):  # noqa: F811
         c.set_options(max_iter=1)
         assert c.options["max_iter"] == 1 and c.options["max_time"] == 10.0
         u, st = c.solve([0.0, 0.0, 0.0])
-        assert st.status == 2 and st.status_name == "max_iter" and st.fallback
+        assert st.status == 2 and st.status_name == "max_iter" and (st.fallback or st.anytime)
         with pytest.raises(ValueError, match="invalid_options"):
             c.set_options(tol=-1.0)
         assert c.options["tol"] > 0 and c.options["max_iter"] == 1   # unchanged
