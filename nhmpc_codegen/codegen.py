@@ -7,7 +7,8 @@ OUTDIR/
   <name>_demo.c       pure-C closed-loop simulation
   nhmpc_runtime.c/.h  copied from c_runtime/
   Makefile            `make` -> lib<name>.a, lib<name>.so, <name>_demo
-  controller.json     name, dims, bounds, setpoint, dt, H, G(x) as strings (for Python)
+  controller.json     name, dims, bounds, setpoint, dt, H, G(x) as strings, and the C
+                      interface (cffi declarations, statuses, errors, options; interface.py)
 
 Output is deterministic: no timestamps, no absolute paths.
 """
@@ -24,15 +25,18 @@ from pathlib import Path
 import casadi as ca
 import jinja2
 
+from . import interface
+from ._resources import data_dir
 from .ocp import stage_functions
 
-ROOT = Path(__file__).resolve().parent.parent
-TEMPLATES = ROOT / "templates"
-RUNTIME = ROOT / "c_runtime"
 RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h")
 # the solver adapter each backend adds (nhmpc_runtime.c #includes it)
 BACKEND_FILES = {"ipopt": ("backend_ipopt.c",),
                  "riccati": ("backend_riccati.c", "nh_riccati.c", "nh_riccati.h")}
+
+
+TEMPLATES = data_dir("templates")
+RUNTIME = data_dir("c_runtime")
 
 
 def _c(v: float) -> str:
@@ -72,6 +76,7 @@ def generate(spec, cost, outdir) -> None:
         ubx=[_c(spec.state_bounds[i][1]) if math.isfinite(spec.state_bounds[i][1]) else "1e20"
              for i in spec.bounded_states] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
+        **interface.template_context(name),   # statuses, errors, options, stats, functions
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -89,6 +94,8 @@ def generate(spec, cost, outdir) -> None:
         drawing=None if spec.drawing is None else dataclasses.asdict(spec.drawing),
         G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
         state_bounds={spec.states[i]: list(spec.state_bounds[i]) for i in spec.bounded_states},
+        # the same tables that filled <name>.h: controller.py declares the C API from this
+        interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u),
     )
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
 

@@ -11,7 +11,6 @@ import sympy as sp
 from nhmpc_codegen.controller import Controller
 
 from test_closed_loop import MAX_TIME, backend, built, design_cost, make_spec  # noqa: F401
-from test_reliability import set_options
 
 X0 = np.array([0.0, 0.2, 0.0, 0.0])
 
@@ -36,7 +35,7 @@ def test_cut_solve_never_worse_than_shifted_plan(built, k):
         u, st = c.solve(X0)
         assert st.status in (0, 1)
         x, prev = X0, st
-        set_options(c, max_iter=k)
+        c.set_options(max_iter=k)
         anytime = 0
         for _ in range(6):
             x = c.plant_step(x, u)
