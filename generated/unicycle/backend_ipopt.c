@@ -148,9 +148,10 @@ static Bool nh_intermediate(Index alg_mod, Index iter, Number obj, Number inf_pr
                             Number alpha_pr, Index ls, UserDataPtr ud)
 {
     nh_solver *s = (nh_solver *)ud;
-    (void)alg_mod; (void)obj; (void)inf_pr; (void)inf_du; (void)mu; (void)d_norm; (void)reg;
+    (void)alg_mod; (void)obj; (void)mu; (void)d_norm; (void)reg;
     (void)alpha_du; (void)alpha_pr; (void)ls;
     s->iters = iter;
+    s->kkt = inf_pr > inf_du ? inf_pr : inf_du;   /* Ipopt's primal and dual infeasibility */
     if (nh_now() - s->t_start > s->opt.max_time) {
         s->timed_out = 1;
         return FALSE;
@@ -221,6 +222,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     }
     s->timed_out = 0;
     s->iters = 0;
+    s->kkt = NAN;
     st = IpoptSolve((IpoptProblem)s->be, s->w, NULL, obj, s->mg, s->ml, s->mu, s);
     if (s->timed_out) return NH_TIMEOUT;
     switch (st) {

@@ -57,11 +57,12 @@ typedef struct {
     double scale;
     double t_start;
     int timed_out, iters;
+    double kkt;               /* KKT residual of the backend's last iterate (its own measure) */
 } nh_solver;
 
 typedef struct {
     int status, iterations, fallback, anytime;
-    double solve_ms, value;
+    double solve_ms, value, kkt;
     double *plan_u, *plan_x;
 } nh_result;
 
@@ -604,6 +605,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     s->t_start = nh_now();
     res->fallback = 0;
     res->anytime = 0;
+    res->kkt = NAN;
     res->iterations = 0;
     for (i = 0; i < nx; ++i)
         if (x == NULL || !isfinite(x[i]) || fabs(x[i]) > NH_MAX_ABS_STATE) {
@@ -667,6 +669,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     }
 
     res->iterations = iters;
+    res->kkt = s->kkt;
     if (status <= NH_ACCEPTABLE) {
         nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
         nh_fill_result(s, s->w, u, res);

@@ -122,9 +122,10 @@ int unicycle_prepare(unicycle_handle *h, const double *x0, double budget_s, unic
 {
     nh_result r;
     if (h == NULL || x0 == NULL || !(budget_s > 0.0)) return UNICYCLE_STATUS_INVALID_INPUT;
+    memset(&r, 0, sizeof r);
     r.plan_u = stats ? stats->plan_u : NULL;
     r.plan_x = stats ? stats->plan_x : NULL;
-    nh_prepare(h->s, x0, budget_s, &r);
+    r.status = nh_prepare(h->s, x0, budget_s, &r);
     if (stats) {
         stats->status = r.status;
         stats->fallback = r.fallback;
