@@ -457,6 +457,8 @@ def main(argv=None) -> int:
         for t in trees.values():
             subprocess.run(["git", "-C", str(ROOT), "worktree", "remove", "--force", str(t)],
                            capture_output=True, text=True)
+            if t.parent.exists() and not any(t.parent.iterdir()):
+                t.parent.rmdir()
     for name, *_ in SCENARIOS:
         print(f"interleaved {name}: riccati median {np.median(res[name]['riccati']['ms']):.2f} ms, "
               f"ipopt median {np.median(res[name]['ipopt']['ms']):.2f} ms", flush=True)
