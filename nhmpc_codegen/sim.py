@@ -36,7 +36,8 @@ def parse_vector(text: str, option: str) -> list:
     return values
 
 
-def simulate(controller: Controller, x0, duration: float, plant_substeps: int | None = None) -> dict:
+def simulate(controller: Controller, x0, duration: float, plant_substeps: int | None = None,
+             progress: bool = False) -> dict:
     """Closed loop over ``duration`` seconds: N = round(duration/dt) plant steps, N+1 solves.
 
     Returns arrays t (N+1), x (N+1, nx), u (N+1, nu), value, solve_ms, iterations, status.
@@ -52,7 +53,12 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
         raise ValueError(f"x0 needs {controller.nx} entries, got {x.size}")
     out = {k: [] for k in ("t", "x", "u", "value", "solve_ms", "iterations", "status")}
     fine = [x.copy()]
-    for k in range(steps + 1):
+    ticks = range(steps + 1)
+    if progress:        # a progress line on a terminal (tqdm is silent when not a TTY)
+        from tqdm import tqdm
+        ticks = tqdm(ticks, desc=controller.name, unit="solve", leave=False,
+                     disable=not sys.stderr.isatty())
+    for k in ticks:
         u, st = controller.solve(x)
         for key, val in (("t", k * dt), ("x", x.copy()), ("u", u), ("value", st.value),
                          ("solve_ms", st.solve_ms), ("iterations", st.iterations),
@@ -81,15 +87,47 @@ def write_csv(path, result: dict, states, inputs) -> None:
 
 
 def summary(result: dict, controller: Controller) -> str:
+    """What happened: final deviation, solve times, non-ok solves by status, and one hint
+    when deadlines dominate or the closed loop stalls away from the setpoint."""
     dev = result["x"][-1] - controller.setpoint
-    ms, it = result["solve_ms"], result["iterations"]
-    lines = [f"{controller.name}: {len(result['t']) - 1} steps, t = {result['t'][-1]:g} s",
+    ms, it, status = result["solve_ms"], result["iterations"], result["status"]
+    n = len(result["t"])
+    lines = [f"{controller.name}: {n} solves, one per sample t = 0 .. {result['t'][-1]:g} s "
+             f"({n - 1} plant steps)",
              "final deviation from the setpoint:"]
     lines += [f"  {s:>10s} {d: .3e}" for s, d in zip(controller.states, dev)]
+    bad = {int(c): int(np.sum(status == c)) for c in np.unique(status) if c > 1}
+    names = controller.status_names
     lines.append(f"solve ms: median {np.median(ms):.1f}, max {np.max(ms):.1f}; "
-                 f"iterations: median {np.median(it):g}; "
-                 f"non-ok steps: {int(np.sum(result['status'] > 1))}")
+                 f"iterations: median {np.median(it):g}; non-ok solves: {sum(bad.values())}"
+                 + (" (" + ", ".join(f"{k} {names.get(c, c)}" for c, k in sorted(bad.items())) + ")"
+                    if bad else ""))
+    hint = _hint(result, controller)
+    if hint:
+        lines.append(f"hint: {hint}")
     return "\n".join(lines)
+
+
+def stalled(result: dict, far: float = 1e-3, window: int = 10, drop: float = 0.01) -> bool:
+    """The value stopped decreasing (by less than ``drop`` over the last ``window`` solves)
+    while the state is still ``far`` (max-norm) from the setpoint."""
+    v = np.asarray(result["value"], float)
+    if len(v) <= window or not np.all(np.isfinite(v[-window - 1:])):
+        return False
+    dev = np.max(np.abs(result["x"][-1] - result.get("setpoint", 0.0)))
+    return bool(v[-1] > (1 - drop) * v[-window - 1] and dev > far)
+
+
+def _hint(result: dict, controller: Controller) -> str:
+    status = result["status"]
+    timeouts = int(np.sum(status == 3))
+    if timeouts > 0.25 * len(status):
+        return (f"{timeouts} of {len(status)} solves hit the {controller.options['max_time']:g} s "
+                f"deadline; see --max-time or solver.backend (riccati is faster)")
+    if stalled(dict(result, setpoint=controller.setpoint)):
+        return ("the value stopped decreasing while the state is still away from the setpoint: "
+                "the closed loop stalls; try other cost.state_weights / input_weights")
+    return ""
 
 
 def plot_run(result: dict, controller: Controller):
@@ -121,6 +159,8 @@ def main(argv=None) -> int:
     p.add_argument("--csv", default=None)
     p.add_argument("--plant-substeps", type=int, default=None)
     p.add_argument("--max-time", type=float, default=None, help="per-solve deadline in s")
+    p.add_argument("--budget", type=float, default=10.0,
+                   help="first-solve budget in s (<name>_prepare before the loop; 0: none)")
     p.add_argument("--setpoint", default=None,
                    help="comma-separated setpoint d, entries as in --x0 (controllers generated "
                         "with setpoint: runtime), e.g. 0.5,0.3,pi/4")
@@ -147,6 +187,8 @@ def main(argv=None) -> int:
             raise ValueError("--plant-substeps must be >= 1")
         if a.max_time is not None and not a.max_time > 0:
             raise ValueError("--max-time must be > 0")
+        if not (math.isfinite(a.budget) and a.budget >= 0):
+            raise ValueError("--budget must be >= 0")
         if a.compare is not None and not (Path(a.compare) / "controller.json").is_file():
             raise ValueError(f"--compare: {a.compare}: no controller.json (run the generator first)")
         for opt in ("plot", "animate"):
@@ -162,7 +204,9 @@ def main(argv=None) -> int:
                     c.set_setpoint(d)
                 except ValueError as exc:
                     raise ValueError(f"--setpoint: {exc}") from None
-            res = simulate(c, x0, a.duration, a.plant_substeps)
+            if a.budget > 0:
+                c.prepare(x0, a.budget)      # what an embedded loop does before it starts
+            res = simulate(c, x0, a.duration, a.plant_substeps, progress=True)
             if a.csv:
                 write_csv(a.csv, res, c.states, c.inputs)
             print(summary(res, c))
@@ -172,7 +216,9 @@ def main(argv=None) -> int:
             with Controller(a.compare, **overrides) as c2:
                 if c2.nx != len(x0):
                     raise ValueError(f"--compare: {a.compare} has {c2.nx} states, x0 has {len(x0)}")
-                res2 = simulate(c2, x0, a.duration, a.plant_substeps)
+                if a.budget > 0:
+                    c2.prepare(x0, a.budget)
+                res2 = simulate(c2, x0, a.duration, a.plant_substeps, progress=True)
                 print(summary(res2, c2))
                 other = plot_run(res2, c2)
         if a.plot:
