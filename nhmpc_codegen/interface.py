@@ -72,6 +72,8 @@ STATS = (
     Field("int", "iterations", "Ipopt iterations (all attempts)"),
     Field("double", "solve_ms", "wall-clock time of the call"),
     Field("double", "value", "unscaled optimal cost sum_k l(x_k,u_k) dt (value function)"),
+    Field("double", "kkt", "KKT residual of the solver's last iterate (Ipopt: max(inf_pr, "
+                           "inf_du); riccati: its scaled KKT error); NaN without a solve"),
     Field("double", "plan_u", "predicted inputs, row-major H x NU", ("H", "NU")),
     Field("double", "plan_x", "predicted states, (H+1) x NX, row 0 = x", ("H1", "NX")),
     Field("double", "setpoint", "the setpoint d this solve steered to", ("NX",)),
@@ -91,6 +93,12 @@ FUNCTIONS = (
      " * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-\n"
      " * starts the first solve from x0.  stats may be NULL; returns the status of that solve",
      "int {n}_prepare({n}_handle *h, const double *x0, double budget_s, {n}_stats *stats);"),
+    ("bytes {n}_create_in needs (any alignment): the whole controller in one block",
+     "size_t {n}_work_size(void);"),
+    ("the controller inside the caller's block mem[bytes] (e.g. a static buffer): nothing is\n"
+     " * allocated, by create or by any solve (riccati backend; Ipopt allocates inside its solves).\n"
+     " * NULL if bytes < {n}_work_size() or the options are invalid; {n}_destroy releases nothing",
+     "{n}_handle *{n}_create_in(void *mem, size_t bytes, const {n}_options *opt);"),
     ("forget the warm start (next solve starts cold)",
      "void {n}_reset({n}_handle *h);"),
     ("options for the next solves (warm start kept); opt == NULL -> defaults.  Returns\n"

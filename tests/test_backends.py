@@ -87,3 +87,68 @@ def test_riccati_sources_compile_for_cortex_m7(riccati_car, tmp_path):
         size = subprocess.run(["arm-none-eabi-size", str(tmp_path / (src + ".o"))],
                               capture_output=True, text=True).stdout.splitlines()[1].split()
         assert int(size[1]) == 0 and int(size[2]) == 0     # no data, no bss: no global state
+
+
+CREATE_IN_DRIVER = r"""
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include "kinematic_car.h"
+/* every malloc/calloc/realloc of the process is counted (-Wl,--wrap=...) */
+static long n_alloc = 0;
+void *__real_malloc(size_t); void *__real_calloc(size_t, size_t); void *__real_realloc(void *, size_t);
+void *__wrap_malloc(size_t n) { ++n_alloc; return __real_malloc(n); }
+void *__wrap_calloc(size_t a, size_t b) { ++n_alloc; return __real_calloc(a, b); }
+void *__wrap_realloc(void *p, size_t n) { ++n_alloc; return __real_realloc(p, n); }
+static unsigned char block[4 << 20];
+int main(void)
+{
+    double x[4] = {0, 0.2, 0, 0}, xa[4], xb[4], ua[2], ub[2], xn[4];
+    kinematic_car_stats st;
+    size_t need = kinematic_car_work_size();
+    kinematic_car_handle *a, *b;
+    long before;
+    int k;
+    if (need + 3 > sizeof block) return 3;
+    if (kinematic_car_create_in(block + 3, need - 64, NULL) != NULL) return 4;   /* too small */
+    a = kinematic_car_create(NULL);                          /* mallocs its block once */
+    before = n_alloc;
+    b = kinematic_car_create_in(block + 3, need, NULL);       /* misaligned on purpose */
+    if (b == NULL) return 5;
+    memcpy(xa, x, sizeof x); memcpy(xb, x, sizeof x);
+    for (k = 0; k < 20; ++k) {
+        long m0 = n_alloc;
+        kinematic_car_solve(a, xa, ua, &st);
+        m0 = n_alloc - m0;
+        before += m0;              /* allocations of the malloc'ed controller, not counted */
+        kinematic_car_solve(b, xb, ub, &st);
+        if (memcmp(ua, ub, sizeof ua) != 0) return 6;          /* same bits */
+        kinematic_car_plant_step(xa, ua, 0.25, 40, xn); memcpy(xa, xn, sizeof xn);
+        kinematic_car_plant_step(xb, ub, 0.25, 40, xn); memcpy(xb, xn, sizeof xn);
+    }
+    printf("work_size %zu allocations_in_caller_block %ld y %.3e kkt %.2e\n", need,
+           n_alloc - before, xb[1], st.kkt);
+    kinematic_car_destroy(a);
+    kinematic_car_destroy(b);
+    return 0;
+}
+"""
+
+
+def test_create_in_caller_buffer_allocates_nothing(riccati_car, tmp_path):
+    """<name>_create_in on a caller's (misaligned, static) block: no malloc/calloc/realloc by
+    create or by 20 solves, bit-identical inputs to <name>_create's, too small -> NULL."""
+    (tmp_path / "drv.c").write_text(CREATE_IN_DRIVER)
+    exe = tmp_path / "drv"
+    r = subprocess.run(["cc", "-std=c99", "-O2", "-Wall", "-Wextra", f"-I{riccati_car}",
+                        str(tmp_path / "drv.c"), str(riccati_car / "libkinematic_car.a"), "-lm",
+                        "-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc", "-o", str(exe)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    r = subprocess.run([str(exe)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, (r.returncode, r.stdout, r.stderr)
+    f = r.stdout.split()
+    assert f[0] == "work_size" and int(f[1]) > 0
+    assert int(f[3]) == 0, r.stdout          # nothing allocated for the caller-block controller
+    assert abs(float(f[5])) < 0.2            # it is parking (y from 0.2)
+    assert float(f[7]) >= 0.0                # a KKT residual is reported

@@ -11,6 +11,7 @@
 
 struct kinematic_car_handle {
     nh_solver *s;
+    int owned;                /* 1: kinematic_car_create allocated it; 0: the caller's block */
 };
 
 static const double kinematic_car_lbu_[KINEMATIC_CAR_NU] = KINEMATIC_CAR_LBU;
@@ -63,10 +64,9 @@ static int kinematic_car_nh_options_(const kinematic_car_options *opt, nh_option
     return 1;
 }
 
-kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt)
+/* the vehicle's model for the runtime: dimensions, bounds, degrees, stage functions */
+static void kinematic_car_model_(nh_model *m)
 {
-    nh_options no;
-    nh_model m;
     nh_function F = KINEMATIC_CAR_FN(kinematic_car_F), l = KINEMATIC_CAR_FN(kinematic_car_l);
     nh_function lg = KINEMATIC_CAR_FN(kinematic_car_l_grad), Fj = KINEMATIC_CAR_FN(kinematic_car_F_jac);
     nh_function hs = KINEMATIC_CAR_FN(kinematic_car_stage_hess), xd = KINEMATIC_CAR_FN(kinematic_car_xdot);
@@ -75,20 +75,55 @@ kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt)
     nh_function pc = KINEMATIC_CAR_FN(kinematic_car_path), pj = KINEMATIC_CAR_FN(kinematic_car_path_jac);
     nh_function ph = KINEMATIC_CAR_FN(kinematic_car_path_hess), dm = KINEMATIC_CAR_FN(kinematic_car_domain);
     nh_function cj = KINEMATIC_CAR_FN(kinematic_car_chart_jac);
+    m->nx = KINEMATIC_CAR_NX; m->nu = KINEMATIC_CAR_NU; m->H = KINEMATIC_CAR_H; m->dt = KINEMATIC_CAR_DT;
+    m->lbu = kinematic_car_lbu_; m->ubu = kinematic_car_ubu_; m->setpoint = kinematic_car_setpoint_;
+    m->input_weights = kinematic_car_r_; m->input_exponents = kinematic_car_f_;
+    m->r_deg = kinematic_car_r_deg_; m->s_deg = kinematic_car_s_deg_; m->degree = 12.0;
+    m->nc = 0; m->bounded = kinematic_car_bounded_; m->lbx = kinematic_car_lbx_; m->ubx = kinematic_car_ubx_;
+    m->nd = 1;
+    m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
+    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
+    m->domain = dm; m->chart_jac = cj;
+    m->runtime_setpoint = KINEMATIC_CAR_RUNTIME_SETPOINT;
+}
+
+/* the handle sits at the start of the block, the runtime's arena after it */
+#define KINEMATIC_CAR_HANDLE_BYTES_ ((sizeof(kinematic_car_handle) + 15) / 16 * 16)
+
+size_t kinematic_car_work_size(void)
+{
+    nh_model m;
+    kinematic_car_model_(&m);
+    return KINEMATIC_CAR_HANDLE_BYTES_ + 16 + nh_work_size(&m);
+}
+
+kinematic_car_handle *kinematic_car_create_in(void *mem, size_t bytes, const kinematic_car_options *opt)
+{
+    nh_options no;
+    nh_model m;
+    kinematic_car_handle *h;
+    size_t adj;
+    if (mem == NULL || !kinematic_car_nh_options_(opt, &no)) return NULL;
+    adj = (size_t)((16 - (uintptr_t)mem % 16) % 16);
+    if (bytes < adj + KINEMATIC_CAR_HANDLE_BYTES_) return NULL;
+    h = (kinematic_car_handle *)((unsigned char *)mem + adj);
+    kinematic_car_model_(&m);
+    h->owned = 0;
+    h->s = nh_create_in(&m, &no, (unsigned char *)h + KINEMATIC_CAR_HANDLE_BYTES_,
+                        bytes - adj - KINEMATIC_CAR_HANDLE_BYTES_);
+    return h->s == NULL ? NULL : h;
+}
+
+kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt)
+{
+    nh_options no;
+    nh_model m;
     kinematic_car_handle *h;
     if (!kinematic_car_nh_options_(opt, &no)) return NULL;
-    m.nx = KINEMATIC_CAR_NX; m.nu = KINEMATIC_CAR_NU; m.H = KINEMATIC_CAR_H; m.dt = KINEMATIC_CAR_DT;
-    m.lbu = kinematic_car_lbu_; m.ubu = kinematic_car_ubu_; m.setpoint = kinematic_car_setpoint_;
-    m.input_weights = kinematic_car_r_; m.input_exponents = kinematic_car_f_;
-    m.r_deg = kinematic_car_r_deg_; m.s_deg = kinematic_car_s_deg_; m.degree = 12.0;
-    m.nc = 0; m.bounded = kinematic_car_bounded_; m.lbx = kinematic_car_lbx_; m.ubx = kinematic_car_ubx_;
-    m.nd = 1;
-    m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
-    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
-    m.chart_jac = cj;
-    m.runtime_setpoint = KINEMATIC_CAR_RUNTIME_SETPOINT;
+    kinematic_car_model_(&m);
     h = (kinematic_car_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
+    h->owned = 1;
     h->s = nh_create(&m, &no);
     if (h->s == NULL) { free(h); return NULL; }
     return h;
@@ -113,6 +148,7 @@ int kinematic_car_solve(kinematic_car_handle *h, const double *x, double *u, kin
         stats->iterations = r.iterations;
         stats->solve_ms = r.solve_ms;
         stats->value = r.value;
+        stats->kkt = r.kkt;
         memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
     }
     return r.status;
@@ -133,6 +169,7 @@ int kinematic_car_prepare(kinematic_car_handle *h, const double *x0, double budg
         stats->iterations = r.iterations;
         stats->solve_ms = r.solve_ms;
         stats->value = r.value;
+        stats->kkt = r.kkt;
         memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
     }
     return r.status;
@@ -165,8 +202,8 @@ int kinematic_car_set_options(kinematic_car_handle *h, const kinematic_car_optio
 void kinematic_car_destroy(kinematic_car_handle *h)
 {
     if (h == NULL) return;
-    nh_destroy(h->s);
-    free(h);
+    nh_destroy(h->s);         /* frees only what nh_create allocated */
+    if (h->owned) free(h);
 }
 
 const char *kinematic_car_status_name(int status)

@@ -9,6 +9,8 @@
 #ifndef KINEMATIC_CAR_H_INCLUDED
 #define KINEMATIC_CAR_H_INCLUDED
 
+#include <stddef.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -82,6 +84,10 @@ typedef struct {
     double solve_ms;                                         /* wall-clock time of the call */
     double value;                                            /* unscaled optimal cost sum_k
                                                               * l(x_k,u_k) dt (value function) */
+    double kkt;                                              /* KKT residual of the solver's last
+                                                              * iterate (Ipopt: max(inf_pr,
+                                                              * inf_du); riccati: its scaled KKT
+                                                              * error); NaN without a solve */
     double plan_u[KINEMATIC_CAR_H * KINEMATIC_CAR_NU];       /* predicted inputs, row-major H x
                                                               * NU */
     double plan_x[(KINEMATIC_CAR_H + 1) * KINEMATIC_CAR_NX]; /* predicted states, (H+1) x NX, row
@@ -104,6 +110,12 @@ int kinematic_car_solve(kinematic_car_handle *h, const double *x, double *u, kin
  * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
  * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
 int kinematic_car_prepare(kinematic_car_handle *h, const double *x0, double budget_s, kinematic_car_stats *stats);
+/* bytes kinematic_car_create_in needs (any alignment): the whole controller in one block */
+size_t kinematic_car_work_size(void);
+/* the controller inside the caller's block mem[bytes] (e.g. a static buffer): nothing is
+ * allocated, by create or by any solve (riccati backend; Ipopt allocates inside its solves).
+ * NULL if bytes < kinematic_car_work_size() or the options are invalid; kinematic_car_destroy releases nothing */
+kinematic_car_handle *kinematic_car_create_in(void *mem, size_t bytes, const kinematic_car_options *opt);
 /* forget the warm start (next solve starts cold) */
 void kinematic_car_reset(kinematic_car_handle *h);
 /* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns

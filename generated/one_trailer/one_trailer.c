@@ -11,6 +11,7 @@
 
 struct one_trailer_handle {
     nh_solver *s;
+    int owned;                /* 1: one_trailer_create allocated it; 0: the caller's block */
 };
 
 static const double one_trailer_lbu_[ONE_TRAILER_NU] = ONE_TRAILER_LBU;
@@ -63,10 +64,9 @@ static int one_trailer_nh_options_(const one_trailer_options *opt, nh_options *n
     return 1;
 }
 
-one_trailer_handle *one_trailer_create(const one_trailer_options *opt)
+/* the vehicle's model for the runtime: dimensions, bounds, degrees, stage functions */
+static void one_trailer_model_(nh_model *m)
 {
-    nh_options no;
-    nh_model m;
     nh_function F = ONE_TRAILER_FN(one_trailer_F), l = ONE_TRAILER_FN(one_trailer_l);
     nh_function lg = ONE_TRAILER_FN(one_trailer_l_grad), Fj = ONE_TRAILER_FN(one_trailer_F_jac);
     nh_function hs = ONE_TRAILER_FN(one_trailer_stage_hess), xd = ONE_TRAILER_FN(one_trailer_xdot);
@@ -75,20 +75,55 @@ one_trailer_handle *one_trailer_create(const one_trailer_options *opt)
     nh_function pc = ONE_TRAILER_FN(one_trailer_path), pj = ONE_TRAILER_FN(one_trailer_path_jac);
     nh_function ph = ONE_TRAILER_FN(one_trailer_path_hess), dm = ONE_TRAILER_FN(one_trailer_domain);
     nh_function cj = ONE_TRAILER_FN(one_trailer_chart_jac);
+    m->nx = ONE_TRAILER_NX; m->nu = ONE_TRAILER_NU; m->H = ONE_TRAILER_H; m->dt = ONE_TRAILER_DT;
+    m->lbu = one_trailer_lbu_; m->ubu = one_trailer_ubu_; m->setpoint = one_trailer_setpoint_;
+    m->input_weights = one_trailer_r_; m->input_exponents = one_trailer_f_;
+    m->r_deg = one_trailer_r_deg_; m->s_deg = one_trailer_s_deg_; m->degree = 12.0;
+    m->nc = 0; m->bounded = one_trailer_bounded_; m->lbx = one_trailer_lbx_; m->ubx = one_trailer_ubx_;
+    m->nd = 1;
+    m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
+    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
+    m->domain = dm; m->chart_jac = cj;
+    m->runtime_setpoint = ONE_TRAILER_RUNTIME_SETPOINT;
+}
+
+/* the handle sits at the start of the block, the runtime's arena after it */
+#define ONE_TRAILER_HANDLE_BYTES_ ((sizeof(one_trailer_handle) + 15) / 16 * 16)
+
+size_t one_trailer_work_size(void)
+{
+    nh_model m;
+    one_trailer_model_(&m);
+    return ONE_TRAILER_HANDLE_BYTES_ + 16 + nh_work_size(&m);
+}
+
+one_trailer_handle *one_trailer_create_in(void *mem, size_t bytes, const one_trailer_options *opt)
+{
+    nh_options no;
+    nh_model m;
+    one_trailer_handle *h;
+    size_t adj;
+    if (mem == NULL || !one_trailer_nh_options_(opt, &no)) return NULL;
+    adj = (size_t)((16 - (uintptr_t)mem % 16) % 16);
+    if (bytes < adj + ONE_TRAILER_HANDLE_BYTES_) return NULL;
+    h = (one_trailer_handle *)((unsigned char *)mem + adj);
+    one_trailer_model_(&m);
+    h->owned = 0;
+    h->s = nh_create_in(&m, &no, (unsigned char *)h + ONE_TRAILER_HANDLE_BYTES_,
+                        bytes - adj - ONE_TRAILER_HANDLE_BYTES_);
+    return h->s == NULL ? NULL : h;
+}
+
+one_trailer_handle *one_trailer_create(const one_trailer_options *opt)
+{
+    nh_options no;
+    nh_model m;
     one_trailer_handle *h;
     if (!one_trailer_nh_options_(opt, &no)) return NULL;
-    m.nx = ONE_TRAILER_NX; m.nu = ONE_TRAILER_NU; m.H = ONE_TRAILER_H; m.dt = ONE_TRAILER_DT;
-    m.lbu = one_trailer_lbu_; m.ubu = one_trailer_ubu_; m.setpoint = one_trailer_setpoint_;
-    m.input_weights = one_trailer_r_; m.input_exponents = one_trailer_f_;
-    m.r_deg = one_trailer_r_deg_; m.s_deg = one_trailer_s_deg_; m.degree = 12.0;
-    m.nc = 0; m.bounded = one_trailer_bounded_; m.lbx = one_trailer_lbx_; m.ubx = one_trailer_ubx_;
-    m.nd = 1;
-    m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
-    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
-    m.chart_jac = cj;
-    m.runtime_setpoint = ONE_TRAILER_RUNTIME_SETPOINT;
+    one_trailer_model_(&m);
     h = (one_trailer_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
+    h->owned = 1;
     h->s = nh_create(&m, &no);
     if (h->s == NULL) { free(h); return NULL; }
     return h;
@@ -113,6 +148,7 @@ int one_trailer_solve(one_trailer_handle *h, const double *x, double *u, one_tra
         stats->iterations = r.iterations;
         stats->solve_ms = r.solve_ms;
         stats->value = r.value;
+        stats->kkt = r.kkt;
         memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
     }
     return r.status;
@@ -133,6 +169,7 @@ int one_trailer_prepare(one_trailer_handle *h, const double *x0, double budget_s
         stats->iterations = r.iterations;
         stats->solve_ms = r.solve_ms;
         stats->value = r.value;
+        stats->kkt = r.kkt;
         memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
     }
     return r.status;
@@ -165,8 +202,8 @@ int one_trailer_set_options(one_trailer_handle *h, const one_trailer_options *op
 void one_trailer_destroy(one_trailer_handle *h)
 {
     if (h == NULL) return;
-    nh_destroy(h->s);
-    free(h);
+    nh_destroy(h->s);         /* frees only what nh_create allocated */
+    if (h->owned) free(h);
 }
 
 const char *one_trailer_status_name(int status)

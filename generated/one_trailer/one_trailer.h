@@ -9,6 +9,8 @@
 #ifndef ONE_TRAILER_H_INCLUDED
 #define ONE_TRAILER_H_INCLUDED
 
+#include <stddef.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -81,6 +83,10 @@ typedef struct {
     double solve_ms;                                     /* wall-clock time of the call */
     double value;                                        /* unscaled optimal cost sum_k
                                                           * l(x_k,u_k) dt (value function) */
+    double kkt;                                          /* KKT residual of the solver's last
+                                                          * iterate (Ipopt: max(inf_pr, inf_du);
+                                                          * riccati: its scaled KKT error); NaN
+                                                          * without a solve */
     double plan_u[ONE_TRAILER_H * ONE_TRAILER_NU];       /* predicted inputs, row-major H x NU */
     double plan_x[(ONE_TRAILER_H + 1) * ONE_TRAILER_NX]; /* predicted states, (H+1) x NX, row 0 =
                                                           * x */
@@ -101,6 +107,12 @@ int one_trailer_solve(one_trailer_handle *h, const double *x, double *u, one_tra
  * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
  * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
 int one_trailer_prepare(one_trailer_handle *h, const double *x0, double budget_s, one_trailer_stats *stats);
+/* bytes one_trailer_create_in needs (any alignment): the whole controller in one block */
+size_t one_trailer_work_size(void);
+/* the controller inside the caller's block mem[bytes] (e.g. a static buffer): nothing is
+ * allocated, by create or by any solve (riccati backend; Ipopt allocates inside its solves).
+ * NULL if bytes < one_trailer_work_size() or the options are invalid; one_trailer_destroy releases nothing */
+one_trailer_handle *one_trailer_create_in(void *mem, size_t bytes, const one_trailer_options *opt);
 /* forget the warm start (next solve starts cold) */
 void one_trailer_reset(one_trailer_handle *h);
 /* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns

@@ -11,6 +11,7 @@
 
 struct two_trailers_handle {
     nh_solver *s;
+    int owned;                /* 1: two_trailers_create allocated it; 0: the caller's block */
 };
 
 static const double two_trailers_lbu_[TWO_TRAILERS_NU] = TWO_TRAILERS_LBU;
@@ -63,10 +64,9 @@ static int two_trailers_nh_options_(const two_trailers_options *opt, nh_options 
     return 1;
 }
 
-two_trailers_handle *two_trailers_create(const two_trailers_options *opt)
+/* the vehicle's model for the runtime: dimensions, bounds, degrees, stage functions */
+static void two_trailers_model_(nh_model *m)
 {
-    nh_options no;
-    nh_model m;
     nh_function F = TWO_TRAILERS_FN(two_trailers_F), l = TWO_TRAILERS_FN(two_trailers_l);
     nh_function lg = TWO_TRAILERS_FN(two_trailers_l_grad), Fj = TWO_TRAILERS_FN(two_trailers_F_jac);
     nh_function hs = TWO_TRAILERS_FN(two_trailers_stage_hess), xd = TWO_TRAILERS_FN(two_trailers_xdot);
@@ -75,20 +75,55 @@ two_trailers_handle *two_trailers_create(const two_trailers_options *opt)
     nh_function pc = TWO_TRAILERS_FN(two_trailers_path), pj = TWO_TRAILERS_FN(two_trailers_path_jac);
     nh_function ph = TWO_TRAILERS_FN(two_trailers_path_hess), dm = TWO_TRAILERS_FN(two_trailers_domain);
     nh_function cj = TWO_TRAILERS_FN(two_trailers_chart_jac);
+    m->nx = TWO_TRAILERS_NX; m->nu = TWO_TRAILERS_NU; m->H = TWO_TRAILERS_H; m->dt = TWO_TRAILERS_DT;
+    m->lbu = two_trailers_lbu_; m->ubu = two_trailers_ubu_; m->setpoint = two_trailers_setpoint_;
+    m->input_weights = two_trailers_r_; m->input_exponents = two_trailers_f_;
+    m->r_deg = two_trailers_r_deg_; m->s_deg = two_trailers_s_deg_; m->degree = 12.0;
+    m->nc = 0; m->bounded = two_trailers_bounded_; m->lbx = two_trailers_lbx_; m->ubx = two_trailers_ubx_;
+    m->nd = 1;
+    m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
+    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
+    m->domain = dm; m->chart_jac = cj;
+    m->runtime_setpoint = TWO_TRAILERS_RUNTIME_SETPOINT;
+}
+
+/* the handle sits at the start of the block, the runtime's arena after it */
+#define TWO_TRAILERS_HANDLE_BYTES_ ((sizeof(two_trailers_handle) + 15) / 16 * 16)
+
+size_t two_trailers_work_size(void)
+{
+    nh_model m;
+    two_trailers_model_(&m);
+    return TWO_TRAILERS_HANDLE_BYTES_ + 16 + nh_work_size(&m);
+}
+
+two_trailers_handle *two_trailers_create_in(void *mem, size_t bytes, const two_trailers_options *opt)
+{
+    nh_options no;
+    nh_model m;
+    two_trailers_handle *h;
+    size_t adj;
+    if (mem == NULL || !two_trailers_nh_options_(opt, &no)) return NULL;
+    adj = (size_t)((16 - (uintptr_t)mem % 16) % 16);
+    if (bytes < adj + TWO_TRAILERS_HANDLE_BYTES_) return NULL;
+    h = (two_trailers_handle *)((unsigned char *)mem + adj);
+    two_trailers_model_(&m);
+    h->owned = 0;
+    h->s = nh_create_in(&m, &no, (unsigned char *)h + TWO_TRAILERS_HANDLE_BYTES_,
+                        bytes - adj - TWO_TRAILERS_HANDLE_BYTES_);
+    return h->s == NULL ? NULL : h;
+}
+
+two_trailers_handle *two_trailers_create(const two_trailers_options *opt)
+{
+    nh_options no;
+    nh_model m;
     two_trailers_handle *h;
     if (!two_trailers_nh_options_(opt, &no)) return NULL;
-    m.nx = TWO_TRAILERS_NX; m.nu = TWO_TRAILERS_NU; m.H = TWO_TRAILERS_H; m.dt = TWO_TRAILERS_DT;
-    m.lbu = two_trailers_lbu_; m.ubu = two_trailers_ubu_; m.setpoint = two_trailers_setpoint_;
-    m.input_weights = two_trailers_r_; m.input_exponents = two_trailers_f_;
-    m.r_deg = two_trailers_r_deg_; m.s_deg = two_trailers_s_deg_; m.degree = 12.0;
-    m.nc = 0; m.bounded = two_trailers_bounded_; m.lbx = two_trailers_lbx_; m.ubx = two_trailers_ubx_;
-    m.nd = 1;
-    m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
-    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
-    m.chart_jac = cj;
-    m.runtime_setpoint = TWO_TRAILERS_RUNTIME_SETPOINT;
+    two_trailers_model_(&m);
     h = (two_trailers_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
+    h->owned = 1;
     h->s = nh_create(&m, &no);
     if (h->s == NULL) { free(h); return NULL; }
     return h;
@@ -113,6 +148,7 @@ int two_trailers_solve(two_trailers_handle *h, const double *x, double *u, two_t
         stats->iterations = r.iterations;
         stats->solve_ms = r.solve_ms;
         stats->value = r.value;
+        stats->kkt = r.kkt;
         memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
     }
     return r.status;
@@ -133,6 +169,7 @@ int two_trailers_prepare(two_trailers_handle *h, const double *x0, double budget
         stats->iterations = r.iterations;
         stats->solve_ms = r.solve_ms;
         stats->value = r.value;
+        stats->kkt = r.kkt;
         memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
     }
     return r.status;
@@ -165,8 +202,8 @@ int two_trailers_set_options(two_trailers_handle *h, const two_trailers_options 
 void two_trailers_destroy(two_trailers_handle *h)
 {
     if (h == NULL) return;
-    nh_destroy(h->s);
-    free(h);
+    nh_destroy(h->s);         /* frees only what nh_create allocated */
+    if (h->owned) free(h);
 }
 
 const char *two_trailers_status_name(int status)

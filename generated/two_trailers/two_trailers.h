@@ -9,6 +9,8 @@
 #ifndef TWO_TRAILERS_H_INCLUDED
 #define TWO_TRAILERS_H_INCLUDED
 
+#include <stddef.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -81,6 +83,10 @@ typedef struct {
     double solve_ms;                                       /* wall-clock time of the call */
     double value;                                          /* unscaled optimal cost sum_k
                                                             * l(x_k,u_k) dt (value function) */
+    double kkt;                                            /* KKT residual of the solver's last
+                                                            * iterate (Ipopt: max(inf_pr,
+                                                            * inf_du); riccati: its scaled KKT
+                                                            * error); NaN without a solve */
     double plan_u[TWO_TRAILERS_H * TWO_TRAILERS_NU];       /* predicted inputs, row-major H x NU */
     double plan_x[(TWO_TRAILERS_H + 1) * TWO_TRAILERS_NX]; /* predicted states, (H+1) x NX, row 0
                                                             * = x */
@@ -102,6 +108,12 @@ int two_trailers_solve(two_trailers_handle *h, const double *x, double *u, two_t
  * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
  * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
 int two_trailers_prepare(two_trailers_handle *h, const double *x0, double budget_s, two_trailers_stats *stats);
+/* bytes two_trailers_create_in needs (any alignment): the whole controller in one block */
+size_t two_trailers_work_size(void);
+/* the controller inside the caller's block mem[bytes] (e.g. a static buffer): nothing is
+ * allocated, by create or by any solve (riccati backend; Ipopt allocates inside its solves).
+ * NULL if bytes < two_trailers_work_size() or the options are invalid; two_trailers_destroy releases nothing */
+two_trailers_handle *two_trailers_create_in(void *mem, size_t bytes, const two_trailers_options *opt);
 /* forget the warm start (next solve starts cold) */
 void two_trailers_reset(two_trailers_handle *h);
 /* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns

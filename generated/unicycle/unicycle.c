@@ -11,6 +11,7 @@
 
 struct unicycle_handle {
     nh_solver *s;
+    int owned;                /* 1: unicycle_create allocated it; 0: the caller's block */
 };
 
 static const double unicycle_lbu_[UNICYCLE_NU] = UNICYCLE_LBU;
@@ -63,10 +64,9 @@ static int unicycle_nh_options_(const unicycle_options *opt, nh_options *no)
     return 1;
 }
 
-unicycle_handle *unicycle_create(const unicycle_options *opt)
+/* the vehicle's model for the runtime: dimensions, bounds, degrees, stage functions */
+static void unicycle_model_(nh_model *m)
 {
-    nh_options no;
-    nh_model m;
     nh_function F = UNICYCLE_FN(unicycle_F), l = UNICYCLE_FN(unicycle_l);
     nh_function lg = UNICYCLE_FN(unicycle_l_grad), Fj = UNICYCLE_FN(unicycle_F_jac);
     nh_function hs = UNICYCLE_FN(unicycle_stage_hess), xd = UNICYCLE_FN(unicycle_xdot);
@@ -75,20 +75,55 @@ unicycle_handle *unicycle_create(const unicycle_options *opt)
     nh_function pc = UNICYCLE_FN(unicycle_path), pj = UNICYCLE_FN(unicycle_path_jac);
     nh_function ph = UNICYCLE_FN(unicycle_path_hess), dm = UNICYCLE_FN(unicycle_domain);
     nh_function cj = UNICYCLE_FN(unicycle_chart_jac);
+    m->nx = UNICYCLE_NX; m->nu = UNICYCLE_NU; m->H = UNICYCLE_H; m->dt = UNICYCLE_DT;
+    m->lbu = unicycle_lbu_; m->ubu = unicycle_ubu_; m->setpoint = unicycle_setpoint_;
+    m->input_weights = unicycle_r_; m->input_exponents = unicycle_f_;
+    m->r_deg = unicycle_r_deg_; m->s_deg = unicycle_s_deg_; m->degree = 4.0;
+    m->nc = 0; m->bounded = unicycle_bounded_; m->lbx = unicycle_lbx_; m->ubx = unicycle_ubx_;
+    m->nd = 1;
+    m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
+    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
+    m->domain = dm; m->chart_jac = cj;
+    m->runtime_setpoint = UNICYCLE_RUNTIME_SETPOINT;
+}
+
+/* the handle sits at the start of the block, the runtime's arena after it */
+#define UNICYCLE_HANDLE_BYTES_ ((sizeof(unicycle_handle) + 15) / 16 * 16)
+
+size_t unicycle_work_size(void)
+{
+    nh_model m;
+    unicycle_model_(&m);
+    return UNICYCLE_HANDLE_BYTES_ + 16 + nh_work_size(&m);
+}
+
+unicycle_handle *unicycle_create_in(void *mem, size_t bytes, const unicycle_options *opt)
+{
+    nh_options no;
+    nh_model m;
+    unicycle_handle *h;
+    size_t adj;
+    if (mem == NULL || !unicycle_nh_options_(opt, &no)) return NULL;
+    adj = (size_t)((16 - (uintptr_t)mem % 16) % 16);
+    if (bytes < adj + UNICYCLE_HANDLE_BYTES_) return NULL;
+    h = (unicycle_handle *)((unsigned char *)mem + adj);
+    unicycle_model_(&m);
+    h->owned = 0;
+    h->s = nh_create_in(&m, &no, (unsigned char *)h + UNICYCLE_HANDLE_BYTES_,
+                        bytes - adj - UNICYCLE_HANDLE_BYTES_);
+    return h->s == NULL ? NULL : h;
+}
+
+unicycle_handle *unicycle_create(const unicycle_options *opt)
+{
+    nh_options no;
+    nh_model m;
     unicycle_handle *h;
     if (!unicycle_nh_options_(opt, &no)) return NULL;
-    m.nx = UNICYCLE_NX; m.nu = UNICYCLE_NU; m.H = UNICYCLE_H; m.dt = UNICYCLE_DT;
-    m.lbu = unicycle_lbu_; m.ubu = unicycle_ubu_; m.setpoint = unicycle_setpoint_;
-    m.input_weights = unicycle_r_; m.input_exponents = unicycle_f_;
-    m.r_deg = unicycle_r_deg_; m.s_deg = unicycle_s_deg_; m.degree = 4.0;
-    m.nc = 0; m.bounded = unicycle_bounded_; m.lbx = unicycle_lbx_; m.ubx = unicycle_ubx_;
-    m.nd = 1;
-    m.F = F; m.l = l; m.l_grad = lg; m.F_jac = Fj; m.hess = hs; m.xdot = xd; m.regularity = rg;
-    m.chart = ch; m.chart_inv = ci; m.path = pc; m.path_jac = pj; m.path_hess = ph; m.domain = dm;
-    m.chart_jac = cj;
-    m.runtime_setpoint = UNICYCLE_RUNTIME_SETPOINT;
+    unicycle_model_(&m);
     h = (unicycle_handle *)malloc(sizeof *h);
     if (h == NULL) return NULL;
+    h->owned = 1;
     h->s = nh_create(&m, &no);
     if (h->s == NULL) { free(h); return NULL; }
     return h;
@@ -113,6 +148,7 @@ int unicycle_solve(unicycle_handle *h, const double *x, double *u, unicycle_stat
         stats->iterations = r.iterations;
         stats->solve_ms = r.solve_ms;
         stats->value = r.value;
+        stats->kkt = r.kkt;
         memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
     }
     return r.status;
@@ -133,6 +169,7 @@ int unicycle_prepare(unicycle_handle *h, const double *x0, double budget_s, unic
         stats->iterations = r.iterations;
         stats->solve_ms = r.solve_ms;
         stats->value = r.value;
+        stats->kkt = r.kkt;
         memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
     }
     return r.status;
@@ -165,8 +202,8 @@ int unicycle_set_options(unicycle_handle *h, const unicycle_options *opt)
 void unicycle_destroy(unicycle_handle *h)
 {
     if (h == NULL) return;
-    nh_destroy(h->s);
-    free(h);
+    nh_destroy(h->s);         /* frees only what nh_create allocated */
+    if (h->owned) free(h);
 }
 
 const char *unicycle_status_name(int status)

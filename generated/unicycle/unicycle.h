@@ -9,6 +9,8 @@
 #ifndef UNICYCLE_H_INCLUDED
 #define UNICYCLE_H_INCLUDED
 
+#include <stddef.h>
+
 #ifdef __cplusplus
 extern "C" {
 #endif
@@ -80,6 +82,9 @@ typedef struct {
     double solve_ms;                               /* wall-clock time of the call */
     double value;                                  /* unscaled optimal cost sum_k l(x_k,u_k) dt
                                                     * (value function) */
+    double kkt;                                    /* KKT residual of the solver's last iterate
+                                                    * (Ipopt: max(inf_pr, inf_du); riccati: its
+                                                    * scaled KKT error); NaN without a solve */
     double plan_u[UNICYCLE_H * UNICYCLE_NU];       /* predicted inputs, row-major H x NU */
     double plan_x[(UNICYCLE_H + 1) * UNICYCLE_NX]; /* predicted states, (H+1) x NX, row 0 = x */
     double setpoint[UNICYCLE_NX];                  /* the setpoint d this solve steered to */
@@ -99,6 +104,12 @@ int unicycle_solve(unicycle_handle *h, const double *x, double *u, unicycle_stat
  * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
  * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
 int unicycle_prepare(unicycle_handle *h, const double *x0, double budget_s, unicycle_stats *stats);
+/* bytes unicycle_create_in needs (any alignment): the whole controller in one block */
+size_t unicycle_work_size(void);
+/* the controller inside the caller's block mem[bytes] (e.g. a static buffer): nothing is
+ * allocated, by create or by any solve (riccati backend; Ipopt allocates inside its solves).
+ * NULL if bytes < unicycle_work_size() or the options are invalid; unicycle_destroy releases nothing */
+unicycle_handle *unicycle_create_in(void *mem, size_t bytes, const unicycle_options *opt);
 /* forget the warm start (next solve starts cold) */
 void unicycle_reset(unicycle_handle *h);
 /* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns
