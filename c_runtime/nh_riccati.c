@@ -533,31 +533,40 @@ static int nhr_backward(nhr_solver *s, double delta)
     return 0;
 }
 
+/* one stage of the forward pass: du_k = k_k + K_k dx_k, dx_{k+1} = A dx_k + B du_k + b_k,
+ * and the multiplier step from lam+_k = -(P_{k+1} dx_{k+1} + p_{k+1}) */
+static void nhr_forward_stage(nhr_solver *s, int k)
+{
+    int i, j, a, nx = s->d.nx, nu = s->d.nu;
+    const double *A = s->A + k * nx * nx, *B = s->B + k * nx * nu, *dxk = s->dx + k * nx;
+    const double *Kk = s->K + k * nu * nx, *P1 = s->P + (k + 1) * nx * nx;
+    double *duk = s->du + k * nu, *dx1 = s->dx + (k + 1) * nx;
+    for (a = 0; a < nu; ++a) {
+        double v = s->kff[k * nu + a];
+        for (j = 0; j < nx; ++j) v += Kk[a + nu * j] * dxk[j];
+        duk[a] = v;
+    }
+    for (i = 0; i < nx; ++i) {
+        double v = s->b[k * nx + i];
+        for (j = 0; j < nx; ++j) v += A[i + nx * j] * dxk[j];
+        for (a = 0; a < nu; ++a) v += B[i + nx * a] * duk[a];
+        dx1[i] = v;
+    }
+    for (i = 0; i < nx; ++i) {
+        double v = s->p[(k + 1) * nx + i];
+        for (j = 0; j < nx; ++j) v += P1[i + nx * j] * dx1[j];
+        s->dlam[k * nx + i] = -v - s->lam[k * nx + i];
+    }
+}
+
 /* forward pass: dx, du, dlam; then the eliminated slacks and duals */
 static void nhr_forward(nhr_solver *s, const nhr_problem *p, double mu)
 {
     int k, i, j, a, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
     for (i = 0; i < nx; ++i) s->dx[i] = 0.0;
     for (k = 0; k < H; ++k) {
-        const double *A = s->A + k * nx * nx, *B = s->B + k * nx * nu, *dxk = s->dx + k * nx;
-        const double *Kk = s->K + k * nu * nx, *P1 = s->P + (k + 1) * nx * nx;
-        double *duk = s->du + k * nu, *dx1 = s->dx + (k + 1) * nx;
-        for (a = 0; a < nu; ++a) {
-            double v = s->kff[k * nu + a];
-            for (j = 0; j < nx; ++j) v += Kk[a + nu * j] * dxk[j];
-            duk[a] = v;
-        }
-        for (i = 0; i < nx; ++i) {
-            double v = s->b[k * nx + i];
-            for (j = 0; j < nx; ++j) v += A[i + nx * j] * dxk[j];
-            for (a = 0; a < nu; ++a) v += B[i + nx * a] * duk[a];
-            dx1[i] = v;
-        }
-        for (i = 0; i < nx; ++i) {   /* lam+_k = -(P_{k+1} dx_{k+1} + p_{k+1}) */
-            double v = s->p[(k + 1) * nx + i];
-            for (j = 0; j < nx; ++j) v += P1[i + nx * j] * dx1[j];
-            s->dlam[k * nx + i] = -v - s->lam[k * nx + i];
-        }
+        const double *duk = s->du + k * nu, *dx1 = s->dx + (k + 1) * nx;
+        nhr_forward_stage(s, k);
         for (a = 0; a < nu; ++a) {
             int t = k * nu + a;
             double sl = s->u[t] - p->lbu[a], su = p->ubu[a] - s->u[t];
@@ -616,28 +625,7 @@ static int nhr_factor_solve_again(nhr_solver *s)
     if (nhr_backward(s, s->delta)) return 1;
     /* forward pass without the dual recovery (needs the problem's bounds) */
     for (i = 0; i < nx; ++i) s->dx[i] = 0.0;
-    for (k = 0; k < H; ++k) {
-        int j, a;
-        const double *A = s->A + k * nx * nx, *B = s->B + k * nx * nu, *dxk = s->dx + k * nx;
-        const double *Kk = s->K + k * nu * nx, *P1 = s->P + (k + 1) * nx * nx;
-        double *duk = s->du + k * nu, *dx1 = s->dx + (k + 1) * nx;
-        for (a = 0; a < nu; ++a) {
-            double v = s->kff[k * nu + a];
-            for (j = 0; j < nx; ++j) v += Kk[a + nu * j] * dxk[j];
-            duk[a] = v;
-        }
-        for (i = 0; i < nx; ++i) {
-            double v = s->b[k * nx + i];
-            for (j = 0; j < nx; ++j) v += A[i + nx * j] * dxk[j];
-            for (a = 0; a < nu; ++a) v += B[i + nx * a] * duk[a];
-            dx1[i] = v;
-        }
-        for (i = 0; i < nx; ++i) {
-            double v = s->p[(k + 1) * nx + i];
-            for (j = 0; j < nx; ++j) v += P1[i + nx * j] * dx1[j];
-            s->dlam[k * nx + i] = -v - s->lam[k * nx + i];
-        }
-    }
+    for (k = 0; k < H; ++k) nhr_forward_stage(s, k);
     return 0;
 }
 

@@ -129,6 +129,19 @@ kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt)
     return h;
 }
 
+/* the runtime's result -> stats (plan_u / plan_x were written in place) */
+static void kinematic_car_stats_from_(const kinematic_car_handle *h, const nh_result *r, kinematic_car_stats *stats)
+{
+    stats->status = r->status;
+    stats->fallback = r->fallback;
+    stats->anytime = r->anytime;
+    stats->iterations = r->iterations;
+    stats->solve_ms = r->solve_ms;
+    stats->value = r->value;
+    stats->kkt = r->kkt;
+    memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
+}
+
 int kinematic_car_solve(kinematic_car_handle *h, const double *x, double *u, kinematic_car_stats *stats)
 {
     nh_result r;
@@ -141,16 +154,7 @@ int kinematic_car_solve(kinematic_car_handle *h, const double *x, double *u, kin
     r.plan_u = stats ? stats->plan_u : NULL;
     r.plan_x = stats ? stats->plan_x : NULL;
     nh_solve(h->s, x, u, &r);
-    if (stats) {
-        stats->status = r.status;
-        stats->fallback = r.fallback;
-        stats->anytime = r.anytime;
-        stats->iterations = r.iterations;
-        stats->solve_ms = r.solve_ms;
-        stats->value = r.value;
-        stats->kkt = r.kkt;
-        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
-    }
+    if (stats) kinematic_car_stats_from_(h, &r, stats);
     return r.status;
 }
 
@@ -162,16 +166,7 @@ int kinematic_car_prepare(kinematic_car_handle *h, const double *x0, double budg
     r.plan_u = stats ? stats->plan_u : NULL;
     r.plan_x = stats ? stats->plan_x : NULL;
     r.status = nh_prepare(h->s, x0, budget_s, &r);
-    if (stats) {
-        stats->status = r.status;
-        stats->fallback = r.fallback;
-        stats->anytime = r.anytime;
-        stats->iterations = r.iterations;
-        stats->solve_ms = r.solve_ms;
-        stats->value = r.value;
-        stats->kkt = r.kkt;
-        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
-    }
+    if (stats) kinematic_car_stats_from_(h, &r, stats);
     return r.status;
 }
 

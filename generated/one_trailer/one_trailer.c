@@ -129,6 +129,19 @@ one_trailer_handle *one_trailer_create(const one_trailer_options *opt)
     return h;
 }
 
+/* the runtime's result -> stats (plan_u / plan_x were written in place) */
+static void one_trailer_stats_from_(const one_trailer_handle *h, const nh_result *r, one_trailer_stats *stats)
+{
+    stats->status = r->status;
+    stats->fallback = r->fallback;
+    stats->anytime = r->anytime;
+    stats->iterations = r->iterations;
+    stats->solve_ms = r->solve_ms;
+    stats->value = r->value;
+    stats->kkt = r->kkt;
+    memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
+}
+
 int one_trailer_solve(one_trailer_handle *h, const double *x, double *u, one_trailer_stats *stats)
 {
     nh_result r;
@@ -141,16 +154,7 @@ int one_trailer_solve(one_trailer_handle *h, const double *x, double *u, one_tra
     r.plan_u = stats ? stats->plan_u : NULL;
     r.plan_x = stats ? stats->plan_x : NULL;
     nh_solve(h->s, x, u, &r);
-    if (stats) {
-        stats->status = r.status;
-        stats->fallback = r.fallback;
-        stats->anytime = r.anytime;
-        stats->iterations = r.iterations;
-        stats->solve_ms = r.solve_ms;
-        stats->value = r.value;
-        stats->kkt = r.kkt;
-        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
-    }
+    if (stats) one_trailer_stats_from_(h, &r, stats);
     return r.status;
 }
 
@@ -162,16 +166,7 @@ int one_trailer_prepare(one_trailer_handle *h, const double *x0, double budget_s
     r.plan_u = stats ? stats->plan_u : NULL;
     r.plan_x = stats ? stats->plan_x : NULL;
     r.status = nh_prepare(h->s, x0, budget_s, &r);
-    if (stats) {
-        stats->status = r.status;
-        stats->fallback = r.fallback;
-        stats->anytime = r.anytime;
-        stats->iterations = r.iterations;
-        stats->solve_ms = r.solve_ms;
-        stats->value = r.value;
-        stats->kkt = r.kkt;
-        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
-    }
+    if (stats) one_trailer_stats_from_(h, &r, stats);
     return r.status;
 }
 

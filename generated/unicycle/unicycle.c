@@ -129,6 +129,19 @@ unicycle_handle *unicycle_create(const unicycle_options *opt)
     return h;
 }
 
+/* the runtime's result -> stats (plan_u / plan_x were written in place) */
+static void unicycle_stats_from_(const unicycle_handle *h, const nh_result *r, unicycle_stats *stats)
+{
+    stats->status = r->status;
+    stats->fallback = r->fallback;
+    stats->anytime = r->anytime;
+    stats->iterations = r->iterations;
+    stats->solve_ms = r->solve_ms;
+    stats->value = r->value;
+    stats->kkt = r->kkt;
+    memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
+}
+
 int unicycle_solve(unicycle_handle *h, const double *x, double *u, unicycle_stats *stats)
 {
     nh_result r;
@@ -141,16 +154,7 @@ int unicycle_solve(unicycle_handle *h, const double *x, double *u, unicycle_stat
     r.plan_u = stats ? stats->plan_u : NULL;
     r.plan_x = stats ? stats->plan_x : NULL;
     nh_solve(h->s, x, u, &r);
-    if (stats) {
-        stats->status = r.status;
-        stats->fallback = r.fallback;
-        stats->anytime = r.anytime;
-        stats->iterations = r.iterations;
-        stats->solve_ms = r.solve_ms;
-        stats->value = r.value;
-        stats->kkt = r.kkt;
-        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
-    }
+    if (stats) unicycle_stats_from_(h, &r, stats);
     return r.status;
 }
 
@@ -162,16 +166,7 @@ int unicycle_prepare(unicycle_handle *h, const double *x0, double budget_s, unic
     r.plan_u = stats ? stats->plan_u : NULL;
     r.plan_x = stats ? stats->plan_x : NULL;
     r.status = nh_prepare(h->s, x0, budget_s, &r);
-    if (stats) {
-        stats->status = r.status;
-        stats->fallback = r.fallback;
-        stats->anytime = r.anytime;
-        stats->iterations = r.iterations;
-        stats->solve_ms = r.solve_ms;
-        stats->value = r.value;
-        stats->kkt = r.kkt;
-        memcpy(stats->setpoint, h->s->d, sizeof stats->setpoint);
-    }
+    if (stats) unicycle_stats_from_(h, &r, stats);
     return r.status;
 }
 
