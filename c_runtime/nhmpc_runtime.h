@@ -62,7 +62,7 @@ enum {
     NH_TIMEOUT = 3,         /* max_time exceeded: fallback input applied */
     NH_SOLVER_FAILURE = 4,  /* any other Ipopt failure: fallback input applied */
     NH_INVALID_INPUT = 5,   /* NaN/Inf/|x| > 1e6 or outside the domain: u = 0 (clipped), no solve */
-    NH_NO_MEMORY = 6,       /* allocation failed */
+    /* 6 is not used (was "no memory": create returns NULL instead) */
     NH_INVALID_SETPOINT = 7,/* set_setpoint: d not finite, not regular, outside the domain or bounds */
     NH_STATE_OUT_OF_BOUNDS = 8 /* the measured state violates state_bounds: u = 0, warm start kept */
 };

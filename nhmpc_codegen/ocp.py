@@ -27,7 +27,7 @@ the C runtime assembles the multiple-shooting NLP from them:
 from __future__ import annotations
 
 import math
-from typing import Callable, Mapping
+from typing import Mapping
 
 import casadi as ca
 import sympy as sp
@@ -37,8 +37,6 @@ from .cost import power_term
 # ----------------------------------------------------------------------------- translators
 _CA_FUNCS = {sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.sinh: ca.sinh,
              sp.cosh: ca.cosh, sp.tanh: ca.tanh, sp.exp: ca.exp, sp.log: ca.log}
-_MATH_FUNCS = {sp.sin: math.sin, sp.cos: math.cos, sp.tan: math.tan, sp.sinh: math.sinh,
-               sp.cosh: math.cosh, sp.tanh: math.tanh, sp.exp: math.exp, sp.log: math.log}
 
 
 class TranslationError(ValueError):
@@ -85,48 +83,6 @@ def _walk(e, syms, funcs, fabs, sqrt):
     f = funcs.get(e.func)
     if f is not None and len(e.args) == 1:
         return f(rec(e.args[0]))
-    raise TranslationError(f"unsupported expression node '{e.func.__name__}'")
-
-
-def to_callable(expr: sp.Expr, names: tuple) -> Callable:
-    """Compile a SymPy expression into a float closure f(*values) by walking the tree once."""
-    e = sp.sympify(expr)
-    return _closure(e, {n: i for i, n in enumerate(names)})
-
-
-def _closure(e, idx):
-    rec = lambda a: _closure(a, idx)  # noqa: E731
-    if e.is_Symbol:
-        if e.name not in idx:
-            raise TranslationError(f"unknown symbol '{e.name}'")
-        i = idx[e.name]
-        return lambda v: v[i]
-    if e.is_number and not e.free_symbols:
-        c = float(e)
-        return lambda v: c
-    if isinstance(e, (sp.Add, sp.Mul)):
-        parts = [rec(a) for a in e.args]
-        if isinstance(e, sp.Add):
-            return lambda v: math.fsum(p(v) for p in parts)
-        def mul(v):
-            out = 1.0
-            for p in parts:
-                out *= p(v)
-            return out
-        return mul
-    if isinstance(e, sp.Pow):
-        b, x = rec(e.args[0]), rec(e.args[1])
-        return lambda v: b(v) ** x(v)
-    if isinstance(e, sp.Abs):
-        a = rec(e.args[0])
-        return lambda v: abs(a(v))
-    f = _MATH_FUNCS.get(e.func)
-    if f is not None and len(e.args) == 1:
-        a = rec(e.args[0])
-        return lambda v: f(a(v))
-    if e.func == sp.sqrt:
-        a = rec(e.args[0])
-        return lambda v: math.sqrt(a(v))
     raise TranslationError(f"unsupported expression node '{e.func.__name__}'")
 
 

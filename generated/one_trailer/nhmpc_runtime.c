@@ -44,7 +44,8 @@ typedef struct {
     double *bw, *bmg, *bml, *bmu;
     int have_prev;
     int unshifted;            /* the stored plan starts at the coming state (after prepare) */
-    int plan_valid;           /* the stored plan comes from an accepted (converged) solve */
+    int plan_valid;           /* the stored plan is consistent: a converged solve's, or the
+                               * plan applied by the anytime rule */
     double scale_prev, rho_prev;
     /* per-solve data passed to the callbacks through user_data */
     double *x0;               /* z_hat of the measured state (not a variable) */
@@ -52,7 +53,7 @@ typedef struct {
     double *p;                /* [d; rho]: the last argument of every stage function */
     double *d;                /* = p: the setpoint (fixed, or set at run time) */
     double rho;               /* this solve's scale */
-    double *aux;              /* 2 nx scratch (set_setpoint) */
+    double *aux;              /* 2 nx scratch (set_setpoint, resolution guard, riccati bounds) */
     double det_nominal;       /* |det A^T| at the built-in setpoint (regularity reference) */
     double scale;
     double t_start;
