@@ -54,6 +54,9 @@ typedef struct {
     double *d;                /* = p: the setpoint (fixed, or set at run time) */
     double rho;               /* this solve's scale */
     double *aux;              /* 2 nx scratch (set_setpoint, resolution guard, riccati bounds) */
+    double *fac;              /* 2 nb scratch: the warm start's re-dilation factors */
+    double *uprep;            /* nu: the input nh_prepare computes and drops */
+    double *dzdxi;            /* dz/dxi at the current setpoint (resolution guard), nx x nx */
     double det_nominal;       /* |det A^T| at the built-in setpoint (regularity reference) */
     double scale;
     double t_start;
@@ -84,6 +87,7 @@ static double nh_now(void)
 #endif
 
 static double nh_regularity(nh_solver *s, const double *d);
+static void nh_update_chart_jac(nh_solver *s);
 
 #define NH_INF 1e20               /* "no bound" in the NLP box (Ipopt's convention) */
 
@@ -242,6 +246,7 @@ static void nh_carve(nh_solver *s, nh_arena *a)
     NH_TAKE(s->bw, s->n); NH_TAKE(s->bmg, s->ncon); NH_TAKE(s->bml, s->n); NH_TAKE(s->bmu, s->n);
     NH_TAKE(s->xl, s->n); NH_TAKE(s->xu, s->n); NH_TAKE(s->gl, s->ncon); NH_TAKE(s->gu, s->ncon);
     NH_TAKE(s->x0, nx); NH_TAKE(s->xi0, nx); NH_TAKE(s->p, nx + 1); NH_TAKE(s->aux, 2 * nx);
+    NH_TAKE(s->fac, 2 * s->nb); NH_TAKE(s->uprep, s->m.nu); NH_TAKE(s->dzdxi, nx * nx);
 #undef NH_TAKE
 }
 
@@ -290,6 +295,7 @@ static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, voi
         return NULL;
     }
     s->det_nominal = fabs(nh_regularity(s, s->d));
+    nh_update_chart_jac(s);
     return s;
 }
 
@@ -313,6 +319,17 @@ static double nh_regularity(nh_solver *s, const double *d)
     double det = NAN;
     if (nh_call(s, &s->m.regularity, d, NULL, NULL, NULL, &det, NULL)) return NAN;
     return det;
+}
+
+/* dz/dxi at xi = 0 for the current setpoint (depends on d only): the resolution guard's */
+static void nh_update_chart_jac(nh_solver *s)
+{
+    int nx = s->m.nx;
+    double rho = s->p[nx];
+    s->p[nx] = 1.0;
+    if (nh_call(s, &s->m.chart_jac, s->p, NULL, NULL, NULL, s->dzdxi, NULL))
+        memset(s->dzdxi, 0, (size_t)(nx * nx) * sizeof(double));
+    s->p[nx] = rho;
 }
 
 /* x inside the vehicle's domain (domain.py): every margin > NH_DOMAIN_TOL */
@@ -371,6 +388,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     }
     memcpy(s->d, d, (size_t)nx * sizeof(double));
     s->p[nx] = rho;
+    nh_update_chart_jac(s);
     return NH_OK;
 }
 
@@ -416,26 +434,23 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0)
 static void nh_shift_guess(nh_solver *s, int shift)
 {
     int k, i, nb = s->nb, nu = s->m.nu, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
-    double q = s->rho_prev / s->rho, sr = s->scale_prev / s->scale;
-    double fu[64], fz[64], lz[64], lu[64], lc;
-    int nfu = nu < 64 ? nu : 64, nfz = nx < 64 ? nx : 64;
-    for (i = 0; i < nfu; ++i) {
-        fu[i] = pow(q, (double)s->m.s_deg[i]);
-        lu[i] = sr * pow(q, s->m.degree - (double)s->m.s_deg[i]);
-    }
-    for (i = 0; i < nfz; ++i) {
-        fz[i] = pow(q, (double)s->m.r_deg[i]);
-        lz[i] = sr * pow(q, s->m.degree - (double)s->m.r_deg[i]);
+    double q = s->rho_prev / s->rho, sr = s->scale_prev / s->scale, lc;
+    /* per entry of a block [u_k, x_{k+1}]: f = primal factor, l = multiplier factor */
+    double *f = s->fac, *l = s->fac + nb, *fz = f + nu, *lz = l + nu;
+    for (i = 0; i < nb; ++i) {
+        double deg = (double)(i < nu ? s->m.s_deg[i] : s->m.r_deg[i - nu]);
+        f[i] = pow(q, deg);
+        l[i] = sr * pow(q, s->m.degree - deg);
     }
     lc = sr * pow(q, s->m.degree);
     for (k = 0; k < H; ++k) {
         int src = k + shift < H ? k + shift : H - 1;
-        for (i = 0; i < nb; ++i) {
-            double f = i < nu ? fu[i] : fz[i - nu], l = i < nu ? lu[i] : 0.0;
+        for (i = 0; i < nb; ++i) {     /* the states have no bounds: their duals stay 0 */
+            double li = i < nu ? l[i] : 0.0;
             s->sw[k * nb + i] = s->pw[src * nb + i];
-            s->gw[k * nb + i] = s->pw[src * nb + i] * f;
-            s->gml[k * nb + i] = s->pml[src * nb + i] * l;
-            s->gmu[k * nb + i] = s->pmu[src * nb + i] * l;
+            s->gw[k * nb + i] = s->pw[src * nb + i] * f[i];
+            s->gml[k * nb + i] = s->pml[src * nb + i] * li;
+            s->gmu[k * nb + i] = s->pmu[src * nb + i] * li;
         }
         for (i = 0; i < nx; ++i) s->gmg[k * nx + i] = s->pmg[src * nx + i] * lz[i];
         for (i = 0; i < nc; ++i) s->gmg[H * nx + k * nc + i] = s->pmg[H * nx + src * nc + i] * lc;
@@ -541,7 +556,8 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
 static int nh_below_resolution(nh_solver *s, double rho)
 {
     int i, j, k, nx = s->m.nx, nu = s->m.nu;
-    double *J = s->tmp, *g = s->aux, *xa = s->tmp2;
+    const double *J = s->dzdxi;
+    double *g = s->aux, *xa = s->tmp2;
     const double eps = 2.220446049250313e-16;
     for (j = 0; j < nx; ++j) xa[j] = s->xi0[j] + s->d[j];
     memset(g, 0, (size_t)nx * sizeof(double));
@@ -551,8 +567,6 @@ static int nh_below_resolution(nh_solver *s, double rho)
         if (nh_call(s, &s->m.xdot, xa, uk, NULL, NULL, gk, NULL)) return 0;
         for (j = 0; j < nx; ++j) g[j] += fabs(gk[j]) * s->m.dt;
     }
-    s->p[nx] = 1.0;
-    if (nh_call(s, &s->m.chart_jac, s->p, NULL, NULL, NULL, J, NULL)) return 0;
     for (i = 0; i < nx; ++i) {
         double noise = 0.0;
         for (j = 0; j < nx; ++j) {
@@ -564,7 +578,8 @@ static int nh_below_resolution(nh_solver *s, double rho)
     return 0;
 }
 
-/* the scale of this solve from the measured deviation (see nhmpc_runtime.h); 0 at d */
+/* the scale of this solve from the measured deviation (see nhmpc_runtime.h); 0 at d.
+ * Leaves z(x_0) itself (rho = 1) in s->x0. */
 static double nh_choose_rho(nh_solver *s)
 {
     int i, nx = s->m.nx;
@@ -629,7 +644,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         return res->status;
     }
     s->rho = s->p[nx] = rho;
-    nh_call(s, &s->m.chart, s->xi0, s->p, NULL, NULL, s->x0, NULL);   /* z_hat(x_0) */
+    for (i = 0; i < nx; ++i) s->x0[i] /= nh_powi(rho, s->m.r_deg[i]);  /* z -> z_hat(x_0) */
     memset(zero, 0, (size_t)nu * sizeof(double));
     l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;   /* cost of standing still (1 if tailored) */
     s->scale = l0 > NH_TINY_SCALE ? l0 : NH_TINY_SCALE;
@@ -684,12 +699,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
          * even when standing still was cheaper: a solve cut by the deadline or the iteration
          * cap is never thrown away, and the applied cost never exceeds the shifted plan's. */
         int k, finite = 1, use_a;
-        double ja = INFINITY, jb, jstill = 0.0;
+        double ja = INFINITY, jb, jstill = l0 / s->scale;   /* standing still, scaled */
         had_prev = had_prev && s->plan_valid;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
         if (finite) ja = nh_rollout(s, s->w, s->bw);
-        for (k = 0; k < s->m.H; ++k) jstill += nh_stage_cost(s, s->x0, zero);
-        jstill /= s->scale;
         jb = had_prev ? nh_rollout(s, s->gw, s->gw) : jstill;
         use_a = ja < jb;
         if (ja < INFINITY && (use_a || !had_prev)) {    /* A becomes the warm start */
@@ -749,14 +762,12 @@ static void nh_reset(nh_solver *s) { s->have_prev = 0; s->plan_valid = 0; s->uns
 static int nh_prepare(nh_solver *s, const double *x0, double budget_s, nh_result *res)
 {
     nh_options saved = s->opt;
-    double u[64];
     int st;
-    if (s->m.nu > 64) return NH_SOLVER_FAILURE;
     nh_reset(s);
     s->opt.max_time = budget_s;
     if (s->opt.max_iter < 3000) s->opt.max_iter = 3000;
     nhb_set_options(s);
-    st = nh_solve(s, x0, u, res);
+    st = nh_solve(s, x0, s->uprep, res);
     s->opt = saved;
     nhb_set_options(s);
     if (st != NH_INVALID_INPUT && st != NH_STATE_OUT_OF_BOUNDS) s->unshifted = 1;
