@@ -1,4 +1,4 @@
-"""Command-line entry points: ``nhmpc-gen`` and ``nhmpc-sim``."""
+"""Command-line entry points: ``nhmpc-gen``, ``nhmpc-sim`` and ``nhmpc-study``."""
 from __future__ import annotations
 
 import argparse
@@ -98,6 +98,11 @@ def gen_main(argv=None) -> int:
 
 def sim_main(argv=None) -> int:
     from .sim import main
+    return main(argv)
+
+
+def study_main(argv=None) -> int:
+    from .study import main
     return main(argv)
 
 
