@@ -129,10 +129,9 @@ class Engine:
         if not items:
             return []
         shared = {k: self.client.scatter(v, broadcast=True) for k, v in kwargs.items()}
-        futures = self.client.map(fn, items, **shared)
         where: dict = {}                     # key -> indices (identical items share a pure key)
         unique = {}
-        for i, f in enumerate(futures):
+        for i, f in enumerate(self.client.map(fn, items, **shared)):
             where.setdefault(f.key, []).append(i)
             unique.setdefault(f.key, f)
         results: dict = {}
@@ -148,6 +147,7 @@ class Engine:
                     exc = fut.exception()
                     raise TaskError(first, items[first], exc) from exc
                 value = fut.result()
+                del unique[fut.key]          # released: a lost worker need not recompute it
                 for j in where[fut.key]:
                     results[j] = value
                 if bar is not None:
@@ -155,7 +155,7 @@ class Engine:
         finally:
             if bar is not None:
                 bar.close()
-            self.client.cancel(futures)
+            self.client.cancel(list(unique.values()))
             self.client.cancel(list(shared.values()))
         return [results[i] for i in range(len(items))]
 
