@@ -32,11 +32,14 @@ import time
 import casadi as ca
 import numpy as np
 
+from nhmpc_codegen.ocp import parameter_size, parameters
+
 
 class FatropAnchor:
     def __init__(self, spec, cost, stage_functions):
         f = {g.name()[len(spec.name) + 1:]: g for g in stage_functions(spec, cost)}
         self.f = f
+        self.cost = cost
         nx, nu, H = spec.n_x, spec.n_u, spec.mpc.horizon
         self.nx, self.nu, self.H, self.nb = nx, nu, H, nx + nu
         self.r = np.array([int(v) for v in cost.chart.r], float)
@@ -46,8 +49,9 @@ class FatropAnchor:
         self.bounds = np.array(spec.input_bounds, float)
         self.dt = float(spec.mpc.sampling_time)
         self.qw, self.qe = [float(v) for v in cost.input_weights], [float(v) for v in cost.input_exponents]
-        P = ca.MX.sym("p", 2 * nx + 2)
-        p, z0, scale = P[:nx + 1], P[nx + 1:2 * nx + 1], P[-1]
+        npar = parameter_size(nx, nu)
+        P = ca.MX.sym("p", npar + nx + 1)
+        p, z0, scale = P[:npar], P[npar:npar + nx], P[-1]
         X = [ca.MX.sym(f"x{k}", nx) for k in range(H + 1)]
         U = [ca.MX.sym(f"u{k}", nu) for k in range(H)]
         w, g, J = [], [X[0] - z0], 0
@@ -71,11 +75,11 @@ class FatropAnchor:
     def solve(self, x):
         nx, nu, H, nb = self.nx, self.nu, self.H, self.nb
         xi = np.asarray(x, float) - self.d
-        zc = np.array(self.f["chart"](xi, np.r_[self.d, 1.0])).ravel()
+        zc = np.array(self.f["chart"](xi, parameters(self.d, 1.0, self.cost))).ravel()
         rho = max(abs(zc[i]) ** (1.0 / self.r[i]) for i in range(nx))
         if not rho > 0:
             return np.zeros(nu), {"status": 0, "iterations": 0, "t": 0.0, "skipped": True}
-        pp = np.r_[self.d, rho]
+        pp = parameters(self.d, rho, self.cost)
         zh0 = np.array(self.f["chart"](xi, pp)).ravel()
         l0 = float(self.f["l"](zh0, np.zeros(nu), pp))
         scale = max(l0 * H, 1e-200)

@@ -64,6 +64,7 @@ def generate(spec, cost, outdir) -> None:
         states=spec.states, inputs=spec.inputs,
         lbu=[_c(lo) for lo, _ in spec.input_bounds], ubu=[_c(hi) for _, hi in spec.input_bounds],
         setpoint=[_c(v) for v in spec.setpoint_float], runtime_setpoint=int(spec.runtime_setpoint),
+        state_weights=[_c(v) for v in cost.state_weights],
         input_weights=[_c(v) for v in cost.input_weights],
         input_exponents=[_c(float(v)) for v in cost.input_exponents],
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),

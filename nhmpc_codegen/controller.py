@@ -195,6 +195,34 @@ class Controller:
             raise ValueError(f"setpoint {_plain(d)} rejected: must be finite and {kind}")
         self.setpoint = d.copy()
 
+    @property
+    def weights(self) -> tuple:
+        """The cost weights (q, r) of eq:MPC_cost the next solves use (<name>_get_weights)."""
+        if self._h is None:
+            raise RuntimeError("controller is closed")
+        q = self._ffi.new("double[]", self.nx)
+        r = self._ffi.new("double[]", self.nu)
+        getattr(self._lib, f"{self.name}_get_weights")(self._h, q, r)
+        return np.array(list(q)), np.array(list(r))
+
+    def set_weights(self, state_weights, input_weights) -> None:
+        """New cost weights q (one per state) and r (one per input) of eq:MPC_cost for the
+        next solves, without a rebuild (<name>_set_weights; warm start kept).
+        Raises ValueError (weights unchanged) on a wrong length or a weight not finite > 0."""
+        if self._h is None:
+            raise RuntimeError("controller is closed")
+        q = np.asarray(state_weights, dtype=float).reshape(-1)
+        r = np.asarray(input_weights, dtype=float).reshape(-1)
+        if q.size != self.nx or r.size != self.nu:
+            raise ValueError(f"expected {self.nx} state weights and {self.nu} input weights, "
+                             f"got {q.size} and {r.size}")
+        qa = self._ffi.new("double[]", [float(v) for v in q])
+        ra = self._ffi.new("double[]", [float(v) for v in r])
+        err = getattr(self._lib, f"{self.name}_set_weights")(self._h, qa, ra)
+        if err != 0:
+            raise ValueError(f"weights rejected ({self._errors.get(err, err)}): q = {_plain(q)}, "
+                             f"r = {_plain(r)}; every weight must be finite and > 0")
+
     def reset(self):
         if self._h is not None:
             getattr(self._lib, f"{self.name}_reset")(self._h)

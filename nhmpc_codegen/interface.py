@@ -49,11 +49,12 @@ STATUSES = (
                                    "warm start kept"),
 )
 
-# returned by <name>_set_options (the handle is unchanged on an error)
+# returned by <name>_set_options and <name>_set_weights (the handle is unchanged on an error)
 ERRORS = (
     Code(0, "none", "success"),
     Code(1, "invalid_options", "max_iter <= 0, tol <= 0 or max_time <= 0"),
     Code(2, "null_handle", "h == NULL"),
+    Code(3, "invalid_weights", "q or r NULL, or a weight not finite or <= 0"),
 )
 
 OPTIONS = (
@@ -104,6 +105,12 @@ FUNCTIONS = (
     ("options for the next solves (warm start kept); opt == NULL -> defaults.  Returns\n"
      " * {NAME}_ERROR_NONE, or {NAME}_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged)",
      "int {n}_set_options({n}_handle *h, const {n}_options *opt);"),
+    ("cost weights q[NX], r[NU] of eq:MPC_cost for the next solves (no rebuild; warm start\n"
+     " * kept; the defaults are the spec's, design.json \"weights\").  Returns {NAME}_ERROR_NONE,\n"
+     " * or {NAME}_ERROR_INVALID_WEIGHTS / _NULL_HANDLE (h unchanged)",
+     "int {n}_set_weights({n}_handle *h, const double *q, const double *r);"),
+    ("the current cost weights -> q[NX], r[NU] (either may be NULL)",
+     "void {n}_get_weights(const {n}_handle *h, double *q, double *r);"),
     (None,
      "void {n}_destroy({n}_handle *h);"),
     ("change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or\n"

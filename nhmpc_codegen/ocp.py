@@ -8,7 +8,8 @@ Only *stage* functions are built (their size does not depend on the horizon);
 the C runtime assembles the multiple-shooting NLP from them:
 
     (variables are the dilation-scaled privileged coordinates of scaling.py:
-     z_hat = delta_{1/rho} z(x; d), u_hat = u / rho^s; p = [d; rho] per solve)
+     z_hat = delta_{1/rho} z(x; d), u_hat = u / rho^s; p = [d; rho; q; r] per solve, with the
+     weights q_i, r_j of eq:MPC_cost as run-time parameters: <name>_set_weights, no rebuild)
     <name>_F(zh, uh, p)          -> zh_next = delta_{1/rho} z(F(x(delta_rho zh), rho^s uh))
     <name>_l(zh, uh, p)          -> l(x, u; d) * dt / rho^degree (tailored: l(zh, uh) * dt)
     <name>_l_grad(zh, uh, p)     -> [dl/dzh, dl/duh]      (dense, length nx+nu)
@@ -95,6 +96,17 @@ def _undilate(v, rho, degrees):
     return ca.vertcat(*[v[i] / rho ** int(k) for i, k in enumerate(degrees)])
 
 
+def parameter_size(nx: int, nu: int) -> int:
+    """Length of p = [d; rho; q; r], the last argument of the stage functions."""
+    return 2 * nx + 1 + nu
+
+
+def parameters(d, rho, cost) -> list:
+    """p = [d; rho; q; r] for the stage functions, with the weights of ``cost``."""
+    return [float(v) for v in d] + [float(rho)] + [float(v) for v in cost.state_weights] + \
+        [float(v) for v in cost.input_weights]
+
+
 def stage_functions(spec, cost) -> list:
     """The CasADi stage functions (see module docstring), all named ``<name>_*``."""
     from .domain import vehicle_domain
@@ -112,12 +124,14 @@ def stage_functions(spec, cost) -> list:
                         for i in range(nx)])
     f_cont = ca.Function(f"{name}_xdot", [x, u], [xdot], ["x", "u"], ["xdot"])
 
-    # Per-solve parameter p = [d; rho]: the setpoint d and the scale rho of the dilation
-    # z_hat = delta_{1/rho} z (scaling.py); the NLP's variables are z_hat and u_hat.
+    # Per-solve parameter p = [d; rho; q; r]: the setpoint d, the scale rho of the dilation
+    # z_hat = delta_{1/rho} z (scaling.py) and the cost weights of eq:MPC_cost; the NLP's
+    # variables are z_hat and u_hat.
     zh = ca.SX.sym("zh", nx)
     uh = ca.SX.sym("uh", nu)
-    p = ca.SX.sym("p", nx + 1)
+    p = ca.SX.sym("p", parameter_size(nx, nu))
     d, rho = p[:nx], p[nx]
+    qw, rw = p[nx + 1:2 * nx + 1], p[2 * nx + 1:]
     dnames = {q.name: d[i] for i, q in enumerate(spec.setpoint) if isinstance(q, sp.Symbol)}
     A = ca.SX(nx, nx)
     Ainv = ca.SX(nx, nx)
@@ -161,16 +175,13 @@ def stage_functions(spec, cost) -> list:
     if cost.type == "tailored":
         zsym = [sp.Symbol(f"__zh{i}", real=True) for i in range(nx)]
         usym = [sp.Symbol(f"__uh{j}", real=True) for j in range(nu)]
-        terms = [sp.Float(q) * power_term(c, e) for q, c, e in
-                 zip(cost.state_weights, zsym, cost.state_exponents)]
-        terms += [sp.Float(r) * power_term(c, f) for r, c, f in
-                  zip(cost.input_weights, usym, cost.input_exponents)]
-        ell = to_casadi(sp.Add(*terms), {**{v.name: zh[i] for i, v in enumerate(zsym)},
-                                         **{v.name: uh[j] for j, v in enumerate(usym)}}) * dt
+        ell = (sum((qw[i] * to_casadi(power_term(c, e), {c.name: zh[i]})
+                    for i, (c, e) in enumerate(zip(zsym, cost.state_exponents))), ca.SX(0))
+               + sum((rw[j] * to_casadi(power_term(c, f), {c.name: uh[j]})
+                      for j, (c, f) in enumerate(zip(usym, cost.input_exponents))), ca.SX(0))) * dt
     else:   # quadratic baseline: (x-d)^T Q (x-d) + u^T R u, divided by rho^2
-        ell = (sum(float(q) * xi[i] ** 2 for i, q in enumerate(cost.state_weights))
-               + sum(float(r) * us[j] ** 2 for j, r in enumerate(cost.input_weights))) \
-            * dt / rho ** 2
+        ell = (sum(qw[i] * xi[i] ** 2 for i in range(nx))
+               + sum(rw[j] * us[j] ** 2 for j in range(nu))) * dt / rho ** 2
     L = ca.Function(f"{name}_l", [zh, uh, p], [ell], ["zh", "uh", "p"], ["l"])
     w = ca.vertcat(zh, uh)
     grad = ca.densify(ca.gradient(ell, w))

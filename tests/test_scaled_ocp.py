@@ -24,7 +24,7 @@ import sympy as sp
 
 from nhmpc_codegen.controller import Controller
 from nhmpc_codegen.design import derive
-from nhmpc_codegen.ocp import stage_functions
+from nhmpc_codegen.ocp import parameters, stage_functions
 from nhmpc_codegen.spec import load_spec
 
 from test_closed_loop import MAX_TIME, backend, build, built, make_spec, design_cost  # noqa: F401
@@ -80,7 +80,7 @@ def test_chart_inverse_and_z_dynamics(name):
     r = np.array(des.nilpotent.r, float)
     rng = np.random.default_rng(7)
     for rho in (1.0, 1e-2, 1e-5):
-        p = np.r_[d, rho]
+        p = parameters(d, rho, des.cost)
         for _ in range(3):
             xi = rng.normal(size=spec.n_x) * 0.3 * rho
             u = rng.normal(size=spec.n_u) * 0.3 * rho
@@ -88,7 +88,7 @@ def test_chart_inverse_and_z_dynamics(name):
             back = np.array(f["chart_inv"](zh, p)).ravel()
             np.testing.assert_allclose(back, xi, rtol=1e-12, atol=1e-15 * rho)
             # z_hat(x; rho) = z(x; 1) / rho^r: the dilation
-            np.testing.assert_allclose(zh * rho ** r, np.array(f["chart"](xi, np.r_[d, 1.0])).ravel(),
+            np.testing.assert_allclose(zh * rho ** r, np.array(f["chart"](xi, parameters(d, 1.0, des.cost))).ravel(),
                                        rtol=1e-12, atol=1e-300)
             zn = np.array(f["F"](zh, u / rho, p)).ravel()
             xn = rk4_x(G, d + xi, u, spec.mpc.sampling_time, spec.mpc.substeps)

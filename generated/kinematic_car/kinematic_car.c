@@ -17,6 +17,8 @@ struct kinematic_car_handle {
 static const double kinematic_car_lbu_[KINEMATIC_CAR_NU] = KINEMATIC_CAR_LBU;
 static const double kinematic_car_ubu_[KINEMATIC_CAR_NU] = KINEMATIC_CAR_UBU;
 static const double kinematic_car_setpoint_[KINEMATIC_CAR_NX] = KINEMATIC_CAR_SETPOINT;
+/* the spec's cost weights q_i, r_j of eq:MPC_cost: defaults of kinematic_car_set_weights */
+static const double kinematic_car_q_[KINEMATIC_CAR_NX] = { 1e-06, 1.0, 1.0, 1.0 };
 static const double kinematic_car_r_[KINEMATIC_CAR_NU] = { 1e-09, 1e-09 };
 static const double kinematic_car_f_[KINEMATIC_CAR_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
@@ -77,6 +79,7 @@ static void kinematic_car_model_(nh_model *m)
     nh_function cj = KINEMATIC_CAR_FN(kinematic_car_chart_jac);
     m->nx = KINEMATIC_CAR_NX; m->nu = KINEMATIC_CAR_NU; m->H = KINEMATIC_CAR_H; m->dt = KINEMATIC_CAR_DT;
     m->lbu = kinematic_car_lbu_; m->ubu = kinematic_car_ubu_; m->setpoint = kinematic_car_setpoint_;
+    m->state_weights = kinematic_car_q_;
     m->input_weights = kinematic_car_r_; m->input_exponents = kinematic_car_f_;
     m->r_deg = kinematic_car_r_deg_; m->s_deg = kinematic_car_s_deg_; m->degree = 12.0;
     m->nc = 0; m->bounded = kinematic_car_bounded_; m->lbx = kinematic_car_lbx_; m->ubx = kinematic_car_ubx_;
@@ -192,6 +195,19 @@ int kinematic_car_set_options(kinematic_car_handle *h, const kinematic_car_optio
     if (!kinematic_car_nh_options_(opt, &no)) return KINEMATIC_CAR_ERROR_INVALID_OPTIONS;
     nh_set_options(h->s, &no);
     return KINEMATIC_CAR_ERROR_NONE;
+}
+
+int kinematic_car_set_weights(kinematic_car_handle *h, const double *q, const double *r)
+{
+    if (h == NULL) return KINEMATIC_CAR_ERROR_NULL_HANDLE;
+    return nh_set_weights(h->s, q, r) ? KINEMATIC_CAR_ERROR_NONE : KINEMATIC_CAR_ERROR_INVALID_WEIGHTS;
+}
+
+void kinematic_car_get_weights(const kinematic_car_handle *h, double *q, double *r)
+{
+    if (h == NULL) return;
+    if (q != NULL) memcpy(q, h->s->weights, KINEMATIC_CAR_NX * sizeof(double));
+    if (r != NULL) memcpy(r, h->s->weights + KINEMATIC_CAR_NX, KINEMATIC_CAR_NU * sizeof(double));
 }
 
 void kinematic_car_destroy(kinematic_car_handle *h)

@@ -59,10 +59,11 @@ extern "C" {
                                                     * (clipped), no solve, warm start kept */
 #define KINEMATIC_CAR_MAX_ABS_STATE 1e6
 
-/* API errors, returned by kinematic_car_set_options (never by kinematic_car_solve) */
+/* API errors, returned by kinematic_car_set_options and kinematic_car_set_weights (never by kinematic_car_solve) */
 #define KINEMATIC_CAR_ERROR_NONE 0            /* success */
 #define KINEMATIC_CAR_ERROR_INVALID_OPTIONS 1 /* max_iter <= 0, tol <= 0 or max_time <= 0 */
 #define KINEMATIC_CAR_ERROR_NULL_HANDLE 2     /* h == NULL */
+#define KINEMATIC_CAR_ERROR_INVALID_WEIGHTS 3 /* q or r NULL, or a weight not finite or <= 0 */
 
 typedef struct {
     int max_iter;           /* Ipopt iteration cap per solve */
@@ -121,6 +122,12 @@ void kinematic_car_reset(kinematic_car_handle *h);
 /* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns
  * KINEMATIC_CAR_ERROR_NONE, or KINEMATIC_CAR_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged) */
 int kinematic_car_set_options(kinematic_car_handle *h, const kinematic_car_options *opt);
+/* cost weights q[NX], r[NU] of eq:MPC_cost for the next solves (no rebuild; warm start
+ * kept; the defaults are the spec's, design.json "weights").  Returns KINEMATIC_CAR_ERROR_NONE,
+ * or KINEMATIC_CAR_ERROR_INVALID_WEIGHTS / _NULL_HANDLE (h unchanged) */
+int kinematic_car_set_weights(kinematic_car_handle *h, const double *q, const double *r);
+/* the current cost weights -> q[NX], r[NU] (either may be NULL) */
+void kinematic_car_get_weights(const kinematic_car_handle *h, double *q, double *r);
 void kinematic_car_destroy(kinematic_car_handle *h);
 /* change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or
  * KINEMATIC_CAR_STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point

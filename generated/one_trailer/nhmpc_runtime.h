@@ -7,7 +7,8 @@
  * OCP (eq:mpc_optprob_specific, discretized with zero-order hold), solved in the
  * dilation-scaled privileged coordinates of scaling.py: per solve a scale rho > 0 is taken
  * from the measured state (a homogeneous norm of z(x_0)), and the variables are
- *   z_hat_i = z_i / rho^{r_i},  u_hat_j = u_j / rho^{s_j}     (p = [d; rho] for the functions)
+ *   z_hat_i = z_i / rho^{r_i},  u_hat_j = u_j / rho^{s_j}     (p = [d; rho; q; r] for the
+ *   functions, q and r the run-time weights of eq:MPC_cost)
  *   variables  w = [u_0, x_1, u_1, x_2, ..., u_{H-1}, x_H]   (block k = [u_k, x_{k+1}], hats)
  *   minimize   sum_k l(x_k, u_k) / scale         (l includes dt and 1/rho^degree)
  *   subject to g_k = x_{k+1} - F(x_k, u_k) = 0,  lbu/rho^s <= u_k <= ubu/rho^s,
@@ -34,6 +35,7 @@ typedef struct {
     int nx, nu, H;
     double dt;
     const double *lbu, *ubu, *setpoint;
+    const double *state_weights;  /* q_i of eq:MPC_cost: the defaults (nh_set_weights) */
     const double *input_weights, *input_exponents;  /* r_j, f_j of eq:MPC_cost */
     const int *r_deg, *s_deg; /* dilation degrees of z (nx) and u (nu) */
     double degree;            /* of the stage cost (scaling.py): l(delta_lambda) = lambda^degree l */

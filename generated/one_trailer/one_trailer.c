@@ -17,6 +17,8 @@ struct one_trailer_handle {
 static const double one_trailer_lbu_[ONE_TRAILER_NU] = ONE_TRAILER_LBU;
 static const double one_trailer_ubu_[ONE_TRAILER_NU] = ONE_TRAILER_UBU;
 static const double one_trailer_setpoint_[ONE_TRAILER_NX] = ONE_TRAILER_SETPOINT;
+/* the spec's cost weights q_i, r_j of eq:MPC_cost: defaults of one_trailer_set_weights */
+static const double one_trailer_q_[ONE_TRAILER_NX] = { 1e-06, 1.0, 1.0, 1.0 };
 static const double one_trailer_r_[ONE_TRAILER_NU] = { 1e-08, 1e-08 };
 static const double one_trailer_f_[ONE_TRAILER_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
@@ -77,6 +79,7 @@ static void one_trailer_model_(nh_model *m)
     nh_function cj = ONE_TRAILER_FN(one_trailer_chart_jac);
     m->nx = ONE_TRAILER_NX; m->nu = ONE_TRAILER_NU; m->H = ONE_TRAILER_H; m->dt = ONE_TRAILER_DT;
     m->lbu = one_trailer_lbu_; m->ubu = one_trailer_ubu_; m->setpoint = one_trailer_setpoint_;
+    m->state_weights = one_trailer_q_;
     m->input_weights = one_trailer_r_; m->input_exponents = one_trailer_f_;
     m->r_deg = one_trailer_r_deg_; m->s_deg = one_trailer_s_deg_; m->degree = 12.0;
     m->nc = 0; m->bounded = one_trailer_bounded_; m->lbx = one_trailer_lbx_; m->ubx = one_trailer_ubx_;
@@ -192,6 +195,19 @@ int one_trailer_set_options(one_trailer_handle *h, const one_trailer_options *op
     if (!one_trailer_nh_options_(opt, &no)) return ONE_TRAILER_ERROR_INVALID_OPTIONS;
     nh_set_options(h->s, &no);
     return ONE_TRAILER_ERROR_NONE;
+}
+
+int one_trailer_set_weights(one_trailer_handle *h, const double *q, const double *r)
+{
+    if (h == NULL) return ONE_TRAILER_ERROR_NULL_HANDLE;
+    return nh_set_weights(h->s, q, r) ? ONE_TRAILER_ERROR_NONE : ONE_TRAILER_ERROR_INVALID_WEIGHTS;
+}
+
+void one_trailer_get_weights(const one_trailer_handle *h, double *q, double *r)
+{
+    if (h == NULL) return;
+    if (q != NULL) memcpy(q, h->s->weights, ONE_TRAILER_NX * sizeof(double));
+    if (r != NULL) memcpy(r, h->s->weights + ONE_TRAILER_NX, ONE_TRAILER_NU * sizeof(double));
 }
 
 void one_trailer_destroy(one_trailer_handle *h)

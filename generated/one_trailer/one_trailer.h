@@ -59,10 +59,11 @@ extern "C" {
                                                   * (clipped), no solve, warm start kept */
 #define ONE_TRAILER_MAX_ABS_STATE 1e6
 
-/* API errors, returned by one_trailer_set_options (never by one_trailer_solve) */
+/* API errors, returned by one_trailer_set_options and one_trailer_set_weights (never by one_trailer_solve) */
 #define ONE_TRAILER_ERROR_NONE 0            /* success */
 #define ONE_TRAILER_ERROR_INVALID_OPTIONS 1 /* max_iter <= 0, tol <= 0 or max_time <= 0 */
 #define ONE_TRAILER_ERROR_NULL_HANDLE 2     /* h == NULL */
+#define ONE_TRAILER_ERROR_INVALID_WEIGHTS 3 /* q or r NULL, or a weight not finite or <= 0 */
 
 typedef struct {
     int max_iter;           /* Ipopt iteration cap per solve */
@@ -118,6 +119,12 @@ void one_trailer_reset(one_trailer_handle *h);
 /* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns
  * ONE_TRAILER_ERROR_NONE, or ONE_TRAILER_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged) */
 int one_trailer_set_options(one_trailer_handle *h, const one_trailer_options *opt);
+/* cost weights q[NX], r[NU] of eq:MPC_cost for the next solves (no rebuild; warm start
+ * kept; the defaults are the spec's, design.json "weights").  Returns ONE_TRAILER_ERROR_NONE,
+ * or ONE_TRAILER_ERROR_INVALID_WEIGHTS / _NULL_HANDLE (h unchanged) */
+int one_trailer_set_weights(one_trailer_handle *h, const double *q, const double *r);
+/* the current cost weights -> q[NX], r[NU] (either may be NULL) */
+void one_trailer_get_weights(const one_trailer_handle *h, double *q, double *r);
 void one_trailer_destroy(one_trailer_handle *h);
 /* change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or
  * ONE_TRAILER_STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point

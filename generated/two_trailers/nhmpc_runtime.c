@@ -50,8 +50,9 @@ typedef struct {
     /* per-solve data passed to the callbacks through user_data */
     double *x0;               /* z_hat of the measured state (not a variable) */
     double *xi0;              /* the measured deviation x - d */
-    double *p;                /* [d; rho]: the last argument of every stage function */
+    double *p;                /* [d; rho; q; r]: the last argument of every stage function */
     double *d;                /* = p: the setpoint (fixed, or set at run time) */
+    double *weights;          /* = p + nx + 1: [q; r] of eq:MPC_cost (set at run time) */
     double rho;               /* this solve's scale */
     double *aux;              /* 2 nx scratch (set_setpoint, resolution guard, riccati bounds) */
     double *fac;              /* 2 nb scratch: the warm start's re-dilation factors */
@@ -98,7 +99,7 @@ static int nh_call(nh_solver *s, const nh_function *f, const double *a0, const d
                    const double *a2, const double *a3, double *r0, double *r1)
 {
     s->arg[0] = a0; s->arg[1] = a1; s->arg[2] = a2; s->arg[3] = a3;
-    s->arg[4] = s->p;   /* [d; rho]: last input of the hessian (the others take it as a2) */
+    s->arg[4] = s->p;   /* [d; rho; q; r]: last input of the hessian (the others take it as a2) */
     s->res[0] = r0; s->res[1] = r1;
     return f->eval(s->arg, s->res, s->iw, s->cw, 0);
 }
@@ -245,7 +246,7 @@ static void nh_carve(nh_solver *s, nh_arena *a)
     NH_TAKE(s->pw, s->n); NH_TAKE(s->pmg, s->ncon); NH_TAKE(s->pml, s->n); NH_TAKE(s->pmu, s->n);
     NH_TAKE(s->bw, s->n); NH_TAKE(s->bmg, s->ncon); NH_TAKE(s->bml, s->n); NH_TAKE(s->bmu, s->n);
     NH_TAKE(s->xl, s->n); NH_TAKE(s->xu, s->n); NH_TAKE(s->gl, s->ncon); NH_TAKE(s->gu, s->ncon);
-    NH_TAKE(s->x0, nx); NH_TAKE(s->xi0, nx); NH_TAKE(s->p, nx + 1); NH_TAKE(s->aux, 2 * nx);
+    NH_TAKE(s->x0, nx); NH_TAKE(s->xi0, nx); NH_TAKE(s->p, 2 * nx + 1 + s->m.nu); NH_TAKE(s->aux, 2 * nx);
     NH_TAKE(s->fac, 2 * s->nb); NH_TAKE(s->uprep, s->m.nu); NH_TAKE(s->dzdxi, nx * nx);
 #undef NH_TAKE
 }
@@ -289,6 +290,9 @@ static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, voi
     memcpy(s->d, s->m.setpoint, (size_t)nx * sizeof(double));
     s->rho = s->p[nx] = 1.0;
     s->rho_prev = 1.0;
+    s->weights = s->p + nx + 1;
+    memcpy(s->weights, s->m.state_weights, (size_t)nx * sizeof(double));
+    memcpy(s->weights + nx, s->m.input_weights, (size_t)s->m.nu * sizeof(double));
     nh_scale_bounds(s);
     if (!nhb_create(s, &a)) {
         nhb_destroy(s);
@@ -412,7 +416,7 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0)
         double *uk = s->w + k * s->nb;
         for (j = 0; j < nu; ++j) {
             double bound = s->xu[j] < -s->xl[j] ? s->xu[j] : -s->xl[j];
-            double a = pow(l0 / (s->m.dt * s->m.input_weights[j]), 1.0 / s->m.input_exponents[j]);
+            double a = pow(l0 / (s->m.dt * s->weights[nx + j]), 1.0 / s->m.input_exponents[j]);
             double ph = 6.283185307179586 * (double)k / (double)s->m.H;
             if (!(a < 0.3 * bound)) a = 0.3 * bound;
             uk[j] = s->opt.zero_initial_guess ? 0.0
@@ -772,6 +776,22 @@ static int nh_prepare(nh_solver *s, const double *x0, double budget_s, nh_result
     nhb_set_options(s);
     if (st != NH_INVALID_INPUT && st != NH_STATE_OUT_OF_BOUNDS) s->unshifted = 1;
     return st;
+}
+
+/* new cost weights q[nx], r[nu] of eq:MPC_cost for the next solves (warm start kept: the
+ * plan stays feasible, only its optimality changes); 0 if one is not finite or not > 0
+ * (nothing changed then) */
+static int nh_set_weights(nh_solver *s, const double *q, const double *r)
+{
+    int i, nx = s->m.nx, nu = s->m.nu;
+    if (q == NULL || r == NULL) return 0;
+    for (i = 0; i < nx; ++i)
+        if (!(isfinite(q[i]) && q[i] > 0.0)) return 0;
+    for (i = 0; i < nu; ++i)
+        if (!(isfinite(r[i]) && r[i] > 0.0)) return 0;
+    memcpy(s->weights, q, (size_t)nx * sizeof(double));
+    memcpy(s->weights + nx, r, (size_t)nu * sizeof(double));
+    return 1;
 }
 
 /* new options for the next solves (the warm start is kept) */

@@ -17,6 +17,8 @@ struct two_trailers_handle {
 static const double two_trailers_lbu_[TWO_TRAILERS_NU] = TWO_TRAILERS_LBU;
 static const double two_trailers_ubu_[TWO_TRAILERS_NU] = TWO_TRAILERS_UBU;
 static const double two_trailers_setpoint_[TWO_TRAILERS_NX] = TWO_TRAILERS_SETPOINT;
+/* the spec's cost weights q_i, r_j of eq:MPC_cost: defaults of two_trailers_set_weights */
+static const double two_trailers_q_[TWO_TRAILERS_NX] = { 1e-08, 0.001, 1.0, 1.0, 1.0 };
 static const double two_trailers_r_[TWO_TRAILERS_NU] = { 1e-10, 1e-10 };
 static const double two_trailers_f_[TWO_TRAILERS_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
@@ -77,6 +79,7 @@ static void two_trailers_model_(nh_model *m)
     nh_function cj = TWO_TRAILERS_FN(two_trailers_chart_jac);
     m->nx = TWO_TRAILERS_NX; m->nu = TWO_TRAILERS_NU; m->H = TWO_TRAILERS_H; m->dt = TWO_TRAILERS_DT;
     m->lbu = two_trailers_lbu_; m->ubu = two_trailers_ubu_; m->setpoint = two_trailers_setpoint_;
+    m->state_weights = two_trailers_q_;
     m->input_weights = two_trailers_r_; m->input_exponents = two_trailers_f_;
     m->r_deg = two_trailers_r_deg_; m->s_deg = two_trailers_s_deg_; m->degree = 12.0;
     m->nc = 0; m->bounded = two_trailers_bounded_; m->lbx = two_trailers_lbx_; m->ubx = two_trailers_ubx_;
@@ -192,6 +195,19 @@ int two_trailers_set_options(two_trailers_handle *h, const two_trailers_options 
     if (!two_trailers_nh_options_(opt, &no)) return TWO_TRAILERS_ERROR_INVALID_OPTIONS;
     nh_set_options(h->s, &no);
     return TWO_TRAILERS_ERROR_NONE;
+}
+
+int two_trailers_set_weights(two_trailers_handle *h, const double *q, const double *r)
+{
+    if (h == NULL) return TWO_TRAILERS_ERROR_NULL_HANDLE;
+    return nh_set_weights(h->s, q, r) ? TWO_TRAILERS_ERROR_NONE : TWO_TRAILERS_ERROR_INVALID_WEIGHTS;
+}
+
+void two_trailers_get_weights(const two_trailers_handle *h, double *q, double *r)
+{
+    if (h == NULL) return;
+    if (q != NULL) memcpy(q, h->s->weights, TWO_TRAILERS_NX * sizeof(double));
+    if (r != NULL) memcpy(r, h->s->weights + TWO_TRAILERS_NX, TWO_TRAILERS_NU * sizeof(double));
 }
 
 void two_trailers_destroy(two_trailers_handle *h)

@@ -59,10 +59,11 @@ extern "C" {
                                                    * (clipped), no solve, warm start kept */
 #define TWO_TRAILERS_MAX_ABS_STATE 1e6
 
-/* API errors, returned by two_trailers_set_options (never by two_trailers_solve) */
+/* API errors, returned by two_trailers_set_options and two_trailers_set_weights (never by two_trailers_solve) */
 #define TWO_TRAILERS_ERROR_NONE 0            /* success */
 #define TWO_TRAILERS_ERROR_INVALID_OPTIONS 1 /* max_iter <= 0, tol <= 0 or max_time <= 0 */
 #define TWO_TRAILERS_ERROR_NULL_HANDLE 2     /* h == NULL */
+#define TWO_TRAILERS_ERROR_INVALID_WEIGHTS 3 /* q or r NULL, or a weight not finite or <= 0 */
 
 typedef struct {
     int max_iter;           /* Ipopt iteration cap per solve */
@@ -119,6 +120,12 @@ void two_trailers_reset(two_trailers_handle *h);
 /* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns
  * TWO_TRAILERS_ERROR_NONE, or TWO_TRAILERS_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged) */
 int two_trailers_set_options(two_trailers_handle *h, const two_trailers_options *opt);
+/* cost weights q[NX], r[NU] of eq:MPC_cost for the next solves (no rebuild; warm start
+ * kept; the defaults are the spec's, design.json "weights").  Returns TWO_TRAILERS_ERROR_NONE,
+ * or TWO_TRAILERS_ERROR_INVALID_WEIGHTS / _NULL_HANDLE (h unchanged) */
+int two_trailers_set_weights(two_trailers_handle *h, const double *q, const double *r);
+/* the current cost weights -> q[NX], r[NU] (either may be NULL) */
+void two_trailers_get_weights(const two_trailers_handle *h, double *q, double *r);
 void two_trailers_destroy(two_trailers_handle *h);
 /* change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or
  * TWO_TRAILERS_STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point

@@ -92,7 +92,7 @@ static casadi_real casadi_sign(casadi_real x) { return x<0 ? -1 : x>0 ? 1 : x;}
 
 static const casadi_int casadi_s0[3] = {5, 1, 1};
 static const casadi_int casadi_s1[3] = {2, 1, 1};
-static const casadi_int casadi_s2[3] = {6, 1, 1};
+static const casadi_int casadi_s2[3] = {13, 1, 1};
 static const casadi_int casadi_s3[3] = {1, 1, 1};
 static const casadi_int casadi_s4[3] = {7, 1, 1};
 static const casadi_int casadi_s5[21] = 
@@ -112,7 +112,7 @@ static const casadi_int casadi_s9[3] = {0, 5, 1};
 static const casadi_int casadi_s10[8] = {5, 5, 0, 0, 0, 0, 0, 0};
 static const casadi_int casadi_s11[3] = {5, 5, 1};
 
-/* two_trailers_F:(zh[5],uh[2],p[6])->(zh_next[5]) */
+/* two_trailers_F:(zh[5],uh[2],p[13])->(zh_next[5]) */
 static int casadi_f0(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a00, a01, a02, a03, a04, a05, a06, a07, a08, a09, a10, a11;
   casadi_real a12, a13, a14, a15, a16, a17, a18, a19, a20, a21, a22, a23;
@@ -771,19 +771,18 @@ CASADI_SYMBOL_EXPORT int two_trailers_F_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* two_trailers_l:(zh[5],uh[2],p[6])->(l) */
+/* two_trailers_l:(zh[5],uh[2],p[13])->(l) */
 static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4;
+  casadi_real a0, a1, a2, a3, a4, a5;
   a0=2.5000000000000000e-01;
-  a1=arg[0]? arg[0][2] : 0;
-  a2=casadi_sq(a1);
+  a1=arg[2]? arg[2][6] : 0;
+  a2=arg[0]? arg[0][0] : 0;
+  a3=casadi_sq(a2);
+  a2=(a2*a3);
+  a2=casadi_sq(a2);
+  a2=casadi_sq(a2);
   a1=(a1*a2);
-  a1=casadi_sq(a1);
-  a2=arg[0]? arg[0][3] : 0;
-  a2=casadi_sq(a2);
-  a2=casadi_sq(a2);
-  a1=(a1+a2);
-  a2=1.0000000000000000e-03;
+  a2=arg[2]? arg[2][7] : 0;
   a3=arg[0]? arg[0][1] : 0;
   a4=casadi_sq(a3);
   a3=(a3*a4);
@@ -791,34 +790,42 @@ static int casadi_f1(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a3=casadi_sq(a3);
   a2=(a2*a3);
   a1=(a1+a2);
-  a2=1.0000000000000000e-08;
-  a3=arg[0]? arg[0][0] : 0;
+  a2=arg[2]? arg[2][8] : 0;
+  a3=arg[0]? arg[0][2] : 0;
   a4=casadi_sq(a3);
   a3=(a3*a4);
+  a3=casadi_sq(a3);
+  a2=(a2*a3);
+  a1=(a1+a2);
+  a2=arg[2]? arg[2][9] : 0;
+  a3=arg[0]? arg[0][3] : 0;
   a3=casadi_sq(a3);
   a3=casadi_sq(a3);
   a2=(a2*a3);
   a1=(a1+a2);
-  a2=1.0000000000000000e-10;
-  a3=arg[1]? arg[1][0] : 0;
-  a4=casadi_sq(a3);
-  a3=(a3*a4);
+  a2=arg[2]? arg[2][10] : 0;
+  a3=arg[0]? arg[0][4] : 0;
+  a4=casadi_fabs(a3);
   a3=casadi_sq(a3);
-  a3=casadi_sq(a3);
-  a3=(a2*a3);
-  a1=(a1+a3);
+  a4=(a4*a3);
+  a2=(a2*a4);
+  a1=(a1+a2);
+  a2=arg[2]? arg[2][11] : 0;
+  a4=arg[1]? arg[1][0] : 0;
+  a3=casadi_sq(a4);
+  a4=(a4*a3);
+  a4=casadi_sq(a4);
+  a4=casadi_sq(a4);
+  a2=(a2*a4);
+  a4=arg[2]? arg[2][12] : 0;
   a3=arg[1]? arg[1][1] : 0;
-  a4=casadi_sq(a3);
-  a3=(a3*a4);
+  a5=casadi_sq(a3);
+  a3=(a3*a5);
   a3=casadi_sq(a3);
   a3=casadi_sq(a3);
-  a2=(a2*a3);
+  a4=(a4*a3);
+  a2=(a2+a4);
   a1=(a1+a2);
-  a2=arg[0]? arg[0][4] : 0;
-  a3=casadi_sq(a2);
-  a2=casadi_fabs(a2);
-  a3=(a3*a2);
-  a1=(a1+a3);
   a0=(a0*a1);
   if (res[0]!=0) res[0][0]=a0;
   return 0;
@@ -899,93 +906,109 @@ CASADI_SYMBOL_EXPORT int two_trailers_l_work_bytes(casadi_int *sz_arg, casadi_in
   return 0;
 }
 
-/* two_trailers_l_grad:(zh[5],uh[2],p[6])->(grad[7]) */
+/* two_trailers_l_grad:(zh[5],uh[2],p[13])->(grad[7]) */
 static int casadi_f2(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
-  casadi_real a0, a1, a2, a3, a4;
+  casadi_real a0, a1, a2, a3, a4, a5;
   a0=arg[0]? arg[0][0] : 0;
   a1=casadi_sq(a0);
   a2=(a0*a1);
   a3=(2.*a2);
-  a4=5.0000000000000001e-09;
   a2=casadi_sq(a2);
-  a4=(a4*a2);
-  a3=(a3*a4);
+  a2=(2.*a2);
+  a4=2.5000000000000000e-01;
+  a5=arg[2]? arg[2][6] : 0;
+  a5=(a4*a5);
+  a2=(a2*a5);
+  a3=(a3*a2);
   a1=(a1*a3);
-  a4=(2.*a0);
+  a2=(2.*a0);
   a0=(a0*a3);
-  a4=(a4*a0);
-  a1=(a1+a4);
+  a2=(a2*a0);
+  a1=(a1+a2);
   if (res[0]!=0) res[0][0]=a1;
   a1=arg[0]? arg[0][1] : 0;
-  a4=casadi_sq(a1);
-  a0=(a1*a4);
+  a2=casadi_sq(a1);
+  a0=(a1*a2);
   a3=(2.*a0);
-  a2=5.0000000000000001e-04;
   a0=casadi_sq(a0);
-  a2=(a2*a0);
+  a0=(2.*a0);
+  a5=arg[2]? arg[2][7] : 0;
+  a5=(a4*a5);
+  a0=(a0*a5);
+  a3=(a3*a0);
+  a2=(a2*a3);
+  a0=(2.*a1);
+  a1=(a1*a3);
+  a0=(a0*a1);
+  a2=(a2+a0);
+  if (res[0]!=0) res[0][1]=a2;
+  a2=arg[0]? arg[0][2] : 0;
+  a0=casadi_sq(a2);
+  a1=(a2*a0);
+  a1=(2.*a1);
+  a3=arg[2]? arg[2][8] : 0;
+  a3=(a4*a3);
+  a1=(a1*a3);
+  a0=(a0*a1);
+  a3=(2.*a2);
+  a2=(a2*a1);
   a3=(a3*a2);
-  a4=(a4*a3);
-  a2=(2.*a1);
+  a0=(a0+a3);
+  if (res[0]!=0) res[0][2]=a0;
+  a0=arg[0]? arg[0][3] : 0;
+  a3=(2.*a0);
+  a0=casadi_sq(a0);
+  a0=(2.*a0);
+  a2=arg[2]? arg[2][9] : 0;
+  a2=(a4*a2);
+  a0=(a0*a2);
+  a3=(a3*a0);
+  if (res[0]!=0) res[0][3]=a3;
+  a3=arg[0]? arg[0][4] : 0;
+  a0=(2.*a3);
+  a2=casadi_fabs(a3);
+  a1=arg[2]? arg[2][10] : 0;
+  a1=(a4*a1);
+  a2=(a2*a1);
+  a0=(a0*a2);
+  a2=casadi_sign(a3);
+  a3=casadi_sq(a3);
+  a3=(a3*a1);
+  a2=(a2*a3);
+  a0=(a0+a2);
+  if (res[0]!=0) res[0][4]=a0;
+  a0=arg[1]? arg[1][0] : 0;
+  a2=casadi_sq(a0);
+  a3=(a0*a2);
+  a1=(2.*a3);
+  a3=casadi_sq(a3);
+  a3=(2.*a3);
+  a5=arg[2]? arg[2][11] : 0;
+  a5=(a4*a5);
+  a3=(a3*a5);
   a1=(a1*a3);
   a2=(a2*a1);
-  a4=(a4+a2);
-  if (res[0]!=0) res[0][1]=a4;
-  a4=arg[0]? arg[0][2] : 0;
-  a2=casadi_sq(a4);
-  a1=5.0000000000000000e-01;
-  a3=(a4*a2);
-  a3=(a1*a3);
-  a2=(a2*a3);
-  a0=(2.*a4);
-  a4=(a4*a3);
-  a0=(a0*a4);
-  a2=(a2+a0);
-  if (res[0]!=0) res[0][2]=a2;
-  a2=arg[0]? arg[0][3] : 0;
-  a0=(2.*a2);
-  a2=casadi_sq(a2);
-  a1=(a1*a2);
+  a3=(2.*a0);
   a0=(a0*a1);
-  if (res[0]!=0) res[0][3]=a0;
-  a0=arg[0]? arg[0][4] : 0;
-  a1=casadi_sign(a0);
-  a2=2.5000000000000000e-01;
-  a4=casadi_sq(a0);
-  a4=(a2*a4);
-  a1=(a1*a4);
-  a4=(2.*a0);
-  a0=casadi_fabs(a0);
-  a2=(a2*a0);
-  a4=(a4*a2);
-  a1=(a1+a4);
-  if (res[0]!=0) res[0][4]=a1;
-  a1=arg[1]? arg[1][0] : 0;
-  a4=casadi_sq(a1);
-  a2=(a1*a4);
-  a0=(2.*a2);
-  a3=5.0000000000000002e-11;
-  a2=casadi_sq(a2);
-  a2=(a3*a2);
-  a0=(a0*a2);
-  a4=(a4*a0);
-  a2=(2.*a1);
-  a1=(a1*a0);
-  a2=(a2*a1);
-  a4=(a4+a2);
-  if (res[0]!=0) res[0][5]=a4;
-  a4=arg[1]? arg[1][1] : 0;
-  a2=casadi_sq(a4);
-  a1=(a4*a2);
-  a0=(2.*a1);
-  a1=casadi_sq(a1);
-  a3=(a3*a1);
-  a0=(a0*a3);
-  a2=(a2*a0);
-  a3=(2.*a4);
-  a4=(a4*a0);
-  a3=(a3*a4);
+  a3=(a3*a0);
   a2=(a2+a3);
-  if (res[0]!=0) res[0][6]=a2;
+  if (res[0]!=0) res[0][5]=a2;
+  a2=arg[1]? arg[1][1] : 0;
+  a3=casadi_sq(a2);
+  a0=(a2*a3);
+  a1=(2.*a0);
+  a0=casadi_sq(a0);
+  a0=(2.*a0);
+  a5=arg[2]? arg[2][12] : 0;
+  a4=(a4*a5);
+  a0=(a0*a4);
+  a1=(a1*a0);
+  a3=(a3*a1);
+  a0=(2.*a2);
+  a2=(a2*a1);
+  a0=(a0*a2);
+  a3=(a3+a0);
+  if (res[0]!=0) res[0][6]=a3;
   return 0;
 }
 
@@ -1064,7 +1087,7 @@ CASADI_SYMBOL_EXPORT int two_trailers_l_grad_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* two_trailers_F_jac:(zh[5],uh[2],p[6])->(F_zh[5x5,13nz],F_uh[5x2,9nz]) */
+/* two_trailers_F_jac:(zh[5],uh[2],p[13])->(F_zh[5x5,13nz],F_uh[5x2,9nz]) */
 static int casadi_f3(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -4007,7 +4030,7 @@ CASADI_SYMBOL_EXPORT int two_trailers_F_jac_work_bytes(casadi_int *sz_arg, casad
   return 0;
 }
 
-/* two_trailers_stage_hess:(zh[5],uh[2],lam[5],sigma,p[6])->(hess[7x7,22nz]) */
+/* two_trailers_stage_hess:(zh[5],uh[2],lam[5],sigma,p[13])->(hess[7x7,22nz]) */
 static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a000, a001, a002, a003, a004, a005, a006, a007, a008, a009, a010, a011;
   casadi_real a012, a013, a014, a015, a016, a017, a018, a019, a020, a021, a022, a023;
@@ -4065,8 +4088,10 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a003=(2.*a002);
   a004=casadi_sq(a002);
   a004=(2.*a004);
-  a005=2.5000000000000001e-09;
-  a006=arg[3]? arg[3][0] : 0;
+  a005=arg[4]? arg[4][6] : 0;
+  a006=2.5000000000000000e-01;
+  a007=arg[3]? arg[3][0] : 0;
+  a006=(a006*a007);
   a005=(a005*a006);
   a004=(a004*a005);
   a007=(a003*a004);
@@ -5873,7 +5898,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a266=(2.*a426);
   a270=casadi_sq(a426);
   a270=(2.*a270);
-  a427=2.5000000000000001e-04;
+  a427=arg[4]? arg[4][7] : 0;
   a427=(a427*a006);
   a270=(a270*a427);
   a428=(a266*a270);
@@ -9998,7 +10023,7 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a437=casadi_sq(a000);
   a176=(a000*a437);
   a176=(2.*a176);
-  a440=2.5000000000000000e-01;
+  a440=arg[4]? arg[4][8] : 0;
   a440=(a440*a006);
   a176=(a176*a440);
   a279=(2.*a000);
@@ -10006,14 +10031,14 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a279=(a000*a279);
   a279=(a437+a279);
   a279=(2.*a279);
-  a279=(a440*a279);
-  a437=(a437*a279);
+  a440=(a440*a279);
+  a437=(a437*a440);
   a447=(a447+a437);
   a484=(a484+a447);
   a447=(a000*a176);
   a447=(2.*a447);
   a437=(2.*a000);
-  a000=(a000*a279);
+  a000=(a000*a440);
   a176=(a176+a000);
   a437=(a437*a176);
   a447=(a447+a437);
@@ -10093,14 +10118,16 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a458=(a010*a458);
   a496=casadi_sq(a008);
   a496=(2.*a496);
-  a496=(a496*a440);
+  a452=arg[4]? arg[4][9] : 0;
+  a452=(a452*a006);
+  a496=(a496*a452);
   a496=(2.*a496);
-  a452=(2.*a008);
-  a270=4.;
-  a270=(a270*a008);
-  a270=(a440*a270);
-  a452=(a452*a270);
-  a496=(a496+a452);
+  a270=(2.*a008);
+  a466=4.;
+  a466=(a466*a008);
+  a452=(a452*a466);
+  a270=(a270*a452);
+  a496=(a496+a270);
   a458=(a458+a496);
   if (res[0]!=0) res[0][12]=a458;
   a469=(a469-a501);
@@ -10140,19 +10167,21 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a510=(a012*a510);
   a469=(a469+a510);
   a469=(a014*a469);
-  a510=casadi_sign(a013);
-  a010=(2.*a013);
-  a010=(a440*a010);
-  a510=(a510*a010);
-  a469=(a469+a510);
   a510=casadi_fabs(a013);
-  a510=(a510*a440);
+  a010=arg[4]? arg[4][10] : 0;
+  a010=(a010*a006);
+  a510=(a510*a010);
   a510=(2.*a510);
-  a010=(2.*a013);
-  a013=casadi_sign(a013);
-  a440=(a440*a013);
-  a010=(a010*a440);
-  a510=(a510+a010);
+  a087=(2.*a013);
+  a002=casadi_sign(a013);
+  a002=(a010*a002);
+  a087=(a087*a002);
+  a510=(a510+a087);
+  a469=(a469+a510);
+  a510=casadi_sign(a013);
+  a013=(2.*a013);
+  a010=(a010*a013);
+  a510=(a510*a010);
   a469=(a469+a510);
   if (res[0]!=0) res[0][16]=a469;
   a552=(a088*a552);
@@ -10296,33 +10325,33 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a497=(2.*a493);
   a448=casadi_sq(a493);
   a448=(2.*a448);
-  a472=2.5000000000000001e-11;
-  a506=(a472*a006);
-  a448=(a448*a506);
-  a434=(a497*a448);
-  a485=(2.*a024);
-  a022=(a434*a485);
-  a485=(a024*a485);
-  a485=(a424+a485);
-  a527=(2.*a485);
-  a448=(a448*a527);
+  a472=arg[4]? arg[4][11] : 0;
+  a472=(a472*a006);
+  a448=(a448*a472);
+  a506=(a497*a448);
+  a434=(2.*a024);
+  a485=(a506*a434);
+  a434=(a024*a434);
+  a434=(a424+a434);
+  a022=(2.*a434);
+  a448=(a448*a022);
   a493=(2.*a493);
-  a493=(a493*a485);
+  a493=(a493*a434);
   a493=(2.*a493);
-  a506=(a506*a493);
-  a497=(a497*a506);
+  a472=(a472*a493);
+  a497=(a497*a472);
   a448=(a448+a497);
   a424=(a424*a448);
-  a022=(a022+a424);
-  a534=(a534+a022);
-  a022=(a024*a434);
-  a022=(2.*a022);
+  a485=(a485+a424);
+  a534=(a534+a485);
+  a485=(a024*a506);
+  a485=(2.*a485);
   a424=(2.*a024);
   a024=(a024*a448);
-  a434=(a434+a024);
-  a424=(a424*a434);
-  a022=(a022+a424);
-  a534=(a534+a022);
+  a506=(a506+a024);
+  a424=(a424*a506);
+  a485=(a485+a424);
+  a534=(a534+a485);
   if (res[0]!=0) res[0][19]=a534;
   a201=(a201*a597);
   a146=(a146*a297);
@@ -10619,32 +10648,33 @@ static int casadi_f4(const casadi_real** arg, casadi_real** res, casadi_int* iw,
   a093=(2.*a028);
   a098=casadi_sq(a028);
   a098=(2.*a098);
-  a472=(a472*a006);
-  a098=(a098*a472);
+  a040=arg[4]? arg[4][12] : 0;
+  a040=(a040*a006);
+  a098=(a098*a040);
   a006=(a093*a098);
-  a040=(2.*a029);
-  a102=(a006*a040);
-  a040=(a029*a040);
-  a040=(a278+a040);
-  a305=(2.*a040);
-  a098=(a098*a305);
+  a102=(2.*a029);
+  a305=(a006*a102);
+  a102=(a029*a102);
+  a102=(a278+a102);
+  a299=(2.*a102);
+  a098=(a098*a299);
   a028=(2.*a028);
-  a028=(a028*a040);
+  a028=(a028*a102);
   a028=(2.*a028);
-  a472=(a472*a028);
-  a093=(a093*a472);
+  a040=(a040*a028);
+  a093=(a093*a040);
   a098=(a098+a093);
   a278=(a278*a098);
-  a102=(a102+a278);
-  a009=(a009+a102);
-  a102=(a029*a006);
-  a102=(2.*a102);
+  a305=(a305+a278);
+  a009=(a009+a305);
+  a305=(a029*a006);
+  a305=(2.*a305);
   a278=(2.*a029);
   a029=(a029*a098);
   a006=(a006+a029);
   a278=(a278*a006);
-  a102=(a102+a278);
-  a009=(a009+a102);
+  a305=(a305+a278);
+  a009=(a009+a305);
   if (res[0]!=0) res[0][21]=a009;
   return 0;
 }
@@ -10912,7 +10942,7 @@ CASADI_SYMBOL_EXPORT int two_trailers_regularity_work_bytes(casadi_int *sz_arg, 
   return 0;
 }
 
-/* two_trailers_chart:(xi[5],p[6])->(zh[5]) */
+/* two_trailers_chart:(xi[5],p[13])->(zh[5]) */
 static int casadi_f7(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4, a5, a6;
   a0=arg[0]? arg[0][0] : 0;
@@ -11027,7 +11057,7 @@ CASADI_SYMBOL_EXPORT int two_trailers_chart_work_bytes(casadi_int *sz_arg, casad
   return 0;
 }
 
-/* two_trailers_chart_inv:(zh[5],p[6])->(xi[5]) */
+/* two_trailers_chart_inv:(zh[5],p[13])->(xi[5]) */
 static int casadi_f8(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2, a3, a4;
   a0=arg[0]? arg[0][0] : 0;
@@ -11141,7 +11171,7 @@ CASADI_SYMBOL_EXPORT int two_trailers_chart_inv_work_bytes(casadi_int *sz_arg, c
   return 0;
 }
 
-/* two_trailers_path:(zh[5],p[6])->(c[0]) */
+/* two_trailers_path:(zh[5],p[13])->(c[0]) */
 static int casadi_f9(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   return 0;
 }
@@ -11219,7 +11249,7 @@ CASADI_SYMBOL_EXPORT int two_trailers_path_work_bytes(casadi_int *sz_arg, casadi
   return 0;
 }
 
-/* two_trailers_path_jac:(zh[5],p[6])->(C[0x5]) */
+/* two_trailers_path_jac:(zh[5],p[13])->(C[0x5]) */
 static int casadi_f10(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   return 0;
 }
@@ -11297,7 +11327,7 @@ CASADI_SYMBOL_EXPORT int two_trailers_path_jac_work_bytes(casadi_int *sz_arg, ca
   return 0;
 }
 
-/* two_trailers_path_hess:(zh[5],nuc[0],p[6])->(hess[5x5,0nz]) */
+/* two_trailers_path_hess:(zh[5],nuc[0],p[13])->(hess[5x5,0nz]) */
 static int casadi_f11(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   return 0;
 }
@@ -11456,7 +11486,7 @@ CASADI_SYMBOL_EXPORT int two_trailers_domain_work_bytes(casadi_int *sz_arg, casa
   return 0;
 }
 
-/* two_trailers_chart_jac:(p[6])->(dz_dxi[5x5]) */
+/* two_trailers_chart_jac:(p[13])->(dz_dxi[5x5]) */
 static int casadi_f13(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem) {
   casadi_real a0, a1, a2;
   a0=1.;

@@ -17,6 +17,8 @@ struct unicycle_handle {
 static const double unicycle_lbu_[UNICYCLE_NU] = UNICYCLE_LBU;
 static const double unicycle_ubu_[UNICYCLE_NU] = UNICYCLE_UBU;
 static const double unicycle_setpoint_[UNICYCLE_NX] = UNICYCLE_SETPOINT;
+/* the spec's cost weights q_i, r_j of eq:MPC_cost: defaults of unicycle_set_weights */
+static const double unicycle_q_[UNICYCLE_NX] = { 1.0, 1.0, 1.0 };
 static const double unicycle_r_[UNICYCLE_NU] = { 0.01, 0.01 };
 static const double unicycle_f_[UNICYCLE_NU] = { 4.0, 4.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
@@ -77,6 +79,7 @@ static void unicycle_model_(nh_model *m)
     nh_function cj = UNICYCLE_FN(unicycle_chart_jac);
     m->nx = UNICYCLE_NX; m->nu = UNICYCLE_NU; m->H = UNICYCLE_H; m->dt = UNICYCLE_DT;
     m->lbu = unicycle_lbu_; m->ubu = unicycle_ubu_; m->setpoint = unicycle_setpoint_;
+    m->state_weights = unicycle_q_;
     m->input_weights = unicycle_r_; m->input_exponents = unicycle_f_;
     m->r_deg = unicycle_r_deg_; m->s_deg = unicycle_s_deg_; m->degree = 4.0;
     m->nc = 0; m->bounded = unicycle_bounded_; m->lbx = unicycle_lbx_; m->ubx = unicycle_ubx_;
@@ -192,6 +195,19 @@ int unicycle_set_options(unicycle_handle *h, const unicycle_options *opt)
     if (!unicycle_nh_options_(opt, &no)) return UNICYCLE_ERROR_INVALID_OPTIONS;
     nh_set_options(h->s, &no);
     return UNICYCLE_ERROR_NONE;
+}
+
+int unicycle_set_weights(unicycle_handle *h, const double *q, const double *r)
+{
+    if (h == NULL) return UNICYCLE_ERROR_NULL_HANDLE;
+    return nh_set_weights(h->s, q, r) ? UNICYCLE_ERROR_NONE : UNICYCLE_ERROR_INVALID_WEIGHTS;
+}
+
+void unicycle_get_weights(const unicycle_handle *h, double *q, double *r)
+{
+    if (h == NULL) return;
+    if (q != NULL) memcpy(q, h->s->weights, UNICYCLE_NX * sizeof(double));
+    if (r != NULL) memcpy(r, h->s->weights + UNICYCLE_NX, UNICYCLE_NU * sizeof(double));
 }
 
 void unicycle_destroy(unicycle_handle *h)

@@ -59,10 +59,11 @@ extern "C" {
                                                * (clipped), no solve, warm start kept */
 #define UNICYCLE_MAX_ABS_STATE 1e6
 
-/* API errors, returned by unicycle_set_options (never by unicycle_solve) */
+/* API errors, returned by unicycle_set_options and unicycle_set_weights (never by unicycle_solve) */
 #define UNICYCLE_ERROR_NONE 0            /* success */
 #define UNICYCLE_ERROR_INVALID_OPTIONS 1 /* max_iter <= 0, tol <= 0 or max_time <= 0 */
 #define UNICYCLE_ERROR_NULL_HANDLE 2     /* h == NULL */
+#define UNICYCLE_ERROR_INVALID_WEIGHTS 3 /* q or r NULL, or a weight not finite or <= 0 */
 
 typedef struct {
     int max_iter;           /* Ipopt iteration cap per solve */
@@ -115,6 +116,12 @@ void unicycle_reset(unicycle_handle *h);
 /* options for the next solves (warm start kept); opt == NULL -> defaults.  Returns
  * UNICYCLE_ERROR_NONE, or UNICYCLE_ERROR_INVALID_OPTIONS / _NULL_HANDLE (h unchanged) */
 int unicycle_set_options(unicycle_handle *h, const unicycle_options *opt);
+/* cost weights q[NX], r[NU] of eq:MPC_cost for the next solves (no rebuild; warm start
+ * kept; the defaults are the spec's, design.json "weights").  Returns UNICYCLE_ERROR_NONE,
+ * or UNICYCLE_ERROR_INVALID_WEIGHTS / _NULL_HANDLE (h unchanged) */
+int unicycle_set_weights(unicycle_handle *h, const double *q, const double *r);
+/* the current cost weights -> q[NX], r[NU] (either may be NULL) */
+void unicycle_get_weights(const unicycle_handle *h, double *q, double *r);
 void unicycle_destroy(unicycle_handle *h);
 /* change the setpoint d[NX] for the next solves (warm start kept).  Returns 0, or
  * UNICYCLE_STATUS_INVALID_SETPOINT (setpoint unchanged): d must be finite and a regular point
