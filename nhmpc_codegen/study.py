@@ -266,6 +266,8 @@ def main(argv=None) -> int:
                     raise ValueError(WEIGHTS_MISSING)
                 try:
                     probe.set_weights(*weights)
+                except AttributeError:       # built before weights were run-time parameters
+                    raise ValueError(WEIGHTS_MISSING) from None
                 except ValueError as exc:
                     raise ValueError(f"--weights: {exc}") from None
             setpoint = tuple(float(v) for v in probe.setpoint)

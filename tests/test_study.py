@@ -5,6 +5,7 @@ identical, apart from the two solve-time columns, whoever ran the samples."""
 from __future__ import annotations
 
 import csv
+import json
 import os
 import signal
 import socket
@@ -205,6 +206,11 @@ def test_worker_killed_mid_study(car, local_run, dask_cluster, tmp_path):
     (["--box", "y=0.5:-0.5", "--samples", "4"], "LO must be < HI"),
     (["--box", "y=-0.3:0.3", "--samples", "0"], "--samples must be >= 1"),
     (["--box", "y=-0.3:zz", "--samples", "4"], "HI"),
+    (["--box", "y=-0.3:0.3", "--samples", "4", "--weights", "1,1,1:1,1"],
+     "--weights: expected 4 state weights and 2 input weights, got 3 and 2"),
+    (["--box", "y=-0.3:0.3", "--samples", "4", "--weights", "1,1,1,0:1,1"],
+     "every weight must be finite and > 0"),
+    (["--box", "y=-0.3:0.3", "--samples", "4", "--weights", "1,1,1,1"], "Q1,..,Qn:R1,..,Rm"),
 ])
 def test_cli_errors(car, tmp_path, args, message):
     out = tmp_path / "never"
@@ -237,3 +243,38 @@ def test_quadratic_cost_stalls_and_the_summary_says_so(tmp_path):
     summary = (out / "summary.md").read_text()
     assert "hint: 4 of 4 runs stalled" in summary and "hint: 4 of 4 runs stalled" in r.stdout
     assert "0 of 4 (0.0%)" in summary and "Failed or stalled starts" in summary
+
+
+def test_weights_at_run_time(car, local_run, tmp_path):
+    """--weights equal to the spec's reproduce the built controller's study exactly; other
+    weights change the closed loops."""
+    same = tmp_path / "same"
+    r = study(car, same, "--workers", 2, "--weights", "1e-6,1,1,1:1e-9,1e-9")
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert without_timing(same / "results.csv") == without_timing(local_run / "results.csv")
+    other = tmp_path / "other"
+    r = study(car, other, "--workers", 2, "--weights", "1,1,1,1:1,1")
+    assert r.returncode == 0, r.stdout + r.stderr
+    a, b = without_timing(other / "results.csv"), without_timing(local_run / "results.csv")
+    assert a[0] == b[0] and [row[:5] for row in a] == [row[:5] for row in b]   # same starts
+    assert all(ra[5:9] != rb[5:9] for ra, rb in zip(a[1:], b[1:]))           # other endings
+
+
+def test_weights_on_a_controller_without_them(car, tmp_path):
+    """A controller.json from before run-time weights declares no <name>_set_weights."""
+    old = tmp_path / "old"
+    old.mkdir()
+    for f in car.iterdir():
+        if f.is_file():
+            (old / f.name).write_bytes(f.read_bytes())
+    meta = json.loads((old / "controller.json").read_text())
+    meta["interface"]["cdef"] = "\n".join(line for line in meta["interface"]["cdef"].splitlines()
+                                          if "_weights(" not in line)
+    (old / "controller.json").write_text(json.dumps(meta))
+    out = tmp_path / "never"
+    r = subprocess.run(STUDY + [str(old), "--box", "y=0:0.1", "--samples", "2", "--duration", "5",
+                                "--out", str(out), "--weights", "1,1,1,1:1,1"],
+                       capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and r.stderr == \
+        "error: --weights: this controller has no run-time weights (regenerate it)\n"
+    assert not out.exists()
