@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import shutil
 import sys
@@ -40,12 +41,30 @@ def write_outdir(outdir: Path, write) -> None:
         raise
 
 
-def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False) -> None:
-    """Derivation (and code generation) of one vehicle into ``outdir``; raises SpecError."""
-    from .design import derive, design_json, report_markdown
+def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
+                    tune_budget: float = 120.0, log=None) -> None:
+    """Derivation (and code generation) of one vehicle into ``outdir``; raises SpecError.
+    Weights the spec omits are tuned first (tune.py, at most ``tune_budget`` s, cached)."""
+    from .design import derive, design_json, report_markdown, with_tuned_weights
 
     spec = load_spec(spec_path)
     design = derive(spec)
+    if spec.cost.auto_weights and spec.cost.type == "tailored" and not derive_only \
+            and tune_budget > 0:
+        from .tune import tune_weights
+        if log:
+            log(f"cost weights omitted: tuning them (at most {tune_budget:g} s; cached by spec hash)")
+        tuning = tune_weights(spec, design.cost, budget=tune_budget)
+        design = with_tuned_weights(design, tuning)
+        if log:
+            fmt = lambda v: ", ".join(f"{x:.3g}" for x in v)  # noqa: E731
+            log(f"weights q = ({fmt(tuning.state_weights)}), r = ({fmt(tuning.input_weights)}): "
+                f"worst contraction {tuning.worst_contraction:.3f} per step, "
+                + ("from the cache" if tuning.cached else
+                   f"{tuning.evaluations} candidates in {tuning.seconds:.0f} s")
+                + ("" if tuning.validated else "; WARNING: not every validation loop converged")
+                + ("; the search was cut by --tune-budget" if tuning.budget_hit else ""))
+    spec = design.spec
 
     def write(tmp: Path) -> None:
         (tmp / "design.json").write_text(design_json(design), encoding="utf-8")
@@ -74,6 +93,9 @@ def gen_main(argv=None) -> int:
     parser.add_argument("-o", "--outdir", type=Path, help="output directory")
     parser.add_argument("--derive-only", action="store_true",
                         help="write design.json and report.md only, no C code")
+    parser.add_argument("--tune-budget", type=float, default=120.0, metavar="SECONDS",
+                        help="time limit for choosing the cost weights the spec omits "
+                             "(default 120; 0: use the tuner's prior without tuning)")
     parser.add_argument("--schema", action="store_true",
                         help="print the JSON Schema of the vehicle YAML and exit (for editors: "
                              "'# yaml-language-server: $schema=<file>')")
@@ -83,8 +105,11 @@ def gen_main(argv=None) -> int:
         return 0
     if args.spec is None or args.outdir is None:
         parser.error("the spec file and -o/--outdir are required (or --schema)")
+    if not (math.isfinite(args.tune_budget) and args.tune_budget >= 0):
+        return _fail("--tune-budget must be a number of seconds >= 0", EXIT_SPEC_ERROR)
     try:
-        generate_outdir(args.spec, args.outdir, derive_only=args.derive_only)
+        generate_outdir(args.spec, args.outdir, derive_only=args.derive_only,
+                        tune_budget=args.tune_budget, log=lambda m: print(m, flush=True))
     except SpecError as exc:
         return _fail(str(exc), EXIT_SPEC_ERROR)
     except KeyboardInterrupt:

@@ -32,6 +32,25 @@ class Design:
     cost: StageCost                # what the controller uses: tailored or quadratic (spec.cost.type)
     witnesses: QuadraticWitnesses
     domain: Domain                 # where G(x) is finite (domain.py)
+    tuning: object = None          # tune.Tuning when nhmpc-gen chose the weights
+
+
+def weights_source(design: Design) -> str:
+    """'spec' (explicit), 'tuned' (tune.py chose the omitted ones) or 'prior' (omitted, not
+    tuned: --derive-only or --tune-budget 0; spec.prior_weights)."""
+    if not design.spec.cost.auto_weights:
+        return "spec"
+    return "tuned" if design.tuning is not None else "prior"
+
+
+def with_tuned_weights(design: Design, tuning) -> Design:
+    """The design with the tuner's weights in the spec's cost and in both stage costs."""
+    q, r = tuple(tuning.state_weights), tuple(tuning.input_weights)
+    spec = dataclasses.replace(design.spec, cost=dataclasses.replace(
+        design.spec.cost, state_weights=q, input_weights=r))
+    tailored = dataclasses.replace(design.tailored, state_weights=q, input_weights=r)
+    cost = tailored if design.cost.type == "tailored" else design.cost
+    return dataclasses.replace(design, spec=spec, tailored=tailored, cost=cost, tuning=tuning)
 
 
 def derive(spec: VehicleSpec) -> Design:
@@ -86,9 +105,15 @@ def design_dict(design: Design) -> dict:
         "cost": {"expression": sp.sstr(cost.expression(spec.states, spec.inputs)),
                  "state_exponents": [_num(e) for e in cost.state_exponents],
                  "input_exponents": [_num(e) for e in cost.input_exponents]},
+        "cost_weights": {"state_weights": list(cost.state_weights),
+                         "input_weights": list(cost.input_weights),
+                         "source": weights_source(design)},
         "quadratic_witnesses": [list(w) for w in design.witnesses.states],
         "domain": list(design.domain.conditions),
     }
+    if design.tuning is not None:   # machine-dependent fields (seconds, cached) stay out
+        t = design.tuning.as_dict()
+        out["tuning"] = {k: v for k, v in t.items() if k not in ("seconds", "cached")}
     if spec.bounded_states:
         out["state_bounds"] = {spec.states[i]: list(spec.state_bounds[i]) for i in spec.bounded_states}
     if spec.runtime_setpoint:
@@ -134,6 +159,15 @@ def report_context(design: Design) -> dict:
         quadratic=(sp.latex(design.cost.expression(spec.states, spec.inputs))
                    if design.cost.type == "quadratic" else None),
         Q_diagonal=str(tuple(w.Q_diagonal)),
+        state_weights=", ".join(f"{v:.3g}" for v in design.cost.state_weights),
+        input_weights=", ".join(f"{v:.3g}" for v in design.cost.input_weights),
+        weights_source=weights_source(design),
+        tuning=None if design.tuning is None else dict(
+            worst=f"{design.tuning.worst_contraction:.4f}",
+            samples=len(design.tuning.samples), scale=f"{design.tuning.trial_scale:g}",
+            steps=design.tuning.trial_steps, evaluations=design.tuning.evaluations,
+            validated=design.tuning.validated, budget_hit=design.tuning.budget_hit,
+            validation=", ".join(f"{dev:.1e}" for _, dev in design.tuning.validation)),
         witnesses=[(f"{rho:g}", ", ".join(f"{c:.6g}" for c in x0), f"{res:.1e}")
                    for rho, x0, res in zip(w.radii, w.states, w.residuals)],
     )

@@ -128,7 +128,8 @@ class Engine:
         items = list(items)
         if not items:
             return []
-        shared = {k: self.client.scatter(v, broadcast=True) for k, v in kwargs.items()}
+        # own keys (hash=False): cancelling them at the end cannot cancel a later map's copy
+        shared = {k: self.client.scatter(v, broadcast=True, hash=False) for k, v in kwargs.items()}
         where: dict = {}                     # key -> indices (identical items share a pure key)
         unique = {}
         for i, f in enumerate(self.client.map(fn, items, **shared)):

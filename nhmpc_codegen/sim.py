@@ -126,7 +126,8 @@ def _hint(result: dict, controller: Controller) -> str:
                 f"deadline; see --max-time or solver.backend (riccati is faster)")
     if stalled(dict(result, setpoint=controller.setpoint)):
         return ("the value stopped decreasing while the state is still away from the setpoint: "
-                "the closed loop stalls; try other cost.state_weights / input_weights")
+                "the closed loop stalls; try other cost.state_weights / input_weights (omit them "
+                "and nhmpc-gen tunes them)")
     return ""
 
 

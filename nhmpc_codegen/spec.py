@@ -60,6 +60,14 @@ class CostSpec:
     state_weights: tuple           # floats, q_i > 0
     input_weights: tuple           # floats, r_j > 0
     degree: Any                    # 'minimal' or a positive sympy Rational
+    # weights the spec omits (or writes as 'auto') for the tailored cost: nhmpc-gen tunes them
+    # (tune.py), starting from PRIOR_*_WEIGHTS, which they hold until then
+    tune_state: bool = False
+    tune_input: bool = False
+
+    @property
+    def auto_weights(self) -> bool:
+        return self.tune_state or self.tune_input
 
 
 @dataclass(frozen=True)
@@ -291,10 +299,19 @@ def _identifier(n: Any, path: str) -> str:
     return n
 
 
-def _weights(value: Any, n: int, path: str) -> tuple:
-    """Weights already checked > 0 and finite by the model; here: one per state/input."""
-    if value is None:
-        return (1.0,) * n
+def prior_weights(n_x: int, n_u: int) -> tuple:
+    """Where the weight tuner starts, and what omitted weights are before it ran: a small
+    weight on z_1, the easy direction of the first input field, and on the inputs, 1 on the
+    rest -- the pattern of the paper's examples (Sec. 5), which make the value function drop
+    by orders of magnitude per second."""
+    return (1e-6,) + (1.0,) * (n_x - 1), (1e-9,) * n_u
+
+
+def _weights(value: Any, n: int, path: str) -> tuple | None:
+    """Weights already checked > 0 and finite by the model; here: one per state/input.
+    None: omitted or 'auto'."""
+    if value is None or value == "auto":
+        return None
     if len(value) != n:
         raise SpecError(path, f"expected {n} weights, got {len(value)}")
     return tuple(float(v) for v in value)
@@ -542,4 +559,12 @@ def _cost(raw, n_x: int, n_u: int) -> CostSpec:
         if raw.type == "quadratic":
             raise SpecError("cost.degree", "only applies to the tailored cost")
         degree = _number(degree, "cost.degree")
-    return CostSpec(type=raw.type, state_weights=q, input_weights=r, degree=degree)
+    tune_q = tune_r = False
+    if raw.type == "tailored":
+        q0, r0 = prior_weights(n_x, n_u)
+        tune_q, tune_r = q is None, r is None
+        q, r = q or q0, r or r0
+    else:   # the quadratic baseline: Q = I, R = I unless given
+        q, r = q or (1.0,) * n_x, r or (1.0,) * n_u
+    return CostSpec(type=raw.type, state_weights=q, input_weights=r, degree=degree,
+                    tune_state=tune_q, tune_input=tune_r)

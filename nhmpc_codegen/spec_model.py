@@ -126,12 +126,12 @@ def _weights_check(value: Any, info: ValidationInfo) -> Any:
     """spec.py's order: a list, of the right length, then each weight (by the model)."""
     key = "states" if info.field_name == "state_weights" else "inputs"
     names = (info.context or {}).get(key)
-    if value is None or names is None:
+    if value is None or value == "auto" or names is None:
         return value
     from .spec import SpecError
     n = len(names)
     if not isinstance(value, list):
-        raise SpecError("", f"expected a list of {n} numbers, got {_typename(value)}")
+        raise SpecError("", f"expected 'auto' or a list of {n} numbers, got {_typename(value)}")
     if len(value) != n:
         raise SpecError("", f"expected {n} weights, got {len(value)}")
     return value
@@ -139,9 +139,12 @@ def _weights_check(value: Any, info: ValidationInfo) -> Any:
 
 class CostModel(_Strict):
     type: Literal["tailored", "quadratic"] = "tailored"
-    state_weights: Optional[List[Positive]] = Field(
-        None, description="q_i > 0 on z_1..z_n (tailored) or diag(Q) (quadratic); default 1")
-    input_weights: Optional[List[Positive]] = Field(None, description="r_j > 0; default 1")
+    state_weights: Optional[Union[Literal["auto"], List[Positive]]] = Field(
+        None, description="q_i > 0 on z_1..z_n (tailored) or diag(Q) (quadratic); omitted or "
+                          "'auto': chosen by nhmpc-gen's tuner (tailored), 1 (quadratic)")
+    input_weights: Optional[Union[Literal["auto"], List[Positive]]] = Field(
+        None, description="r_j > 0; omitted or 'auto': chosen by nhmpc-gen's tuner (tailored), "
+                          "1 (quadratic)")
     degree: Annotated[Union[Literal["minimal"], Positive], BeforeValidator(_degree)] = Field(
         "minimal", description="tailored only: 'minimal' or a number d > 0")
 
@@ -471,10 +474,27 @@ def check_field_names(data, loc=()) -> None:
                 check_field_names(item, loc + (i,))
 
 
+def _without_union_tags(errors, data) -> list:
+    """The weights are 'auto' or a list: report the list's errors at the field's own path
+    (pydantic puts the union member's tag into loc), and the 'auto' branch only for text."""
+    out = []
+    for err in errors:
+        loc = tuple(err["loc"])
+        if any(isinstance(p, str) and p.startswith("literal[") for p in loc):
+            if isinstance(_raw_at(data, loc[:loc.index(next(p for p in loc if isinstance(p, str)
+                                                             and p.startswith("literal[")))]), str):
+                out.append(dict(err, loc=loc[:2], type="weights_text",
+                                msg=f"must be 'auto' or a list of numbers"))
+            continue
+        out.append(dict(err, loc=tuple(p for p in loc if not (isinstance(p, str)
+                                                              and p.startswith("list[")))))
+    return out or errors
+
+
 def spec_error(exc: ValidationError, data: dict):
     """The one SpecError to report for ``exc`` (spec.py's paths and wording)."""
     from .spec import SpecError
-    errors = exc.errors(include_url=False)
+    errors = _without_union_tags(exc.errors(include_url=False), data)
     for err in errors:   # a semantic check's own SpecError (absolute path) wins as it is
         inner = (err.get("ctx") or {}).get("error")
         if isinstance(inner, SpecError) and err["loc"] == ():
