@@ -14,6 +14,14 @@
 #define NHB_MU_STRATEGY 1
 #endif
 
+/* trial points by a closed-loop rollout through the dynamics (nhr_options.rollout): 2 every
+ * solve, 1 warm solves only, 0 never (the linear multiple-shooting step of Ipopt).
+ * Measured (bench/findings.md, "Rollout line search"): the warm steps at manoeuvre switches
+ * stop needing 30-190 iterations, cold solves take 39-43 instead of 97-117 */
+#ifndef NHB_ROLLOUT
+#define NHB_ROLLOUT 2
+#endif
+
 typedef struct {
     nhr_solver *ws;
     void *mem;
@@ -171,6 +179,12 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     o.mu_init = warm ? 1e-6 : 0.1;     /* as the Ipopt adapter (backend_ipopt.c) */
     o.warm = warm;
     o.mu_strategy = NHB_MU_STRATEGY;
+    o.rollout = NHB_ROLLOUT == 2 || (NHB_ROLLOUT == 1 && warm);
+    /* the cold solve's plan starts everything: run it on to tol while the KKT error still
+     * falls fast (with the rollout it reaches 1e-5 in 35-45 iterations, and stopping there
+     * left the car's value 1.2e-6 relative above Ipopt's); warm solves keep Ipopt's rule
+     * (going on there cost more iterations at the switches than it gained, measured) */
+    o.acceptable_progress = warm ? 0.0 : 0.1;
     o.print_level = s->opt.print_level;
     s->timed_out = 0;
     st = nhr_solve(ws, &pr, s->x0, &o, &info);

@@ -15,6 +15,13 @@
  *    switching condition + Armijo, fraction to the boundary tau = max(0.99, 1 - mu)).
  *    When the line search fails, a feasibility restoration by forward simulation of the
  *    dynamics (theta_dyn = 0 exactly) replaces Ipopt's restoration phase.
+ *  - Rollout trial points (nhr_options.rollout): the trial point of step alpha is the
+ *    closed-loop rollout u_k + alpha k_k + K_k (x_k(alpha) - x_k) through the nonlinear
+ *    dynamics (as in DDP), so the dynamics hold exactly and the filter reduces to Armijo on
+ *    the barrier objective; on the flat, non-convex valleys of the homogeneous costs the
+ *    linear step's dynamics defects otherwise grow to 1e-3 and the iterates crawl.  When
+ *    the rollout does not give a sufficient decrease down to NHR_ROLLOUT_AMIN of the first
+ *    step, that iteration falls back to the linear trial points (filter, SOC).
  *  - Barrier: cold -> adaptive: Mehrotra's probing oracle (one extra Riccati solve with
  *    mu = 0 per iteration, sigma = (avg compl after the affine step / avg compl)^3) while
  *    the KKT error keeps decreasing (Ipopt's "kkt-error" globalisation of the free mode),
@@ -40,6 +47,9 @@
 #endif
 #ifndef NHR_NREFS
 #define NHR_NREFS 4          /* free mu mode: KKT error must drop against one of the last NREFS (Ipopt: 4) */
+#endif
+#ifndef NHR_ROLLOUT_AMIN
+#define NHR_ROLLOUT_AMIN 0.1  /* rollout trials down to this fraction of the first step */
 #endif
 #ifndef NHR_SHORT_TRIGGER
 #define NHR_SHORT_TRIGGER 10 /* shortened steps in a row before a projection (0: never) */
@@ -813,6 +823,46 @@ static int nhr_restore(nhr_solver *s, const nhr_problem *p)
     return nhr_fin(acc) ? 0 : 1;
 }
 
+/* the trial point of step alpha by a closed-loop rollout through the nonlinear dynamics:
+ * u_k(alpha) = u_k + alpha k_k + K_k (x_k(alpha) - x_k), x_{k+1}(alpha) = F(x_k(alpha), u_k(alpha))
+ * (the Riccati feedback of the Newton step; to first order the Newton step itself when the
+ * iterate is dynamically feasible).  The dynamics hold exactly at the trial point; the
+ * slacks move linearly.  Returns 1 if an input leaves its fraction-to-the-boundary margin
+ * or an evaluation fails. */
+static int nhr_rollout_trial(nhr_solver *s, const nhr_problem *p, double alpha, double tau,
+                             double *obj)
+{
+    int k, i, j, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
+    double acc = 0.0, lk;
+    for (i = 0; i < nx; ++i) s->xt[i] = s->x[i];
+    for (i = 0; i < H * nc; ++i) s->st[i] = s->s[i] + alpha * s->ds[i];
+    for (k = 0; k < H; ++k) {
+        const double *Kk = s->K + k * nu * nx, *xk = s->x + k * nx, *xtk = s->xt + k * nx;
+        double *utk = s->ut + k * nu;
+        for (i = 0; i < nu; ++i) {
+            double v = s->u[k * nu + i] + alpha * s->kff[k * nu + i];
+            double sl = s->u[k * nu + i] - p->lbu[i], su = p->ubu[i] - s->u[k * nu + i];
+            for (j = 0; j < nx; ++j) v += Kk[i + nu * j] * (xtk[j] - xk[j]);
+            if (!(v - p->lbu[i] >= (1.0 - tau) * sl && p->ubu[i] - v >= (1.0 - tau) * su)) return 1;
+            utk[i] = v;
+        }
+        if (p->dyn(p->user, k, xtk, utk, s->Ft + k * nx, NULL, NULL)) return 1;
+        for (i = 0; i < nx; ++i) {
+            if (!nhr_fin(s->Ft[k * nx + i])) return 1;
+            s->xt[(k + 1) * nx + i] = s->Ft[k * nx + i];
+        }
+        if (p->cost(p->user, k, xtk, utk, &lk, NULL)) return 1;
+        acc += lk;
+        if (nc > 0) {
+            if (p->path(p->user, k + 1, s->xt + (k + 1) * nx, s->ct + k * nc, NULL)) return 1;
+            for (i = 0; i < nc; ++i) if (!nhr_fin(s->ct[k * nc + i])) return 1;
+        }
+    }
+    if (!nhr_fin(acc)) return 1;
+    *obj = acc;
+    return 0;
+}
+
 /* average complementarity after the step (alpha_p, alpha_d) */
 static double nhr_compl_after(const nhr_solver *s, const nhr_problem *p, double ap, double ad)
 {
@@ -854,8 +904,8 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
 {
     int k, i, nx, nu, nc, H;
     int iter, status = NHR_FAILURE, nacc = 0, acc_iter, free_mode, tiny = 0, nfail = 0;
-    int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0;
-    double tol, acc_tol, mu, mu_min, mu_floor, kkt = 1e300;
+    int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0, rollout;
+    double tol, acc_tol, mu, mu_min, mu_floor, kkt = 1e300, kkt_acc0 = 0.0;
     double theta_max = 0.0, theta_min = 0.0, refs[NHR_NREFS];
     int nrefs = 0;
     nhr_err e;
@@ -952,7 +1002,15 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
 #endif
         if (kkt <= tol) { status = NHR_OK; break; }
         if (acc_tol > 0.0 && kkt <= acc_tol) {
-            if (++nacc >= acc_iter) { status = NHR_ACCEPTABLE; break; }
+            if (nacc++ == 0) kkt_acc0 = kkt;
+            if (nacc >= acc_iter) {
+                /* still converging fast (the KKT error fell by the factor
+                 * acceptable_progress over the run): not a stall at the acceptable level,
+                 * go on towards tol */
+                if (!(kkt < o->acceptable_progress * kkt_acc0)) { status = NHR_ACCEPTABLE; break; }
+                nacc = 1;
+                kkt_acc0 = kkt;
+            }
         } else {
             nacc = 0;
         }
@@ -1029,6 +1087,14 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
 
         th = nhr_theta(s, s->x, s->s, s->F, s->c);
         ph = s->obj + nhr_barrier(s, p, s->u, s->s, mu);
+#ifdef NHR_DEBUG
+        if (o->print_level > 0) {
+            int kmx = 0, kmu = 0; double mxx = 0, mxu = 0;
+            for (i = nx; i < (H + 1) * nx; ++i) if (fabs(s->dx[i]) > mxx) { mxx = fabs(s->dx[i]); kmx = i / nx; }
+            for (i = 0; i < H * nu; ++i) if (fabs(s->du[i]) > mxu) { mxu = fabs(s->du[i]); kmu = i / nu; }
+            fprintf(stderr, "    step |dx| %.2e @%d |du| %.2e @%d ap %.2e u@ %.2e\n", mxx, kmx, mxu, kmu, ap, s->u[kmu*nu]);
+        }
+#endif
         dphi = nhr_dphi(s, p, mu);
         if (dphi < 0.0) {
             double a1 = 1e-5, a2 = 1e-8 * th / (-dphi);
@@ -1039,10 +1105,27 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
             alpha_min = 0.05 * 1e-5;
         }
         if (alpha_min < 1e-14) alpha_min = 1e-14;
+        rollout = o->rollout;
         for (alpha = ap;; alpha *= 0.5) {
             double tht, pht, objt;
-            int first = alpha == ap;
+            int first = alpha == ap && !rollout;
+            if (rollout && !tiny && (alpha < ap * NHR_ROLLOUT_AMIN || alpha < alpha_min)) {
+                alpha = 2.0 * ap;    /* the rollout made no progress: the linear step from ap */
+                rollout = 0;
+                continue;
+            }
             if (alpha < alpha_min && !tiny) break;
+            if (rollout && !tiny) {
+                if (nhr_rollout_trial(s, p, alpha, tau, &objt)) continue;
+                tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct);
+                pht = objt + nhr_barrier(s, p, s->ut, s->st, mu);
+                if (nhr_accept(s, th, ph, tht, pht, alpha, dphi, theta_min, theta_max, &ftype) &&
+                    (ftype || th > 0.0 || pht < ph)) {
+                    accepted = 1;
+                    break;
+                }
+                continue;
+            }
             nhr_trial_point(s, alpha);
             if (nhr_eval_values(s, p, s->xt, s->ut, s->Ft, s->ct, &objt)) {
                 if (tiny) break;

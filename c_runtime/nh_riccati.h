@@ -39,7 +39,8 @@
  * last accepted point in every case.
  *
  * Compile-time knobs (defaults measured in bench/findings.md, "Riccati interior point"):
- * NHR_SHORT_TRIGGER (10), NHR_NREFS (4), NHR_KMINUS_INV (3.0), NHR_PIVOT_MIN (0.0).
+ * NHR_SHORT_TRIGGER (10), NHR_NREFS (4), NHR_KMINUS_INV (3.0), NHR_PIVOT_MIN (0.0),
+ * NHR_ROLLOUT_AMIN (0.1).
  */
 #ifndef NH_RICCATI_H
 #define NH_RICCATI_H
@@ -85,11 +86,17 @@ typedef struct {
                             * kkt <= acceptable_tol; default max(tol, 1e-5) (the runtime's Ipopt
                             * setting); a negative value disables the acceptable exit */
     int acceptable_iter;   /* default 5 */
+    double acceptable_progress; /* > 0: the acceptable exit only when the KKT error fell by
+                            * less than this factor over the acceptable_iter iterates (else
+                            * the count restarts: still converging, go on to tol); 0: Ipopt's
+                            * rule */
     int mu_strategy;       /* cold solves: 0 (default) adaptive with Mehrotra's probing
                             * oracle (affine step, sigma = (compl_aff / compl)^3), falling
                             * back to monotone Fiacco-McCormick when the KKT error stalls;
                             * 1 monotone from mu_init; 2 adaptive with the LOQO rule.
                             * Warm solves are always monotone from mu_init. */
+    int rollout;           /* 1: trial points by a closed-loop rollout through the dynamics
+                            * (u + alpha k + K (x(alpha) - x)) instead of the linear step */
 } nhr_options;
 
 enum { NHR_OK = 0, NHR_ACCEPTABLE = 1, NHR_MAX_ITER = 2, NHR_STOPPED = 3, NHR_FAILURE = 4 };
