@@ -46,7 +46,7 @@ static int nhb_dyn(void *user, int k, const double *x, const double *u, double *
     nh_solver *s = (nh_solver *)user;
     double *vx = s->tmp, *vu = s->tmp + nh_nnz(s->m.F_jac.sparsity_out(0));
     (void)k;
-    if (nh_call(s, &s->m.F, x, u, s->p, NULL, xn, NULL)) return 1;
+    if (xn != NULL && nh_call(s, &s->m.F, x, u, s->p, NULL, xn, NULL)) return 1;
     if (Fx != NULL || Fu != NULL) {
         if (nh_call(s, &s->m.F_jac, x, u, s->p, NULL, vx, vu)) return 1;
         if (Fx) nhb_densify(s->m.F_jac.sparsity_out(0), vx, Fx, 0, 0);

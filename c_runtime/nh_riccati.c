@@ -258,14 +258,17 @@ static int nhr_eval_values(nhr_solver *s, const nhr_problem *p, const double *x,
     return 0;
 }
 
-/* first derivatives at the iterate (values F, c, obj too) */
-static int nhr_eval_first(nhr_solver *s, const nhr_problem *p)
+/* first derivatives at the iterate (values F, c, obj too); Fknown: F(x_k, u_k) is already
+ * in Ft (the accepted trial point's values), dyn is asked for the Jacobians only */
+static int nhr_eval_first(nhr_solver *s, const nhr_problem *p, int Fknown)
 {
     int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H, n = nx + nu;
     double acc = 0.0, lk;
+    if (Fknown) memcpy(s->F, s->Ft, (size_t)(H * nx) * sizeof(double));
     for (k = 0; k < H; ++k) {
         const double *xk = s->x + k * nx, *uk = s->u + k * nu;
-        if (p->dyn(p->user, k, xk, uk, s->F + k * nx, s->A + k * nx * nx, s->B + k * nx * nu))
+        if (p->dyn(p->user, k, xk, uk, Fknown ? NULL : s->F + k * nx, s->A + k * nx * nx,
+                   s->B + k * nx * nu))
             return 1;
         if (p->cost(p->user, k, xk, uk, &lk, s->grad + k * n)) return 1;
         acc += lk;
@@ -938,7 +941,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 s->u[k * nu + i] = nhr_push(s->u[k * nu + i], p->lbu[i], p->ubu[i], kap, 1, 1);
         for (i = 0; i < (H + 1) * nx; ++i) if (!nhr_fin(s->x[i])) s->x[i] = x0[i % nx];
     }
-    if (nhr_eval_first(s, p)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
+    if (nhr_eval_first(s, p, 0)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
     for (k = 0; k < H; ++k)
         for (i = 0; i < nc; ++i) {
             int t = k * nc + i;
@@ -991,7 +994,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
 
     for (iter = 0;; ++iter) {
         double ap, ad, tau, dphi, th, ph, alpha, alpha_min;
-        int accepted = 0, ftype = 0, mu_changed = 0;
+        int accepted = 0, ftype = 0, mu_changed = 0, fknown = 0;
         nhr_errors(s, p, 0.0, &e);
         kkt = nhr_kkt(&e);
         info->iterations = iter;
@@ -1176,6 +1179,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
         if (accepted) {
             if (!ftype && !tiny) nhr_filter_add(s, (1.0 - 1e-5) * th, ph - 1e-8 * th);
             nhr_take_trial(s);
+            fknown = 1;
             nhr_update_duals(s, p, alpha, ad, mu);
             s->alpha_last = alpha;
             ls_fail_in_row = 0;
@@ -1192,6 +1196,8 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                         ++nrest;
                         s->nf = 0;
                         nhr_take_trial(s);
+                    } else {
+                        fknown = 0;      /* Ft holds the failed projection's values */
                     }
                 }
             }
@@ -1210,6 +1216,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 ++nrest;
                 s->nf = 0;
                 nhr_take_trial(s);
+                fknown = 1;
             } else if (ls_fail_in_row <= 3) {
                 /* feasible and no acceptable decrease: the barrier problem is solved to
                  * rounding; force a mu decrease (monotone) and retry */
@@ -1222,7 +1229,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 break;
             }
         }
-        if (nhr_eval_first(s, p) || nhr_eval_second(s, p)) {
+        if (nhr_eval_first(s, p, fknown) || nhr_eval_second(s, p)) {
             status = NHR_FAILURE;
             info->iterations = iter + 1;
             break;

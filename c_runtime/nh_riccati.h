@@ -54,7 +54,8 @@ typedef struct {
 typedef struct {
     void *user;
     /* x_{k+1} = F_k(x_k, u_k), k = 0..H-1; Fx = dF/dx (nx*nx), Fu = dF/du (nx*nu), both
-     * column-major, either may be NULL (then not wanted). Return 0 on success. */
+     * column-major; any of xnext, Fx, Fu may be NULL (then not wanted: xnext is NULL when
+     * the solver already has the values and wants the Jacobians only). Return 0 on success. */
     int (*dyn)(void *user, int k, const double *x, const double *u, double *xnext,
                double *Fx, double *Fu);
     /* stage cost l_k(x_k, u_k), k = 0..H-1 (no terminal cost); grad = [l_x; l_u] (nx+nu) or NULL */

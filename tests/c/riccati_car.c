@@ -69,7 +69,7 @@ static int car_dyn(void *user, int k, const double *x, const double *u, double *
     car_user *c = (car_user *)user;
     double *vx = c->tmp, *vu = c->tmp + NX * NX;
     (void)k;
-    if (call(c, VEH(F), x, u, c->d, NULL, NULL, xn, NULL)) return 1;
+    if (xn != NULL && call(c, VEH(F), x, u, c->d, NULL, NULL, xn, NULL)) return 1;
     if (Fx != NULL || Fu != NULL) {
         if (call(c, VEH(F_jac), x, u, c->d, NULL, NULL, vx, vu)) return 1;
         if (Fx) { double t[NX * NX]; memcpy(t, vx, sizeof t); densify(sp_out(VEH(F_jac_sparsity_out), 0), t, Fx, 0); }

@@ -29,8 +29,10 @@ static int lq_dyn(void *user, int k, const double *x, const double *u, double *x
                   double *Fx, double *Fu)
 {
     (void)user; (void)k;
-    xn[0] = x[0] + DT * x[1] + 0.5 * DT * DT * u[0];
-    xn[1] = x[1] + DT * u[0];
+    if (xn) {
+        xn[0] = x[0] + DT * x[1] + 0.5 * DT * DT * u[0];
+        xn[1] = x[1] + DT * u[0];
+    }
     if (Fx) { Fx[0] = 1.0; Fx[1] = 0.0; Fx[2] = DT; Fx[3] = 1.0; }
     if (Fu) { Fu[0] = 0.5 * DT * DT; Fu[1] = DT; }
     return 0;
