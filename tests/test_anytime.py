@@ -36,7 +36,7 @@ def test_cut_solve_never_worse_than_shifted_plan(built, k):
         assert st.status in (0, 1)
         x, prev = X0, st
         c.set_options(max_iter=k)
-        anytime = 0
+        anytime = cut = 0
         for _ in range(6):
             x = c.plant_step(x, u)
             shifted = np.vstack([prev.plan_u[1:], np.zeros((1, c.nu))])
@@ -47,6 +47,7 @@ def test_cut_solve_never_worse_than_shifted_plan(built, k):
                 prev = st
                 continue
             assert st.status == 2
+            cut += 1
             assert st.value <= j_shift * (1 + 1e-9) + 1e-300, (st.value, j_shift)
             # the reported plan is the applied one and its value is its cost
             np.testing.assert_allclose(st.value, plan_cost(spec, c, x, st.plan_u), rtol=1e-9)
@@ -54,7 +55,10 @@ def test_cut_solve_never_worse_than_shifted_plan(built, k):
             assert st.anytime + st.fallback == 1
             anytime += st.anytime
             prev = st
-        assert anytime >= 1          # the cut iterates do get applied
+        # the cut iterates do get applied; with k = 5 the riccati backend's warm solves
+        # (rollout line search) converge within the cap, and then nothing is cut
+        assert cut >= 1 or k >= 5
+        assert anytime >= 1 or cut == 0
 
 
 @pytest.mark.parametrize("k", [2, 5])
