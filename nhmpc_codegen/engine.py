@@ -110,6 +110,9 @@ class Engine:
             n = int(n_workers or os.cpu_count() or 1)
             self._cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                          host="127.0.0.1", dashboard_address=None,
+                                         # no dashboard; the scheduler's remaining HTTP routes
+                                         # (health, metrics) on a free loopback port, not 8787
+                                         scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
                                          silence_logs=logging.CRITICAL)
             self.client = Client(self._cluster)
             self.description = f"LocalCluster with {n} worker{'s' if n != 1 else ''}"
