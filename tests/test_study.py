@@ -281,3 +281,28 @@ def test_weights_on_a_controller_without_them(car, tmp_path):
     assert r.returncode == 2 and r.stderr == \
         "error: --weights: this controller has no run-time weights (regenerate it)\n"
     assert not out.exists()
+
+
+def test_controller_package_and_task_errors(car, tmp_path):
+    from nhmpc_codegen.controller import NotBuiltError
+    from nhmpc_codegen.engine import ControllerPackage, Engine, TaskError
+    from nhmpc_codegen.study import run_sample
+
+    pkg = ControllerPackage.from_outdir(car)
+    assert [f for f, _ in pkg.files] == ["libkinematic_car.so", "controller.json"]
+    assert ControllerPackage.from_outdir(car).digest == pkg.digest       # content hash
+    where = pkg.outdir()
+    assert where.name == pkg.digest and where.parent.name == f"nhmpc-cache-{os.getuid()}"
+    assert all((where / f).read_bytes() == data for f, data in pkg.files)
+    unbuilt = tmp_path / "unbuilt"
+    unbuilt.mkdir()
+    (unbuilt / "controller.json").write_bytes((car / "controller.json").read_bytes())
+    with pytest.raises(NotBuiltError, match="controller not built"):
+        ControllerPackage.from_outdir(unbuilt)
+    with Engine(n_workers=1, progress=False) as engine:
+        assert engine.description == "LocalCluster with 1 worker"
+        items = [(0, (0.0, 0.1, 0.0, 0.0)), (1, (0.0, 0.1))]     # the second has 2 of 4 states
+        with pytest.raises(TaskError, match="x0 needs 4 entries, got 2") as err:
+            engine.map(run_sample, items, package=pkg, duration=1.0,
+                       options={"max_time": 1e9}, weights=None, tol=1e-3)
+        assert err.value.index == 1
