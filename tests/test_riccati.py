@@ -124,7 +124,7 @@ def _build_vehicle(name: str, outdir: Path, with_ipopt: bool) -> Path:
         f"#define VEH(f) {name}_##f\n"
         f"#define VEH_NX {up}_NX\n#define VEH_NU {up}_NU\n#define VEH_H {up}_H\n"
         f"#define VEH_DT {up}_DT\n#define VEH_LBU {up}_LBU\n#define VEH_UBU {up}_UBU\n"
-        f"#define VEH_SETPOINT {up}_SETPOINT\n#define VEH_R {arr('r')}\n#define VEH_FEXP {arr('f')}\n")
+        f"#define VEH_SETPOINT {up}_SETPOINT\n#define VEH_Q {arr('q')}\n#define VEH_R {arr('r')}\n#define VEH_FEXP {arr('f')}\n")
     exe = outdir / "riccati_car"
     r = subprocess.run(["gcc", "-std=c99", "-O2", "-g", "-Wall", "-Wextra", "-Werror",
                         f"-I{RUNTIME}", f"-I{outdir}", str(CDIR / "riccati_car.c"),

@@ -5,7 +5,7 @@
  *   VEH_NX, VEH_NU, VEH_H, VEH_DT, VEH_LBU, VEH_UBU, VEH_SETPOINT, VEH_R, VEH_FEXP
  * and includes <name>_funcs.h.  Same OCP as c_runtime/nhmpc_runtime.c at the dilation
  * scale rho = 1: states are the privileged coordinates z = <name>_chart(x - d; p) with
- * p = [d; 1], the cost is divided by scale = max(l(x0,0)*H, 1e-200) per solve,
+ * p = [d; 1; q; r] (the spec's weights), the cost is divided by scale = max(l(x0,0)*H, 1e-200) per solve,
  * the cold start is nh_cold_guess's deterministic non-zero input pattern (variant 0).
  *
  *   riccati_car solve TOL x...        cold solve; prints status, iterations, u0, ...
@@ -34,7 +34,7 @@ typedef struct {
     double **res;
     int *iw;
     double *w;
-    double d[NX + 1];         /* p = [d; rho] of the stage functions, rho = 1 */
+    double d[2 * NX + 1 + NU]; /* p = [d; rho; q; r] of the stage functions, rho = 1 */
     double scale;
     double tmp[NW * NW + 2 * NX * NW];
 } car_user;
@@ -104,7 +104,7 @@ static int car_hess(void *user, int k, const double *x, const double *u, const d
 }
 
 static const double lbu[NU] = VEH_LBU, ubu[NU] = VEH_UBU, setp[NX] = VEH_SETPOINT;
-static const double rw[NU] = VEH_R, fexp[NU] = VEH_FEXP;
+static const double qw[NX] = VEH_Q, rw[NU] = VEH_R, fexp[NU] = VEH_FEXP;
 
 static double now(void)
 {
@@ -179,6 +179,8 @@ static void setup(car_user *c, nhr_problem *p)
     c->w = (double *)calloc((size_t)sz_w, sizeof(double));
     memcpy(c->d, setp, sizeof setp);
     c->d[NX] = 1.0;
+    memcpy(c->d + NX + 1, qw, sizeof qw);          /* the spec's weights */
+    memcpy(c->d + 2 * NX + 1, rw, sizeof rw);
     c->scale = 1.0;
     memset(p, 0, sizeof *p);
     p->user = c; p->dyn = car_dyn; p->cost = car_cost; p->hess = car_hess;
