@@ -190,7 +190,9 @@ def test_design_json_schema_and_parsable_strings():
     dd = design_dict(derive(spec))
     assert list(dd) == ["name", "states", "inputs", "setpoint", "growth_vector", "degree_of_nonholonomy",
                         "weights", "adapted_frame", "privileged_coordinates", "nilpotent_approximation",
-                        "homogeneity", "cost", "quadratic_witnesses", "domain"]
+                        "homogeneity", "cost", "cost_weights", "quadratic_witnesses", "domain"]
+    assert dd["cost_weights"] == {"state_weights": [1e-6, 1.0, 1.0, 1.0],
+                                  "input_weights": [1e-9, 1e-9], "source": "spec"}
     assert dd["domain"] == []          # cos/sin only: G is finite everywhere
     assert dd["growth_vector"] == [2, 3, 4] and dd["weights"] == [1, 1, 2, 3]
     assert dd["homogeneity"] == {"r": [1, 1, 2, 3], "s": [1, 1], "tau": 0}
