@@ -131,7 +131,11 @@ class Engine:
         items = list(items)
         if not items:
             return []
-        shared = {k: self.client.scatter(v, broadcast=True) for k, v in kwargs.items()}
+        # each value as one piece ([v]: scatter would split a dict or list and key a dict's
+        # entries by its own keys), under a fresh key (hash=False), so the task keys are new
+        # too: reusing a key that this map cancels below races with its release in Dask
+        shared = {k: self.client.scatter([v], broadcast=True, hash=False)[0]
+                  for k, v in kwargs.items()}
         where: dict = {}                     # key -> indices (identical items share a pure key)
         unique = {}
         for i, f in enumerate(self.client.map(fn, items, **shared)):

@@ -306,3 +306,9 @@ def test_controller_package_and_task_errors(car, tmp_path):
             engine.map(run_sample, items, package=pkg, duration=1.0,
                        options={"max_time": 1e9}, weights=None, tol=1e-3)
         assert err.value.index == 1
+        # the tuner's pattern: the same package and items, map after map (after an error too)
+        runs = [engine.map(run_sample, items[:1] * 3, package=pkg, duration=2.0,
+                           options={"max_time": 1e9}, weights=None, tol=1e-3) for _ in range(4)]
+    finals = [[r["final_dev"] for r in run] for run in runs]
+    assert all(f == finals[0] for f in finals) and len(finals[0]) == 3
+    assert finals[0][0] == finals[0][1] == finals[0][2] and max(map(abs, finals[0][0])) > 1e-3
