@@ -157,7 +157,7 @@ def save_map(path, cfg: StudyConfig, rows) -> None:
         if len(ix) > 1:
             ys = np.array([r["start"][ix[1]] for r in rs])
         else:
-            ys = np.array([max(abs(v) for v in r["final_dev"]) for r in rs])
+            ys = np.array([max(max(abs(v) for v in r["final_dev"]), 1e-300) for r in rs])
         return xs, ys
 
     fig, ax = plt.subplots(figsize=(6.4, 5.0))
