@@ -196,8 +196,10 @@ class _Problem:
 
 def search(package, chart: Chart, problem: _Problem, engine, *, seed: int, budget: float,
            progress: bool, max_iter: int | None = None):
-    """Differential evolution over the problem's log-weights; returns (ranked candidates
-    [(objective, theta, contractions)], evaluations, budget_hit)."""
+    """Differential evolution over the problem's log-weights, GENERATIONS generations (the
+    budget stops it after the generation in which it ran out).  Returns (samples, the
+    candidates to validate [(objective, theta, contractions)]: the VALIDATE_BEST best and the
+    prior, evaluations, budget_hit)."""
     from scipy.optimize import differential_evolution
 
     samples = sphere_samples(chart.r, seed)
@@ -245,8 +247,6 @@ def search(package, chart: Chart, problem: _Problem, engine, *, seed: int, budge
                                popsize=POPSIZE, maxiter=GENERATIONS, x0=problem.start(),
                                init="sobol", polish=False, tol=0.0, atol=0.0,
                                updating="deferred", workers=workers, callback=callback)
-    else:
-        evaluate_all([()])
     if bar is not None:
         bar.close()
     ranked = sorted(((v[0], th, v[1]) for th, v in seen.items()), key=lambda e: (e[0], e[1]))
