@@ -46,7 +46,7 @@ TRIAL_STEPS = 24            # K: closed-loop steps per trial
 EXTRA_SAMPLES = 2           # seeded random sphere points besides the 2n axis points
 LOG_Q = (-10.0, 1.0)        # search box of log10 q_i of the degree-1 coordinates
 LOG_R = (-12.0, 0.0)        # and of log10 r (one weight shared by the inputs)
-POPSIZE = 5                 # SciPy's popsize multiplier (members = POPSIZE * dimensions)
+POPSIZE = 4                 # members = POPSIZE * dimensions (Halton init: not rounded to 2^k)
 GENERATIONS = 4
 VALIDATION_OFFSET = 0.2     # realistic distance along each state axis (m or rad)
 VALIDATION_TIME = 40.0      # s
@@ -245,7 +245,7 @@ def search(package, chart: Chart, problem: _Problem, engine, *, seed: int, budge
     if problem.bounds:
         differential_evolution(lambda th: evaluate_all([th])[0], problem.bounds, seed=seed,
                                popsize=POPSIZE, maxiter=GENERATIONS, x0=problem.start(),
-                               init="sobol", polish=False, tol=0.0, atol=0.0,
+                               init="halton", polish=False, tol=0.0, atol=0.0,
                                updating="deferred", workers=workers, callback=callback)
     if bar is not None:
         bar.close()

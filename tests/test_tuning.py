@@ -82,7 +82,8 @@ def tuned(tmp_path_factory):
             tmp = tmp_path_factory.mktemp(name)
             spec = without_weights(src, tmp / f"{name}.yaml")
             out = tmp / "out"
-            r = gen(spec, out, cache)
+            # a generous budget: the result must not depend on the machine's load
+            r = gen(spec, out, cache, "--tune-budget", "900")
             b = subprocess.run(["make", "-s", "-j2", "-C", str(out)], capture_output=True,
                                text=True, env=_env(cache))
             assert b.returncode == 0, b.stdout + b.stderr
@@ -132,10 +133,10 @@ def test_rebuild_uses_the_cache_and_tuning_is_deterministic(tuned, tmp_path):
     re-tunes to the same bits (seeded search, no wall-clock deadline)."""
     out, _, spec, cache = tuned("heading_first_drive")
     first = (out / "design.json").read_text(encoding="utf-8")
-    again = gen(spec, tmp_path / "again", cache)
+    again = gen(spec, tmp_path / "again", cache, "--tune-budget", "900")
     assert "from the cache" in again.stdout
     assert (tmp_path / "again" / "design.json").read_text(encoding="utf-8") == first
-    fresh = gen(spec, tmp_path / "fresh", tmp_path / "empty_cache")
+    fresh = gen(spec, tmp_path / "fresh", tmp_path / "empty_cache", "--tune-budget", "900")
     assert "from the cache" not in fresh.stdout
     assert (tmp_path / "fresh" / "design.json").read_text(encoding="utf-8") == first
 
@@ -157,3 +158,24 @@ def test_explicit_weights_win_and_budget_zero_keeps_the_prior(tmp_path):
                           "--tune-budget", "-1"], capture_output=True, text=True)
     assert bad.returncode == 2 and bad.stderr.startswith("error: --tune-budget")
     assert len(bad.stderr.strip().splitlines()) == 1 and not (tmp_path / "x").exists()
+
+
+# the paper's end states (tests/test_closed_loop.py): (x0, duration, {state index: bound})
+SEED_THRESHOLDS = {
+    "kinematic_car": ([0, 0.2, 0, 0], 15.0, {1: 1e-6, 2: 0.01 * DEG}),
+    "one_trailer": ([0, 0.3, 0, 0], 20.0, {0: 0.2e-3, 1: 0.5e-3, 2: 2 * DEG, 3: 0.5 * DEG}),
+    "two_trailers": ([-0.4, 0.2, 0, 0, 0], 15.0, {1: 0.2e-3, 3: 0.03 * DEG, 4: 0.002 * DEG}),
+    "unicycle": ([0, 0, 0], 15.0, {0: 1e-3 / math.sqrt(2), 1: 1e-3 / math.sqrt(2), 2: 0.1 * DEG}),
+}
+
+
+@pytest.mark.parametrize("name", list(SEED_THRESHOLDS))
+def test_tuned_seeds_meet_the_papers_end_states(tuned, name):
+    """With their weights removed, the seed scenarios still reach the paper's end states in
+    the paper's time (the ipopt backend of the examples; the tuner's trials ran on riccati)."""
+    out = tuned(name)[0]
+    x0, duration, bounds = SEED_THRESHOLDS[name]
+    res = closed_loop(out, x0, duration)
+    dev = np.abs(res["x"][-1] - res["setpoint"])
+    for i, b in bounds.items():
+        assert dev[i] <= b, (name, i, dev)
