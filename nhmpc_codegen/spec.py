@@ -61,7 +61,7 @@ class CostSpec:
     input_weights: tuple           # floats, r_j > 0
     degree: Any                    # 'minimal' or a positive sympy Rational
     # weights the spec omits (or writes as 'auto') for the tailored cost: nhmpc-gen tunes them
-    # (tune.py), starting from PRIOR_*_WEIGHTS, which they hold until then
+    # (tune.py), starting from prior_weights(), which they hold until then
     tune_state: bool = False
     tune_input: bool = False
 
