@@ -2,7 +2,8 @@
 
 One process; at every closed-loop step the measured state x_k is given to
   (a) the compiled controller  Controller(outdir, max_time=10).solve(x_k)
-  (b) CasadiReference (MX graph, F.map / l.map, CasADi AD exact Hessian)
+  (b) CasadiReference: the same scaled NLP with CasADi's Ipopt (MX graph, CasADi AD exact
+      Hessian; bench/casadi_ref.py)
   (c) the same with nlpsol option expand=True (SX graph)      [optional]
 and the plant is driven with (a)'s input (the controller library's reference plant,
 RK4 with 10x the controller's substeps, as the C demo).  Times are wall clock

@@ -36,7 +36,10 @@ from nhmpc_codegen.ocp import parameter_size, parameters
 
 
 class FatropAnchor:
-    def __init__(self, spec, cost, stage_functions):
+    """``solver`` "fatrop" (the anchor) or ``ipopt_options`` given: the same NLP with CasADi's
+    Ipopt (bench/casadi_ref.py), ``expand`` False keeps the MX graph."""
+
+    def __init__(self, spec, cost, stage_functions, ipopt_options=None, expand: bool = True):
         f = {g.name()[len(spec.name) + 1:]: g for g in stage_functions(spec, cost)}
         self.f = f
         self.cost = cost
@@ -61,12 +64,18 @@ class FatropAnchor:
             J += f["l"](X[k], U[k], p)
         w.append(X[H])
         nlp = {"x": ca.vertcat(*w), "p": P, "f": J / scale, "g": ca.vertcat(*g)}
-        fat = {"tol": float(spec.solver.tol), "print_level": 0, "max_iter": int(spec.solver.max_iter)}
-        opts = {"structure_detection": "auto", "expand": True, "print_time": False,
-                "equality": [True] * (nx * (H + 1)), "fatrop": fat}
-        self.cold = ca.nlpsol("anchor_cold", "fatrop", nlp, opts)
-        self.warm = ca.nlpsol("anchor_warm", "fatrop", nlp,
-                              dict(opts, fatrop=dict(fat, mu_init=1e-6, bound_push=1e-9)))
+        if ipopt_options is not None:   # ipopt_options(warm) -> the Ipopt options
+            opts = {"expand": expand, "print_time": False}
+            self.cold = ca.nlpsol("ref_cold", "ipopt", nlp, dict(opts, ipopt=ipopt_options(False)))
+            self.warm = ca.nlpsol("ref_warm", "ipopt", nlp, dict(opts, ipopt=ipopt_options(True)))
+        else:
+            fat = {"tol": float(spec.solver.tol), "print_level": 0,
+                   "max_iter": int(spec.solver.max_iter)}
+            opts = {"structure_detection": "auto", "expand": True, "print_time": False,
+                    "equality": [True] * (nx * (H + 1)), "fatrop": fat}
+            self.cold = ca.nlpsol("anchor_cold", "fatrop", nlp, opts)
+            self.warm = ca.nlpsol("anchor_warm", "fatrop", nlp,
+                                  dict(opts, fatrop=dict(fat, mu_init=1e-6, bound_push=1e-9)))
         self.reset()
 
     def reset(self):
@@ -126,5 +135,5 @@ class FatropAnchor:
             self.prev = (w, np.array(sol["lam_g"]).ravel(), np.array(sol["lam_x"]).ravel(), rho, scale)
         u = w[nx:nx + nu] * rho ** self.s
         return u, {"status": 0 if ok else 4, "iterations": int(st["iter_count"]),
-                   "t": t, "skipped": False,
+                   "t": t, "skipped": False, "value": float(sol["f"]) * scale * rho ** self.deg,
                    "return_status": str(st.get("return_status"))}

@@ -331,8 +331,8 @@ def section2_md(res: dict, art: dict, new: dict, norms: dict, load: str, load_en
          "max |du0| = max over the steps where both are ok/acceptable of |u0 - u0(riccati)|, and on how many of "
          "those steps they agree to 1e-6 (each solver keeps its own warm start, so they may sit in different "
          "local minima).",
-         "- the anchor is new: bench/casadi_ref.py (the earlier Ipopt/FATROP replica) still builds the pre-scaling "
-         "NLP, so the older anchor numbers of issue 11 are for a different NLP.",
+         "- the older anchor numbers of issue 11 were measured on the pre-scaling NLP (bench/casadi_ref.py "
+         "now solves this scaled NLP with CasADi's Ipopt).",
          "",
          "| scenario | steps | solver | median / p95 / max step [ms] | first solve [ms] | median / max it (first) | ms per it | non-ok | max \\|du0\\| vs riccati |",
          "|---|---|---|---|---|---|---|---|---|"]
