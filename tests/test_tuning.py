@@ -72,7 +72,8 @@ def gen(spec: Path, out: Path, cache: Path, *extra) -> subprocess.CompletedProce
 
 @pytest.fixture(scope="module")
 def tuned(tmp_path_factory):
-    """name -> (OUTDIR built with the tuned weights, nhmpc-gen's stdout)."""
+    """name -> (OUTDIR built with the tuned weights, nhmpc-gen's stdout, the spec file without
+    weights, the tuner's cache directory)."""
     cache = tmp_path_factory.mktemp("tune_cache")
     done = {}
 
