@@ -125,12 +125,28 @@ class Controller:
             setattr(opt, k, int(v) if self._option_types[k] == "int" else float(v))
         return opt, {k: getattr(opt, k) for k in self._option_types}
 
+    def _live(self) -> None:
+        """RuntimeError once the controller is closed (its C handle destroyed)."""
+        if self._h is None:
+            raise RuntimeError("controller is closed")
+
+    @staticmethod
+    def _vector(values, n: int, what: str) -> np.ndarray:
+        """``values`` as a flat float array of length n (ValueError naming ``what`` otherwise)."""
+        v = np.asarray(values, dtype=float).reshape(-1)
+        if v.size != n:
+            raise ValueError(f"expected {n} {what}, got {v.size}")
+        return v
+
+    def _doubles(self, v):
+        """A C double[] copy of ``v`` for one call."""
+        return self._ffi.new("double[]", [float(x) for x in np.asarray(v, float).reshape(-1)])
+
     def set_options(self, **changes) -> None:
         """Change options of the live controller (warm start kept), e.g.
         ``c.set_options(max_iter=2)``; the others keep their current values.
         Raises ValueError (controller unchanged) if the C side refuses them."""
-        if self._h is None:
-            raise RuntimeError("controller is closed")
+        self._live()
         self._check_options(changes)
         opt, new = self._options_struct(changes, base=self.options)
         err = getattr(self._lib, f"{self.name}_set_options")(self._h, opt)
@@ -141,11 +157,8 @@ class Controller:
 
     def solve(self, x):
         """One MPC step: returns (u, SolveStats)."""
-        if self._h is None:
-            raise RuntimeError("controller is closed")
-        x = np.asarray(x, dtype=float).reshape(-1)
-        if x.size != self.nx:
-            raise ValueError(f"expected {self.nx} state values, got {x.size}")
+        self._live()
+        x = self._vector(x, self.nx, "state values")
         for i in range(self.nx):
             self._x[i] = x[i]
         self._solve(self._h, self._x, self._u, self._st)
@@ -163,33 +176,24 @@ class Controller:
     def prepare(self, x0, budget: float = 10.0) -> int:
         """The first-solve budget (<name>_prepare): a cold solve from x0 with ``budget``
         seconds before the loop starts; it warm-starts the first solve(x0).  Returns its status."""
-        if self._h is None:
-            raise RuntimeError("controller is closed")
-        x0 = np.asarray(x0, dtype=float).reshape(-1)
-        if x0.size != self.nx:
-            raise ValueError(f"expected {self.nx} state values, got {x0.size}")
-        buf = self._ffi.new("double[]", [float(v) for v in x0])
+        self._live()
+        buf = self._doubles(self._vector(x0, self.nx, "state values"))
         return int(getattr(self._lib, f"{self.name}_prepare")(self._h, buf, float(budget), self._ffi.NULL))
 
     def plant_step(self, x, u, dt=None, substeps=None):
         """The library's reference plant: RK4 on x' = G(x) u (bit-identical to the C demo)."""
         dt = self.dt if dt is None else float(dt)
         substeps = 10 * self.substeps if substeps is None else int(substeps)
-        xa = self._ffi.new("double[]", [float(v) for v in np.asarray(x, float).reshape(-1)])
-        ua = self._ffi.new("double[]", [float(v) for v in np.asarray(u, float).reshape(-1)])
-        getattr(self._lib, f"{self.name}_plant_step")(xa, ua, dt, substeps, self._xn)
+        plant = getattr(self._lib, f"{self.name}_plant_step")
+        plant(self._doubles(x), self._doubles(u), dt, substeps, self._xn)
         return np.array([self._xn[i] for i in range(self.nx)])
 
     def set_setpoint(self, d):
         """Steer to a new setpoint d (``setpoint: runtime`` controllers; no rebuild).
         Raises ValueError if d is not finite or not a regular point (unchanged then)."""
-        if self._h is None:
-            raise RuntimeError("controller is closed")
-        d = np.asarray(d, dtype=float).reshape(-1)
-        if d.size != self.nx:
-            raise ValueError(f"expected {self.nx} setpoint values, got {d.size}")
-        buf = self._ffi.new("double[]", [float(v) for v in d])
-        if getattr(self._lib, f"{self.name}_set_setpoint")(self._h, buf) != 0:
+        self._live()
+        d = self._vector(d, self.nx, "setpoint values")
+        if getattr(self._lib, f"{self.name}_set_setpoint")(self._h, self._doubles(d)) != 0:
             kind = "a regular point" if self.meta.get("runtime_setpoint") else \
                 f"this controller's fixed setpoint {_plain(self.setpoint)}"
             raise ValueError(f"setpoint {_plain(d)} rejected: must be finite and {kind}")
@@ -198,8 +202,7 @@ class Controller:
     @property
     def weights(self) -> tuple:
         """The cost weights (q, r) of eq:MPC_cost the next solves use (<name>_get_weights)."""
-        if self._h is None:
-            raise RuntimeError("controller is closed")
+        self._live()
         q = self._ffi.new("double[]", self.nx)
         r = self._ffi.new("double[]", self.nu)
         getattr(self._lib, f"{self.name}_get_weights")(self._h, q, r)
@@ -209,16 +212,14 @@ class Controller:
         """New cost weights q (one per state) and r (one per input) of eq:MPC_cost for the
         next solves, without a rebuild (<name>_set_weights; warm start kept).
         Raises ValueError (weights unchanged) on a wrong length or a weight not finite > 0."""
-        if self._h is None:
-            raise RuntimeError("controller is closed")
+        self._live()
         q = np.asarray(state_weights, dtype=float).reshape(-1)
         r = np.asarray(input_weights, dtype=float).reshape(-1)
         if q.size != self.nx or r.size != self.nu:
             raise ValueError(f"expected {self.nx} state weights and {self.nu} input weights, "
                              f"got {q.size} and {r.size}")
-        qa = self._ffi.new("double[]", [float(v) for v in q])
-        ra = self._ffi.new("double[]", [float(v) for v in r])
-        err = getattr(self._lib, f"{self.name}_set_weights")(self._h, qa, ra)
+        set_weights = getattr(self._lib, f"{self.name}_set_weights")
+        err = set_weights(self._h, self._doubles(q), self._doubles(r))
         if err != 0:
             raise ValueError(f"weights rejected ({self._errors.get(err, err)}): q = {_plain(q)}, "
                              f"r = {_plain(r)}; every weight must be finite and > 0")
