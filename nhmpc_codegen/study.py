@@ -51,9 +51,10 @@ def draw_starts(cfg: StudyConfig) -> np.ndarray:
     return starts
 
 
-def run_sample(item, package, duration, options, weights, tol) -> dict:
-    """One closed loop on a worker: ``item = (index, x0)``; a fresh controller per sample."""
-    index, x0 = item
+def run_sample(item, package, duration, options, tol) -> dict:
+    """One closed loop on a worker: ``item = (index, x0, weights)`` with weights (q, r) for
+    Controller.set_weights or None; a fresh controller per sample (the tuner's trials too)."""
+    index, x0, weights = item
     with package.controller(**options) as c:
         if weights is not None:
             c.set_weights(*weights)
@@ -77,9 +78,9 @@ def run_sample(item, package, duration, options, weights, tol) -> dict:
 
 def run_study(cfg: StudyConfig, package, engine) -> list:
     starts = draw_starts(cfg)
-    items = [(i, tuple(float(v) for v in starts[i])) for i in range(cfg.samples)]
+    items = [(i, tuple(float(v) for v in starts[i]), cfg.weights) for i in range(cfg.samples)]
     return engine.map(run_sample, items, package=package, duration=cfg.duration,
-                      options=cfg.options, weights=cfg.weights, tol=cfg.tol)
+                      options=cfg.options, tol=cfg.tol)
 
 
 def csv_header(states) -> list:

@@ -40,6 +40,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .study import run_sample
+
 TUNER_VERSION = 1
 TRIAL_SCALE = 1e-2          # rho_0 of the sphere samples (homogeneous regime)
 TRIAL_STEPS = 24            # K: closed-loop steps per trial
@@ -131,32 +133,24 @@ class Chart:
         """x = d + xi(delta_rho z_hat)."""
         return self.d + np.array(self._inv(np.asarray(z_hat, float), self._p(rho))).ravel()
 
-    def norm(self, x) -> float:
-        z = np.array(self._chart(np.asarray(x, float) - self.d, self._p(1.0))).ravel()
+    def norm(self, xi) -> float:
+        """rho of the deviation xi = x - d."""
+        z = np.array(self._chart(np.asarray(xi, float), self._p(1.0))).ravel()
         return homogeneous_norm(z, self.r)
 
 
 # ----------------------------------------------------------------------------- trials
-def closed_loop(item, package, steps: int, max_iter: int | None = None) -> dict:
-    """One trial on a worker: ``item = (x0, q, r)``; ``steps`` MPC steps of the controller
-    with weights (q, r) from x0, no deadline.  Returns the visited states and statuses."""
-    from .sim import simulate
-    x0, q, r = item
-    opts = {"max_time": NO_DEADLINE}
-    if max_iter is not None:
-        opts["max_iter"] = max_iter
-    with package.controller(**opts) as c:
-        c.set_weights(q, r)
-        res = simulate(c, x0, steps * c.dt)
-    return {"x": res["x"].tolist(), "status": res["status"].tolist(),
-            "iterations": res["iterations"].tolist()}
+def _trial_options(max_iter: int | None) -> dict:
+    """Controller options of a trial: no deadline (results must not depend on the machine)."""
+    return {"max_time": NO_DEADLINE, **({} if max_iter is None else {"max_iter": max_iter})}
 
 
-def _contraction(chart: Chart, traj: dict, steps: int) -> float:
-    x = np.asarray(traj["x"], float)
-    if not np.all(np.isfinite(x)):
+def _contraction(chart: Chart, row: dict, steps: int) -> float:
+    """Per-step contraction of rho over one trial (a study.run_sample row)."""
+    dev = np.asarray(row["final_dev"], float)
+    if not np.all(np.isfinite(dev)):
         return 2.0
-    rho0, rhok = chart.norm(x[0]), chart.norm(x[-1])
+    rho0, rhok = chart.norm(np.asarray(row["start"], float) - chart.d), chart.norm(dev)
     if not rho0 > 0:
         return 0.0
     return float((max(rhok, 1e-300) / rho0) ** (1.0 / steps))
@@ -194,8 +188,8 @@ class _Problem:
         return np.clip(th, [b[0] for b in self.bounds], [b[1] for b in self.bounds])
 
 
-def search(package, chart: Chart, problem: _Problem, engine, *, seed: int, budget: float,
-           progress: bool, max_iter: int | None = None):
+def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed: int,
+           budget: float, progress: bool, max_iter: int | None = None):
     """Differential evolution over the problem's log-weights, GENERATIONS generations (the
     budget stops it after the generation in which it ran out).  Returns (samples, the
     candidates to validate [(objective, theta, contractions)]: the VALIDATE_BEST best and the
@@ -217,14 +211,13 @@ def search(package, chart: Chart, problem: _Problem, engine, *, seed: int, budge
     def evaluate_all(thetas):
         todo = [tuple(float(v) for v in th) for th in thetas]
         new = [th for th in dict.fromkeys(todo) if th not in seen]
-        items = []
-        for th in new:
-            q, r = problem.weights(th)
-            items += [(tuple(x0.tolist()), q, r) for x0 in starts]
-        trajs = engine.map(closed_loop, items, package=package, steps=TRIAL_STEPS,
-                           max_iter=max_iter) if items else []
+        items = [(k, tuple(x0.tolist()), problem.weights(th))
+                 for th in new for k, x0 in enumerate(starts)]
+        rows = engine.map(run_sample, items, package=package, duration=TRIAL_STEPS * dt,
+                          options=_trial_options(max_iter), tol=VALIDATION_TOL) if items else []
         for k, th in enumerate(new):
-            cs = [_contraction(chart, t, TRIAL_STEPS) for t in trajs[k * len(starts):(k + 1) * len(starts)]]
+            mine = rows[k * len(starts):(k + 1) * len(starts)]
+            cs = [_contraction(chart, row, TRIAL_STEPS) for row in mine]
             # worst direction first; the mean breaks ties between equally bad worst cases
             seen[th] = (max(cs) + 1e-3 * float(np.mean(cs)), cs)
         return [seen[th][0] for th in todo]
@@ -267,15 +260,13 @@ def validate(package, spec, weights, engine, max_iter: int | None = None) -> tup
             x0 = d.copy()
             x0[i] += sgn * VALIDATION_OFFSET
             starts.append(tuple(x0.tolist()))
-    q, r = weights
-    steps = int(round(VALIDATION_TIME / spec.mpc.sampling_time))
-    trajs = engine.map(closed_loop, [(x0, q, r) for x0 in starts], package=package, steps=steps,
-                       max_iter=max_iter)
+    rows = engine.map(run_sample, [(k, x0, weights) for k, x0 in enumerate(starts)],
+                      package=package, duration=VALIDATION_TIME, options=_trial_options(max_iter),
+                      tol=VALIDATION_TOL)
     out = []
-    for x0, t in zip(starts, trajs):
-        xe = np.asarray(t["x"][-1], float)
-        dev = float(np.max(np.abs(xe - d))) if np.all(np.isfinite(xe)) else math.inf
-        out.append((x0, dev))
+    for x0, row in zip(starts, rows):
+        dev = np.asarray(row["final_dev"], float)
+        out.append((x0, float(np.max(np.abs(dev))) if np.all(np.isfinite(dev)) else math.inf))
     return tuple(out)
 
 
@@ -364,7 +355,8 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
     own = engine is None
     eng = Engine(progress=progress) if own else engine
     try:
-        samples, ranked, evals, hit = search(package, chart, problem, eng, seed=seed,
+        samples, ranked, evals, hit = search(package, chart, problem, eng,
+                                             dt=float(spec.mpc.sampling_time), seed=seed,
                                              budget=budget, progress=progress,
                                              max_iter=TRIAL_MAX_ITER)
         best = None

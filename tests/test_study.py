@@ -301,14 +301,14 @@ def test_controller_package_and_task_errors(car, tmp_path):
         ControllerPackage.from_outdir(unbuilt)
     with Engine(n_workers=1, progress=False) as engine:
         assert engine.description == "LocalCluster with 1 worker"
-        items = [(0, (0.0, 0.1, 0.0, 0.0)), (1, (0.0, 0.1))]     # the second has 2 of 4 states
+        items = [(0, (0.0, 0.1, 0.0, 0.0), None), (1, (0.0, 0.1), None)]   # the second: 2 of 4 states
         with pytest.raises(TaskError, match="x0 needs 4 entries, got 2") as err:
             engine.map(run_sample, items, package=pkg, duration=1.0,
-                       options={"max_time": 1e9}, weights=None, tol=1e-3)
+                       options={"max_time": 1e9}, tol=1e-3)
         assert err.value.index == 1
         # the tuner's pattern: the same package and items, map after map (after an error too)
         runs = [engine.map(run_sample, items[:1] * 3, package=pkg, duration=2.0,
-                           options={"max_time": 1e9}, weights=None, tol=1e-3) for _ in range(4)]
+                           options={"max_time": 1e9}, tol=1e-3) for _ in range(4)]
     finals = [[r["final_dev"] for r in run] for run in runs]
     assert all(f == finals[0] for f in finals) and len(finals[0]) == 3
     assert finals[0][0] == finals[0][1] == finals[0][2] and max(map(abs, finals[0][0])) > 1e-3
