@@ -45,8 +45,9 @@ def _c(v: float) -> str:
     return s if any(ch in s for ch in ".en") else s + ".0"
 
 
-def generate(spec, cost, outdir) -> None:
-    """Generate the controller for ``spec`` with stage cost ``cost`` into ``outdir``."""
+def generate(spec, cost, outdir) -> list:
+    """Generate the controller for ``spec`` with stage cost ``cost`` into ``outdir``; returns
+    the CasADi stage functions it was generated from (ocp.stage_functions)."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     name = spec.name
@@ -99,6 +100,7 @@ def generate(spec, cost, outdir) -> None:
         interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u),
     )
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
+    return funcs
 
 
 def _casadi_codegen(funcs, basename: str, outdir: Path) -> None:

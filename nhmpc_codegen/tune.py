@@ -119,11 +119,12 @@ def sphere_samples(r, seed: int, extra: int = EXTRA_SAMPLES) -> tuple:
 
 
 class Chart:
-    """x <-> z of the design (CasADi functions of ocp.py at the spec's setpoint)."""
+    """x <-> z of the design at the spec's setpoint, from the stage functions of ocp.py
+    (``funcs``: ocp.stage_functions(spec, cost), e.g. what codegen.generate returned)."""
 
-    def __init__(self, spec, cost):
-        from .ocp import parameters, stage_functions
-        f = {g.name()[len(spec.name) + 1:]: g for g in stage_functions(spec, cost)}
+    def __init__(self, spec, cost, funcs):
+        from .ocp import parameters
+        f = {g.name()[len(spec.name) + 1:]: g for g in funcs}
         self._chart, self._inv = f["chart"], f["chart_inv"]
         self.d = np.array(spec.setpoint_float, float)
         self.r = tuple(int(v) for v in cost.chart.r)
@@ -323,17 +324,18 @@ def _store(path: Path, tuning: Tuning) -> None:
 
 
 # ----------------------------------------------------------------------------- entry point
-def _build_trial_controller(spec, cost, outdir: Path) -> None:
+def _build_trial_controller(spec, cost, outdir: Path) -> list:
     """The controller the trials run: the spec's OCP on the riccati backend (the same NLP as
-    ipopt's, ~15x faster per step), built with make."""
+    ipopt's, ~15x faster per step), built with make.  Returns its stage functions."""
     from .codegen import generate
     tspec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, backend="riccati"))
-    generate(tspec, cost, outdir)
+    funcs = generate(tspec, cost, outdir)
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     r = subprocess.run(["make", "-s", "-j2", "-C", str(outdir), f"lib{spec.name}.so"],
                        capture_output=True, text=True, env=env)
     if r.returncode != 0:
         raise RuntimeError(f"building the tuning controller failed:\n{r.stdout}{r.stderr}")
+    return funcs
 
 
 def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=None,
@@ -349,9 +351,9 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
     t0 = time.monotonic()
     problem = _Problem(spec.cost, cost.chart.r)
     with tempfile.TemporaryDirectory(prefix="nhmpc-tune-") as tmp:
-        _build_trial_controller(spec, cost, Path(tmp))
+        funcs = _build_trial_controller(spec, cost, Path(tmp))
         package = ControllerPackage.from_outdir(tmp)
-    chart = Chart(spec, cost)
+    chart = Chart(spec, cost, funcs)
     own = engine is None
     eng = Engine(progress=progress) if own else engine
     try:
