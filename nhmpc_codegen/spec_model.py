@@ -474,27 +474,20 @@ def check_field_names(data, loc=()) -> None:
                 check_field_names(item, loc + (i,))
 
 
-def _without_union_tags(errors, data) -> list:
-    """The weights are 'auto' or a list: report the list's errors at the field's own path
-    (pydantic puts the union member's tag into loc), and the 'auto' branch only for text."""
-    out = []
-    for err in errors:
-        loc = tuple(err["loc"])
-        if any(isinstance(p, str) and p.startswith("literal[") for p in loc):
-            if isinstance(_raw_at(data, loc[:loc.index(next(p for p in loc if isinstance(p, str)
-                                                             and p.startswith("literal[")))]), str):
-                out.append(dict(err, loc=loc[:2], type="weights_text",
-                                msg=f"must be 'auto' or a list of numbers"))
-            continue
-        out.append(dict(err, loc=tuple(p for p in loc if not (isinstance(p, str)
-                                                              and p.startswith("list[")))))
-    return out or errors
+def _without_union_tags(errors) -> list:
+    """The weights are 'auto' or a list (text other than 'auto' is refused by _weights_check
+    before the union is tried): report the list member's errors at the field's own path,
+    without the member tag pydantic puts into loc, and drop the 'auto' member's."""
+    def tag(p, kind):
+        return isinstance(p, str) and p.startswith(kind)
+    return [dict(err, loc=tuple(p for p in err["loc"] if not tag(p, "list[")))
+            for err in errors if not any(tag(p, "literal[") for p in err["loc"])] or errors
 
 
 def spec_error(exc: ValidationError, data: dict):
     """The one SpecError to report for ``exc`` (spec.py's paths and wording)."""
     from .spec import SpecError
-    errors = _without_union_tags(exc.errors(include_url=False), data)
+    errors = _without_union_tags(exc.errors(include_url=False))
     for err in errors:   # a semantic check's own SpecError (absolute path) wins as it is
         inner = (err.get("ctx") or {}).get("error")
         if isinstance(inner, SpecError) and err["loc"] == ():
