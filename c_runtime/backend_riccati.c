@@ -80,6 +80,26 @@ static int nhb_hess(void *user, int k, const double *x, const double *u, const d
     return 0;
 }
 
+/* F_jac, l_grad and stage_hess from the one function that evaluates them together
+ * (<name>_stage_derivs: the sines, cosines and RK4 stages once, not three times) */
+static int nhb_derivs(void *user, int k, const double *x, const double *u, const double *lam,
+                      double sigma, double *Fx, double *Fu, double *g, double *Hm)
+{
+    nh_solver *s = (nh_solver *)user;
+    const nh_function *f = &s->m.derivs;
+    double sg = sigma / s->scale, *vx = s->tmp, *vu = s->tmp + nh_nnz(f->sparsity_out(0));
+    int i;
+    (void)k;
+    s->arg[0] = x; s->arg[1] = u; s->arg[2] = lam; s->arg[3] = &sg; s->arg[4] = s->p;
+    s->res[0] = vx; s->res[1] = vu; s->res[2] = g; s->res[3] = s->tmp2;
+    if (f->eval(s->arg, s->res, s->iw, s->cw, 0)) return 1;
+    nhb_densify(f->sparsity_out(0), vx, Fx, 0, 0);
+    nhb_densify(f->sparsity_out(1), vu, Fu, 0, 0);
+    for (i = 0; i < s->m.nx + s->m.nu; ++i) g[i] /= s->scale;
+    nhb_densify(f->sparsity_out(3), s->tmp2, Hm, 1, 0);
+    return 0;
+}
+
 static int nhb_path(void *user, int k, const double *x, double *c, double *C)
 {
     nh_solver *s = (nh_solver *)user;
@@ -167,7 +187,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     for (i = 0; i < nu; ++i) { lbu[i] = s->xl[i]; ubu[i] = s->xu[i]; }
     memset(&pr, 0, sizeof pr);
     pr.user = s;
-    pr.dyn = nhb_dyn; pr.cost = nhb_cost; pr.hess = nhb_hess;
+    pr.dyn = nhb_dyn; pr.cost = nhb_cost; pr.hess = nhb_hess; pr.derivs = nhb_derivs;
     pr.path = nc > 0 ? nhb_path : NULL;
     pr.path_hess = nc > 0 ? nhb_path_hess : NULL;
     pr.should_stop = nhb_should_stop;

@@ -258,11 +258,41 @@ static int nhr_eval_values(nhr_solver *s, const nhr_problem *p, const double *x,
     return 0;
 }
 
+/* stage k of the first derivatives, after dyn and cost: finite values, path constraints */
+static int nhr_stage_first(nhr_solver *s, const nhr_problem *p, int k)
+{
+    int i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, n = nx + nu;
+    for (i = 0; i < nx * nx; ++i) if (!nhr_fin(s->A[k * nx * nx + i])) return 1;
+    for (i = 0; i < nx * nu; ++i) if (!nhr_fin(s->B[k * nx * nu + i])) return 1;
+    for (i = 0; i < n; ++i) if (!nhr_fin(s->grad[k * n + i])) return 1;
+    for (i = 0; i < nx; ++i) if (!nhr_fin(s->F[k * nx + i])) return 1;
+    if (nc > 0) {
+        if (p->path(p->user, k + 1, s->x + (k + 1) * nx, s->c + k * nc, s->C + k * nc * nx))
+            return 1;
+        for (i = 0; i < nc * nx; ++i) if (!nhr_fin(s->C[k * nc * nx + i])) return 1;
+    }
+    return 0;
+}
+
+/* stage k of the second derivatives, after hess: finite values, the path Hessian */
+static int nhr_stage_second(nhr_solver *s, const nhr_problem *p, int k)
+{
+    int i, nx = s->d.nx, nc = s->d.nc, n = nx + s->d.nu;
+    double *Hk = s->Hs + k * n * n, *HPk = s->HP + k * nx * nx;
+    for (i = 0; i < n * n; ++i) if (!nhr_fin(Hk[i])) return 1;
+    memset(HPk, 0, (size_t)(nx * nx) * sizeof(double));
+    if (nc > 0 && p->path_hess != NULL) {
+        if (p->path_hess(p->user, k + 1, s->x + (k + 1) * nx, s->y + k * nc, HPk)) return 1;
+        for (i = 0; i < nx * nx; ++i) if (!nhr_fin(HPk[i])) return 1;
+    }
+    return 0;
+}
+
 /* first derivatives at the iterate (values F, c, obj too); Fknown: F(x_k, u_k) is already
  * in Ft (the accepted trial point's values), dyn is asked for the Jacobians only */
 static int nhr_eval_first(nhr_solver *s, const nhr_problem *p, int Fknown)
 {
-    int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H, n = nx + nu;
+    int k, nx = s->d.nx, nu = s->d.nu, H = s->d.H, n = nx + nu;
     double acc = 0.0, lk;
     if (Fknown) memcpy(s->F, s->Ft, (size_t)(H * nx) * sizeof(double));
     for (k = 0; k < H; ++k) {
@@ -272,15 +302,7 @@ static int nhr_eval_first(nhr_solver *s, const nhr_problem *p, int Fknown)
             return 1;
         if (p->cost(p->user, k, xk, uk, &lk, s->grad + k * n)) return 1;
         acc += lk;
-        for (i = 0; i < nx * nx; ++i) if (!nhr_fin(s->A[k * nx * nx + i])) return 1;
-        for (i = 0; i < nx * nu; ++i) if (!nhr_fin(s->B[k * nx * nu + i])) return 1;
-        for (i = 0; i < n; ++i) if (!nhr_fin(s->grad[k * n + i])) return 1;
-        for (i = 0; i < nx; ++i) if (!nhr_fin(s->F[k * nx + i])) return 1;
-        if (nc > 0) {
-            if (p->path(p->user, k + 1, s->x + (k + 1) * nx, s->c + k * nc, s->C + k * nc * nx))
-                return 1;
-            for (i = 0; i < nc * nx; ++i) if (!nhr_fin(s->C[k * nc * nx + i])) return 1;
-        }
+        if (nhr_stage_first(s, p, k)) return 1;
     }
     if (!nhr_fin(acc)) return 1;
     s->obj = acc;
@@ -290,17 +312,37 @@ static int nhr_eval_first(nhr_solver *s, const nhr_problem *p, int Fknown)
 /* second derivatives at the iterate with the current multipliers */
 static int nhr_eval_second(nhr_solver *s, const nhr_problem *p)
 {
-    int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H, n = nx + nu;
+    int k, nx = s->d.nx, nu = s->d.nu, H = s->d.H, n = nx + nu;
     for (k = 0; k < H; ++k) {
-        double *Hk = s->Hs + k * n * n, *HPk = s->HP + k * nx * nx;
-        if (p->hess(p->user, k, s->x + k * nx, s->u + k * nu, s->lam + k * nx, 1.0, Hk)) return 1;
-        for (i = 0; i < n * n; ++i) if (!nhr_fin(Hk[i])) return 1;
-        memset(HPk, 0, (size_t)(nx * nx) * sizeof(double));
-        if (nc > 0 && p->path_hess != NULL) {
-            if (p->path_hess(p->user, k + 1, s->x + (k + 1) * nx, s->y + k * nc, HPk)) return 1;
-            for (i = 0; i < nx * nx; ++i) if (!nhr_fin(HPk[i])) return 1;
-        }
+        if (p->hess(p->user, k, s->x + k * nx, s->u + k * nu, s->lam + k * nx, 1.0,
+                    s->Hs + k * n * n))
+            return 1;
+        if (nhr_stage_second(s, p, k)) return 1;
     }
+    return 0;
+}
+
+/* first and second derivatives at a new iterate: with p->derivs in one call per stage
+ * (the Jacobians, gradient and Hessian share their subexpressions), else as
+ * nhr_eval_first + nhr_eval_second; the same values either way */
+static int nhr_eval_all(nhr_solver *s, const nhr_problem *p, int Fknown)
+{
+    int k, nx = s->d.nx, nu = s->d.nu, H = s->d.H, n = nx + nu;
+    double acc = 0.0, lk;
+    if (p->derivs == NULL) return nhr_eval_first(s, p, Fknown) || nhr_eval_second(s, p);
+    if (Fknown) memcpy(s->F, s->Ft, (size_t)(H * nx) * sizeof(double));
+    for (k = 0; k < H; ++k) {
+        const double *xk = s->x + k * nx, *uk = s->u + k * nu;
+        if (!Fknown && p->dyn(p->user, k, xk, uk, s->F + k * nx, NULL, NULL)) return 1;
+        if (p->cost(p->user, k, xk, uk, &lk, NULL)) return 1;
+        if (p->derivs(p->user, k, xk, uk, s->lam + k * nx, 1.0, s->A + k * nx * nx,
+                      s->B + k * nx * nu, s->grad + k * n, s->Hs + k * n * n))
+            return 1;
+        acc += lk;
+        if (nhr_stage_first(s, p, k) || nhr_stage_second(s, p, k)) return 1;
+    }
+    if (!nhr_fin(acc)) return 1;
+    s->obj = acc;
     return 0;
 }
 
@@ -1229,7 +1271,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 break;
             }
         }
-        if (nhr_eval_first(s, p, fknown) || nhr_eval_second(s, p)) {
+        if (nhr_eval_all(s, p, fknown)) {
             status = NHR_FAILURE;
             info->iterations = iter + 1;
             break;

@@ -64,6 +64,10 @@ typedef struct {
      * column-major, k = 0..H-1 (lam = multiplier of x_{k+1} - F_k(x_k,u_k) = 0, Ipopt's sign) */
     int (*hess)(void *user, int k, const double *x, const double *u, const double *lam,
                 double sigma, double *H);
+    /* optional (NULL: dyn, cost and hess are used): Fx, Fu, grad and H of dyn, cost and
+     * hess at one point in one call, for an evaluation that shares their subexpressions */
+    int (*derivs)(void *user, int k, const double *x, const double *u, const double *lam,
+                  double sigma, double *Fx, double *Fu, double *grad, double *H);
     /* path constraints lbc <= c_k(x_k) <= ubc on x_k, k = 1..H: c (nc), C = dc/dx (nc*nx,
      * column-major) or NULL; may be NULL when nc == 0 */
     int (*path)(void *user, int k, const double *x, double *c, double *C);

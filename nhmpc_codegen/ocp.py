@@ -16,6 +16,7 @@ the C runtime assembles the multiple-shooting NLP from them:
     <name>_F_jac(zh, uh, p)      -> dF/dzh, dF/duh
     <name>_stage_hess(zh, uh, lam, sigma, p)
                                  -> tril(Hessian wrt [zh; uh] of sigma*l - lam^T F)
+    <name>_stage_derivs(zh, uh, lam, sigma, p) -> F_jac, l_grad and stage_hess in one call
     <name>_chart(xi, p)          -> zh(x - d)             (scaled privileged coordinates)
     <name>_chart_inv(zh, p)      -> xi = x - d            (the exact polynomial inverse)
     <name>_chart_jac(p)          -> dz/dxi at xi = 0      (dense nx x nx, resolution guard)
@@ -194,6 +195,13 @@ def stage_functions(spec, cost) -> list:
     hess = ca.tril(ca.hessian(lag, w)[0])
     Hs = ca.Function(f"{name}_stage_hess", [zh, uh, lam, sigma, p], [hess],
                      ["zh", "uh", "lam", "sigma", "p"], ["hess"])
+    # the same derivatives in one function: the Riccati backend needs all of them at every
+    # iterate, and one evaluation shares the sines, cosines and RK4 stages (CSE) that the
+    # three separate ones recompute (bench/findings.md, "Fused stage derivatives")
+    Dv = ca.Function(f"{name}_stage_derivs", [zh, uh, lam, sigma, p],
+                     [ca.jacobian(zh_next, zh), ca.jacobian(zh_next, uh), grad, hess],
+                     ["zh", "uh", "lam", "sigma", "p"], ["F_zh", "F_uh", "grad", "hess"],
+                     {"cse": True})
 
     # chart and its inverse (scaled): z_hat(xi) and xi(z_hat)
     xi_in = ca.SX.sym("xi", nx)
@@ -226,4 +234,4 @@ def stage_functions(spec, cost) -> list:
     dom = vehicle_domain(spec)
     margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
-    return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc]
+    return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv]

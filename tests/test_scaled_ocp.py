@@ -96,6 +96,41 @@ def test_chart_inverse_and_z_dynamics(name):
             np.testing.assert_allclose(zn, ref, rtol=1e-9, atol=1e-9)
 
 
+@pytest.mark.parametrize("name", ["kinematic_car", "two_trailers"])
+def test_fused_stage_derivatives(name):
+    """stage_derivs (the riccati backend's one call per stage) against central differences
+    of F and l, and against the separate F_jac, l_grad and stage_hess"""
+    spec = load_spec(ROOT / "examples" / f"{name}.yaml")
+    des = derive(spec)
+    f = {g.name()[len(spec.name) + 1:]: g for g in stage_functions(spec, des.cost)}
+    nx, nu = spec.n_x, spec.n_u
+    rng = np.random.default_rng(3)
+    p = parameters(np.array(spec.setpoint_float), 0.05, des.cost)
+    zh, uh, lam = rng.uniform(-1, 1, nx), rng.uniform(-1, 1, nu), rng.normal(size=nx)
+    Fz, Fu, g, Hl = (np.array(v) for v in f["stage_derivs"](zh, uh, lam, 0.7, p))
+    w0, h = np.concatenate([zh, uh]), 1e-6
+
+    def at(w, fn):
+        return np.array(fn(w[:nx], w[nx:])).ravel()
+
+    def central(fn):
+        return np.column_stack([(at(w0 + h * e, fn) - at(w0 - h * e, fn)) / (2 * h)
+                                for e in np.eye(nx + nu)])
+
+    np.testing.assert_allclose(np.hstack([Fz, Fu]), central(lambda z, u: f["F"](z, u, p)),
+                               rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(g.ravel(), central(lambda z, u: f["l"](z, u, p)).ravel(),
+                               rtol=1e-6, atol=1e-7)
+    lag_grad = lambda z, u: (0.7 * np.array(f["l_grad"](z, u, p)).ravel()  # noqa: E731
+                             - np.hstack([np.array(m) for m in f["F_jac"](z, u, p)]).T @ lam)
+    Hfd = central(lag_grad)
+    np.testing.assert_allclose(np.tril(Hl), np.tril(Hfd), rtol=1e-5, atol=1e-6)
+    sep = [np.array(v) for v in (*f["F_jac"](zh, uh, p), f["l_grad"](zh, uh, p),
+                                 f["stage_hess"](zh, uh, lam, 0.7, p))]
+    for fused, one in zip((Fz, Fu, g, Hl), sep):
+        np.testing.assert_allclose(fused, one, rtol=1e-12, atol=1e-14)
+
+
 def test_chart_inverse_is_exact_symbolically():
     """y(z) is the exact inverse of z(y) (eq:Trafo2Bellaiche), e.g. for the car at phi_d = 0.3,
     where Bellaiche's second step changes the coordinates."""

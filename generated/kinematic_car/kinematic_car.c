@@ -76,7 +76,7 @@ static void kinematic_car_model_(nh_model *m)
     nh_function ch = KINEMATIC_CAR_FN(kinematic_car_chart), ci = KINEMATIC_CAR_FN(kinematic_car_chart_inv);
     nh_function pc = KINEMATIC_CAR_FN(kinematic_car_path), pj = KINEMATIC_CAR_FN(kinematic_car_path_jac);
     nh_function ph = KINEMATIC_CAR_FN(kinematic_car_path_hess), dm = KINEMATIC_CAR_FN(kinematic_car_domain);
-    nh_function cj = KINEMATIC_CAR_FN(kinematic_car_chart_jac);
+    nh_function cj = KINEMATIC_CAR_FN(kinematic_car_chart_jac), dv = KINEMATIC_CAR_FN(kinematic_car_stage_derivs);
     m->nx = KINEMATIC_CAR_NX; m->nu = KINEMATIC_CAR_NU; m->H = KINEMATIC_CAR_H; m->dt = KINEMATIC_CAR_DT;
     m->lbu = kinematic_car_lbu_; m->ubu = kinematic_car_ubu_; m->setpoint = kinematic_car_setpoint_;
     m->state_weights = kinematic_car_q_;
@@ -86,7 +86,7 @@ static void kinematic_car_model_(nh_model *m)
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
-    m->domain = dm; m->chart_jac = cj;
+    m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = KINEMATIC_CAR_RUNTIME_SETPOINT;
 }
 

@@ -45,6 +45,7 @@ typedef struct {
     int nd;                   /* domain margins (domain.py) */
     nh_function F, l, l_grad, F_jac, hess, xdot, regularity;
     nh_function chart, chart_inv, path, path_jac, path_hess, domain, chart_jac;
+    nh_function derivs;       /* F_jac, l_grad and hess in one evaluation (ocp.py) */
     int runtime_setpoint;     /* 1: the cost depends on d, set with nh_set_setpoint */
 } nh_model;
 

@@ -76,7 +76,7 @@ static void one_trailer_model_(nh_model *m)
     nh_function ch = ONE_TRAILER_FN(one_trailer_chart), ci = ONE_TRAILER_FN(one_trailer_chart_inv);
     nh_function pc = ONE_TRAILER_FN(one_trailer_path), pj = ONE_TRAILER_FN(one_trailer_path_jac);
     nh_function ph = ONE_TRAILER_FN(one_trailer_path_hess), dm = ONE_TRAILER_FN(one_trailer_domain);
-    nh_function cj = ONE_TRAILER_FN(one_trailer_chart_jac);
+    nh_function cj = ONE_TRAILER_FN(one_trailer_chart_jac), dv = ONE_TRAILER_FN(one_trailer_stage_derivs);
     m->nx = ONE_TRAILER_NX; m->nu = ONE_TRAILER_NU; m->H = ONE_TRAILER_H; m->dt = ONE_TRAILER_DT;
     m->lbu = one_trailer_lbu_; m->ubu = one_trailer_ubu_; m->setpoint = one_trailer_setpoint_;
     m->state_weights = one_trailer_q_;
@@ -86,7 +86,7 @@ static void one_trailer_model_(nh_model *m)
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
-    m->domain = dm; m->chart_jac = cj;
+    m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = ONE_TRAILER_RUNTIME_SETPOINT;
 }
 

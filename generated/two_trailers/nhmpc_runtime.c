@@ -195,14 +195,15 @@ static void nh_destroy(nh_solver *s)
 /* sizes that follow from the model: CasADi work arrays, scratch, the NLP's dimensions */
 static void nh_dims(nh_solver *s)
 {
-    const nh_function *fs[14];
+    const nh_function *fs[15];
     int i, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
     fs[0] = &s->m.F; fs[1] = &s->m.l; fs[2] = &s->m.l_grad;
     fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot; fs[6] = &s->m.regularity;
     fs[7] = &s->m.chart; fs[8] = &s->m.chart_inv; fs[9] = &s->m.path; fs[10] = &s->m.path_jac;
     fs[11] = &s->m.path_hess; fs[12] = &s->m.domain; fs[13] = &s->m.chart_jac;
-    s->sz_arg = 5; s->sz_res = 2; s->sz_iw = 1; s->sz_w = 1;
-    for (i = 0; i < 14; ++i) {
+    fs[14] = &s->m.derivs;
+    s->sz_arg = 5; s->sz_res = 4; s->sz_iw = 1; s->sz_w = 1;
+    for (i = 0; i < 15; ++i) {
         int a = 0, r = 0, iw = 0, w = 0;
         fs[i]->work(&a, &r, &iw, &w);
         if (a > s->sz_arg) s->sz_arg = a;

@@ -76,7 +76,7 @@ static void two_trailers_model_(nh_model *m)
     nh_function ch = TWO_TRAILERS_FN(two_trailers_chart), ci = TWO_TRAILERS_FN(two_trailers_chart_inv);
     nh_function pc = TWO_TRAILERS_FN(two_trailers_path), pj = TWO_TRAILERS_FN(two_trailers_path_jac);
     nh_function ph = TWO_TRAILERS_FN(two_trailers_path_hess), dm = TWO_TRAILERS_FN(two_trailers_domain);
-    nh_function cj = TWO_TRAILERS_FN(two_trailers_chart_jac);
+    nh_function cj = TWO_TRAILERS_FN(two_trailers_chart_jac), dv = TWO_TRAILERS_FN(two_trailers_stage_derivs);
     m->nx = TWO_TRAILERS_NX; m->nu = TWO_TRAILERS_NU; m->H = TWO_TRAILERS_H; m->dt = TWO_TRAILERS_DT;
     m->lbu = two_trailers_lbu_; m->ubu = two_trailers_ubu_; m->setpoint = two_trailers_setpoint_;
     m->state_weights = two_trailers_q_;
@@ -86,7 +86,7 @@ static void two_trailers_model_(nh_model *m)
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
-    m->domain = dm; m->chart_jac = cj;
+    m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = TWO_TRAILERS_RUNTIME_SETPOINT;
 }
 

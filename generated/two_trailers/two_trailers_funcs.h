@@ -269,6 +269,24 @@ int two_trailers_chart_jac_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, ca
 #define two_trailers_chart_jac_SZ_RES 1
 #define two_trailers_chart_jac_SZ_IW 0
 #define two_trailers_chart_jac_SZ_W 0
+int two_trailers_stage_derivs(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int two_trailers_stage_derivs_checkout(void);
+void two_trailers_stage_derivs_release(int mem);
+void two_trailers_stage_derivs_incref(void);
+void two_trailers_stage_derivs_decref(void);
+casadi_int two_trailers_stage_derivs_n_in(void);
+casadi_int two_trailers_stage_derivs_n_out(void);
+casadi_real two_trailers_stage_derivs_default_in(casadi_int i);
+const char* two_trailers_stage_derivs_name_in(casadi_int i);
+const char* two_trailers_stage_derivs_name_out(casadi_int i);
+const casadi_int* two_trailers_stage_derivs_sparsity_in(casadi_int i);
+const casadi_int* two_trailers_stage_derivs_sparsity_out(casadi_int i);
+int two_trailers_stage_derivs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int two_trailers_stage_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define two_trailers_stage_derivs_SZ_ARG 5
+#define two_trailers_stage_derivs_SZ_RES 4
+#define two_trailers_stage_derivs_SZ_IW 0
+#define two_trailers_stage_derivs_SZ_W 0
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

@@ -76,7 +76,7 @@ static void unicycle_model_(nh_model *m)
     nh_function ch = UNICYCLE_FN(unicycle_chart), ci = UNICYCLE_FN(unicycle_chart_inv);
     nh_function pc = UNICYCLE_FN(unicycle_path), pj = UNICYCLE_FN(unicycle_path_jac);
     nh_function ph = UNICYCLE_FN(unicycle_path_hess), dm = UNICYCLE_FN(unicycle_domain);
-    nh_function cj = UNICYCLE_FN(unicycle_chart_jac);
+    nh_function cj = UNICYCLE_FN(unicycle_chart_jac), dv = UNICYCLE_FN(unicycle_stage_derivs);
     m->nx = UNICYCLE_NX; m->nu = UNICYCLE_NU; m->H = UNICYCLE_H; m->dt = UNICYCLE_DT;
     m->lbu = unicycle_lbu_; m->ubu = unicycle_ubu_; m->setpoint = unicycle_setpoint_;
     m->state_weights = unicycle_q_;
@@ -86,7 +86,7 @@ static void unicycle_model_(nh_model *m)
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
-    m->domain = dm; m->chart_jac = cj;
+    m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = UNICYCLE_RUNTIME_SETPOINT;
 }
 

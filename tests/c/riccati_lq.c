@@ -95,7 +95,7 @@ int main(int argc, char **argv)
     if (variant == 0) { lbc[1] = -0.5; ubc[1] = 0.96; }
     else { lbc[1] = -INFINITY; ubc[1] = 1.1; }
     p.user = NULL; p.dyn = lq_dyn; p.cost = lq_cost; p.hess = lq_hess; p.path = lq_path;
-    p.path_hess = lq_path_hess; p.should_stop = lq_stop;
+    p.path_hess = lq_path_hess; p.should_stop = lq_stop; p.derivs = NULL;
     p.lbu = lbu; p.ubu = ubu; p.lbc = lbc; p.ubc = ubc;
     {   /* invalid or absurd dimensions: no workspace */
         nhr_dims bad = {0, 1, 0, 1}, huge = {4096, 4096, 0, 1000000};
