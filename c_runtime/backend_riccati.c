@@ -202,9 +202,13 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     o.rollout = NHB_ROLLOUT == 2 || (NHB_ROLLOUT == 1 && warm);
     /* the cold solve's plan starts everything: run it on to tol while the KKT error still
      * falls fast (with the rollout it reaches 1e-5 in 35-45 iterations, and stopping there
-     * left the car's value 1.2e-6 relative above Ipopt's); warm solves keep Ipopt's rule
-     * (going on there cost more iterations at the switches than it gained, measured) */
+     * left the car's value 1.2e-6 relative above Ipopt's).  Warm solves stop at the first
+     * iterate within acceptable_tol: on the flat costs the KKT error of a nearly optimal
+     * plan bounces around 1e-5 for tens of iterations while the value changes by 1e-5
+     * relative, and five in a row made 28 % of the two-trailer warm steps need > 30
+     * iterations (1.5 % with one; same closed loops, bench/findings.md) */
     o.acceptable_progress = warm ? 0.0 : 0.1;
+    o.acceptable_iter = warm ? 1 : 5;
     o.print_level = s->opt.print_level;
     s->timed_out = 0;
     st = nhr_solve(ws, &pr, s->x0, &o, &info);
