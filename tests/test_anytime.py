@@ -13,6 +13,7 @@ from nhmpc_codegen.controller import Controller
 from test_closed_loop import MAX_TIME, backend, built, design_cost, make_spec  # noqa: F401
 
 X0 = np.array([0.0, 0.2, 0.0, 0.0])
+KICK = np.array([0.0, 0.05, 0.0, 0.0])
 
 
 def plan_cost(spec, c, x, plan_u):
@@ -37,8 +38,10 @@ def test_cut_solve_never_worse_than_shifted_plan(built, k):
         x, prev = X0, st
         c.set_options(max_iter=k)
         anytime = cut = 0
-        for _ in range(6):
-            x = c.plant_step(x, u)
+        for j in range(6):
+            # a 5 cm push sideways every step, so that k iterations do not suffice: from an
+            # undisturbed shifted plan the riccati backend's warm solves need 0-1 iterations
+            x = c.plant_step(x, u) + KICK * (-1) ** j
             shifted = np.vstack([prev.plan_u[1:], np.zeros((1, c.nu))])
             j_shift = plan_cost(spec, c, x, shifted)
             u, st = c.solve(x)
@@ -56,7 +59,7 @@ def test_cut_solve_never_worse_than_shifted_plan(built, k):
             anytime += st.anytime
             prev = st
         # the cut iterates do get applied; with k = 5 the riccati backend's warm solves
-        # (rollout line search) converge within the cap, and then nothing is cut
+        # (rollout line search) may converge within the cap, and then nothing is cut
         assert cut >= 1 or k >= 5
         assert anytime >= 1 or cut == 0
 

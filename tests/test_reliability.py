@@ -28,6 +28,7 @@ from test_closed_loop import MAX_TIME, backend, build, built, design_cost, make_
 ROOT = Path(__file__).resolve().parent.parent
 SUPP = Path(__file__).resolve().parent / "valgrind.supp"
 CAR_X0 = [0, 0.2, 0, 0]
+PUSH = np.array([0.0, 0.02, 0.0, 0.0])      # 2 cm sideways, after the first solve
 TRAILERS_X0 = [-0.4, 0.2, 0, 0, 0]
 INVALID = (math.nan, math.inf, -math.inf, 1e6 * (1 + 1e-12), -2e6)
 STATUS_OK, STATUS_ACCEPTABLE, STATUS_MAX_ITER, STATUS_TIMEOUT = 0, 1, 2, 3
@@ -239,28 +240,38 @@ def test_demo_rejects_bad_x0(built, arg):
 
 # ------------------------------------------------------------------------ fallback
 def test_max_iter_fallback_after_good_solve(built):
-    """max_iter = 1 after a converged solve: status max_iter, fallback flagged, u = the
-    previous plan's second input (clipped), the reported plan is the shifted one; restoring
-    the options lets the controller converge again."""
+    """max_iter = 1 after a converged solve, at a state pushed 2 cm sideways (undisturbed,
+    the warm start is already acceptable and no cap is reached): status max_iter, flagged as
+    fallback or anytime, u = the reported plan's first input (clipped).  The fallback itself
+    is exact under a deadline that leaves no iteration: u = the previous plan's second input,
+    the reported plan is the shifted one, and again one step later (fallback of a fallback).
+    Restoring the options lets the controller converge again."""
     with Controller(built("kinematic_car"), max_time=MAX_TIME) as c:
         u0, st0 = c.solve(CAR_X0)
         assert st0.status in (STATUS_OK, STATUS_ACCEPTABLE) and not st0.fallback
         prev_plan = st0.plan_u.copy()
-        x1 = c.plant_step(CAR_X0, u0)
+        x1 = c.plant_step(CAR_X0, u0) + PUSH
         c.set_options(max_iter=1)
         u1, st1 = c.solve(x1)
         assert st1.status == STATUS_MAX_ITER and st1.status_name == "max_iter"
-        assert st1.fallback and st1.iterations == 1
+        assert st1.iterations == 1 and st1.fallback + st1.anytime == 1
+        assert u1.tobytes() == np.clip(st1.plan_u[0], c.bounds[:, 0], c.bounds[:, 1]).tobytes()
+        assert_in_bounds(c, u1)
+    with Controller(built("kinematic_car"), max_time=MAX_TIME) as c:
+        u0, st0 = c.solve(CAR_X0)
+        x1 = c.plant_step(CAR_X0, u0) + PUSH
+        c.set_options(max_time=1e-9)
+        u1, st1 = c.solve(x1)
+        assert st1.status == STATUS_TIMEOUT and st1.fallback and st1.iterations == 0
         expect = np.clip(prev_plan[1], c.bounds[:, 0], c.bounds[:, 1])
         assert u1.tobytes() == expect.tobytes(), (u1, expect)
         np.testing.assert_array_equal(st1.plan_u[:-1], prev_plan[1:])
         np.testing.assert_array_equal(st1.plan_u[-1], 0.0)
         assert_in_bounds(c, u1)
-        # still capped: the plan shifts again (fallback of a fallback)
         u2, st2 = c.solve(c.plant_step(x1, u1))
-        assert st2.status == STATUS_MAX_ITER and st2.fallback
+        assert st2.status == STATUS_TIMEOUT and st2.fallback
         assert u2.tobytes() == np.clip(prev_plan[2], c.bounds[:, 0], c.bounds[:, 1]).tobytes()
-        c.set_options(max_iter=500)
+        c.set_options(max_time=MAX_TIME)
         _, st3 = c.solve(c.plant_step(x1, u1))
         assert st3.status in (STATUS_OK, STATUS_ACCEPTABLE) and not st3.fallback
 
@@ -298,7 +309,8 @@ def test_deadline_after_warm_start(built):
     with Controller(built("two_trailers"), max_time=MAX_TIME) as c:
         u0, st0 = c.solve(TRAILERS_X0)
         c.set_options(max_time=1e-9)
-        u1, st1 = c.solve(c.plant_step(TRAILERS_X0, u0))
+        # pushed: from the undisturbed shifted plan the warm solve is acceptable at once
+        u1, st1 = c.solve(c.plant_step(TRAILERS_X0, u0) + np.r_[0.0, 0.02, 0.0, 0.0, 0.0])
         assert st1.status == STATUS_TIMEOUT and st1.fallback
         expect = np.clip(st0.plan_u[1], c.bounds[:, 0], c.bounds[:, 1])
         assert u1.tobytes() == expect.tobytes()
