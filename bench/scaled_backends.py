@@ -80,7 +80,9 @@ _CHILD = textwrap.dedent(r'''
 
     def make(path, out):
         spec = load_spec(path)
-        spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=MAX_TIME))
+        # section 1 compares the NLPs on the ipopt backend (the default before riccati became it)
+        kw = {"backend": "ipopt"} if any(f.name == "backend" for f in dataclasses.fields(spec.solver)) else {}
+        spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=MAX_TIME, **kw))
         generate(spec, derive(spec).cost, out)
         r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
         if r.returncode:
@@ -253,13 +255,13 @@ def section1_md(old: dict, new: dict, norms: dict, after: str, load_start: str, 
                 wall: float) -> list:
     L = ["## Iterations per step against the homogeneous norm of the state, before and after the scaled OCP",
          "",
-         f"- date: 2026-12-14 (`.venv/bin/python -m bench.scaled_backends`); machine: 2 cores, shared with "
+         f"- date: {time.strftime('%Y-%m-%d')} (`.venv/bin/python -m bench.scaled_backends`); machine: 2 cores, shared with "
          f"other work -- load average (`uptime`) {load_start} at the start, {load_end} when section 2 started; "
          f"before and after ran as two concurrent child processes (iterations do not depend on timing: "
          f"`max_time` = 10 s, no solve came near it). Section 1 wall time {wall:.0f} s.",
          f"- before = commit {OLD_COMMIT} (unscaled NLP, its own examples/: two_trailers had weights "
          "q = (1e-8, 1e-2, 1, 1, 1), r = 1e-9), run from a temporary git worktree with PYTHONPATH set to it; "
-         f"after = {after} (scaled privileged coordinates, issue 10; default backend ipopt), also from a clean "
+         f"after = {after} (scaled privileged coordinates, issue 10; ipopt backend), also from a clean "
          "temporary worktree of that commit, so uncommitted work in the repository does not enter.",
          "- rho = max_i |z_i(x)|^(1/r_i) with z = derive(spec).privileged.z and r = derive(spec).nilpotent.r "
          "of the after commit's design, the same norm for both columns. One row per decade of rho "
@@ -319,7 +321,7 @@ def pct(v, q):
 def section2_md(res: dict, art: dict, new: dict, norms: dict, load: str, load_end: str,
                 wall: float) -> list:
     L = ["## Riccati vs Ipopt backend, interleaved on the same states", "",
-         f"- date: 2026-12-14; load average (`uptime`) {load} at the start of this section, {load_end} at its end "
+         f"- date: {time.strftime('%Y-%m-%d')}; load average (`uptime`) {load} at the start of this section, {load_end} at its end "
          f"(2 cores, other work running); section wall time {wall:.0f} s.",
          "- the closed loop is driven by the riccati controller (`solver.backend: riccati`); at every state it "
          "visits, a separate ipopt-backend controller (same stage functions, its own warm start) and the "

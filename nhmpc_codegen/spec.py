@@ -82,7 +82,7 @@ class SolverSpec:
     max_iter: int
     tol: float
     max_time: float
-    backend: str = "ipopt"         # 'ipopt' | 'riccati' (the runtime adapter compiled in)
+    backend: str = "riccati"       # 'riccati' | 'ipopt' (the runtime adapter compiled in)
 
 
 @dataclass(frozen=True)

@@ -161,7 +161,7 @@ class SolverModel(_Strict):
     max_iter: Annotated[int, Field(strict=True, ge=1, le=100000)] = 500
     tol: Positive = 1.0e-10
     max_time: Positive = Field(0.25, description="wall-clock deadline per solve, seconds")
-    backend: Literal["ipopt", "riccati"] = "ipopt"
+    backend: Literal["ipopt", "riccati"] = "riccati"
 
 
 class BodyModel(_Strict):

@@ -6,7 +6,7 @@
     <name>_* symbols are exported (the .so: exactly <name>.h); <name>_funcs.c compiles
     without -Wmissing-prototypes warnings; the demo's command-line options; a riccati
     Makefile needs no pkg-config.
-(b) an aarch64 cross build of the unicycle against Debian's arm64 Ipopt (sysroot made by
+(b) an aarch64 cross build of the unicycle (ipopt backend) against Debian's arm64 Ipopt (sysroot made by
     tools/ipopt-arm64-sysroot.sh), run under qemu-aarch64, matches the host build to 1e-9.
     Skips with the reason when the cross toolchain, qemu or the sysroot is unavailable.
 """
@@ -73,10 +73,21 @@ def csv_rows(text: str) -> list:
     return list(csv.DictReader(io.StringIO(text)))
 
 
+def with_backend(example: str, backend: str, tmp: Path) -> Path:
+    """The example's YAML with an explicit solver backend."""
+    text = (ROOT / "examples" / f"{example}.yaml").read_text()
+    text = text.replace("max_time: 0.25}", f"max_time: 0.25, backend: {backend}}}")
+    assert f"backend: {backend}" in text
+    (tmp / f"{example}_{backend}.yaml").write_text(text)
+    return tmp / f"{example}_{backend}.yaml"
+
+
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory) -> Path:
-    out = tmp_path_factory.mktemp("gen") / NAME
-    generate_outdir(ROOT / "examples" / f"{NAME}.yaml", out)
+    """The unicycle on the ipopt backend: (a) and (b) are about its pkg-config route."""
+    tmp = tmp_path_factory.mktemp("gen")
+    out = tmp / NAME
+    generate_outdir(with_backend(NAME, "ipopt", tmp), out)
     return out
 
 
@@ -365,12 +376,8 @@ def test_aarch64_riccati_cross_build_matches_host(tmp_path):
     if missing:
         pytest.skip(f"aarch64 cross build needs {', '.join(missing)} "
                     "(apt-get install gcc-aarch64-linux-gnu qemu-user)")
-    text = (ROOT / "examples" / "kinematic_car.yaml").read_text()
-    text = text.replace("max_time: 0.25}", "max_time: 0.25, backend: riccati}")
-    assert "backend: riccati" in text
-    (tmp_path / "car.yaml").write_text(text)
     host, cross = tmp_path / "host", tmp_path / "cross"
-    generate_outdir(tmp_path / "car.yaml", host)
+    generate_outdir(with_backend("kinematic_car", "riccati", tmp_path), host)
     shutil.copytree(host, cross)
     make(host, "-j2")
     make(cross, "-j2", f"CC={CROSS_CC}", f"AR={CROSS_AR}", "PKG_CONFIG=/nonexistent")

@@ -110,7 +110,8 @@ def _build_vehicle(name: str, outdir: Path, with_ipopt: bool) -> Path:
     from nhmpc_codegen.spec import load_spec
 
     spec = load_spec(EXAMPLES / f"{name}.yaml")
-    spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=10.0))
+    spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=10.0,
+                                                                backend="ipopt"))
     generate(spec, derive(spec).cost, outdir)
     if with_ipopt:
         env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}

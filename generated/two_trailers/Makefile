@@ -2,14 +2,9 @@
 #   make            libtwo_trailers.a, libtwo_trailers.so (SONAME libtwo_trailers.so.0), two_trailers_demo
 #   make install PREFIX=/usr/local [DESTDIR=...]   lib/, include/two_trailers.h, bin/two_trailers_demo
 # Honours CC, AR, CPPFLAGS, CFLAGS, LDFLAGS and PKG_CONFIG.
-# Ipopt's flags come from `$(PKG_CONFIG) --cflags/--libs ipopt` unless IPOPT_CFLAGS and
-# IPOPT_LIBS are given (given both, pkg-config is never run). Cross build, e.g.:
-#   make CC=aarch64-linux-gnu-gcc AR=aarch64-linux-gnu-ar \
-#     IPOPT_CFLAGS="-I$S/usr/include/coin -DHAVE_CSTDDEF" \
-#     IPOPT_LIBS="-L$S/usr/lib -Wl,-rpath-link,$S/usr/lib:$S/usr/lib/aarch64-linux-gnu -lipopt"
-# with S a sysroot holding Debian's arm64 Ipopt (see the README of nhmpc-codegen).
+# The riccati backend needs only libm: no pkg-config, no external solver.
 NAME       := two_trailers
-BACKEND    := ipopt
+BACKEND    := riccati
 CC         ?= cc
 AR         ?= ar
 CFLAGS     ?= -O2 -Wall -Wextra -std=c99
@@ -24,27 +19,10 @@ INCLUDEDIR ?= $(PREFIX)/include
 BINDIR     ?= $(PREFIX)/bin
 SONAME     := lib$(NAME).so.0
 # the runtime sources <name>.c #includes
-RUNTIME    := nhmpc_runtime.c nhmpc_runtime.h backend_ipopt.c
+RUNTIME    := nhmpc_runtime.c nhmpc_runtime.h backend_riccati.c nh_riccati.c nh_riccati.h
 
-# pkg-config runs at most once per flag and only when that flag is needed and not given.
-nh_pkg = $(shell $(PKG_CONFIG) $(1) ipopt || echo NH_PKG_CONFIG_FAILED)
-nh_ok = $(if $(filter NH_PKG_CONFIG_FAILED,$(1)),$(error '$(PKG_CONFIG) $(2) ipopt' failed: \
-  install Ipopt's pkg-config file, or set PKG_CONFIG=..., or pass IPOPT_CFLAGS=... IPOPT_LIBS=...),$(1))
-# -L directories in ipopt.pc that belong to the toolchain Ipopt was built with (libtool records
-# gcc's internal and the system library directories): redundant natively, the host's in a
-# cross link. Dropped; other -L directories (e.g. under a PKG_CONFIG_SYSROOT_DIR) are kept.
-nh_drop_toolchain_L = for f in $(1); do case "$$f" in -L/lib|-L/lib/*|-L/lib64|-L/usr/lib|-L/usr/lib/*|\
-  -L/usr/lib64|-L/usr/lib64/*|-L*/gcc/*|-L*/..|-L*/../*) ;; *) printf '%s ' "$$f";; esac; done
-# pkg-config's link line if it links; if it names libraries that are not installed for linking
-# (Debian lists -llapack -lblas without their -dev packages), -lipopt alone (the shared
-# libipopt pulls in its own dependencies).
-nh_ipopt_libs = $(shell L="$$($(call nh_drop_toolchain_L,$(1)))"; \
-  if echo 'int main(void){return 0;}' | $(CC) $(CFLAGS) $(LDFLAGS) -x c - -o /dev/null $$L >/dev/null 2>&1; \
-  then echo "$$L"; else echo "$$($(call nh_drop_toolchain_L,$(filter -L%,$(1)))) -lipopt"; fi)
-IPOPT_CFLAGS ?= $(eval IPOPT_CFLAGS := $(call nh_ok,$(call nh_pkg,--cflags),--cflags))$(IPOPT_CFLAGS)
-IPOPT_LIBS ?= $(eval IPOPT_LIBS := $(call nh_ipopt_libs,$(call nh_ok,$(call nh_pkg,--libs),--libs)))$(IPOPT_LIBS)
-BACKEND_CFLAGS = $(IPOPT_CFLAGS)
-BACKEND_LIBS = $(IPOPT_LIBS)
+BACKEND_CFLAGS =
+BACKEND_LIBS =
 
 # CasADi-generated code has unused parameters by design
 FUNCS_CFLAGS := -Wno-unused-parameter

@@ -4,7 +4,7 @@
 #ifndef NH_CLOCK
 #define _POSIX_C_SOURCE 199309L   /* clock_gettime; -DNH_CLOCK=fn gives the runtime your clock */
 #endif
-#define NH_BACKEND_RICCATI 0   /* solver.backend: ipopt */
+#define NH_BACKEND_RICCATI 1   /* solver.backend: riccati */
 #include "nhmpc_runtime.c"
 #include "unicycle.h"
 #include "unicycle_funcs.h"
