@@ -226,6 +226,12 @@ static void nh_dims(nh_solver *s)
         if (nx + s->m.nu > ntmp) ntmp = nx + s->m.nu;
         if (s->m.nd > ntmp) ntmp = s->m.nd;
         if (nx * nx > ntmp) ntmp = nx * nx;
+        {   /* the fused derivatives (backend_riccati.c): Jacobians in tmp, Hessian in tmp2 */
+            const nh_function *dv = &s->m.derivs;
+            int nj = nh_nnz(dv->sparsity_out(0)) + nh_nnz(dv->sparsity_out(1));
+            if (nj > ntmp) ntmp = nj;
+            if (nh_nnz(dv->sparsity_out(3)) > ntmp) ntmp = nh_nnz(dv->sparsity_out(3));
+        }
         if (2 * nx + s->m.nu > ntmp) ntmp = 2 * nx + s->m.nu;
         s->ntmp = ntmp;
     }
