@@ -189,9 +189,9 @@ def test_invalid_state_and_bounds(built):
 
 
 # ------------------------------------------------------------------------ warm steps (issue 10)
-# (name, x0, duration, steps allowed above 30, max iterations): the issue's bound for car and
-# one trailer; two trailers does not meet it yet (3 steps of 33-54 iterations, bench/findings.md):
-# its bound here only guards against a return of the 191-iteration steps
+# (name, x0, duration, steps allowed above 30, max iterations): the issue's bound for the car;
+# one trailer (1 step of 35) and two trailers (3 of 34-47) do not meet it (bench/findings.md):
+# their bounds here guard against a return of the 54-191-iteration steps
 SEED_2X = [("kinematic_car", [0, 0.2, 0, 0], 30.0, 0, 30), ("one_trailer", [0, 0.3, 0, 0], 40.0, 1, 40),
            ("two_trailers", [-0.4, 0.2, 0, 0, 0], 30.0, 3, 50)]
 
