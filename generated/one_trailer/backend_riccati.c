@@ -90,9 +90,8 @@ static int nhb_derivs(void *user, int k, const double *x, const double *u, const
     double sg = sigma / s->scale, *vx = s->tmp, *vu = s->tmp + nh_nnz(f->sparsity_out(0));
     int i;
     (void)k;
-    s->arg[0] = x; s->arg[1] = u; s->arg[2] = lam; s->arg[3] = &sg; s->arg[4] = s->p;
-    s->res[0] = vx; s->res[1] = vu; s->res[2] = g; s->res[3] = s->tmp2;
-    if (f->eval(s->arg, s->res, s->iw, s->cw, 0)) return 1;
+    s->res[2] = g; s->res[3] = s->tmp2;      /* nh_call sets the inputs and res[0..1] */
+    if (nh_call(s, f, x, u, lam, &sg, vx, vu)) return 1;
     nhb_densify(f->sparsity_out(0), vx, Fx, 0, 0);
     nhb_densify(f->sparsity_out(1), vu, Fu, 0, 0);
     for (i = 0; i < s->m.nx + s->m.nu; ++i) g[i] /= s->scale;

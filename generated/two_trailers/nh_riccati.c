@@ -288,27 +288,6 @@ static int nhr_stage_second(nhr_solver *s, const nhr_problem *p, int k)
     return 0;
 }
 
-/* first derivatives at the iterate (values F, c, obj too); Fknown: F(x_k, u_k) is already
- * in Ft (the accepted trial point's values), dyn is asked for the Jacobians only */
-static int nhr_eval_first(nhr_solver *s, const nhr_problem *p, int Fknown)
-{
-    int k, nx = s->d.nx, nu = s->d.nu, H = s->d.H, n = nx + nu;
-    double acc = 0.0, lk;
-    if (Fknown) memcpy(s->F, s->Ft, (size_t)(H * nx) * sizeof(double));
-    for (k = 0; k < H; ++k) {
-        const double *xk = s->x + k * nx, *uk = s->u + k * nu;
-        if (p->dyn(p->user, k, xk, uk, Fknown ? NULL : s->F + k * nx, s->A + k * nx * nx,
-                   s->B + k * nx * nu))
-            return 1;
-        if (p->cost(p->user, k, xk, uk, &lk, s->grad + k * n)) return 1;
-        acc += lk;
-        if (nhr_stage_first(s, p, k)) return 1;
-    }
-    if (!nhr_fin(acc)) return 1;
-    s->obj = acc;
-    return 0;
-}
-
 /* second derivatives at the iterate with the current multipliers */
 static int nhr_eval_second(nhr_solver *s, const nhr_problem *p)
 {
@@ -322,28 +301,35 @@ static int nhr_eval_second(nhr_solver *s, const nhr_problem *p)
     return 0;
 }
 
-/* first and second derivatives at a new iterate: with p->derivs in one call per stage
- * (the Jacobians, gradient and Hessian share their subexpressions), else as
- * nhr_eval_first + nhr_eval_second; the same values either way */
-static int nhr_eval_all(nhr_solver *s, const nhr_problem *p, int Fknown)
+/* derivatives at the iterate (values F, c, obj too); Fknown: F(x_k, u_k) is already in Ft
+ * (the accepted trial point's values), dyn is asked for the Jacobians only.  second: the
+ * Hessians with the current multipliers as well -- with p->derivs in the same call per
+ * stage (the Jacobians, gradient and Hessian share their subexpressions), else by hess
+ * after the first derivatives; the same values either way */
+static int nhr_eval(nhr_solver *s, const nhr_problem *p, int Fknown, int second)
 {
     int k, nx = s->d.nx, nu = s->d.nu, H = s->d.H, n = nx + nu;
+    int fused = second && p->derivs != NULL;
     double acc = 0.0, lk;
-    if (p->derivs == NULL) return nhr_eval_first(s, p, Fknown) || nhr_eval_second(s, p);
     if (Fknown) memcpy(s->F, s->Ft, (size_t)(H * nx) * sizeof(double));
     for (k = 0; k < H; ++k) {
         const double *xk = s->x + k * nx, *uk = s->u + k * nu;
-        if (!Fknown && p->dyn(p->user, k, xk, uk, s->F + k * nx, NULL, NULL)) return 1;
-        if (p->cost(p->user, k, xk, uk, &lk, NULL)) return 1;
-        if (p->derivs(p->user, k, xk, uk, s->lam + k * nx, 1.0, s->A + k * nx * nx,
-                      s->B + k * nx * nu, s->grad + k * n, s->Hs + k * n * n))
+        double *Fk = Fknown ? NULL : s->F + k * nx, *Ak = s->A + k * nx * nx;
+        double *Bk = s->B + k * nx * nu, *gk = s->grad + k * n;
+        if (fused) {
+            if (Fk != NULL && p->dyn(p->user, k, xk, uk, Fk, NULL, NULL)) return 1;
+            if (p->cost(p->user, k, xk, uk, &lk, NULL)) return 1;
+            if (p->derivs(p->user, k, xk, uk, s->lam + k * nx, 1.0, Ak, Bk, gk, s->Hs + k * n * n))
+                return 1;
+        } else if (p->dyn(p->user, k, xk, uk, Fk, Ak, Bk) || p->cost(p->user, k, xk, uk, &lk, gk)) {
             return 1;
+        }
         acc += lk;
-        if (nhr_stage_first(s, p, k) || nhr_stage_second(s, p, k)) return 1;
+        if (nhr_stage_first(s, p, k) || (fused && nhr_stage_second(s, p, k))) return 1;
     }
     if (!nhr_fin(acc)) return 1;
     s->obj = acc;
-    return 0;
+    return second && !fused ? nhr_eval_second(s, p) : 0;
 }
 
 /* ------------------------------------------------------------------------ measures */
@@ -983,7 +969,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 s->u[k * nu + i] = nhr_push(s->u[k * nu + i], p->lbu[i], p->ubu[i], kap, 1, 1);
         for (i = 0; i < (H + 1) * nx; ++i) if (!nhr_fin(s->x[i])) s->x[i] = x0[i % nx];
     }
-    if (nhr_eval_first(s, p, 0)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
+    if (nhr_eval(s, p, 0, 0)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
     for (k = 0; k < H; ++k)
         for (i = 0; i < nc; ++i) {
             int t = k * nc + i;
@@ -1271,7 +1257,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 break;
             }
         }
-        if (nhr_eval_all(s, p, fknown)) {
+        if (nhr_eval(s, p, fknown, 1)) {
             status = NHR_FAILURE;
             info->iterations = iter + 1;
             break;
