@@ -224,8 +224,7 @@ def test_riccati_warm_steps_from_many_starts(tmp_path_factory, name):
     long_steps = steps = 0
     for _ in range(10):
         x0 = rng.uniform(-0.4, 0.4, nx)
-        with Controller(out, max_time=MAX_TIME) as c:
-            res = simulate(c, x0, 20.0)
+        res = run(out, x0, 20.0)
         it = res["iterations"][1:]
         long_steps += int(np.sum(it > 30))
         steps += it.size

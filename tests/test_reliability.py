@@ -249,7 +249,6 @@ def test_max_iter_fallback_after_good_solve(built):
     with Controller(built("kinematic_car"), max_time=MAX_TIME) as c:
         u0, st0 = c.solve(CAR_X0)
         assert st0.status in (STATUS_OK, STATUS_ACCEPTABLE) and not st0.fallback
-        prev_plan = st0.plan_u.copy()
         x1 = c.plant_step(CAR_X0, u0) + PUSH
         c.set_options(max_iter=1)
         u1, st1 = c.solve(x1)
@@ -259,6 +258,7 @@ def test_max_iter_fallback_after_good_solve(built):
         assert_in_bounds(c, u1)
     with Controller(built("kinematic_car"), max_time=MAX_TIME) as c:
         u0, st0 = c.solve(CAR_X0)
+        prev_plan = st0.plan_u.copy()
         x1 = c.plant_step(CAR_X0, u0) + PUSH
         c.set_options(max_time=1e-9)
         u1, st1 = c.solve(x1)
