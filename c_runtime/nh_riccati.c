@@ -6,11 +6,12 @@
  *    eliminated stage by stage (u: Sigma_u = zl/(u-lbu) + zu/(ubu-u) on R_k; path: C^T
  *    Sigma_s C on Q_k), the remaining LQ problem in (dx, du, lam+) is solved by a dense
  *    backward Riccati recursion, O(H (nx+nu)^3).
- *  - Inertia: delta*I is added to every stage Hessian (x and u); delta follows Ipopt's
- *    schedule (0 first, then 1e-4 or delta_last/3, then *100 / *8) until the Cholesky
- *    factorisation of every reduced Hessian R_k + B_k^T P_{k+1} B_k succeeds, which is
- *    exactly positive definiteness of the reduced Hessian on the null space of the
- *    dynamics (x_0 fixed).
+ *  - Inertia: delta * (1 + |h_ii|) is added to every diagonal entry h_ii of every stage
+ *    Hessian (x and u; Marquardt's scaling, NHR_REG_SCALED; Ipopt adds delta*I); delta
+ *    follows Ipopt's schedule (0 first, then 1e-4 or delta_last/3, then *100 / *8) until
+ *    the Cholesky factorisation of every reduced Hessian R_k + B_k^T P_{k+1} B_k succeeds,
+ *    which is exactly positive definiteness of the reduced Hessian on the null space of
+ *    the dynamics (x_0 fixed).
  *  - Filter line search (Ipopt: theta = l1 constraint violation, phi = barrier objective,
  *    switching condition + Armijo, fraction to the boundary tau = max(0.99, 1 - mu)).
  *    When the line search fails, a feasibility restoration by forward simulation of the
@@ -44,6 +45,13 @@
 #endif
 #ifndef NHR_KMINUS_INV
 #define NHR_KMINUS_INV 3.0   /* Ipopt's 1/kappa_w^-: first delta = delta_last / 3 */
+#endif
+#ifndef NHR_REG_SCALED
+/* inertia correction on diagonal entry h_ii: delta * (1 + NHR_REG_SCALED |h_ii|).  1: the
+ * correction follows each variable's own curvature (on the |z|^12 costs the diagonal spans
+ * many decades), 0: Ipopt's delta*I.  From 30 starts (bench/findings.md) 1 has 25 % fewer
+ * warm steps over 30 iterations at the same total */
+#define NHR_REG_SCALED 1.0
 #endif
 #ifndef NHR_NREFS
 #define NHR_NREFS 4          /* free mu mode: KKT error must drop against one of the last NREFS (Ipopt: 4) */
@@ -485,15 +493,18 @@ static void nhr_assemble_path(nhr_solver *s, const nhr_problem *p, double mu, in
     }
 }
 
-/* backward Riccati recursion with delta*I on the stage Hessians; 0 if every reduced
- * Hessian R_k + B_k^T P_{k+1} B_k is positive definite */
+/* the inertia correction added to a diagonal entry h_ii of a stage Hessian */
+static double nhr_reg(double delta, double hii) { return delta * (1.0 + NHR_REG_SCALED * fabs(hii)); }
+
+/* backward Riccati recursion with the inertia correction delta on the stage Hessians; 0 if
+ * every reduced Hessian R_k + B_k^T P_{k+1} B_k is positive definite */
 static int nhr_backward(nhr_solver *s, double delta)
 {
     int k, i, j, l, a, c2, nx = s->d.nx, nu = s->d.nu, H = s->d.H;
     double *PH = s->P + H * nx * nx;
     ++s->nfact;
     for (i = 0; i < nx * nx; ++i) PH[i] = s->Q[H * nx * nx + i];
-    for (i = 0; i < nx; ++i) PH[i + nx * i] += delta;
+    for (i = 0; i < nx; ++i) PH[i + nx * i] += nhr_reg(delta, PH[i + nx * i]);
     for (i = 0; i < nx; ++i) s->p[H * nx + i] = s->q[H * nx + i];
     for (k = H - 1; k >= 0; --k) {
         const double *P = s->P + (k + 1) * nx * nx, *pv = s->p + (k + 1) * nx;
@@ -518,7 +529,7 @@ static int nhr_backward(nhr_solver *s, double delta)
         }
         for (c2 = 0; c2 < nu; ++c2)
             for (a = 0; a < nu; ++a) {
-                double v = s->R[k * nu * nu + a + nu * c2] + (a == c2 ? delta : 0.0);
+                double v = s->R[k * nu * nu + a + nu * c2] + (a == c2 ? nhr_reg(delta, s->R[k * nu * nu + a + nu * a]) : 0.0);
                 for (i = 0; i < nx; ++i) v += B[i + nx * a] * s->PB[i + nx * c2];
                 s->Rb[a + nu * c2] = v;
             }
@@ -553,7 +564,7 @@ static int nhr_backward(nhr_solver *s, double delta)
             const double *Qk = s->Q + k * nx * nx;
             for (j = 0; j < nx; ++j)
                 for (i = 0; i < nx; ++i) {
-                    double v = Qk[i + nx * j] + (i == j ? delta : 0.0);
+                    double v = Qk[i + nx * j] + (i == j ? nhr_reg(delta, Qk[i + nx * i]) : 0.0);
                     for (l = 0; l < nx; ++l) v += A[l + nx * i] * s->PA[l + nx * j];
                     for (a = 0; a < nu; ++a) v += s->Sb[a + nu * i] * Kk[a + nu * j];
                     Pk[i + nx * j] = v;

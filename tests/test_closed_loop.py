@@ -189,21 +189,20 @@ def test_invalid_state_and_bounds(built):
 
 
 # ------------------------------------------------------------------------ warm steps (issue 10)
-# (name, x0, duration, steps allowed above 30, max iterations): the issue's bound for the car;
-# one trailer (1 step of 35) and two trailers (3 of 34-47) do not meet it (bench/findings.md):
-# their bounds here guard against a return of the 54-191-iteration steps
-SEED_2X = [("kinematic_car", [0, 0.2, 0, 0], 30.0, 0, 30), ("one_trailer", [0, 0.3, 0, 0], 40.0, 1, 40),
-           ("two_trailers", [-0.4, 0.2, 0, 0, 0], 30.0, 3, 50)]
+# (name, x0, duration, steps allowed above 30, max iterations): the issue's bound everywhere.
+# Measured with the scaled inertia correction (NHR_REG_SCALED): max 21 / 30 / 29 iterations;
+# with Ipopt's delta*I one trailer had 1 step of 35 and two trailers 3 of 34-47 (bench/findings.md)
+SEED_2X = [("kinematic_car", [0, 0.2, 0, 0], 30.0, 0, 30), ("one_trailer", [0, 0.3, 0, 0], 40.0, 0, 30),
+           ("two_trailers", [-0.4, 0.2, 0, 0, 0], 30.0, 0, 30)]
 
 
 @pytest.mark.parametrize("name,x0,duration,allowed,cap", SEED_2X, ids=[s[0] for s in SEED_2X])
 def test_riccati_warm_steps_need_few_iterations(tmp_path_factory, name, x0, duration, allowed, cap):
     """Issue 10: the seed closed loops for twice the paper's time, after the first step no
-    solve needs more than 30 iterations.  Met by the riccati backend on the car; one trailer
-    keeps 1 step (35 iterations) and two trailers 3 (34-47): re-optimisations at manoeuvre
-    switches, where the value falls by 6-19 % during the solve (bench/findings.md).  The
-    ipopt backend does not meet it (up to 290 iterations at 6-12 steps per run), so this
-    test is for riccati only."""
+    solve needs more than 30 iterations and every solve ends ok or acceptable.  The margin
+    is small (one trailer: 30): the loops are chaotic in the last bits, the rate from many
+    starts is the next test.  The ipopt backend does not meet it (up to 290 iterations at
+    6-12 steps per run), so this test is for riccati only."""
     res = run(built_for(tmp_path_factory, name, "tailored", "riccati"), x0, duration)
     it = res["iterations"][1:]
     big = [(k + 1, int(v)) for k, v in enumerate(it) if v > 30]
@@ -215,9 +214,9 @@ def test_riccati_warm_steps_need_few_iterations(tmp_path_factory, name, x0, dura
 def test_riccati_warm_steps_from_many_starts(tmp_path_factory, name):
     """The same bound where a single trajectory's manoeuvre switches do not decide it: from
     10 seeded random states in [-0.4, 0.4]^n, 20 s each, at most 2 % of the warm steps need
-    more than 30 iterations (measured 0.6 / 0.6 / 1.8 %; with Ipopt's rule of five acceptable
-    iterates in a row for warm solves, 0.6 / 13 / 18 %), and no warm step ends other than ok
-    or acceptable."""
+    more than 30 iterations (measured 0.1 / 0.4 / 1.1 %; with Ipopt's delta*I 0.6 / 0.6 /
+    1.8 %, and with Ipopt's rule of five acceptable iterates in a row for warm solves 0.6 /
+    13 / 18 %), and no warm step ends other than ok or acceptable."""
     out = built_for(tmp_path_factory, name, "tailored", "riccati")
     rng = np.random.default_rng(11)
     nx = len(make_spec(name, "tailored", "riccati").states)
