@@ -81,6 +81,11 @@ enum {
                                 * solver, the state itself only to ~1e-3 */
 #define NH_BOUND_TOL 1e-3      /* relative slack of state_bounds for a measured state */
 #define NH_ZERO_PLAN 1e-8      /* |u_hat| below which a plan counts as standing still */
+#ifndef NH_STILL_REL
+#define NH_STILL_REL 1e-3      /* a converged plan whose value is within this fraction of
+                                * standing still's is a stand-still KKT point: retried once from
+                                * the perturbed cold start (bench/findings.md) */
+#endif
 #define NH_MAX_ABS_STATE 1e6
 #define NH_REGULAR_TOL 1e-6
 

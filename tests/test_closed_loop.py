@@ -210,6 +210,23 @@ def test_riccati_warm_steps_need_few_iterations(tmp_path_factory, name, x0, dura
     assert np.all(res["status"] <= 1)
 
 
+# two trailers from folded trailer angles: without the stand-still retry (NH_STILL_REL) the
+# riccati closed loop settled at x = 0.85-1.2 m with the trailers folded, its warm plans worth
+# no more than standing still, while the ipopt backend parks from all of them
+FOLDED = [[0.343, -0.344, -0.296, 0.359, 0.098], [-0.026, -0.178, -0.334, 0.317, -0.056],
+          [-0.374, -0.239, -0.123, -0.025, 0.325]]
+
+
+@pytest.mark.parametrize("x0", FOLDED, ids=["folded1", "folded2", "folded3"])
+def test_riccati_does_not_stand_still_where_a_cold_start_parks(tmp_path_factory, x0):
+    """A warm plan within NH_STILL_REL of standing still, far from the setpoint, is retried
+    from the cold starts and the better plan kept: the vehicle parks (|x| <= 1e-4 after 60 s,
+    measured 5-7e-6; without the retry 0.85-1.2), every solve ok or acceptable."""
+    res = run(built_for(tmp_path_factory, "two_trailers", "tailored", "riccati"), x0, 60.0)
+    assert np.all(res["status"] <= 1)
+    assert np.max(np.abs(res["x"][-1])) <= 1e-4, res["x"][-1]
+
+
 @pytest.mark.parametrize("name", ["kinematic_car", "one_trailer", "two_trailers"])
 def test_riccati_warm_steps_from_many_starts(tmp_path_factory, name):
     """The same bound where a single trajectory's manoeuvre switches do not decide it: from

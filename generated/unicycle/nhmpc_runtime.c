@@ -46,6 +46,8 @@ typedef struct {
     int unshifted;            /* the stored plan starts at the coming state (after prepare) */
     int plan_valid;           /* the stored plan is consistent: a converged solve's, or the
                                * plan applied by the anytime rule */
+    int still_retried;        /* the last stand-still retry found nothing better: no further
+                               * retry until a solve moves again (nh_solve) */
     double scale_prev, rho_prev;
     /* per-solve data passed to the callbacks through user_data */
     double *x0;               /* z_hat of the measured state (not a variable) */
@@ -399,6 +401,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     }
     memcpy(s->d, d, (size_t)nx * sizeof(double));
     s->p[nx] = rho;
+    s->still_retried = 0;       /* a new setpoint: standing still is judged afresh */
     nh_update_chart_jac(s);
     return NH_OK;
 }
@@ -522,6 +525,9 @@ static double nh_rollout(nh_solver *s, const double *src, double *dst)
     return isfinite(J) ? J : INFINITY;
 }
 
+#ifndef NH_STILL_VARIANT0
+#define NH_STILL_VARIANT0 0
+#endif
 static int nh_plan_is_zero(const nh_solver *s)
 {
     int k, j;
@@ -625,7 +631,7 @@ static void nh_zero_result(nh_solver *s, double *u, nh_result *res, int status)
 
 static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
-    int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0;
+    int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
     double obj = 0.0, value, l0, rho, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
@@ -679,20 +685,33 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
      * a perturbed non-zero start and keep the better of the two (not after a timeout:
-     * the deadline has passed). */
-    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && nh_plan_is_zero(s)) {
-        int st1 = status;
-        double v1 = value;
-        nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
-        nh_cold_guess(s, 1, l0 / s->m.H);
-        status = nhb_run(s, 0, &obj);
-        iters += s->iters;
-        value = obj;
-        if (!(status <= NH_ACCEPTABLE && (st1 > NH_ACCEPTABLE || value < v1))) {
-            nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 0);
-            status = st1;
-            value = v1;
+     * the deadline has passed).  The same for a converged plan that is not exactly zero
+     * but worth no more than standing still (value >= (1 - NH_STILL_REL) l0/scale): a warm
+     * start can settle there, far from the setpoint, while a cold start parks (two
+     * trailers from folded trailer angles, bench/findings.md); once such a retry finds
+     * nothing better (Lemma 1: the quadratic cost stands still near the setpoint), the
+     * next ones wait until a solve moves again. */
+    zplan = nh_plan_is_zero(s);
+    still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * (l0 / s->scale);
+    if (!still) s->still_retried = 0;
+    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (zplan || (still && !s->still_retried))) {
+        int v, v0 = zplan ? 1 : NH_STILL_VARIANT0;
+        for (v = v0; v <= 1 && !s->timed_out; ++v) {
+            int st1 = status;
+            double v1 = value;
+            nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
+            nh_cold_guess(s, v, l0 / s->m.H);
+            status = nhb_run(s, 0, &obj);
+            iters += s->iters;
+            value = obj;
+            if (!(status <= NH_ACCEPTABLE && (st1 > NH_ACCEPTABLE || value < v1))) {
+                nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 0);
+                status = st1;
+                value = v1;
+            }
+            if (value < (1.0 - NH_STILL_REL) * (l0 / s->scale)) break;
         }
+        s->still_retried = still && !(value < (1.0 - NH_STILL_REL) * (l0 / s->scale));
     }
 
     res->iterations = iters;
@@ -764,7 +783,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     return status;
 }
 
-static void nh_reset(nh_solver *s) { s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; }
+static void nh_reset(nh_solver *s)
+{
+    s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; s->still_retried = 0;
+}
 
 /* The first-solve budget: a cold solve from x0 with max_time = budget_s (and a generous
  * iteration cap) before the control loop starts.  Its plan (or, if the budget runs out,
@@ -798,6 +820,7 @@ static int nh_set_weights(nh_solver *s, const double *q, const double *r)
         if (!(isfinite(r[i]) && r[i] > 0.0)) return 0;
     memcpy(s->weights, q, (size_t)nx * sizeof(double));
     memcpy(s->weights + nx, r, (size_t)nu * sizeof(double));
+    s->still_retried = 0;       /* new weights: standing still is judged afresh */
     return 1;
 }
 
