@@ -525,9 +525,6 @@ static double nh_rollout(nh_solver *s, const double *src, double *dst)
     return isfinite(J) ? J : INFINITY;
 }
 
-#ifndef NH_STILL_VARIANT0
-#define NH_STILL_VARIANT0 0
-#endif
 static int nh_plan_is_zero(const nh_solver *s)
 {
     int k, j;
@@ -695,7 +692,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * (l0 / s->scale);
     if (!still) s->still_retried = 0;
     if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (zplan || (still && !s->still_retried))) {
-        int v, v0 = zplan ? 1 : NH_STILL_VARIANT0;
+        int v, v0 = zplan ? 1 : 0;   /* cold guess variants: 0 is the first solve's */
         for (v = v0; v <= 1 && !s->timed_out; ++v) {
             int st1 = status;
             double v1 = value;

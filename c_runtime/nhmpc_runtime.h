@@ -83,8 +83,8 @@ enum {
 #define NH_ZERO_PLAN 1e-8      /* |u_hat| below which a plan counts as standing still */
 #ifndef NH_STILL_REL
 #define NH_STILL_REL 1e-3      /* a converged plan whose value is within this fraction of
-                                * standing still's is a stand-still KKT point: retried once from
-                                * the perturbed cold start (bench/findings.md) */
+                                * standing still's is a stand-still KKT point: solved again from
+                                * the cold guesses 0 and 1, the better kept (bench/findings.md) */
 #endif
 #define NH_MAX_ABS_STATE 1e6
 #define NH_REGULAR_TOL 1e-6
