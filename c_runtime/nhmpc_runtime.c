@@ -629,7 +629,7 @@ static void nh_zero_result(nh_solver *s, double *u, nh_result *res, int status)
 static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
     int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
-    double obj = 0.0, value, l0, rho, *zero = s->tmp2;
+    double obj = 0.0, value, l0, rho, jstill, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
     s->t_start = nh_now();
@@ -688,8 +688,9 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
      * trailers from folded trailer angles, bench/findings.md); once such a retry finds
      * nothing better (Lemma 1: the quadratic cost stands still near the setpoint), the
      * next ones wait until a solve moves again. */
+    jstill = l0 / s->scale;                      /* standing still, scaled */
     zplan = nh_plan_is_zero(s);
-    still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * (l0 / s->scale);
+    still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * jstill;
     if (!still) s->still_retried = 0;
     if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (zplan || (still && !s->still_retried))) {
         int v, v0 = zplan ? 1 : 0;   /* cold guess variants: 0 is the first solve's */
@@ -706,9 +707,9 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
                 status = st1;
                 value = v1;
             }
-            if (value < (1.0 - NH_STILL_REL) * (l0 / s->scale)) break;
+            if (value < (1.0 - NH_STILL_REL) * jstill) break;
         }
-        s->still_retried = still && !(value < (1.0 - NH_STILL_REL) * (l0 / s->scale));
+        s->still_retried = still && !(value < (1.0 - NH_STILL_REL) * jstill);
     }
 
     res->iterations = iters;
@@ -726,7 +727,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
          * even when standing still was cheaper: a solve cut by the deadline or the iteration
          * cap is never thrown away, and the applied cost never exceeds the shifted plan's. */
         int k, finite = 1, use_a;
-        double ja = INFINITY, jb, jstill = l0 / s->scale;   /* standing still, scaled */
+        double ja = INFINITY, jb;
         had_prev = had_prev && s->plan_valid;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
         if (finite) ja = nh_rollout(s, s->w, s->bw);
