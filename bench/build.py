@@ -10,9 +10,9 @@ import textwrap
 import time
 from pathlib import Path
 
-from nhmpc_codegen.codegen import generate
-from nhmpc_codegen.design import derive
-from nhmpc_codegen.spec import load_spec
+from nhmpc_codegen.emit.codegen import generate
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.derive.spec import load_spec
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -75,7 +75,7 @@ def peak_rss_demo(outdir: Path, name: str, x0, steps: int) -> dict:
 
 _PY_LOOP = textwrap.dedent("""
     import sys, numpy as np
-    from nhmpc_codegen.controller import Controller
+    from nhmpc_codegen.run.controller import Controller
     def hwm():
         for line in open('/proc/self/status'):
             if line.startswith('VmHWM:'):
@@ -106,9 +106,9 @@ def peak_rss_python(outdir: Path, x0, steps: int) -> dict:
 _PIPE = textwrap.dedent("""
     import sys, time, json, dataclasses
     t0 = time.perf_counter()
-    from nhmpc_codegen.codegen import generate
-    from nhmpc_codegen.design import derive
-    from nhmpc_codegen.spec import load_spec
+    from nhmpc_codegen.emit.codegen import generate
+    from nhmpc_codegen.derive.design import derive
+    from nhmpc_codegen.derive.spec import load_spec
     t1 = time.perf_counter()
     spec = load_spec(sys.argv[1])
     spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=%r))

@@ -13,7 +13,7 @@ rule, the floating-point resolution guard, state bounds.
 """
 from __future__ import annotations
 
-from nhmpc_codegen.ocp import stage_functions
+from nhmpc_codegen.emit.ocp import stage_functions
 
 from .fatrop_anchor import FatropAnchor
 

@@ -17,7 +17,7 @@ import time
 
 import numpy as np
 
-from nhmpc_codegen.controller import Controller
+from nhmpc_codegen.run.controller import Controller
 
 from .build import MAX_TIME
 from .casadi_ref import CasadiReference

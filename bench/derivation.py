@@ -5,8 +5,8 @@ import statistics
 import time
 from pathlib import Path
 
-from nhmpc_codegen.design import derive
-from nhmpc_codegen.spec import load_spec
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.derive.spec import load_spec
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 VEHICLES = ("unicycle", "kinematic_car", "one_trailer", "two_trailers")

@@ -2,7 +2,7 @@
 
 The same NLP as the generated controller (issue 10's dilation-scaled privileged
 coordinates), built from the same CasADi stage functions (``<name>_F``, ``<name>_l`` and
-``<name>_chart`` of ``nhmpc_codegen.ocp.stage_functions``) and solved with
+``<name>_chart`` of ``nhmpc_codegen.emit.ocp.stage_functions``) and solved with
 ``nlpsol('fatrop')`` (structure detection ``auto``):
 
 * variables  w = [z_hat_0, u_hat_0, z_hat_1, ..., u_hat_{H-1}, z_hat_H]  (FATROP's stage order)
@@ -32,7 +32,7 @@ import time
 import casadi as ca
 import numpy as np
 
-from nhmpc_codegen.ocp import parameter_size, parameters
+from nhmpc_codegen.emit.ocp import parameter_size, parameters
 
 
 class FatropAnchor:

@@ -70,10 +70,10 @@ _CHILD = textwrap.dedent(r'''
     from pathlib import Path
     import numpy as np
     import nhmpc_codegen
-    from nhmpc_codegen.codegen import generate
-    from nhmpc_codegen.controller import Controller
-    from nhmpc_codegen.design import derive
-    from nhmpc_codegen.spec import load_spec
+    from nhmpc_codegen.emit.codegen import generate
+    from nhmpc_codegen.run.controller import Controller
+    from nhmpc_codegen.derive.design import derive
+    from nhmpc_codegen.derive.spec import load_spec
 
     jobs = json.loads(sys.argv[1]); workdir = Path(sys.argv[2]); MAX_TIME = float(sys.argv[3])
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
@@ -115,7 +115,7 @@ _CHILD = textwrap.dedent(r'''
         if job.get("anchor"):      # bench/fatrop_anchor.py over this tree's stage functions
             sys.path.insert(0, job["anchor"])
             from fatrop_anchor import FatropAnchor
-            from nhmpc_codegen.ocp import stage_functions
+            from nhmpc_codegen.emit.ocp import stage_functions
             spec = load_spec(job["spec"])
             anchor = FatropAnchor(spec, derive(spec).cost, stage_functions)
         rec = {b: {"ms": [], "it": [], "st": [], "u": []} for b in list(outs) + (["fatrop"] if anchor else [])}

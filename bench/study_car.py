@@ -18,13 +18,13 @@ from pathlib import Path
 
 import numpy as np
 
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.design import derive
-from nhmpc_codegen.codegen import generate
-from nhmpc_codegen.engine import ControllerPackage, Engine
-from nhmpc_codegen.sim import simulate, stalled
-from nhmpc_codegen.spec import CostSpec, load_spec
-from nhmpc_codegen.study import NO_DEADLINE, StudyConfig, run_study, save_map
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.emit.codegen import generate
+from nhmpc_codegen.study.engine import ControllerPackage, Engine
+from nhmpc_codegen.run.sim import simulate, stalled
+from nhmpc_codegen.derive.spec import CostSpec, load_spec
+from nhmpc_codegen.study.studies import NO_DEADLINE, StudyConfig, run_study, save_map
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "out" / "bench" / "study"

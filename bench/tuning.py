@@ -16,10 +16,10 @@ sys.path.insert(0, str(ROOT / "tests"))
 def main() -> int:
     from test_tuning import CASES
 
-    from nhmpc_codegen.design import derive
-    from nhmpc_codegen.engine import Engine
-    from nhmpc_codegen.spec import load_spec, prior_weights
-    from nhmpc_codegen.tune import tune_weights
+    from nhmpc_codegen.derive.design import derive
+    from nhmpc_codegen.study.engine import Engine
+    from nhmpc_codegen.derive.spec import load_spec, prior_weights
+    from nhmpc_codegen.study.tuning import tune_weights
 
     rows = []
     with Engine(progress=False) as eng:

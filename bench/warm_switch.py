@@ -34,9 +34,9 @@ SCENARIOS = {
 
 
 def build(name: str, backend: str, builddir: Path, cflags: str = "") -> Path:
-    from nhmpc_codegen.codegen import RUNTIME_FILES, generate
-    from nhmpc_codegen.design import derive
-    from nhmpc_codegen.spec import load_spec
+    from nhmpc_codegen.emit.codegen import RUNTIME_FILES, generate
+    from nhmpc_codegen.derive.design import derive
+    from nhmpc_codegen.derive.spec import load_spec
     out = builddir / f"{name}_{backend}"
     if not (out / "Makefile").exists():
         spec = load_spec(ROOT / "examples" / f"{name}.yaml")
@@ -55,8 +55,8 @@ def build(name: str, backend: str, builddir: Path, cflags: str = "") -> Path:
 
 
 def run(out: Path, x0, duration: float) -> dict:
-    from nhmpc_codegen.controller import Controller
-    from nhmpc_codegen.sim import simulate
+    from nhmpc_codegen.run.controller import Controller
+    from nhmpc_codegen.run.sim import simulate
     with Controller(out, max_time=10.0) as c:
         res = simulate(c, x0, duration)
         sp = np.asarray(c.setpoint)

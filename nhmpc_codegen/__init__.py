@@ -1,21 +1,22 @@
 """nhmpc-codegen: tailored-cost MPC for driftless non-holonomic vehicles.
 
-Pipeline (one module per stage): spec -> lie_algebra -> privileged -> nilpotent ->
-cost (+ witness) -> ocp -> codegen; the compiled controller is driven from Python
-through :class:`Controller` (cffi) and :mod:`nhmpc_codegen.sim`.
+Layers, each importing only those below it (the command line, ``cli``, on top):
+
+    derive/  spec -> lie_algebra -> privileged -> nilpotent -> cost (+ witness, domain,
+             scaling); design.derive chains them
+    emit/    ocp -> codegen (+ interface), report (design.json, report.md), outdir
+    run/     controller (the compiled controller through cffi), sim, plots
+    study/   engine (Dask), studies (nhmpc-study), tuning (weights the spec omits)
 """
 
-__all__ = ["Controller", "derive", "load_spec"]
+__all__ = ["Controller", "load_spec"]
 
 
 def __getattr__(name):  # lazy: importing the package must not pull in casadi or cffi
     if name == "Controller":
-        from .controller import Controller
+        from .run.controller import Controller
         return Controller
-    if name == "derive":
-        from .design import derive
-        return derive
     if name == "load_spec":
-        from .spec import load_spec
+        from .derive.spec import load_spec
         return load_spec
     raise AttributeError(name)

@@ -3,13 +3,12 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
-from .spec import SpecError, load_spec
+from .derive.expressions import SpecError
+from .derive.spec import load_spec
+from .emit.outdir import write_outdir
 
 EXIT_SPEC_ERROR = 2
 EXIT_INTERNAL = 3
@@ -20,38 +19,18 @@ def _fail(message: str, code: int) -> int:
     return code
 
 
-def write_outdir(outdir: Path, write) -> None:
-    """Run ``write(tmpdir)`` and move the result to ``outdir`` only if it succeeds
-    (no partial output; an existing ``outdir`` stays untouched on failure)."""
-    outdir = outdir.resolve()
-    outdir.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{outdir.name}.tmp-", dir=outdir.parent))
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o755)
-        old = None
-        if outdir.exists():
-            old = outdir.with_name(f".{outdir.name}.old-{os.getpid()}")
-            os.rename(outdir, old)
-        os.rename(tmp, outdir)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
-    except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
-        raise
-
-
 def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
                     tune_budget: float = 120.0, log=None) -> None:
     """Derivation (and code generation) of one vehicle into ``outdir``; raises SpecError.
-    Weights the spec omits are tuned first (tune.py, at most ``tune_budget`` s, cached)."""
-    from .design import derive, design_json, report_markdown, with_tuned_weights
+    Weights the spec omits are tuned first (study/tuning.py, at most ``tune_budget`` s, cached)."""
+    from .derive.design import derive, with_tuned_weights
+    from .emit.report import design_json, report_markdown
 
     spec = load_spec(spec_path)
     design = derive(spec)
     if spec.cost.auto_weights and spec.cost.type == "tailored" and not derive_only \
             and tune_budget > 0:
-        from .tune import tune_weights
+        from .study.tuning import tune_weights
         if log:
             log(f"cost weights omitted: tuning them (at most {tune_budget:g} s; cached by spec hash)")
         tuning = tune_weights(spec, design.cost, budget=tune_budget)
@@ -70,7 +49,7 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
         (tmp / "design.json").write_text(design_json(design), encoding="utf-8")
         (tmp / "report.md").write_text(report_markdown(design), encoding="utf-8")
         if not derive_only:
-            from .codegen import generate
+            from .emit.codegen import generate
             generate(spec, design.cost, tmp)
 
     write_outdir(outdir, write)
@@ -80,7 +59,7 @@ def schema_text() -> str:
     """The JSON Schema of a vehicle YAML, as shipped in nhmpc_codegen/vehicle.schema.json."""
     import json
 
-    from .spec_model import json_schema
+    from .derive.spec_model import json_schema
     return json.dumps(json_schema(), indent=2) + "\n"
 
 
@@ -122,12 +101,12 @@ def gen_main(argv=None) -> int:
 
 
 def sim_main(argv=None) -> int:
-    from .sim import main
+    from .run.sim import main
     return main(argv)
 
 
 def study_main(argv=None) -> int:
-    from .study import main
+    from .study.studies import main
     return main(argv)
 
 

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from nhmpc_codegen.controller import Controller
+from nhmpc_codegen.run.controller import Controller
 
 from test_closed_loop import MAX_TIME, backend, built, design_cost, make_spec  # noqa: F401
 

@@ -12,9 +12,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nhmpc_codegen.codegen import generate
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.design import derive
+from nhmpc_codegen.emit.codegen import generate
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.derive.design import derive
 
 from test_closed_loop import MAX_TIME, make_spec
 

@@ -26,7 +26,7 @@ import numpy as np
 import pytest
 
 from nhmpc_codegen.cli import generate_outdir
-from nhmpc_codegen.controller import Controller
+from nhmpc_codegen.run.controller import Controller
 
 from test_reliability import ipopt_link_flags
 

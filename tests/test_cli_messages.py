@@ -10,9 +10,9 @@ from pathlib import Path
 import pytest
 import yaml
 
-from nhmpc_codegen.codegen import generate
-from nhmpc_codegen.design import derive
-from nhmpc_codegen.spec import SpecError, load_spec, parse_spec
+from nhmpc_codegen.emit.codegen import generate
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.derive.spec import SpecError, load_spec, parse_spec
 
 from test_closed_loop import build
 
@@ -31,7 +31,7 @@ def unicycle_rt(tmp_path_factory):
 
 
 def sim(*args):
-    return subprocess.run([sys.executable, "-m", "nhmpc_codegen.sim", *map(str, args)],
+    return subprocess.run([sys.executable, "-m", "nhmpc_codegen.run.sim", *map(str, args)],
                           capture_output=True, text=True, timeout=300)
 
 
@@ -95,8 +95,8 @@ def test_sim_plant_is_the_library_plant(unicycle_rt):
     the C demo's plant): its substeps compose to exactly one call over the whole interval."""
     import numpy as np
 
-    from nhmpc_codegen.controller import Controller
-    from nhmpc_codegen.sim import simulate
+    from nhmpc_codegen.run.controller import Controller
+    from nhmpc_codegen.run.sim import simulate
     built, _ = unicycle_rt
     with Controller(built, max_time=10.0) as c:
         c.set_setpoint([0.5, 0.3, np.pi / 4])

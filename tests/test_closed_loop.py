@@ -1,6 +1,6 @@
 """Closed-loop acceptance of the generated controllers (through cffi on lib<name>.so).
 
-Costs come from the real symbolic pipeline (nhmpc_codegen.design.derive); the
+Costs come from the real symbolic pipeline (nhmpc_codegen.derive.design.derive); the
 acceptance numbers are the paper's (Sec. 5) as tabulated in the code-generation
 issue.  No wall-clock assertions: max_time is set generously so machine load cannot
 change results.
@@ -16,12 +16,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nhmpc_codegen.codegen import generate
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.cost import StageCost
-from nhmpc_codegen.design import derive
-from nhmpc_codegen.sim import simulate
-from nhmpc_codegen.spec import CostSpec, load_spec
+from nhmpc_codegen.emit.codegen import generate
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.derive.cost import StageCost
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.run.sim import simulate
+from nhmpc_codegen.derive.spec import CostSpec, load_spec
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 MAX_TIME = 10.0  # s per solve: generous, results must not depend on machine load

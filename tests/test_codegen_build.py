@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from nhmpc_codegen.codegen import generate
-from nhmpc_codegen.controller import Controller
+from nhmpc_codegen.emit.codegen import generate
+from nhmpc_codegen.run.controller import Controller
 
 from test_closed_loop import MAX_TIME, build, design_cost, make_spec
 

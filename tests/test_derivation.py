@@ -12,8 +12,9 @@ import pytest
 import sympy as sp
 import yaml
 
-from nhmpc_codegen.design import derive, design_dict
-from nhmpc_codegen.spec import load_spec, spec_from_dict
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.emit.report import design_dict
+from nhmpc_codegen.derive.spec import load_spec, spec_from_dict
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 
@@ -161,7 +162,7 @@ def test_explicit_degree_scales_exponents_and_too_small_degree_is_refused():
     spec = example("kinematic_car", cost={"degree": 24})
     des = derive(spec)
     assert [int(e) for e in des.cost.state_exponents] == [24, 24, 12, 8]
-    from nhmpc_codegen.spec import SpecError
+    from nhmpc_codegen.derive.spec import SpecError
     with pytest.raises(SpecError, match=r"cost\.degree"):
         derive(example("kinematic_car", cost={"degree": 4}))
 

@@ -15,8 +15,8 @@ from pathlib import Path
 import cffi
 import pytest
 
-from nhmpc_codegen import interface
-from nhmpc_codegen.controller import Controller
+from nhmpc_codegen.emit import interface
+from nhmpc_codegen.run.controller import Controller
 
 from test_closed_loop import backend, built  # noqa: F401
 

@@ -13,8 +13,8 @@ import time
 import numpy as np
 import pytest
 
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.sim import simulate
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.run.sim import simulate
 
 from test_closed_loop import backend, built  # noqa: F401
 

@@ -5,10 +5,10 @@ import matplotlib.image as mpimg
 import numpy as np
 import pytest
 
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.plots import figure, save_figure
-from nhmpc_codegen.sim import main as sim_main
-from nhmpc_codegen.sim import plot_run
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.run.plots import figure, save_figure
+from nhmpc_codegen.run.sim import main as sim_main
+from nhmpc_codegen.run.sim import plot_run
 
 from test_closed_loop import built, run  # noqa: F401  (session fixture and cached closed loops)
 

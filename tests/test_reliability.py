@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from nhmpc_codegen.controller import Controller
+from nhmpc_codegen.run.controller import Controller
 
 from test_closed_loop import MAX_TIME, backend, build, built, design_cost, make_spec  # noqa: F401
 

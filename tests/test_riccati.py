@@ -105,9 +105,9 @@ EXAMPLES = ROOT / "examples"
 def _build_vehicle(name: str, outdir: Path, with_ipopt: bool) -> Path:
     """generate the controller (real pipeline), optionally `make` it (Ipopt backend), and
     compile tests/c/riccati_car.c against its CasADi stage functions."""
-    from nhmpc_codegen.codegen import generate
-    from nhmpc_codegen.design import derive
-    from nhmpc_codegen.spec import load_spec
+    from nhmpc_codegen.emit.codegen import generate
+    from nhmpc_codegen.derive.design import derive
+    from nhmpc_codegen.derive.spec import load_spec
 
     spec = load_spec(EXAMPLES / f"{name}.yaml")
     spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=10.0,
@@ -173,7 +173,7 @@ def two_trailers(tmp_path_factory):
 def ipopt_solve(outdir: Path, states, sequence=False):
     """the Ipopt-backed controller: a fresh (cold) controller per state, or one controller
     over the sequence (its own shifted warm start)"""
-    from nhmpc_codegen.controller import Controller
+    from nhmpc_codegen.run.controller import Controller
     out, c = [], None
     try:
         for x in states:

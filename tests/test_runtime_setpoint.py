@@ -9,10 +9,10 @@ import pytest
 import sympy as sp
 import yaml
 
-from nhmpc_codegen.design import derive
-from nhmpc_codegen.lie_algebra import lie_algebra_at_setpoint
-from nhmpc_codegen.privileged import privileged_coordinates
-from nhmpc_codegen.spec import spec_from_dict
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.derive.lie_algebra import lie_algebra_at_setpoint
+from nhmpc_codegen.derive.privileged import privileged_coordinates
+from nhmpc_codegen.derive.spec import spec_from_dict
 
 from test_derivation import independent_order
 
@@ -117,8 +117,8 @@ def runtime_controllers(tmp_path_factory):
 
 
 def drive_through(outdir, x0, setpoints, duration=15.0):
-    from nhmpc_codegen.controller import Controller
-    from nhmpc_codegen.sim import simulate
+    from nhmpc_codegen.run.controller import Controller
+    from nhmpc_codegen.run.sim import simulate
     finals = []
     with Controller(outdir, max_time=10.0) as c:
         x = x0
@@ -149,7 +149,7 @@ def test_car_reaches_three_setpoints_including_steered_one(runtime_controllers):
 
 
 def test_invalid_setpoints_are_refused(runtime_controllers, tmp_path):
-    from nhmpc_codegen.controller import Controller
+    from nhmpc_codegen.run.controller import Controller
     with Controller(runtime_controllers["kinematic_car"]) as c:
         for bad in ([math.nan, 0, 0, 0], [0, math.inf, 0, 0], [2e6, 0, 0, 0]):
             with pytest.raises(ValueError, match="rejected"):

@@ -22,10 +22,10 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.design import derive
-from nhmpc_codegen.ocp import parameters, stage_functions
-from nhmpc_codegen.spec import load_spec
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.emit.ocp import parameters, stage_functions
+from nhmpc_codegen.derive.spec import load_spec
 
 from test_closed_loop import MAX_TIME, backend, build, built, make_spec, design_cost  # noqa: F401
 from test_runtime_setpoint import runtime_controllers, spec_with  # noqa: F401
@@ -136,7 +136,7 @@ def test_chart_inverse_is_exact_symbolically():
     where Bellaiche's second step changes the coordinates."""
     data = dict(__import__("yaml").safe_load((ROOT / "examples" / "kinematic_car.yaml").read_text()))
     data["setpoint"] = [0, 0, 0, 0.3]
-    from nhmpc_codegen.spec import spec_from_dict
+    from nhmpc_codegen.derive.spec import spec_from_dict
     ch = derive(spec_from_dict(data)).cost.chart
     assert ch.z_of_y != tuple(ch.y_symbols)         # step 2 is not the identity here
     for zj, back in zip(ch.z_symbols, ch.z_of_y):

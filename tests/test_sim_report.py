@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.sim import main, simulate, stalled, summary
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.run.sim import main, simulate, stalled, summary
 
 from test_closed_loop import backend, built  # noqa: F401
 

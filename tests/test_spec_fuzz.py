@@ -10,7 +10,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from nhmpc_codegen.cli import gen_main
-from nhmpc_codegen.spec import SpecError, parse_expression, parse_spec, spec_from_dict
+from nhmpc_codegen.derive.spec import SpecError, parse_expression, parse_spec, spec_from_dict
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 CAR = yaml.safe_load((EXAMPLES / "kinematic_car.yaml").read_text())

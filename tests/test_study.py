@@ -284,9 +284,9 @@ def test_weights_on_a_controller_without_them(car, tmp_path):
 
 
 def test_controller_package_and_task_errors(car, tmp_path):
-    from nhmpc_codegen.controller import NotBuiltError
-    from nhmpc_codegen.engine import ControllerPackage, Engine, TaskError
-    from nhmpc_codegen.study import run_sample
+    from nhmpc_codegen.run.controller import NotBuiltError
+    from nhmpc_codegen.study.engine import ControllerPackage, Engine, TaskError
+    from nhmpc_codegen.study.studies import run_sample
 
     pkg = ControllerPackage.from_outdir(car)
     assert [f for f, _ in pkg.files] == ["libkinematic_car.so", "controller.json"]

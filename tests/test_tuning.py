@@ -1,4 +1,4 @@
-"""Weights that converge by default (tune.py): specs that omit cost.state_weights /
+"""Weights that converge by default (study/tuning.py): specs that omit cost.state_weights /
 input_weights get them from nhmpc-gen's tuner, and the closed loops converge.
 
 Real everything: the nhmpc-gen CLI tunes on a Dask LocalCluster with the compiled riccati
@@ -20,8 +20,8 @@ import numpy as np
 import pytest
 import yaml
 
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.sim import simulate
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.run.sim import simulate
 
 ROOT = Path(__file__).resolve().parent.parent
 UNTUNED = ROOT / "tests" / "fixtures" / "untuned"

@@ -8,9 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from nhmpc_codegen.controller import Controller
-from nhmpc_codegen.design import derive
-from nhmpc_codegen.sim import simulate
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.derive.design import derive
+from nhmpc_codegen.run.sim import simulate
 from test_closed_loop import MAX_TIME, build, make_spec
 
 Q_B, R_B = (1e-4, 1.0, 0.5, 2.0), (1e-8, 3e-9)

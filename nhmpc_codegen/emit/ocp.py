@@ -34,7 +34,7 @@ from typing import Mapping
 import casadi as ca
 import sympy as sp
 
-from .cost import power_term
+from ..derive.cost import power_term
 
 # ----------------------------------------------------------------------------- translators
 _CA_FUNCS = {sp.sin: ca.sin, sp.cos: ca.cos, sp.tan: ca.tan, sp.sinh: ca.sinh,
@@ -110,7 +110,7 @@ def parameters(d, rho, cost) -> list:
 
 def stage_functions(spec, cost) -> list:
     """The CasADi stage functions (see module docstring), all named ``<name>_*``."""
-    from .domain import vehicle_domain
+    from ..derive.domain import vehicle_domain
 
     nx, nu, name = spec.n_x, spec.n_u, spec.name
     chart = cost.chart

@@ -21,12 +21,12 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr
 from pydantic_core import PydanticCustomError
 from typing_extensions import Annotated
 
+from .expressions import (C_KEYWORDS, CONSTANTS, FUNCTIONS, NAME_RE, SYMPY_RESERVED, SpecError,
+                          _comma_split_hint, _float, _identifier, _number, _typename,
+                          parse_expression)
+from .expressions import _names as _name_list
+
 SCHEMA_ID = "urn:nhmpc-codegen:vehicle-spec"
-
-
-def _typename(value: Any) -> str:
-    from .spec import _typename as typename
-    return typename(value)
 
 
 def _fail(kind: str, message: str):
@@ -39,7 +39,6 @@ class _AnyName(dict):
     constant is accepted here (spec.py's semantic pass resolves the names)."""
 
     def __contains__(self, name):
-        from .spec import CONSTANTS, FUNCTIONS
         return name not in FUNCTIONS and name not in CONSTANTS
 
     def __getitem__(self, name):
@@ -49,7 +48,6 @@ class _AnyName(dict):
 
 def _expression(value: Any) -> Any:
     """A number or an expression string within spec.parse_expression's whitelist."""
-    from .spec import SpecError, parse_expression
     try:
         parse_expression(value, _AnyName(), "")
     except SpecError as exc:
@@ -74,7 +72,6 @@ Pair = Annotated[List[Expr], Field(min_length=2, max_length=2)]
 
 
 def _name(value: Any) -> Any:
-    from .spec import C_KEYWORDS, NAME_RE
     import keyword
     if not isinstance(value, str) or not NAME_RE.match(value) or len(value) > 48:
         _fail("name", f"{value!r} must match [a-z][a-z0-9_]* (at most 48 characters)")
@@ -84,12 +81,10 @@ def _name(value: Any) -> Any:
 
 
 def _names(value: Any) -> Any:
-    from .spec import _names as names
-    return list(names(value, "")) if isinstance(value, list) else value
+    return list(_name_list(value, "")) if isinstance(value, list) else value
 
 
 def _degree(value: Any) -> Any:
-    from .spec import _float
     if isinstance(value, str):
         if value != "minimal":
             _fail("degree", f"must be 'minimal' or a number > 0, got {value!r}")
@@ -99,15 +94,12 @@ def _degree(value: Any) -> Any:
 
 
 def _parameter(value: Any) -> Any:
-    from .spec import _number
     _number(value, "")                   # exact numbers only, |n| <= 1e15, finite
     return value
 
 
 def _reserved() -> tuple:
     import keyword
-
-    from .spec import C_KEYWORDS, CONSTANTS, FUNCTIONS, SYMPY_RESERVED
     c_keywords = sorted(set(C_KEYWORDS) | set(keyword.kwlist))
     names = sorted(set(c_keywords) | set(FUNCTIONS) | set(CONSTANTS) | set(SYMPY_RESERVED))
     return c_keywords, names
@@ -128,7 +120,6 @@ def _weights_check(value: Any, info: ValidationInfo) -> Any:
     names = (info.context or {}).get(key)
     if value is None or value == "auto" or names is None:
         return value
-    from .spec import SpecError
     n = len(names)
     if not isinstance(value, list):
         raise SpecError("", f"expected 'auto' or a list of {n} numbers, got {_typename(value)}")
@@ -228,8 +219,7 @@ class SpecDocument(_Strict):
         states = info.data.get("states")
         if states is None or not isinstance(value, list):
             return value
-        from .spec import SpecError, _names
-        inputs = _names(value, "")
+        inputs = _name_list(value, "")
         clash = set(states) & set(inputs)
         if clash:
             raise SpecError("", f"name '{sorted(clash)[0]}' is also a state")
@@ -243,7 +233,6 @@ class SpecDocument(_Strict):
     def _parameter_names(cls, value, info: ValidationInfo):
         if not isinstance(value, dict):
             return value
-        from .spec import SpecError, _identifier, _number
         taken = set(info.data.get("states") or ()) | set(info.data.get("inputs") or ())
         for k, v in value.items():
             _identifier(k, f".{k}")
@@ -258,7 +247,6 @@ class SpecDocument(_Strict):
         inputs = info.data.get("inputs")
         if inputs is None or not isinstance(value, dict):
             return value
-        from .spec import SpecError, _comma_split_hint
         missing = ("missing vector field for this input" if info.field_name == "vector_fields"
                    else "missing bounds for this input")
         for key in value:
@@ -287,7 +275,6 @@ class SpecDocument(_Strict):
     def _setpoint(cls, value, info: ValidationInfo):
         if value is None or value == "runtime":
             return value
-        from .spec import SpecError, _comma_split_hint
         states = info.data.get("states")
         n = "n" if states is None else len(states)
         if not isinstance(value, list):
@@ -308,7 +295,6 @@ class SpecDocument(_Strict):
         states = info.data.get("states")
         if states is None or not isinstance(value, dict):
             return value
-        from .spec import SpecError
         for key, b in value.items():
             label = key if isinstance(key, str) and _IDENT.match(key) else repr(key)
             if key not in states:
@@ -318,15 +304,18 @@ class SpecDocument(_Strict):
         return value
 
     @model_validator(mode="after")
-    def _semantics(self):
-        """The cross-field checks; builds the VehicleSpec (raises SpecError)."""
-        from .spec import vehicle_from_document
-        self._vehicle = vehicle_from_document(self)
+    def _semantics(self, info: ValidationInfo):
+        """The cross-field checks: the validation context's ``semantics`` (spec.py's
+        vehicle_from_document, handed in so that this module needs nothing above it) builds
+        the VehicleSpec and raises SpecError."""
+        semantics = (info.context or {}).get("semantics")
+        self._vehicle = semantics(self) if semantics is not None else None
         return self
 
     @property
     def vehicle(self):
-        """The validated :class:`nhmpc_codegen.spec.VehicleSpec`."""
+        """The validated :class:`nhmpc_codegen.derive.spec.VehicleSpec` (None when validated
+        without spec.py's semantics in the context)."""
         return self._vehicle
 
 
@@ -461,7 +450,6 @@ def _message(err: dict, loc: tuple, data: dict) -> tuple:
 
 def check_field_names(data, loc=()) -> None:
     """pydantic ignores non-string keys of a model's mapping; spec.py always refused them."""
-    from .spec import SpecError
     if isinstance(data, dict) and (not loc or _model_at(loc) is not None):
         for key, value in data.items():
             if not isinstance(key, str):
@@ -486,7 +474,6 @@ def _without_union_tags(errors) -> list:
 
 def spec_error(exc: ValidationError, data: dict):
     """The one SpecError to report for ``exc`` (spec.py's paths and wording)."""
-    from .spec import SpecError
     errors = _without_union_tags(exc.errors(include_url=False))
     for err in errors:   # a semantic check's own SpecError (absolute path) wins as it is
         inner = (err.get("ctx") or {}).get("error")

@@ -12,7 +12,7 @@ def data_dir(kind: str) -> Path:
     installed = files("nhmpc_codegen").joinpath("_data", kind)
     if installed.is_dir():
         return Path(str(installed))
-    checkout = Path(__file__).resolve().parent.parent / kind
+    checkout = Path(__file__).resolve().parents[2] / kind
     if checkout.is_dir():
         return checkout
     raise FileNotFoundError(f"nhmpc_codegen: {kind}/ is neither package data nor in a checkout")

@@ -40,7 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .study import run_sample
+from .studies import run_sample
 
 TUNER_VERSION = 1
 TRIAL_SCALE = 1e-2          # rho_0 of the sphere samples (homogeneous regime)
@@ -123,7 +123,7 @@ class Chart:
     (``funcs``: ocp.stage_functions(spec, cost), e.g. what codegen.generate returned)."""
 
     def __init__(self, spec, cost, funcs):
-        from .ocp import parameters
+        from ..emit.ocp import parameters
         f = {g.name()[len(spec.name) + 1:]: g for g in funcs}
         self._chart, self._inv = f["chart"], f["chart_inv"]
         self.d = np.array(spec.setpoint_float, float)
@@ -327,7 +327,7 @@ def _store(path: Path, tuning: Tuning) -> None:
 def _build_trial_controller(spec, cost, outdir: Path) -> list:
     """The controller the trials run: the spec's OCP on the riccati backend (the same NLP as
     ipopt's, ~15x faster per step), built with make.  Returns its stage functions."""
-    from .codegen import generate
+    from ..emit.codegen import generate
     tspec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, backend="riccati"))
     funcs = generate(tspec, cost, outdir)
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}

@@ -17,7 +17,7 @@ import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .controller import Controller, NotBuiltError, read_metadata
+from ..run.controller import Controller, NotBuiltError, read_metadata
 
 
 class TaskError(RuntimeError):

@@ -14,7 +14,8 @@ from math import gcd
 
 import sympy as sp
 
-from .spec import SpecError, VehicleSpec
+from .expressions import SpecError
+from .spec import VehicleSpec
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .controller import Controller
-from .spec import SpecError, parse_expression
+from ..derive.expressions import SpecError, parse_expression
 
 
 def parse_vector(text: str, option: str) -> list:

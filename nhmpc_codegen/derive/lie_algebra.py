@@ -13,7 +13,8 @@ import numpy as np
 import sympy as sp
 
 from .exact import sample_points
-from .spec import SpecError, VehicleSpec
+from .expressions import SpecError
+from .spec import VehicleSpec
 
 RANK_TOL = 1e-9
 #: stop enumerating brackets beyond this many per level (safety net for large m)

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from . import interface as _interface
+from ..emit import interface as _interface
 
 # this package's tables (interface.py); a Controller uses the ones recorded in its own
 # OUTDIR/controller.json, i.e. those of the library it loads

@@ -1,80 +1,13 @@
-"""The whole derivation, spec -> Design, and its serialisations (design.json, report.md).
-
-    spec --lie_algebra--> LieAlgebraAtSetpoint --privileged--> PrivilegedCoordinates
-         --nilpotent--> NilpotentApproximation --cost--> StageCost (+ witness)
-"""
+"""A Design as output: design.json (the derivation's results as data) and report.md (the same
+in LaTeX, from templates/report.md.j2, to be held against the paper)."""
 from __future__ import annotations
 
-import dataclasses
 import json
-from dataclasses import dataclass
 
 import sympy as sp
 
-from .domain import Domain, check_setpoint_in_domain, vehicle_domain
-from .cost import StageCost, quadratic_cost, tailored_cost
-from .lie_algebra import LieAlgebraAtSetpoint, lie_algebra_at_setpoint
-from .nilpotent import NilpotentApproximation, nilpotent_approximation
-from .privileged import PrivilegedCoordinates, privileged_coordinates
-from .scaling import dilation_chart
-from .spec import VehicleSpec
-from .symmetry import detect_planar_symmetry, lift, reduced_setpoint
-from .witness import QuadraticWitnesses, quadratic_witnesses
-
-
-@dataclass(frozen=True)
-class Design:
-    spec: VehicleSpec
-    lie: LieAlgebraAtSetpoint
-    privileged: PrivilegedCoordinates
-    nilpotent: NilpotentApproximation
-    tailored: StageCost            # eq:MPC_cost (always derived, for the report)
-    cost: StageCost                # what the controller uses: tailored or quadratic (spec.cost.type)
-    witnesses: QuadraticWitnesses
-    domain: Domain                 # where G(x) is finite (domain.py)
-    tuning: object = None          # tune.Tuning when nhmpc-gen chose the weights
-
-
-def weights_source(design: Design) -> str:
-    """'spec' (explicit), 'tuned' (tune.py chose the omitted ones) or 'prior' (omitted, not
-    tuned: --derive-only or --tune-budget 0; spec.prior_weights)."""
-    if not design.spec.cost.auto_weights:
-        return "spec"
-    return "tuned" if design.tuning is not None else "prior"
-
-
-def with_tuned_weights(design: Design, tuning) -> Design:
-    """The design with the tuner's weights in the spec's cost and in both stage costs."""
-    q, r = tuple(tuning.state_weights), tuple(tuning.input_weights)
-    spec = dataclasses.replace(design.spec, cost=dataclasses.replace(
-        design.spec.cost, state_weights=q, input_weights=r))
-    tailored = dataclasses.replace(design.tailored, state_weights=q, input_weights=r)
-    cost = tailored if design.cost.type == "tailored" else design.cost
-    return dataclasses.replace(design, spec=spec, tailored=tailored, cost=cost, tuning=tuning)
-
-
-def derive(spec: VehicleSpec) -> Design:
-    domain = vehicle_domain(spec)
-    check_setpoint_in_domain(spec, domain)
-    sym = detect_planar_symmetry(spec) if spec.runtime_setpoint else None
-    if sym is not None:
-        # z(x; d) = z'(g_d^-1 x; g_d^-1 d): derive at the reduced setpoint, then lift (symmetry.py)
-        reduced = dataclasses.replace(spec, setpoint=reduced_setpoint(spec, sym))
-        lie = lie_algebra_at_setpoint(reduced)
-        pc = lift(privileged_coordinates(reduced, lie), sym, spec)
-    else:
-        lie = lie_algebra_at_setpoint(spec)
-        pc = privileged_coordinates(spec, lie)
-    # a run-time setpoint's approximation is reported at the nominal d (the origin); the
-    # cost only needs (r, s), i.e. the weights, which do not depend on d
-    na = nilpotent_approximation(spec, lie, pc.at(dict(zip(spec.setpoint, spec.nominal_setpoint)))
-                                 if spec.runtime_setpoint else pc)
-    chart = dilation_chart(pc, na, spec.setpoint_symbols)
-    tailored = tailored_cost(spec, pc.z, na.r, na.s, regularity=pc.frame_determinant, chart=chart)
-    cost = tailored if spec.cost.type == "tailored" else \
-        quadratic_cost(spec, chart=chart, regularity=pc.frame_determinant)
-    return Design(spec=spec, lie=lie, privileged=pc, nilpotent=na, tailored=tailored, cost=cost,
-                  witnesses=quadratic_witnesses(spec), domain=domain)
+from ..derive.design import Design, weights_source
+from ._resources import data_dir
 
 
 def _num(v):
@@ -177,7 +110,6 @@ def report_markdown(design: Design) -> str:
     """report.md: the derivation in LaTeX, to be held against the paper (Secs. 3-5)."""
     import jinja2
 
-    from ._resources import data_dir
     env = jinja2.Environment(
         loader=jinja2.FileSystemLoader(str(data_dir("templates"))), autoescape=False,
         undefined=jinja2.StrictUndefined, keep_trailing_newline=True, trim_blocks=True,

@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .controller import read_metadata
-from .sim import _Parser, parse_vector, simulate, stalled
-from .spec import SpecError
+from ..run.controller import read_metadata
+from ..run.sim import _Parser, parse_vector, simulate, stalled
+from ..derive.expressions import SpecError
 
 NO_DEADLINE = 1e9   # max_time (s) when --max-time is not given: never reached, so deterministic
 TIMING_COLUMNS = ("median_solve_ms", "max_solve_ms")
@@ -278,7 +278,7 @@ def main(argv=None) -> int:
     except (ValueError, SpecError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
-    from .cli import write_outdir
+    from ..emit.outdir import write_outdir
     from .engine import Engine
     from .engine import TaskError
     t0 = time.perf_counter()

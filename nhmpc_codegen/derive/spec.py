@@ -8,47 +8,18 @@ CLI can print ``error: <field path>: <what is wrong>`` and exit with code 2.
 """
 from __future__ import annotations
 
-import ast
-import keyword
 import math
-import re
-import warnings
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
 import sympy as sp
 import yaml
+from pydantic import ValidationError
 
-
-class SpecError(ValueError):
-    """A problem with the user's vehicle spec, located by a field path."""
-
-    def __init__(self, path: str, message: str):
-        super().__init__(f"{path}: {message}")
-        self.path = path
-        self.message = message
-
-
-#: functions allowed in expressions, mapped to their SymPy counterparts
-FUNCTIONS = {
-    "sin": sp.sin, "cos": sp.cos, "tan": sp.tan,
-    "sinh": sp.sinh, "cosh": sp.cosh, "tanh": sp.tanh,
-    "exp": sp.exp, "log": sp.log, "sqrt": sp.sqrt,
-}
-CONSTANTS = {"pi": sp.pi}
-
-C_KEYWORDS = frozenset("""
-auto break case char const continue default do double else enum extern float for goto if
-inline int long register restrict return short signed sizeof static struct switch typedef
-union unsigned void volatile while _Alignas _Alignof _Atomic _Bool _Complex _Generic
-_Imaginary _Noreturn _Static_assert _Thread_local bool true false NULL main
-""".split())
-# names SymPy's parser would read as something else (imaginary unit, Euler's number, ...)
-SYMPY_RESERVED = frozenset({"I", "E", "S", "N", "O", "Q", "oo", "zoo", "nan", "beta", "gamma", "zeta", "lambda"})
-
-NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
-IDENT_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+from .expressions import IDENT_RE, SpecError, _comma_split_hint, _number, _typename, parse_expression
+from .spec_model import (CostModel, MpcModel, SolverModel, SpecDocument, check_field_names,
+                         spec_error)
 
 # the structure (fields, types, ranges, defaults) is spec_model.SpecDocument
 BACKENDS = ("ipopt", "riccati")
@@ -61,7 +32,7 @@ class CostSpec:
     input_weights: tuple           # floats, r_j > 0
     degree: Any                    # 'minimal' or a positive sympy Rational
     # weights the spec omits (or writes as 'auto') for the tailored cost: nhmpc-gen tunes them
-    # (tune.py), starting from prior_weights(), which they hold until then
+    # (study/tuning.py), starting from prior_weights(), which they hold until then
     tune_state: bool = False
     tune_input: bool = False
 
@@ -155,150 +126,6 @@ class VehicleSpec:
         return tuple(float(v) for v in self.nominal_setpoint)
 
 
-# --------------------------------------------------------------------------- expressions
-_BINOPS = {ast.Add: "+", ast.Sub: "-", ast.Mult: "*", ast.Div: "/", ast.Pow: "**"}
-
-
-def parse_expression(text: Any, symbols: Mapping[str, sp.Expr], path: str) -> sp.Expr:
-    """Parse one user expression through an AST whitelist (never eval).
-
-    Allowed: numbers, names in ``symbols``, ``pi``, ``+ - * / **``, unary +/-,
-    parentheses and calls of the functions in :data:`FUNCTIONS` with one argument.
-    Decimal literals become exact rationals (0.2 -> 1/5).
-    """
-    if isinstance(text, bool):
-        raise SpecError(path, "expected a number or an expression, got a boolean")
-    if isinstance(text, (int, float)):
-        return _number(text, path)
-    if not isinstance(text, str):
-        raise SpecError(path, f"expected a number or an expression, got {type(text).__name__}")
-    if len(text) > 10000:
-        raise SpecError(path, "expression is too long")
-    try:
-        with warnings.catch_warnings():   # e.g. "invalid decimal literal": we report our own line
-            warnings.simplefilter("ignore")
-            tree = ast.parse(text.strip(), mode="eval")
-    except SyntaxError as exc:
-        raise SpecError(path, f"invalid expression {text.strip()!r} ({exc.msg})") from None
-    except (ValueError, RecursionError, MemoryError):
-        raise SpecError(path, f"invalid expression {text.strip()!r}") from None
-    try:
-        return _convert(tree.body, symbols, path, text)
-    except RecursionError:
-        raise SpecError(path, "expression is nested too deeply") from None
-
-
-def _number(value: Any, path: str) -> sp.Expr:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(path, f"expected a number, got {value!r}")
-    if isinstance(value, float) and not math.isfinite(value):
-        raise SpecError(path, f"number must be finite, got {value!r}")
-    if isinstance(value, int):
-        if abs(value) > 10**15:
-            raise SpecError(path, f"number {value} is out of range")
-        return sp.Integer(value)
-    return sp.Rational(repr(value))
-
-
-def _convert(node: ast.AST, symbols: Mapping[str, sp.Expr], path: str, text: str) -> sp.Expr:
-    if isinstance(node, ast.Constant):
-        if isinstance(node.value, (int, float)) and not isinstance(node.value, bool):
-            return _number(node.value, path)
-        raise SpecError(path, f"literal {node.value!r} is not allowed in an expression")
-    if isinstance(node, ast.Name):
-        if node.id in symbols:
-            return symbols[node.id]
-        if node.id in CONSTANTS:
-            return CONSTANTS[node.id]
-        if node.id in FUNCTIONS:
-            raise SpecError(path, f"function '{node.id}' must be called with one argument")
-        raise SpecError(path, f"unknown symbol '{node.id}'")
-    if isinstance(node, ast.BinOp):
-        op = _BINOPS.get(type(node.op))
-        if op is None:
-            sym = {ast.BitXor: "^", ast.Mod: "%", ast.FloorDiv: "//", ast.MatMult: "@"}.get(type(node.op), type(node.op).__name__)
-            hint = " (use ** for powers)" if sym == "^" else ""
-            raise SpecError(path, f"operator '{sym}' is not allowed{hint}")
-        left = _convert(node.left, symbols, path, text)
-        right = _convert(node.right, symbols, path, text)
-        if op == "+":
-            return left + right
-        if op == "-":
-            return left - right
-        if op == "*":
-            return left * right
-        if op == "/":
-            if right == 0:
-                raise SpecError(path, "division by zero")
-            return left / right
-        if right.is_number and abs(float(right)) > 64:
-            raise SpecError(path, "exponent is too large (at most 64)")
-        return left ** right
-    if isinstance(node, ast.UnaryOp):
-        if isinstance(node.op, ast.USub):
-            return -_convert(node.operand, symbols, path, text)
-        if isinstance(node.op, ast.UAdd):
-            return _convert(node.operand, symbols, path, text)
-        raise SpecError(path, f"operator '{type(node.op).__name__}' is not allowed")
-    if isinstance(node, ast.Call):
-        if not isinstance(node.func, ast.Name):
-            _convert(node.func, symbols, path, text)   # names the offending part, e.g. '.system'
-            raise SpecError(path, f"only the functions {', '.join(FUNCTIONS)} may be called")
-        fname = node.func.id
-        if fname not in FUNCTIONS:
-            raise SpecError(path, f"unknown function '{fname}' (allowed: {', '.join(FUNCTIONS)})")
-        if node.keywords or len(node.args) != 1 or isinstance(node.args[0], ast.Starred):
-            raise SpecError(path, f"function '{fname}' takes exactly one argument")
-        return FUNCTIONS[fname](_convert(node.args[0], symbols, path, text))
-    if isinstance(node, ast.Attribute):
-        _convert(node.value, symbols, path, text)     # report e.g. __import__ before the attribute
-        raise SpecError(path, f"attribute access '.{node.attr}' is not allowed")
-    if isinstance(node, ast.Subscript):
-        raise SpecError(path, "subscripts are not allowed")
-    if isinstance(node, ast.Lambda):
-        raise SpecError(path, "lambda is not allowed")
-    raise SpecError(path, f"'{type(node).__name__}' is not allowed in an expression")
-
-
-# --------------------------------------------------------------------------- fields
-def _typename(value: Any) -> str:
-    return {type(None): "nothing", dict: "a mapping", list: "a list", str: "a string",
-            bool: "a boolean", int: "an integer", float: "a number"}.get(type(value), type(value).__name__)
-
-
-def _float(value: Any, path: str, *, positive: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(path, f"expected a number, got {_typename(value)}")
-    f = float(value)
-    if not math.isfinite(f):
-        raise SpecError(path, f"must be finite, got {value!r}")
-    if positive and f <= 0:
-        raise SpecError(path, f"must be > 0, got {value!r}")
-    return f
-
-
-def _names(value: Any, path: str) -> tuple:
-    if not isinstance(value, list) or not value:
-        raise SpecError(path, f"expected a non-empty list of names, got {_typename(value)}")
-    seen = []
-    for i, n in enumerate(value):
-        _identifier(n, f"{path}[{i}]")
-        if n in seen:
-            raise SpecError(f"{path}[{i}]", f"duplicate name '{n}'")
-        seen.append(n)
-    return tuple(seen)
-
-
-def _identifier(n: Any, path: str) -> str:
-    if not isinstance(n, str) or not IDENT_RE.match(n) or len(n) > 64:
-        raise SpecError(path, f"{n!r} is not an identifier ([A-Za-z_][A-Za-z0-9_]*)")
-    if keyword.iskeyword(n) or n in C_KEYWORDS:
-        raise SpecError(path, f"'{n}' is a reserved keyword")
-    if n in FUNCTIONS or n in CONSTANTS or n in SYMPY_RESERVED:
-        raise SpecError(path, f"'{n}' is a reserved name")
-    return n
-
-
 def prior_weights(n_x: int, n_u: int) -> tuple:
     """Where the weight tuner starts, and what omitted weights are before it ran: a small
     weight on z_1, the easy direction of the first input field, and on the inputs, 1 on the
@@ -347,9 +174,6 @@ def spec_from_dict(data: Any) -> VehicleSpec:
     :func:`vehicle_from_document`; the first problem is raised as one SpecError."""
     if not isinstance(data, dict):
         raise SpecError("spec", f"the document must be a mapping of fields, got {_typename(data)}")
-    from pydantic import ValidationError
-
-    from .spec_model import SpecDocument, check_field_names, spec_error
     check_field_names(data)
     try:
         return SpecDocument.model_validate(data, context=_context(data)).vehicle
@@ -358,10 +182,12 @@ def spec_from_dict(data: Any) -> VehicleSpec:
 
 
 def _context(data: dict) -> dict:
-    """What nested validators need from other fields: the state and input names."""
+    """What the validators need besides the document: the state and input names (for nested
+    fields) and the semantic pass that builds the VehicleSpec."""
     def names(v):
         return tuple(v) if isinstance(v, list) and all(isinstance(n, str) for n in v) else None
-    return {"states": names(data.get("states")), "inputs": names(data.get("inputs"))}
+    return {"states": names(data.get("states")), "inputs": names(data.get("inputs")),
+            "semantics": vehicle_from_document}
 
 
 def vehicle_from_document(doc) -> VehicleSpec:
@@ -446,7 +272,6 @@ def vehicle_from_document(doc) -> VehicleSpec:
     bounds = tuple(bounds)
     state_bounds = _state_bounds(doc.state_bounds, states, dict(params), setpoint)
 
-    from .spec_model import CostModel, MpcModel, SolverModel
     cost = _cost(doc.cost or CostModel(), len(states), len(inputs))
     mpc, solver = doc.mpc or MpcModel(), doc.solver or SolverModel()
     mpc = MpcSpec(sampling_time=float(mpc.sampling_time), horizon=mpc.horizon, substeps=mpc.substeps)
@@ -458,22 +283,6 @@ def vehicle_from_document(doc) -> VehicleSpec:
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
                        state_bounds=state_bounds)
-
-
-def _comma_split_hint(entries: list) -> str:
-    """If a YAML flow list split an expression at a comma inside parentheses (an unquoted
-    ``atan2(phi, l)`` becomes 'atan2(phi' and 'l)'), say so and show the quoted form."""
-    for i, e in enumerate(entries):
-        if isinstance(e, str) and e.count("(") > e.count(")"):
-            parts = [e]
-            for nxt in entries[i + 1:]:
-                parts.append(str(nxt))
-                joined = ", ".join(parts)
-                if joined.count("(") <= joined.count(")"):
-                    return (f" (entry {i} {e!r} looks like an expression split at a comma by YAML: "
-                            f"quote it, \"{joined}\")")
-            return f" (entry {i} {e!r} has an unclosed parenthesis)"
-    return ""
 
 
 def _per_input(raw: Mapping, field: str, inputs: tuple, missing: str) -> list:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 import sympy as sp
 
 from .exact import is_zero
+from .expressions import SpecError
 
 DOMAIN_TOL = 1e-9
 
@@ -70,8 +71,6 @@ def vehicle_domain(spec) -> Domain:
 
 def check_setpoint_in_domain(spec, domain: Domain) -> None:
     """A fixed setpoint must lie strictly inside the domain (SpecError otherwise)."""
-    from .spec import SpecError
-
     if spec.runtime_setpoint:
         return
     at = dict(zip(spec.state_symbols, spec.setpoint))
