@@ -5,9 +5,11 @@ whitelisted expression parser (never ``eval``) and the small field checks both u
 from __future__ import annotations
 
 import ast
+import io
 import keyword
 import math
 import re
+import tokenize
 import warnings
 from typing import Any, Mapping
 
@@ -37,8 +39,12 @@ inline int long register restrict return short signed sizeof static struct switc
 union unsigned void volatile while _Alignas _Alignof _Atomic _Bool _Complex _Generic
 _Imaginary _Noreturn _Static_assert _Thread_local bool true false NULL main
 """.split())
-# names SymPy's parser would read as something else (imaginary unit, Euler's number, ...)
-SYMPY_RESERVED = frozenset({"I", "E", "S", "N", "O", "Q", "oo", "zoo", "nan", "beta", "gamma", "zeta", "lambda"})
+# Names of states, inputs and parameters are the user's: any identifier but the expression
+# language's own words (FUNCTIONS, CONSTANTS) and YAML/Python's literals.  SymPy never reads
+# user text (no sympify), so 'I', 'E', 'beta', 'gamma', 'Q', ... are plain symbols, and a
+# Python keyword ('lambda', 'in', ...) is carried through the ast parser under an alias.
+LITERALS = frozenset({"True", "False", "None"})
+_KEYWORD_ALIAS = "\u03ba_"   # a Greek kappa: no ASCII identifier of the spec starts with it
 
 NAME_RE = re.compile(r"^[a-z][a-z0-9_]*$")
 IDENT_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
@@ -66,7 +72,7 @@ def parse_expression(text: Any, symbols: Mapping[str, sp.Expr], path: str) -> sp
     try:
         with warnings.catch_warnings():   # e.g. "invalid decimal literal": we report our own line
             warnings.simplefilter("ignore")
-            tree = ast.parse(text.strip(), mode="eval")
+            tree = ast.parse(_alias_keywords(text.strip(), symbols), mode="eval")
     except SyntaxError as exc:
         raise SpecError(path, f"invalid expression {text.strip()!r} ({exc.msg})") from None
     except (ValueError, RecursionError, MemoryError):
@@ -75,6 +81,20 @@ def parse_expression(text: Any, symbols: Mapping[str, sp.Expr], path: str) -> sp
         return _convert(tree.body, symbols, path, text)
     except RecursionError:
         raise SpecError(path, "expression is nested too deeply") from None
+
+
+def _alias_keywords(text: str, symbols: Mapping[str, sp.Expr]) -> str:
+    """``text`` with each Python keyword that names a symbol (a state called ``lambda``)
+    replaced by its alias, so that ast reads it as a name (:func:`_convert` maps it back)."""
+    if not any(k in text for k in keyword.kwlist if k not in LITERALS and k in symbols):
+        return text
+    try:
+        toks = list(tokenize.generate_tokens(io.StringIO(text).readline))
+    except (tokenize.TokenError, SyntaxError):
+        return text                      # ast reports the problem
+    out = [(t.type, _KEYWORD_ALIAS + t.string if t.type == tokenize.NAME
+            and keyword.iskeyword(t.string) and t.string in symbols else t.string) for t in toks]
+    return tokenize.untokenize(out)
 
 
 def _number(value: Any, path: str) -> sp.Expr:
@@ -95,8 +115,9 @@ def _convert(node: ast.AST, symbols: Mapping[str, sp.Expr], path: str, text: str
             return _number(node.value, path)
         raise SpecError(path, f"literal {node.value!r} is not allowed in an expression")
     if isinstance(node, ast.Name):
-        if node.id in symbols:
-            return symbols[node.id]
+        name = node.id[len(_KEYWORD_ALIAS):] if node.id.startswith(_KEYWORD_ALIAS) else node.id
+        if name in symbols:
+            return symbols[name]
         if node.id in CONSTANTS:
             return CONSTANTS[node.id]
         if node.id in FUNCTIONS:
@@ -181,10 +202,12 @@ def _names(value: Any, path: str) -> tuple:
 def _identifier(n: Any, path: str) -> str:
     if not isinstance(n, str) or not IDENT_RE.match(n) or len(n) > 64:
         raise SpecError(path, f"{n!r} is not an identifier ([A-Za-z_][A-Za-z0-9_]*)")
-    if keyword.iskeyword(n) or n in C_KEYWORDS:
-        raise SpecError(path, f"'{n}' is a reserved keyword")
-    if n in FUNCTIONS or n in CONSTANTS or n in SYMPY_RESERVED:
-        raise SpecError(path, f"'{n}' is a reserved name")
+    if n in FUNCTIONS or n in CONSTANTS:
+        raise SpecError(path, f"'{n}' is reserved: it is a word of the expression language "
+                              f"({', '.join([*FUNCTIONS, *CONSTANTS])})")
+    if n in LITERALS:
+        raise SpecError(path, f"'{n}' is reserved: YAML and the expression language read it "
+                              "as a literal")
     return n
 
 

@@ -21,7 +21,7 @@ from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr
 from pydantic_core import PydanticCustomError
 from typing_extensions import Annotated
 
-from .expressions import (C_KEYWORDS, CONSTANTS, FUNCTIONS, NAME_RE, SYMPY_RESERVED, SpecError,
+from .expressions import (C_KEYWORDS, CONSTANTS, FUNCTIONS, LITERALS, NAME_RE, SpecError,
                           _comma_split_hint, _float, _identifier, _number, _typename,
                           parse_expression)
 from .expressions import _names as _name_list
@@ -101,7 +101,7 @@ def _parameter(value: Any) -> Any:
 def _reserved() -> tuple:
     import keyword
     c_keywords = sorted(set(C_KEYWORDS) | set(keyword.kwlist))
-    names = sorted(set(c_keywords) | set(FUNCTIONS) | set(CONSTANTS) | set(SYMPY_RESERVED))
+    names = sorted(set(FUNCTIONS) | set(CONSTANTS) | set(LITERALS))
     return c_keywords, names
 
 
