@@ -76,7 +76,7 @@ typedef struct {
     /* polled once per iteration; nonzero -> stop now with NHR_STOPPED (deadline). May be NULL. */
     int (*should_stop)(void *user);
     const double *lbu, *ubu;    /* nu: finite box on every u_k */
-    const double *lbc, *ubc;    /* nc: bounds of c_k, -INFINITY/INFINITY allowed */
+    const double *lbc, *ubc;    /* nc: bounds of c_k; <= -1e19 / >= 1e19 (or +-INFINITY): none */
 } nhr_problem;
 
 typedef struct {

@@ -24,8 +24,8 @@ static const double kinematic_car_f_[KINEMATIC_CAR_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int kinematic_car_r_deg_[KINEMATIC_CAR_NX] = { 1, 1, 2, 3 };
 static const int kinematic_car_s_deg_[KINEMATIC_CAR_NU] = { 1, 1 };
-/* state_bounds: path constraints on the bounded states (none: one unused entry) */
-static const int kinematic_car_bounded_[1] = { 0 };
+/* bounds of the path rows c(x): state_bounds' states, then path_constraints (+-1e20: none;
+ * no rows: one unused entry) */
 static const double kinematic_car_lbx_[1] = { 0.0 };
 static const double kinematic_car_ubx_[1] = { 0.0 };
 
@@ -77,15 +77,16 @@ static void kinematic_car_model_(nh_model *m)
     nh_function pc = KINEMATIC_CAR_FN(kinematic_car_path), pj = KINEMATIC_CAR_FN(kinematic_car_path_jac);
     nh_function ph = KINEMATIC_CAR_FN(kinematic_car_path_hess), dm = KINEMATIC_CAR_FN(kinematic_car_domain);
     nh_function cj = KINEMATIC_CAR_FN(kinematic_car_chart_jac), dv = KINEMATIC_CAR_FN(kinematic_car_stage_derivs);
+    nh_function px = KINEMATIC_CAR_FN(kinematic_car_path_x);
     m->nx = KINEMATIC_CAR_NX; m->nu = KINEMATIC_CAR_NU; m->H = KINEMATIC_CAR_H; m->dt = KINEMATIC_CAR_DT;
     m->lbu = kinematic_car_lbu_; m->ubu = kinematic_car_ubu_; m->setpoint = kinematic_car_setpoint_;
     m->state_weights = kinematic_car_q_;
     m->input_weights = kinematic_car_r_; m->input_exponents = kinematic_car_f_;
     m->r_deg = kinematic_car_r_deg_; m->s_deg = kinematic_car_s_deg_; m->degree = 12.0;
-    m->nc = 0; m->bounded = kinematic_car_bounded_; m->lbx = kinematic_car_lbx_; m->ubx = kinematic_car_ubx_;
+    m->nc = 0; m->lbx = kinematic_car_lbx_; m->ubx = kinematic_car_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
-    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
+    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;
     m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = KINEMATIC_CAR_RUNTIME_SETPOINT;
 }

@@ -33,8 +33,9 @@ extern "C" {
  *   A  the cut solve's iterate (its inputs, clipped to the bounds), and
  *   B  the previous plan shifted by one interval (its last input 0), or standing still
  *      when there is none.
- * A counts only if it is finite and keeps every predicted state inside state_bounds (to
- * 1e-3 of their range).  The cheaper of A and B is applied: stats.anytime = 1 for A,
+ * A counts only if it is finite and keeps every predicted state inside state_bounds and
+ * path_constraints (to 1e-3 of a row's range, or of its finite bound for a one-sided row).
+ * The cheaper of A and B is applied: stats.anytime = 1 for A,
  * stats.fallback = 1 for B (B's first input is the previous plan's second, bit for bit).
  * The applied plan is the next solve's warm start and previous plan; without a previous
  * plan, A (when it counts) is the warm start even if standing still was applied: the work
@@ -52,11 +53,13 @@ extern "C" {
                                                     * (design.json "domain"): u = 0 (clipped), no
                                                     * solve, warm start kept */
 #define KINEMATIC_CAR_STATUS_INVALID_SETPOINT 7    /* kinematic_car_set_setpoint: d not finite,
-                                                    * not a regular point, outside the domain or
-                                                    * the state bounds, or != SETPOINT of a
-                                                    * fixed-setpoint controller */
-#define KINEMATIC_CAR_STATUS_STATE_OUT_OF_BOUNDS 8 /* x violates the spec's state_bounds: u = 0
-                                                    * (clipped), no solve, warm start kept */
+                                                    * not a regular point, outside the domain,
+                                                    * state_bounds or path_constraints, or !=
+                                                    * SETPOINT of a fixed-setpoint controller */
+#define KINEMATIC_CAR_STATUS_STATE_OUT_OF_BOUNDS 8 /* x violates the spec's state_bounds or
+                                                    * path_constraints (by more than 1e-3 of a
+                                                    * row's range): u = 0 (clipped), no solve,
+                                                    * warm start kept */
 #define KINEMATIC_CAR_MAX_ABS_STATE 1e6
 
 /* API errors, returned by kinematic_car_set_options and kinematic_car_set_weights (never by kinematic_car_solve) */

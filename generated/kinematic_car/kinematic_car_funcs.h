@@ -287,6 +287,24 @@ int kinematic_car_stage_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res
 #define kinematic_car_stage_derivs_SZ_RES 4
 #define kinematic_car_stage_derivs_SZ_IW 0
 #define kinematic_car_stage_derivs_SZ_W 0
+int kinematic_car_path_x(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int kinematic_car_path_x_checkout(void);
+void kinematic_car_path_x_release(int mem);
+void kinematic_car_path_x_incref(void);
+void kinematic_car_path_x_decref(void);
+casadi_int kinematic_car_path_x_n_in(void);
+casadi_int kinematic_car_path_x_n_out(void);
+casadi_real kinematic_car_path_x_default_in(casadi_int i);
+const char* kinematic_car_path_x_name_in(casadi_int i);
+const char* kinematic_car_path_x_name_out(casadi_int i);
+const casadi_int* kinematic_car_path_x_sparsity_in(casadi_int i);
+const casadi_int* kinematic_car_path_x_sparsity_out(casadi_int i);
+int kinematic_car_path_x_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int kinematic_car_path_x_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define kinematic_car_path_x_SZ_ARG 1
+#define kinematic_car_path_x_SZ_RES 1
+#define kinematic_car_path_x_SZ_IW 0
+#define kinematic_car_path_x_SZ_W 0
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

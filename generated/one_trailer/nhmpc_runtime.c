@@ -197,15 +197,15 @@ static void nh_destroy(nh_solver *s)
 /* sizes that follow from the model: CasADi work arrays, scratch, the NLP's dimensions */
 static void nh_dims(nh_solver *s)
 {
-    const nh_function *fs[15];
+    const nh_function *fs[16];
     int i, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
     fs[0] = &s->m.F; fs[1] = &s->m.l; fs[2] = &s->m.l_grad;
     fs[3] = &s->m.F_jac; fs[4] = &s->m.hess; fs[5] = &s->m.xdot; fs[6] = &s->m.regularity;
     fs[7] = &s->m.chart; fs[8] = &s->m.chart_inv; fs[9] = &s->m.path; fs[10] = &s->m.path_jac;
     fs[11] = &s->m.path_hess; fs[12] = &s->m.domain; fs[13] = &s->m.chart_jac;
-    fs[14] = &s->m.derivs;
+    fs[14] = &s->m.derivs; fs[15] = &s->m.path_x;
     s->sz_arg = 5; s->sz_res = 4; s->sz_iw = 1; s->sz_w = 1;
-    for (i = 0; i < 15; ++i) {
+    for (i = 0; i < 16; ++i) {
         int a = 0, r = 0, iw = 0, w = 0;
         fs[i]->work(&a, &r, &iw, &w);
         if (a > s->sz_arg) s->sz_arg = a;
@@ -235,6 +235,7 @@ static void nh_dims(nh_solver *s)
             if (nh_nnz(dv->sparsity_out(3)) > ntmp) ntmp = nh_nnz(dv->sparsity_out(3));
         }
         if (2 * nx + s->m.nu > ntmp) ntmp = 2 * nx + s->m.nu;
+        if (nc + 1 > ntmp) ntmp = nc + 1;   /* path_x's rows (one unused row when nc = 0) */
         s->ntmp = ntmp;
     }
     s->nb = s->m.nu + nx;
@@ -355,14 +356,25 @@ static int nh_in_domain(nh_solver *s, const double *x)
     return 1;
 }
 
-/* x inside state_bounds (the bounded states only); a measured state may exceed a bound by
- * NH_BOUND_TOL (hi - lo): the predicted x_1 meets it to the solver's tolerance, the plant
- * integrates more finely than the prediction */
-static int nh_in_bounds(const nh_solver *s, const double *x, int strict)
+/* the slack of path row i for a measured state: NH_BOUND_TOL of its range, or of its
+ * finite bound's size (at least 1) when one side is unbounded (+-1e20) */
+static double nh_bound_tol(const nh_solver *s, int i)
+{
+    double lo = s->m.lbx[i], hi = s->m.ubx[i];
+    if (lo > -1e19 && hi < 1e19) return NH_BOUND_TOL * (hi - lo);
+    return NH_BOUND_TOL * fmax(1.0, lo > -1e19 ? fabs(lo) : fabs(hi));
+}
+
+/* x satisfies the path rows (state_bounds, path_constraints); a measured state may exceed a
+ * bound by nh_bound_tol: the predicted x_1 meets it to the solver's tolerance, the plant
+ * integrates more finely than the prediction.  strict: inside the open box (a setpoint). */
+static int nh_in_bounds(nh_solver *s, const double *x, int strict)
 {
     int i;
+    if (s->m.nc == 0) return 1;
+    if (nh_call(s, &s->m.path_x, x, NULL, NULL, NULL, s->tmp2, NULL)) return 0;
     for (i = 0; i < s->m.nc; ++i) {
-        double v = x[s->m.bounded[i]], lo = s->m.lbx[i], hi = s->m.ubx[i], tol = NH_BOUND_TOL * (hi - lo);
+        double v = s->tmp2[i], lo = s->m.lbx[i], hi = s->m.ubx[i], tol = nh_bound_tol(s, i);
         if (strict ? !(v > lo && v < hi) : !(v >= lo - tol && v <= hi + tol))
             return 0;
     }
@@ -502,7 +514,7 @@ static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, dou
 
 /* src's inputs clipped to this solve's box, rolled out through F from x_0 into dst (may
  * be src): a consistent plan.  Returns its scaled cost, or INFINITY if it is not finite or
- * leaves the state bounds (by more than NH_BOUND_TOL). */
+ * leaves a path row (state_bounds, path_constraints) by more than nh_bound_tol. */
 static double nh_rollout(nh_solver *s, const double *src, double *dst)
 {
     int k, j, nu = s->m.nu, nc = s->m.nc, nb = s->nb;
@@ -516,7 +528,7 @@ static double nh_rollout(nh_solver *s, const double *src, double *dst)
         if (nc > 0) {
             if (nh_call(s, &s->m.path, xn, s->p, NULL, NULL, c, NULL)) return INFINITY;
             for (j = 0; j < nc; ++j) {
-                double tol = NH_BOUND_TOL * (s->m.ubx[j] - s->m.lbx[j]);
+                double tol = nh_bound_tol(s, j);
                 if (!(c[j] >= s->m.lbx[j] - tol && c[j] <= s->m.ubx[j] + tol)) return INFINITY;
             }
         }

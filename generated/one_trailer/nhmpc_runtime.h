@@ -12,7 +12,7 @@
  *   variables  w = [u_0, x_1, u_1, x_2, ..., u_{H-1}, x_H]   (block k = [u_k, x_{k+1}], hats)
  *   minimize   sum_k l(x_k, u_k) / scale         (l includes dt and 1/rho^degree)
  *   subject to g_k = x_{k+1} - F(x_k, u_k) = 0,  lbu/rho^s <= u_k <= ubu/rho^s,
- *              lbx_b <= c(x_k) <= ubx_b (k = 1..H, the bounded states),  x_0 = z_hat(measured)
+ *              lbx <= c(x_k) <= ubx (k = 1..H, state_bounds and path_constraints),  x_0 = z_hat(measured)
  *   rho = max_i |z_i(x_0)|^(1/r_i) (so max_i |z_hat_i(x_0)| = 1), scale = H l(x_0, 0): for
  *   the tailored cost (eq:MPC_cost is homogeneous) both depend only on the direction of
  *   x_0 - d, not on its size.  The unscaled value sum_k l dt is reported.
@@ -39,12 +39,12 @@ typedef struct {
     const double *input_weights, *input_exponents;  /* r_j, f_j of eq:MPC_cost */
     const int *r_deg, *s_deg; /* dilation degrees of z (nx) and u (nu) */
     double degree;            /* of the stage cost (scaling.py): l(delta_lambda) = lambda^degree l */
-    int nc;                   /* bounded states (path constraints on x_1..x_H) */
-    const int *bounded;       /* their indices (nc) */
-    const double *lbx, *ubx;  /* their bounds (nc) */
+    int nc;                   /* path rows c(x) on x_1..x_H: state_bounds, path_constraints */
+    const double *lbx, *ubx;  /* their bounds (nc; +-1e20 where a side is unbounded) */
     int nd;                   /* domain margins (domain.py) */
     nh_function F, l, l_grad, F_jac, hess, xdot, regularity;
     nh_function chart, chart_inv, path, path_jac, path_hess, domain, chart_jac;
+    nh_function path_x;       /* the path rows at an absolute state (measured x, setpoint d) */
     nh_function derivs;       /* F_jac, l_grad and hess in one evaluation (ocp.py) */
     int runtime_setpoint;     /* 1: the cost depends on d, set with nh_set_setpoint */
 } nh_model;
@@ -67,7 +67,8 @@ enum {
     NH_INVALID_INPUT = 5,   /* NaN/Inf/|x| > 1e6 or outside the domain: u = 0 (clipped), no solve */
     /* 6 is not used (was "no memory": create returns NULL instead) */
     NH_INVALID_SETPOINT = 7,/* set_setpoint: d not finite, not regular, outside the domain or bounds */
-    NH_STATE_OUT_OF_BOUNDS = 8 /* the measured state violates state_bounds: u = 0, warm start kept */
+    NH_STATE_OUT_OF_BOUNDS = 8 /* the measured state violates state_bounds or path_constraints:
+                                * u = 0, warm start kept */
 };
 
 #define NH_TINY_SCALE 1e-200
@@ -79,7 +80,7 @@ enum {
 #define NH_RES_INCR 1.6e4      /* weight of the increments' rounding: the dynamics must be
                                 * consistent to ~1e-6 (16 roundings in the RK4 stages) for the
                                 * solver, the state itself only to ~1e-3 */
-#define NH_BOUND_TOL 1e-3      /* relative slack of state_bounds for a measured state */
+#define NH_BOUND_TOL 1e-3      /* relative slack of a path row for a measured state (nh_bound_tol) */
 #define NH_ZERO_PLAN 1e-8      /* |u_hat| below which a plan counts as standing still */
 #ifndef NH_STILL_REL
 #define NH_STILL_REL 1e-3      /* a converged plan whose value is within this fraction of

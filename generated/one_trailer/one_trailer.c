@@ -24,8 +24,8 @@ static const double one_trailer_f_[ONE_TRAILER_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int one_trailer_r_deg_[ONE_TRAILER_NX] = { 1, 1, 2, 3 };
 static const int one_trailer_s_deg_[ONE_TRAILER_NU] = { 1, 1 };
-/* state_bounds: path constraints on the bounded states (none: one unused entry) */
-static const int one_trailer_bounded_[1] = { 0 };
+/* bounds of the path rows c(x): state_bounds' states, then path_constraints (+-1e20: none;
+ * no rows: one unused entry) */
 static const double one_trailer_lbx_[1] = { 0.0 };
 static const double one_trailer_ubx_[1] = { 0.0 };
 
@@ -77,15 +77,16 @@ static void one_trailer_model_(nh_model *m)
     nh_function pc = ONE_TRAILER_FN(one_trailer_path), pj = ONE_TRAILER_FN(one_trailer_path_jac);
     nh_function ph = ONE_TRAILER_FN(one_trailer_path_hess), dm = ONE_TRAILER_FN(one_trailer_domain);
     nh_function cj = ONE_TRAILER_FN(one_trailer_chart_jac), dv = ONE_TRAILER_FN(one_trailer_stage_derivs);
+    nh_function px = ONE_TRAILER_FN(one_trailer_path_x);
     m->nx = ONE_TRAILER_NX; m->nu = ONE_TRAILER_NU; m->H = ONE_TRAILER_H; m->dt = ONE_TRAILER_DT;
     m->lbu = one_trailer_lbu_; m->ubu = one_trailer_ubu_; m->setpoint = one_trailer_setpoint_;
     m->state_weights = one_trailer_q_;
     m->input_weights = one_trailer_r_; m->input_exponents = one_trailer_f_;
     m->r_deg = one_trailer_r_deg_; m->s_deg = one_trailer_s_deg_; m->degree = 12.0;
-    m->nc = 0; m->bounded = one_trailer_bounded_; m->lbx = one_trailer_lbx_; m->ubx = one_trailer_ubx_;
+    m->nc = 0; m->lbx = one_trailer_lbx_; m->ubx = one_trailer_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
-    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
+    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;
     m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = ONE_TRAILER_RUNTIME_SETPOINT;
 }

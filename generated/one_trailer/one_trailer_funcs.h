@@ -287,6 +287,24 @@ int one_trailer_stage_derivs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, 
 #define one_trailer_stage_derivs_SZ_RES 4
 #define one_trailer_stage_derivs_SZ_IW 0
 #define one_trailer_stage_derivs_SZ_W 0
+int one_trailer_path_x(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
+int one_trailer_path_x_checkout(void);
+void one_trailer_path_x_release(int mem);
+void one_trailer_path_x_incref(void);
+void one_trailer_path_x_decref(void);
+casadi_int one_trailer_path_x_n_in(void);
+casadi_int one_trailer_path_x_n_out(void);
+casadi_real one_trailer_path_x_default_in(casadi_int i);
+const char* one_trailer_path_x_name_in(casadi_int i);
+const char* one_trailer_path_x_name_out(casadi_int i);
+const casadi_int* one_trailer_path_x_sparsity_in(casadi_int i);
+const casadi_int* one_trailer_path_x_sparsity_out(casadi_int i);
+int one_trailer_path_x_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+int one_trailer_path_x_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
+#define one_trailer_path_x_SZ_ARG 1
+#define one_trailer_path_x_SZ_RES 1
+#define one_trailer_path_x_SZ_IW 0
+#define one_trailer_path_x_SZ_W 0
 #ifdef __cplusplus
 } /* extern "C" */
 #endif

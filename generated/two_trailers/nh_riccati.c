@@ -183,8 +183,8 @@ static double *nhr_vu(nhr_solver *s) { return s->vu; }
 static int nhr_fin(double v) { return v == v && v - v == 0.0; }   /* finite, no isfinite() needed */
 static double nhr_max(double a, double b) { return a > b ? a : b; }
 static double nhr_min(double a, double b) { return a < b ? a : b; }
-static int nhr_hasl(const nhr_problem *p, int i) { return p->lbc[i] > -1e300; }
-static int nhr_hasu(const nhr_problem *p, int i) { return p->ubc[i] < 1e300; }
+static int nhr_hasl(const nhr_problem *p, int i) { return p->lbc[i] > -1e19; }   /* Ipopt: <= -1e19 is none */
+static int nhr_hasu(const nhr_problem *p, int i) { return p->ubc[i] < 1e19; }
 
 /* push v strictly inside [lo, hi] (Ipopt's bound_push / bound_frac with k1 = k2 = kap) */
 static double nhr_push(double v, double lo, double hi, double kap, int hl, int hu)

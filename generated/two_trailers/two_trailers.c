@@ -24,8 +24,8 @@ static const double two_trailers_f_[TWO_TRAILERS_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int two_trailers_r_deg_[TWO_TRAILERS_NX] = { 1, 1, 2, 3, 4 };
 static const int two_trailers_s_deg_[TWO_TRAILERS_NU] = { 1, 1 };
-/* state_bounds: path constraints on the bounded states (none: one unused entry) */
-static const int two_trailers_bounded_[1] = { 0 };
+/* bounds of the path rows c(x): state_bounds' states, then path_constraints (+-1e20: none;
+ * no rows: one unused entry) */
 static const double two_trailers_lbx_[1] = { 0.0 };
 static const double two_trailers_ubx_[1] = { 0.0 };
 
@@ -77,15 +77,16 @@ static void two_trailers_model_(nh_model *m)
     nh_function pc = TWO_TRAILERS_FN(two_trailers_path), pj = TWO_TRAILERS_FN(two_trailers_path_jac);
     nh_function ph = TWO_TRAILERS_FN(two_trailers_path_hess), dm = TWO_TRAILERS_FN(two_trailers_domain);
     nh_function cj = TWO_TRAILERS_FN(two_trailers_chart_jac), dv = TWO_TRAILERS_FN(two_trailers_stage_derivs);
+    nh_function px = TWO_TRAILERS_FN(two_trailers_path_x);
     m->nx = TWO_TRAILERS_NX; m->nu = TWO_TRAILERS_NU; m->H = TWO_TRAILERS_H; m->dt = TWO_TRAILERS_DT;
     m->lbu = two_trailers_lbu_; m->ubu = two_trailers_ubu_; m->setpoint = two_trailers_setpoint_;
     m->state_weights = two_trailers_q_;
     m->input_weights = two_trailers_r_; m->input_exponents = two_trailers_f_;
     m->r_deg = two_trailers_r_deg_; m->s_deg = two_trailers_s_deg_; m->degree = 12.0;
-    m->nc = 0; m->bounded = two_trailers_bounded_; m->lbx = two_trailers_lbx_; m->ubx = two_trailers_ubx_;
+    m->nc = 0; m->lbx = two_trailers_lbx_; m->ubx = two_trailers_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
-    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
+    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;
     m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = TWO_TRAILERS_RUNTIME_SETPOINT;
 }

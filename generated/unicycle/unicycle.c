@@ -24,8 +24,8 @@ static const double unicycle_f_[UNICYCLE_NU] = { 4.0, 4.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int unicycle_r_deg_[UNICYCLE_NX] = { 1, 1, 2 };
 static const int unicycle_s_deg_[UNICYCLE_NU] = { 1, 1 };
-/* state_bounds: path constraints on the bounded states (none: one unused entry) */
-static const int unicycle_bounded_[1] = { 0 };
+/* bounds of the path rows c(x): state_bounds' states, then path_constraints (+-1e20: none;
+ * no rows: one unused entry) */
 static const double unicycle_lbx_[1] = { 0.0 };
 static const double unicycle_ubx_[1] = { 0.0 };
 
@@ -77,15 +77,16 @@ static void unicycle_model_(nh_model *m)
     nh_function pc = UNICYCLE_FN(unicycle_path), pj = UNICYCLE_FN(unicycle_path_jac);
     nh_function ph = UNICYCLE_FN(unicycle_path_hess), dm = UNICYCLE_FN(unicycle_domain);
     nh_function cj = UNICYCLE_FN(unicycle_chart_jac), dv = UNICYCLE_FN(unicycle_stage_derivs);
+    nh_function px = UNICYCLE_FN(unicycle_path_x);
     m->nx = UNICYCLE_NX; m->nu = UNICYCLE_NU; m->H = UNICYCLE_H; m->dt = UNICYCLE_DT;
     m->lbu = unicycle_lbu_; m->ubu = unicycle_ubu_; m->setpoint = unicycle_setpoint_;
     m->state_weights = unicycle_q_;
     m->input_weights = unicycle_r_; m->input_exponents = unicycle_f_;
     m->r_deg = unicycle_r_deg_; m->s_deg = unicycle_s_deg_; m->degree = 4.0;
-    m->nc = 0; m->bounded = unicycle_bounded_; m->lbx = unicycle_lbx_; m->ubx = unicycle_ubx_;
+    m->nc = 0; m->lbx = unicycle_lbx_; m->ubx = unicycle_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
-    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph;
+    m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;
     m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = UNICYCLE_RUNTIME_SETPOINT;
 }

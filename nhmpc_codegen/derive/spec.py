@@ -68,6 +68,16 @@ class DrawingSpec:
 
 
 @dataclass(frozen=True)
+class PathConstraint:
+    """lower <= expr(x) <= upper on the predicted states x_1..x_H (eq:mpc_optprob_specific's
+    path constraints); one of the bounds may be infinite."""
+    name: str
+    expr: Any                      # sympy expression in the state symbols (parameters substituted)
+    lower: float
+    upper: float
+
+
+@dataclass(frozen=True)
 class VehicleSpec:
     """The driftless vehicle x' = G(x) u of eq:system, validated."""
     name: str
@@ -83,6 +93,7 @@ class VehicleSpec:
     solver: SolverSpec
     drawing: Any = None            # DrawingSpec or None (plots only)
     state_bounds: tuple = ()       # ((lower, upper), ...) floats per state, +-inf where unbounded
+    path_constraints: tuple = ()   # PathConstraint, ...: functions of the state, after state_bounds
 
     @property
     def bounded_states(self) -> tuple:
@@ -271,6 +282,8 @@ def vehicle_from_document(doc) -> VehicleSpec:
         bounds.append((lo, hi))
     bounds = tuple(bounds)
     state_bounds = _state_bounds(doc.state_bounds, states, dict(params), setpoint)
+    path_constraints = _path_constraints(doc.path_constraints, symbols, dict(params), x_syms,
+                                         setpoint)
 
     cost = _cost(doc.cost or CostModel(), len(states), len(inputs))
     mpc, solver = doc.mpc or MpcModel(), doc.solver or SolverModel()
@@ -282,7 +295,7 @@ def vehicle_from_document(doc) -> VehicleSpec:
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
-                       state_bounds=state_bounds)
+                       state_bounds=state_bounds, path_constraints=path_constraints)
 
 
 def _per_input(raw: Mapping, field: str, inputs: tuple, missing: str) -> list:
@@ -317,6 +330,43 @@ def _state_bounds(raw: Any, states: tuple, params: dict, setpoint: tuple) -> tup
             raise SpecError(f"state_bounds.{key}", f"the setpoint {float(d):g} must lie strictly "
                                                    f"inside [{lo:g}, {hi:g}]")
         out[i] = (lo, hi)
+    return tuple(out)
+
+
+def _path_constraints(raw: Any, symbols: dict, params: dict, x_syms: dict,
+                      setpoint: tuple) -> tuple:
+    """Optional constraints lower <= expr(x) <= upper, enforced like state_bounds at every
+    sample x_1..x_H; a fixed setpoint must satisfy them strictly."""
+    if not raw:
+        return ()
+    out = []
+    for key, c in raw.items():
+        label = key if IDENT_RE.match(key) else repr(key)
+        path = f"path_constraints.{label}"
+        if not IDENT_RE.match(key):
+            raise SpecError(path, f"{key!r} is not an identifier ([A-Za-z_][A-Za-z0-9_]*)")
+        expr = parse_expression(c.expr, symbols, f"{path}.expr")
+        if not expr.free_symbols & set(x_syms.values()):
+            raise SpecError(f"{path}.expr", "must depend on a state")
+        bounds = []
+        for k, b in enumerate(c.bounds):
+            v = b if isinstance(b, float) and math.isinf(b) else \
+                float(parse_expression(b, params, f"{path}.bounds[{k}]").evalf())
+            if not (math.isfinite(v) or (v == -math.inf and k == 0) or (v == math.inf and k == 1)):
+                raise SpecError(f"{path}.bounds[{k}]", "must be finite, or "
+                                + ("-.inf" if k == 0 else ".inf"))
+            bounds.append(v)
+        lo, hi = bounds
+        if not lo < hi:
+            raise SpecError(f"{path}.bounds", f"lower bound {lo:g} must be < upper bound {hi:g}")
+        if not (math.isfinite(lo) or math.isfinite(hi)):
+            raise SpecError(f"{path}.bounds", "at least one bound must be finite")
+        if not any(isinstance(d, sp.Symbol) for d in setpoint):
+            at_d = expr.subs(dict(zip(x_syms.values(), setpoint))).evalf()
+            if not (at_d.is_real and lo < float(at_d) < hi):
+                raise SpecError(path, f"the setpoint gives {key} = {sp.sstr(at_d)}, which must lie "
+                                      f"strictly inside [{lo:g}, {hi:g}]")
+        out.append(PathConstraint(name=key, expr=expr, lower=lo, upper=hi))
     return tuple(out)
 
 

@@ -71,6 +71,19 @@ Positive = Annotated[float, Field(strict=True, gt=0, allow_inf_nan=False)]
 Pair = Annotated[List[Expr], Field(min_length=2, max_length=2)]
 
 
+def _bound(value: Any) -> Any:
+    """A bound of a path constraint: an expression, or +-.inf for a one-sided constraint."""
+    if isinstance(value, float) and value in (float("inf"), float("-inf")):
+        return value
+    return _expression(value)
+
+
+Bound = Annotated[Union[StrictInt, StrictFloat, StrictStr], BeforeValidator(_bound),
+                  WithJsonSchema({"anyOf": [_EXPR_SCHEMA, {"enum": [".inf", "-.inf"]}],
+                                  "description": "an expression, or .inf / -.inf (YAML) for "
+                                                 "no bound on that side"})]
+
+
 def _name(value: Any) -> Any:
     import keyword
     if not isinstance(value, str) or not NAME_RE.match(value) or len(value) > 48:
@@ -170,6 +183,12 @@ class TrailerModel(_Strict):
     length: Expr
 
 
+class PathConstraintModel(_Strict):
+    expr: Expr = Field(description="a function of the states and parameters")
+    bounds: Annotated[List[Bound], Field(min_length=2, max_length=2)] = Field(
+        description="[lower, upper]; one side may be .inf / -.inf")
+
+
 class DrawingModel(_Strict):
     position: Optional[Annotated[List[StateName], Field(min_length=2, max_length=2)]] = None
     heading: Optional[StateName] = None
@@ -202,6 +221,9 @@ class SpecDocument(_Strict):
     input_bounds: Dict[StrictStr, Pair] = Field(description="[lower, upper] per input, contains 0")
     state_bounds: Optional[Dict[StrictStr, Pair]] = Field(
         None, description="optional [lower, upper] per state; the setpoint strictly inside")
+    path_constraints: Optional[Dict[StrictStr, PathConstraintModel]] = Field(
+        None, description="name: {expr, bounds}: lower <= expr(x) <= upper at x_1..x_H of every "
+                          "plan (hitch angles, walls); the setpoint strictly inside")
     cost: Optional[CostModel] = None
     mpc: Optional[MpcModel] = None
     solver: Optional[SolverModel] = None
@@ -325,6 +347,7 @@ _LIST_MESSAGES = {   # loc pattern ('*' = any key) -> message for a wrong type /
     ("vector_fields", "*"): "expected a list of {n_x} expressions, got {got}",
     ("input_bounds", "*"): "expected [lower, upper]",
     ("state_bounds", "*"): "expected [lower, upper]",
+    ("path_constraints", "*", "bounds"): "expected [lower, upper]",
     ("cost", "state_weights"): "expected a list of {n_x} numbers, got {got}",
     ("cost", "input_weights"): "expected a list of {n_u} numbers, got {got}",
     ("drawing", "position"): "expected [x_state, y_state]",

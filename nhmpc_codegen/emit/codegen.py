@@ -28,6 +28,7 @@ import jinja2
 from . import interface
 from ._resources import data_dir
 from .ocp import stage_functions
+from .report import path_constraints_json
 
 RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h")
 # the solver adapter each backend adds (nhmpc_runtime.c #includes it)
@@ -55,6 +56,9 @@ def generate(spec, cost, outdir) -> list:
     _casadi_codegen(funcs, f"{name}_funcs", outdir)
 
     xdot = next(f for f in funcs if f.name() == f"{name}_xdot")
+    # the path rows of ocp.stage_functions: state_bounds' states, then path_constraints
+    path_bounds = [spec.state_bounds[i] for i in spec.bounded_states] + \
+        [(pc.lower, pc.upper) for pc in spec.path_constraints]
     runtime_files = list(RUNTIME_FILES) + list(BACKEND_FILES[spec.solver.backend])
     ctx = dict(
         name=name, NAME=name.upper(), nx=spec.n_x, nu=spec.n_u, H=spec.mpc.horizon,
@@ -71,12 +75,9 @@ def generate(spec, cost, outdir) -> list:
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
         xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
         r_deg=list(cost.chart.r), s_deg=list(cost.chart.s), degree=_c(float(cost.degree)),
-        nc=len(spec.bounded_states), nc_arr=max(1, len(spec.bounded_states)),
-        bounded=list(spec.bounded_states) or [0],
-        lbx=[_c(spec.state_bounds[i][0]) if math.isfinite(spec.state_bounds[i][0]) else "-1e20"
-             for i in spec.bounded_states] or ["0.0"],
-        ubx=[_c(spec.state_bounds[i][1]) if math.isfinite(spec.state_bounds[i][1]) else "1e20"
-             for i in spec.bounded_states] or ["0.0"],
+        nc=len(path_bounds), nc_arr=max(1, len(path_bounds)),
+        lbx=[_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in path_bounds] or ["0.0"],
+        ubx=[_c(hi) if math.isfinite(hi) else "1e20" for _, hi in path_bounds] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
         **interface.template_context(name),   # statuses, errors, options, stats, functions
     )
@@ -96,6 +97,7 @@ def generate(spec, cost, outdir) -> list:
         drawing=None if spec.drawing is None else dataclasses.asdict(spec.drawing),
         G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
         state_bounds={spec.states[i]: list(spec.state_bounds[i]) for i in spec.bounded_states},
+        **({"path_constraints": path_constraints_json(spec)} if spec.path_constraints else {}),
         # the same tables that filled <name>.h: controller.py declares the C API from this
         interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u),
     )

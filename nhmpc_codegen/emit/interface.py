@@ -43,9 +43,10 @@ STATUSES = (
                              "the vehicle's domain (design.json \"domain\"): u = 0 (clipped), "
                              "no solve, warm start kept"),
     Code(7, "invalid_setpoint", "{name}_set_setpoint: d not finite, not a regular point, outside "
-                                "the domain or the state bounds, or != SETPOINT of a "
+                                "the domain, state_bounds or path_constraints, or != SETPOINT of a "
                                 "fixed-setpoint controller"),
-    Code(8, "state_out_of_bounds", "x violates the spec's state_bounds: u = 0 (clipped), no solve, "
+    Code(8, "state_out_of_bounds", "x violates the spec's state_bounds or path_constraints (by "
+                                   "more than 1e-3 of a row's range): u = 0 (clipped), no solve, "
                                    "warm start kept"),
 )
 

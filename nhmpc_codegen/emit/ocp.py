@@ -20,7 +20,8 @@ the C runtime assembles the multiple-shooting NLP from them:
     <name>_chart(xi, p)          -> zh(x - d)             (scaled privileged coordinates)
     <name>_chart_inv(zh, p)      -> xi = x - d            (the exact polynomial inverse)
     <name>_chart_jac(p)          -> dz/dxi at xi = 0      (dense nx x nx, resolution guard)
-    <name>_path(zh, p)           -> x_b                   (the bounded states, for state_bounds)
+    <name>_path(zh, p)           -> c                     (state_bounds' states, then path_constraints)
+    <name>_path_x(x)             -> c                     (the same rows at an absolute state)
     <name>_path_jac(zh, p), <name>_path_hess(zh, nuc, p)  (dc/dzh, tril Hessian of nuc^T c)
     <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
     <name>_regularity(d)         -> det A^T(d)            (run-time setpoints: valid if != 0)
@@ -215,15 +216,24 @@ def stage_functions(spec, cost) -> list:
                                                                          ca.SX.zeros(nx)))],
                      ["p"], ["dz_dxi"])
 
-    # path constraints: box bounds on original states, c(z_hat) = x_b = d_b + xi_b(z_hat)
-    bidx = spec.bounded_states
-    c = ca.vertcat(*[d[i] + xi[i] for i in bidx]) if bidx else ca.SX(0, 1)
-    nuc = ca.SX.sym("nuc", len(bidx))
+    # path constraints c(x) (eq:mpc_optprob_specific): the bounded states x_b (state_bounds),
+    # then the spec's path_constraints g(x), all imposed in the scaled coordinates through the
+    # exact inverse chart x = d + xi(z_hat); path_x is the same rows at an absolute state (the
+    # runtime checks the measured state and a run-time setpoint with it)
+    def rows(xa):
+        xm = {s: xa[i] for i, s in enumerate(spec.states)}
+        return [xa[i] for i in spec.bounded_states] + \
+            [to_casadi(pc.expr, xm) for pc in spec.path_constraints]
+    nc = len(spec.bounded_states) + len(spec.path_constraints)
+    c = ca.vertcat(*rows(d + xi)) if nc else ca.SX(0, 1)
+    nuc = ca.SX.sym("nuc", nc)
     Pc = ca.Function(f"{name}_path", [zh, p], [c], ["zh", "p"], ["c"])
     Pj = ca.Function(f"{name}_path_jac", [zh, p], [ca.jacobian(c, zh)], ["zh", "p"], ["C"])
     Ph = ca.Function(f"{name}_path_hess", [zh, nuc, p],
-                     [ca.tril(ca.hessian(ca.dot(nuc, c), zh)[0]) if bidx else ca.SX(nx, nx)],
+                     [ca.tril(ca.hessian(ca.dot(nuc, c), zh)[0]) if nc else ca.SX(nx, nx)],
                      ["zh", "nuc", "p"], ["hess"])
+    Px = ca.Function(f"{name}_path_x", [x], [ca.vertcat(*rows(x)) if nc else ca.SX(1, 1)],
+                     ["x"], ["c"])
 
     # det A^T(d): a run-time setpoint is accepted only where the adapted frame is a basis
     dd = ca.SX.sym("d", nx)
@@ -234,4 +244,4 @@ def stage_functions(spec, cost) -> list:
     dom = vehicle_domain(spec)
     margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
-    return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv]
+    return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv, Px]

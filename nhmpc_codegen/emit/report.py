@@ -3,6 +3,7 @@ in LaTeX, from templates/report.md.j2, to be held against the paper)."""
 from __future__ import annotations
 
 import json
+import math
 
 import sympy as sp
 
@@ -49,11 +50,22 @@ def design_dict(design: Design) -> dict:
         out["tuning"] = {k: v for k, v in t.items() if k not in ("seconds", "cached")}
     if spec.bounded_states:
         out["state_bounds"] = {spec.states[i]: list(spec.state_bounds[i]) for i in spec.bounded_states}
+    if spec.path_constraints:
+        out["path_constraints"] = path_constraints_json(spec)
     if spec.runtime_setpoint:
         # setpoint: runtime -- z(x; d) in these symbols; "setpoint" above is the nominal d
         out["setpoint_symbols"] = [v.name for v in spec.setpoint]
         out["regular_if"] = f"{sp.sstr(design.privileged.frame_determinant)} != 0"
     return out
+
+
+def path_constraints_json(spec) -> list:
+    """The spec's path constraints as data (controller.json, design.json): name, the
+    expression in the spec's language (parameters substituted), bounds (+-inf as null)."""
+    return [{"name": pc.name, "expr": sp.sstr(pc.expr),
+             "bounds": [pc.lower if math.isfinite(pc.lower) else None,
+                        pc.upper if math.isfinite(pc.upper) else None]}
+            for pc in spec.path_constraints]
 
 
 def design_json(design: Design) -> str:

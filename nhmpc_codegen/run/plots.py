@@ -32,6 +32,7 @@ class Run:
     solve_ms: np.ndarray
     iterations: np.ndarray
     x_fine: Optional[np.ndarray] = None   # plant states between samples (smooth path)
+    path_constraints: tuple = ()   # controller.json's path_constraints: {name, expr, bounds}
 
 
 def _rect(cx, cy, heading, x0, x1, half_w):
@@ -99,6 +100,67 @@ def path_xy(run: Run, xs=None) -> tuple:
     return xs[:, idx[dr["position"][0]]], xs[:, idx[dr["position"][1]]]
 
 
+def constraint_values(run: Run, xs) -> list:
+    """(constraint, values of its expression along the states xs), per path constraint."""
+    import sympy as sp
+
+    from ..derive.expressions import parse_expression
+    syms = {n: sp.Symbol(n, real=True) for n in run.states}
+    out = []
+    for pc in run.path_constraints:
+        e = parse_expression(pc["expr"], syms, pc["name"])
+        f = sp.lambdify([syms[n] for n in run.states], e, "numpy")
+        out.append((pc, np.broadcast_to(np.asarray(f(*xs.T), dtype=float), (len(xs),))))
+    return out
+
+
+def draw_path_constraints(ax, run: Run) -> None:
+    """Walls (path constraints affine in the drawn position, e.g. y >= -0.5) as lines with
+    the forbidden side hatched, and the samples where a constraint is active (within 1 % of
+    its bound) as red dots."""
+    if not run.path_constraints:
+        return
+    import sympy as sp
+
+    from ..derive.expressions import parse_expression
+    dr = run.drawing or {"position": run.states[:2]}
+    pxn, pyn = dr["position"]
+    px, py = sp.Symbol(pxn, real=True), sp.Symbol(pyn, real=True)
+    syms = {n: sp.Symbol(n, real=True) for n in run.states}
+    pxs, pys = path_xy(run)      # walls drawn over the path's extent, and a margin
+    m = 0.15 * max(np.ptp(pxs), np.ptp(pys), 0.2)
+    x0, x1, y0, y1 = pxs.min() - m, pxs.max() + m, pys.min() - m, pys.max() + m
+    for pc in run.path_constraints:
+        e = parse_expression(pc["expr"], syms, pc["name"])
+        if not e.free_symbols <= {px, py} or sp.Poly(e, px, py).total_degree() != 1:
+            continue
+        a, b = float(e.coeff(px)), float(e.coeff(py))
+        c0 = float(e.subs({px: 0, py: 0}))
+        for k, bound in enumerate(pc["bounds"]):
+            if bound is None:
+                continue
+            if abs(b) >= abs(a):     # y = (bound - c0 - a x) / b
+                xs = np.array([x0, x1])
+                ys = (bound - c0 - a * xs) / b
+                far = y0 if (k == 0) == (b > 0) else y1
+                ax.fill_between(xs, ys, far, color="grey", alpha=0.15, hatch="//", lw=0)
+            else:
+                ys = np.array([y0, y1])
+                xs = (bound - c0 - b * ys) / a
+                far = x0 if (k == 0) == (a > 0) else x1
+                ax.fill_betweenx(ys, xs, far, color="grey", alpha=0.15, hatch="//", lw=0)
+            ax.plot(xs, ys, color="black", lw=1.2,
+                    label=f"{pc['name']} {'>=' if k == 0 else '<='} {bound:g}")
+    active = np.zeros(len(run.x), dtype=bool)
+    for pc, v in constraint_values(run, run.x):
+        lo, hi = (b if b is not None else s * np.inf for b, s in zip(pc["bounds"], (-1, 1)))
+        size = hi - lo if np.isfinite(hi - lo) else max(1.0, abs(lo if np.isfinite(lo) else hi))
+        active |= (v - lo < 0.01 * size) | (hi - v < 0.01 * size)
+    if active.any():
+        px_, py_ = path_xy(run, run.x)
+        ax.plot(px_[active], py_[active], ".", color="red", ms=5, label="constraint active")
+
+
 def figure(run: Run, compare: Optional[Run] = None):
     """The four-panel figure; ``compare`` overlays a second controller."""
     runs = [run] + ([compare] if compare is not None else [])
@@ -129,6 +191,7 @@ def figure(run: Run, compare: Optional[Run] = None):
     idx = {n: i for i, n in enumerate(run.states)}
     ax_path.plot(run.setpoint[idx[dr["position"][0]]], run.setpoint[idx[dr["position"][1]]],
                  "x", color="red", ms=10, mew=2, label="setpoint")
+    draw_path_constraints(ax_path, run)
     ax_path.set_aspect("equal", adjustable="datalim")
     ax_path.grid(True, lw=0.3)
     ax_path.set_xlabel(f"{dr['position'][0]} in m")

@@ -140,7 +140,7 @@ def plot_run(result: dict, controller: Controller):
                input_bounds=tuple(map(tuple, controller.bounds)), setpoint=tuple(controller.setpoint),
                drawing=meta.get("drawing"), t=result["t"], x=result["x"], u=result["u"],
                value=result["value"], solve_ms=result["solve_ms"], iterations=result["iterations"],
-               x_fine=result.get("x_fine"))
+               x_fine=result.get("x_fine"), path_constraints=tuple(meta.get("path_constraints", ())))
 
 
 class _Parser(argparse.ArgumentParser):
