@@ -1,29 +1,44 @@
 # nhmpc-codegen -- the two commands a new user needs:
-#   make demo   set up (Debian Ipopt + .venv) and park the kinematic car
-#   make test   set up and run the test suite
-VENV   ?= .venv
-PY     := $(VENV)/bin/python
-STAMP  := $(VENV)/.installed-stamp
-OUT    ?= out
-SUDO   := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+#   make demo   set up .venv and park the kinematic car: needs only a C compiler, make and
+#               python3 with venv (the default riccati backend is C99 + libm); no root
+#   make test   set up and run the test suite: also installs Debian's Ipopt 3.11 (the ipopt
+#               backend, the suite's reference), pkg-config and build-essential with apt-get
+#               (root or sudo) when missing
+VENV    ?= .venv
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed-stamp
+OUT     ?= out
+PYTHON3 ?= python3
+SUDO     = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup demo test bench generated clean
+.PHONY: setup prereqs test-deps demo test bench generated clean
 
-# Debian's Ipopt 3.11 (pkg-config ipopt) and a C toolchain, then a venv with the package.
-$(STAMP): pyproject.toml
+# what the demo needs (tools/demo-prereqs.sh names a missing one in one line, never sudo;
+# no $(MAKE) on this line: make -n would run it)
+prereqs:
+	@CC="$(CC)" PYTHON3="$(PYTHON3)" tools/demo-prereqs.sh
+
+# what the test suite (and the ipopt backend, and make bench) needs on top: Debian's Ipopt 3.11
+# (pkg-config ipopt), pkg-config, a C toolchain and python3-venv, installed when missing.
+# Checked on every run, so `make test` after `make demo` still installs Ipopt.
+test-deps:
 	@if ! pkg-config --exists ipopt 2>/dev/null || ! command -v gcc >/dev/null || ! command -v pkg-config >/dev/null; then \
 	  echo "installing Debian packages: coinor-libipopt-dev pkg-config build-essential"; \
 	  $(SUDO) apt-get update -qq && \
 	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq coinor-libipopt-dev pkg-config build-essential; \
 	fi
-	@python3 -m venv --help >/dev/null 2>&1 && python3 -c "import ensurepip" 2>/dev/null || \
+	@$(PYTHON3) -m venv --help >/dev/null 2>&1 && $(PYTHON3) -c "import ensurepip" 2>/dev/null || \
 	  (DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq python3-venv)
-	python3 -m venv $(VENV)
+
+# the venv with the package (from PyPI: no root)
+$(STAMP): pyproject.toml
+	$(PYTHON3) -m venv $(VENV)
 	$(VENV)/bin/pip install -q --upgrade pip
 	$(VENV)/bin/pip install -q -e '.[test]'
 	touch $(STAMP)
 
-setup: $(STAMP)
+# prerequisites are made left to right: the checks before the venv
+setup: prereqs $(STAMP)
 
 demo: setup
 	$(VENV)/bin/nhmpc-gen examples/kinematic_car.yaml -o $(OUT)/kinematic_car
@@ -32,10 +47,10 @@ demo: setup
 	  --csv $(OUT)/kinematic_car.csv --plot $(OUT)/kinematic_car.png
 	@echo "parallel-parking figure: $(OUT)/kinematic_car.png (closed loop as CSV: $(OUT)/kinematic_car.csv)"
 
-test: setup
+test: test-deps setup
 	$(PY) -m pytest -q -p no:cacheprovider tests
 
-bench: setup
+bench: test-deps setup
 	$(PY) -m bench
 
 # regenerate the committed output for the example vehicles (and the shipped spec schema)
