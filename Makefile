@@ -11,7 +11,7 @@ OUT     ?= out
 PYTHON3 ?= python3
 SUDO     = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup prereqs test-deps demo test bench generated clean
+.PHONY: setup prereqs test-deps demo test bench generated docs clean
 
 # what the demo needs (tools/demo-prereqs.sh names a missing one in one line, never sudo;
 # no $(MAKE) on this line: make -n would run it)
@@ -58,6 +58,10 @@ generated: setup
 	for v in unicycle kinematic_car one_trailer two_trailers; do \
 	  $(VENV)/bin/nhmpc-gen examples/$$v.yaml -o generated/$$v || exit 1; done
 	$(VENV)/bin/nhmpc-gen --schema > nhmpc_codegen/vehicle.schema.json
+
+# regenerate the reference parts of docs/ (tests/test_docs.py fails when they are stale)
+docs: setup
+	$(PY) tools/spec_doc.py > docs/spec.md.tmp && mv docs/spec.md.tmp docs/spec.md
 
 clean:
 	rm -rf $(OUT) build
