@@ -62,6 +62,7 @@ generated: setup
 # regenerate the reference parts of docs/ (tests/test_docs.py fails when they are stale)
 docs: setup
 	$(PY) tools/spec_doc.py > docs/spec.md.tmp && mv docs/spec.md.tmp docs/spec.md
+	$(PY) tools/api_doc.py docs/c-api.md
 
 clean:
 	rm -rf $(OUT) build
