@@ -71,8 +71,11 @@ def test_ipopt_is_hidden(env):
     assert subprocess.run(["pkg-config", "--exists", "ipopt"], env=env).returncode != 0
 
 
-def test_make_n_demo_shows_no_apt_get_and_no_sudo(clean_copy, env):
-    r = _make(["-n", "demo"], clean_copy, env)
+@pytest.mark.parametrize("user", ["as_is", "non_root"])
+def test_make_n_demo_shows_no_apt_get_and_no_sudo(clean_copy, env, user):
+    """non_root: SUDO=sudo, what the Makefile sets for a user who is not root (the suite
+    may run as root, where SUDO is empty)."""
+    r = _make(["-n", "demo"] + (["SUDO=sudo"] if user == "non_root" else []), clean_copy, env)
     out = r.stdout + r.stderr
     assert "python3 -m venv .venv" in out, out          # the set-up recipe is shown
     assert "tools/demo-prereqs.sh" in out, out
@@ -90,6 +93,8 @@ def test_make_n_test_still_installs_ipopt(clean_copy, env):
     assert "pkg-config --exists ipopt" in out
     if os.getuid() != 0:
         assert "sudo apt-get" in out, out
+    as_user = _make(["-n", "test", "SUDO=sudo"], clean_copy, env).stdout
+    assert "sudo apt-get install -y -qq coinor-libipopt-dev" in as_user, as_user
     assert out.index("coinor-libipopt-dev") < out.index("python3 -m venv .venv")
     assert out.index("python3 -m venv .venv") < out.index("pytest")
     assert _trapped(env) == ""
