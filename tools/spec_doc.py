@@ -44,6 +44,8 @@ setpoint: [0, 0, 0, 0]               # optional (default: origin); numbers or co
 input_bounds: {v: [-1, 1], omega: [-1, 1]}   # required, lower < upper, must contain 0
 state_bounds: {phi: [-0.6, 0.6]}     # optional box on original states, enforced at x_1..x_H;
                                      # lower < upper, a fixed setpoint strictly inside
+path_constraints:                    # optional: lower <= expr(x) <= upper at x_1..x_H
+  wall: {expr: y, bounds: [-0.5, .inf]}        # one side may be .inf / -.inf
 cost:                                # optional
   type: tailored                     # tailored (default) | quadratic
   state_weights: [1, 1, 1, 1]        # q_i > 0 on z_1..z_n (tailored) or diag(Q) (quadratic);
@@ -106,6 +108,18 @@ NOTES = {
                 "`runtime`: the derivation is symbolic in d and `<name>_set_setpoint` changes it.",
     "input_bounds": "Keyed by input name; lower < upper.",
     "state_bounds": "Keyed by state name; enforced at x_1..x_H as path constraints; lower < upper.",
+    "path_constraints": "Keyed by a name of your choice (messages and the figure use it); e.g. "
+                        "`{hitch1: {expr: theta - theta1, bounds: [-1.4, 1.4]}, wall: {expr: y, "
+                        "bounds: [-0.5, .inf]}}`. Imposed like `state_bounds` (which are their "
+                        "special case) at x_1..x_H in the scaled coordinates through the exact "
+                        "inverse chart, on both backends; a measured state outside (by more than "
+                        "1e-3 of the range, or of the finite bound of a one-sided row) gets status "
+                        "8. The figure draws rows affine in the drawn position as walls and marks "
+                        "the samples where a row is active.",
+    "path_constraints.*.expr": "States and parameters in the expression language; must depend on "
+                               "a state.",
+    "path_constraints.*.bounds": "lower < upper, at least one finite; a fixed setpoint must "
+                                 "satisfy lower < expr(d) < upper.",
     "cost": "The stage cost eq:MPC_cost: Σ q_i |z_i|^(d/r_i) + Σ r_j |u_j|^(d/s_j) (tailored) or "
             "the quadratic baseline, which stalls by design (Lemma 1).",
     "cost.state_weights": "One per state. Omitted or `auto` with the tailored cost: tuned by "
@@ -285,9 +299,10 @@ class Doc:
             out += ["", f"### {label[0].upper() + label[1:]}", "",
                     ("`name` must not be one of these (C and Python keywords, `main`, ...):"
                      if label == "C keywords" else
-                     "State and input names must not be one of these (C and Python keywords, "
-                     "the expression functions and constants, SymPy's reserved names); "
-                     "`nhmpc-gen` refuses them as parameter names too:"), "",
+                     "Any identifier names a state, input or parameter (`I`, `E`, `beta`, "
+                     "`lambda`, C and Python keywords included: SymPy never reads the spec's "
+                     "text) except the expression language's own words and YAML's literals:"),
+                    "",
                     ", ".join(f"`{n}`" for n in names)]
         return "\n".join(out) + "\n"
 
