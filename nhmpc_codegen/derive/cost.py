@@ -31,6 +31,7 @@ class StageCost:
     setpoint_symbols: tuple = ()   # run-time setpoint d (symbols in coordinates), else ()
     regularity: object = 1         # det A^T(d) for a run-time setpoint: valid where != 0
     chart: object = None           # scaling.DilationChart: the scaled coordinates the OCP uses
+    domain: object = None          # domain.Domain of design.derive: the OCP's <name>_domain margins
 
     def expression(self, states: tuple, inputs: tuple) -> sp.Expr:
         """The stage cost as one SymPy expression in the state and input symbols."""
@@ -72,7 +73,8 @@ def minimal_degree(r: tuple, s: tuple) -> sp.Rational:
     return d0 / best
 
 
-def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple, regularity=1, chart=None) -> StageCost:
+def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple, regularity=1, chart=None,
+                  domain=None) -> StageCost:
     """eq:MPC_cost in the privileged coordinates z(x) with homogeneity degrees (r, s);
     for a run-time setpoint z = z(x; d), valid where ``regularity`` (det A^T(d)) != 0."""
     if spec.cost.degree == "minimal":
@@ -91,10 +93,11 @@ def tailored_cost(spec: VehicleSpec, z: tuple, r: tuple, s: tuple, regularity=1,
                                            f"(the OCP needs a C^2 cost; use a degree >= {2 * max(s)})")
     return StageCost(type="tailored", coordinates=tuple(z), state_weights=spec.cost.state_weights,
                      input_weights=spec.cost.input_weights, state_exponents=e, input_exponents=f, degree=d,
-                     setpoint_symbols=spec.setpoint_symbols, regularity=regularity, chart=chart)
+                     setpoint_symbols=spec.setpoint_symbols, regularity=regularity, chart=chart,
+                     domain=domain)
 
 
-def quadratic_cost(spec: VehicleSpec, chart=None, regularity=1) -> StageCost:
+def quadratic_cost(spec: VehicleSpec, chart=None, regularity=1, domain=None) -> StageCost:
     """The conventional cost (x-d)^T Q (x-d) + u^T R u with diagonal Q, R (Sec. 2)."""
     x = spec.state_symbols
     coords = tuple(xi - di for xi, di in zip(x, spec.setpoint))
@@ -102,4 +105,4 @@ def quadratic_cost(spec: VehicleSpec, chart=None, regularity=1) -> StageCost:
     return StageCost(type="quadratic", coordinates=coords, state_weights=spec.cost.state_weights,
                      input_weights=spec.cost.input_weights, state_exponents=(two,) * spec.n_x,
                      input_exponents=(two,) * spec.n_u, degree=two, setpoint_symbols=spec.setpoint_symbols,
-                     regularity=regularity, chart=chart)
+                     regularity=regularity, chart=chart, domain=domain)

@@ -67,8 +67,11 @@ def derive(spec: VehicleSpec) -> Design:
     na = nilpotent_approximation(spec, lie, pc.at(dict(zip(spec.setpoint, spec.nominal_setpoint)))
                                  if spec.runtime_setpoint else pc)
     chart = dilation_chart(pc, na, spec.setpoint_symbols)
-    tailored = tailored_cost(spec, pc.z, na.r, na.s, regularity=pc.frame_determinant, chart=chart)
+    # both costs carry this derivation's domain: the OCP's <name>_domain (ocp.stage_functions)
+    # is built from it, not from a second derivation
+    tailored = tailored_cost(spec, pc.z, na.r, na.s, regularity=pc.frame_determinant, chart=chart,
+                             domain=domain)
     cost = tailored if spec.cost.type == "tailored" else \
-        quadratic_cost(spec, chart=chart, regularity=pc.frame_determinant)
+        quadratic_cost(spec, chart=chart, regularity=pc.frame_determinant, domain=domain)
     return Design(spec=spec, lie=lie, privileged=pc, nilpotent=na, tailored=tailored, cost=cost,
                   witnesses=quadratic_witnesses(spec), domain=domain)

@@ -109,13 +109,14 @@ def parameters(d, rho, cost) -> list:
 
 
 def stage_functions(spec, cost) -> list:
-    """The CasADi stage functions (see module docstring), all named ``<name>_*``."""
-    from ..derive.domain import vehicle_domain
-
+    """The CasADi stage functions (see module docstring), all named ``<name>_*``; ``cost`` is
+    design.derive's, which carries the dilation chart and the vehicle's domain it derived."""
     nx, nu, name = spec.n_x, spec.n_u, spec.name
     chart = cost.chart
     if chart is None:
         raise TranslationError("the stage cost carries no dilation chart (use design.derive)")
+    if cost.domain is None:
+        raise TranslationError("the stage cost carries no vehicle domain (use design.derive)")
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
     xs = {s: x[i] for i, s in enumerate(spec.states)}
@@ -230,8 +231,8 @@ def stage_functions(spec, cost) -> list:
     ds = {q.name: dd[i] for i, q in enumerate(spec.setpoint) if isinstance(q, sp.Symbol)}
     reg = ca.Function(f"{name}_regularity", [dd], [ca.SX(to_casadi(sp.sympify(cost.regularity), ds))],
                       ["d"], ["det"])
-    # the vehicle's domain (domain.py): margins > 0 where G(x) is finite
-    dom = vehicle_domain(spec)
-    margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
+    # the vehicle's domain (domain.py, derived once in design.derive): margins > 0 where G(x)
+    # is finite
+    margins = [to_casadi(mg, xs) for mg in cost.domain.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
     return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv]
