@@ -1,7 +1,7 @@
 """The compiled controller's NLP, rebuilt with CasADi-Python ``nlpsol('ipopt')``.
 
 The reference of the benchmark's closed-loop section: the dilation-scaled NLP of
-``bench/fatrop_anchor.py`` (the same stage functions ``<name>_F``, ``<name>_l``,
+``bench/scaled_nlp.py`` (the same stage functions ``<name>_F``, ``<name>_l``,
 ``<name>_chart`` with p = [d; rho; q; r], the same rho, scale, bounds, cold guess and
 shifted, re-dilated warm start as ``c_runtime/nhmpc_runtime.c``), solved by CasADi's Ipopt
 with the options the ipopt backend gives Ipopt (``ipopt_options``: two solver instances,
@@ -13,9 +13,11 @@ rule, the floating-point resolution guard, state bounds.
 """
 from __future__ import annotations
 
+import casadi as ca
+
 from nhmpc_codegen.emit.ocp import stage_functions
 
-from .fatrop_anchor import FatropAnchor
+from .scaled_nlp import ScaledNLP
 
 
 def ipopt_options(spec, warm: bool, max_time: float, print_level: int = 0) -> dict:
@@ -41,8 +43,13 @@ class CasadiReference:
     retried (always False: no zero-plan retry here)."""
 
     def __init__(self, spec, cost, *, expand: bool = False, max_time: float = 10.0):
-        self._nlp = FatropAnchor(spec, cost, stage_functions, expand=expand,
-                                 ipopt_options=lambda warm: ipopt_options(spec, warm, max_time))
+        opts = {"expand": expand, "print_time": False}
+
+        def solvers(nlp):
+            return (ca.nlpsol("ref_cold", "ipopt", nlp, dict(opts, ipopt=ipopt_options(spec, False, max_time))),
+                    ca.nlpsol("ref_warm", "ipopt", nlp, dict(opts, ipopt=ipopt_options(spec, True, max_time))))
+
+        self._nlp = ScaledNLP(spec, cost, stage_functions, solvers)
 
     def reset(self):
         self._nlp.reset()
