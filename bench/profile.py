@@ -5,7 +5,7 @@
    override options set in code; the demo is run in a scratch directory holding
    ``print_level 5`` / ``print_timing_statistics yes``.  (The same mechanism means a
    stray ipopt.opt next to a user's process silently changes the controller -- see
-   RESULTS.md.)  CPU seconds are summed over all solves of the closed loop.
+   bench/findings.md, B1.)  CPU seconds are summed over all solves of the closed loop.
 2. ``perf record`` (if installed): samples per shared object, grouped into
    MUMPS / BLAS+LAPACK / Ipopt / generated functions + libm / libc + kernel.
 """

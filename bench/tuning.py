@@ -1,6 +1,6 @@
 """Weight tuning time per vehicle (issue 13): ``python -m bench.tuning`` tunes every vehicle
 of tests/test_tuning.py with an empty cache on one LocalCluster (2 workers on this machine)
-and prints a Markdown table for bench/RESULTS.md: the weights chosen, the worst contraction
+and prints a Markdown table (pasted into bench/ANALYSIS.md): the weights chosen, the worst contraction
 per step on the unit homogeneous sphere, candidates, validation and wall time."""
 from __future__ import annotations
 
