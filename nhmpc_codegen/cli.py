@@ -28,12 +28,18 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
 
     spec = load_spec(spec_path)
     design = derive(spec)
+    # the stage functions, built once: the weights enter them only as run-time parameters
+    # (p = [d; rho; q; r]), so the tuner's trial controller and the final one share them
+    funcs = None
+    if not derive_only:
+        from .emit.ocp import stage_functions
+        funcs = stage_functions(spec, design.cost)
     if spec.cost.auto_weights and spec.cost.type == "tailored" and not derive_only \
             and tune_budget > 0:
         from .study.tuning import tune_weights
         if log:
             log(f"cost weights omitted: tuning them (at most {tune_budget:g} s; cached by spec hash)")
-        tuning = tune_weights(spec, design.cost, budget=tune_budget)
+        tuning = tune_weights(spec, design.cost, budget=tune_budget, funcs=funcs)
         design = with_tuned_weights(design, tuning)
         if log:
             fmt = lambda v: ", ".join(f"{x:.3g}" for x in v)  # noqa: E731
@@ -50,7 +56,7 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
         (tmp / "report.md").write_text(report_markdown(design), encoding="utf-8")
         if not derive_only:
             from .emit.codegen import generate
-            generate(spec, design.cost, tmp)
+            generate(spec, design.cost, tmp, funcs=funcs)
 
     write_outdir(outdir, write)
 

@@ -45,13 +45,20 @@ def _c(v: float) -> str:
     return s if any(ch in s for ch in ".en") else s + ".0"
 
 
-def generate(spec, cost, outdir) -> list:
+def generate(spec, cost, outdir, funcs=None) -> list:
     """Generate the controller for ``spec`` with stage cost ``cost`` into ``outdir``; returns
-    the CasADi stage functions it was generated from (ocp.stage_functions)."""
+    the CasADi stage functions it was generated from: ``funcs`` when given (what an earlier
+    ocp.stage_functions(spec, cost) or generate returned for this vehicle and cost: they do
+    not depend on the weights, which are run-time parameters, nor on the backend), else
+    ocp.stage_functions(spec, cost)."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     name = spec.name
-    funcs = stage_functions(spec, cost)
+    if funcs is None:
+        funcs = stage_functions(spec, cost)
+    elif not all(f.name().startswith(f"{name}_") for f in funcs):
+        raise ValueError(f"the prebuilt stage functions are not {name}'s: "
+                         f"{', '.join(f.name() for f in funcs)}")
     _casadi_codegen(funcs, f"{name}_funcs", outdir)
 
     xdot = next(f for f in funcs if f.name() == f"{name}_xdot")

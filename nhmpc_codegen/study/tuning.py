@@ -324,12 +324,13 @@ def _store(path: Path, tuning: Tuning) -> None:
 
 
 # ----------------------------------------------------------------------------- entry point
-def _build_trial_controller(spec, cost, outdir: Path) -> list:
+def _build_trial_controller(spec, cost, outdir: Path, funcs=None) -> list:
     """The controller the trials run: the spec's OCP on the riccati backend (the same NLP as
-    ipopt's, ~15x faster per step), built with make.  Returns its stage functions."""
+    ipopt's, ~15x faster per step), built with make, from the prebuilt stage functions
+    ``funcs`` if given.  Returns its stage functions."""
     from ..emit.codegen import generate
     tspec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, backend="riccati"))
-    funcs = generate(tspec, cost, outdir)
+    funcs = generate(tspec, cost, outdir, funcs=funcs)
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     r = subprocess.run(["make", "-s", "-j2", "-C", str(outdir), f"lib{spec.name}.so"],
                        capture_output=True, text=True, env=env)
@@ -339,9 +340,12 @@ def _build_trial_controller(spec, cost, outdir: Path) -> list:
 
 
 def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=None,
-                 progress: bool = True, use_cache: bool = True) -> Tuning:
+                 progress: bool = True, use_cache: bool = True, funcs=None) -> Tuning:
     """Weights for the spec's omitted ones (spec.cost.tune_state / tune_input) for the
-    tailored ``cost`` of design.derive; see the module docstring."""
+    tailored ``cost`` of design.derive; see the module docstring.  ``funcs``: the stage
+    functions ocp.stage_functions(spec, cost) if the caller has built them already (the
+    weights are run-time parameters of them, so the same functions serve the trials and the
+    final controller: cli.generate_outdir builds them once)."""
     path = cache_dir() / f"tune-{spec_hash(spec, seed)}.json"
     if use_cache:
         hit = _load_cached(path)
@@ -351,7 +355,7 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
     t0 = time.monotonic()
     problem = _Problem(spec.cost, cost.chart.r)
     with tempfile.TemporaryDirectory(prefix="nhmpc-tune-") as tmp:
-        funcs = _build_trial_controller(spec, cost, Path(tmp))
+        funcs = _build_trial_controller(spec, cost, Path(tmp), funcs=funcs)
         package = ControllerPackage.from_outdir(tmp)
     chart = Chart(spec, cost, funcs)
     own = engine is None
