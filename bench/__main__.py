@@ -77,7 +77,11 @@ def main(argv=None) -> int:
                     help="the generated tables (default bench/RESULTS.md)")
     a = ap.parse_args(argv)
     if a.render:
-        r = json.loads((a.results or OUT / "results.json").read_text())
+        src = a.results or OUT / "results.json"
+        if not src.is_file():
+            log(f"error: --render needs the raw numbers of a run: {src} does not exist")
+            return 2
+        r = json.loads(src.read_text())
         r["size"] = {int(k): v for k, v in r["size"].items()}
         a.out.write_text(render(r, r.get("argv", [])), encoding="utf-8")
         log(f"wrote {a.out}")
