@@ -27,7 +27,6 @@ import jinja2
 
 from . import interface
 from ._resources import data_dir
-from ..derive.domain import vehicle_domain
 from .ocp import stage_functions
 from .report import path_constraints_json
 
@@ -47,19 +46,26 @@ def _c(v: float) -> str:
     return s if any(ch in s for ch in ".en") else s + ".0"
 
 
-def generate(spec, cost, outdir) -> list:
+def generate(spec, cost, outdir, funcs=None) -> list:
     """Generate the controller for ``spec`` with stage cost ``cost`` into ``outdir``; returns
-    the CasADi stage functions it was generated from (ocp.stage_functions)."""
+    the CasADi stage functions it was generated from: ``funcs`` when given (what an earlier
+    ocp.stage_functions(spec, cost) or generate returned for this vehicle and cost: they do
+    not depend on the weights, which are run-time parameters, nor on the backend), else
+    ocp.stage_functions(spec, cost)."""
     outdir = Path(outdir)
     outdir.mkdir(parents=True, exist_ok=True)
     name = spec.name
-    funcs = stage_functions(spec, cost)
+    if funcs is None:
+        funcs = stage_functions(spec, cost)
+    elif not all(f.name().startswith(f"{name}_") for f in funcs):
+        raise ValueError(f"the prebuilt stage functions are not {name}'s: "
+                         f"{', '.join(f.name() for f in funcs)}")
     _casadi_codegen(funcs, f"{name}_funcs", outdir)
 
     xdot = next(f for f in funcs if f.name() == f"{name}_xdot")
     # the path rows of ocp.stage_functions: state_bounds' states, path_constraints, then the
     # domain's rows (g(x) >= lower, domain.py)
-    domain_rows = vehicle_domain(spec).rows
+    domain_rows = cost.domain.rows
     path_bounds = [spec.state_bounds[i] for i in spec.bounded_states] + \
         [(pc.lower, pc.upper) for pc in spec.path_constraints] + \
         [(lo, math.inf) for _, lo in domain_rows]

@@ -110,13 +110,14 @@ def parameters(d, rho, cost) -> list:
 
 
 def stage_functions(spec, cost) -> list:
-    """The CasADi stage functions (see module docstring), all named ``<name>_*``."""
-    from ..derive.domain import vehicle_domain
-
+    """The CasADi stage functions (see module docstring), all named ``<name>_*``; ``cost`` is
+    design.derive's, which carries the dilation chart and the vehicle's domain it derived."""
     nx, nu, name = spec.n_x, spec.n_u, spec.name
     chart = cost.chart
     if chart is None:
         raise TranslationError("the stage cost carries no dilation chart (use design.derive)")
+    if cost.domain is None:
+        raise TranslationError("the stage cost carries no vehicle domain (use design.derive)")
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", nu)
     xs = {s: x[i] for i, s in enumerate(spec.states)}
@@ -221,7 +222,7 @@ def stage_functions(spec, cost) -> list:
     # setpoint's side of every singular set), all imposed in the scaled coordinates through
     # the exact inverse chart x = d + xi(z_hat); path_x is the same rows at an absolute state
     # (the runtime checks the measured state and a run-time setpoint with it)
-    dom = vehicle_domain(spec)
+    dom = cost.domain
 
     def rows(xa):
         xm = {s: xa[i] for i, s in enumerate(spec.states)}
@@ -244,7 +245,8 @@ def stage_functions(spec, cost) -> list:
     ds = {q.name: dd[i] for i, q in enumerate(spec.setpoint) if isinstance(q, sp.Symbol)}
     reg = ca.Function(f"{name}_regularity", [dd], [ca.SX(to_casadi(sp.sympify(cost.regularity), ds))],
                       ["d"], ["det"])
-    # the vehicle's domain (domain.py): margins > 0 where G(x) is finite
+    # the vehicle's domain (domain.py, derived once in design.derive): margins > 0 where G(x)
+    # is finite
     margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
     return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv, Px]
