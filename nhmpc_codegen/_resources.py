@@ -1,11 +1,12 @@
-"""Where the package's data lives: templates/ and c_runtime/ (and nothing heavy to import)."""
+"""Where the package's data lives: templates/, c_runtime/ and firmware/ (and nothing heavy to
+import)."""
 from __future__ import annotations
 
 from pathlib import Path
 
 
 def data_dir(kind: str) -> Path:
-    """``templates`` or ``c_runtime``: inside an installed wheel they are package data
+    """``templates``, ``c_runtime`` or ``firmware``: inside an installed wheel they are package data
     (nhmpc_codegen/_data/<kind>, mapped there by pyproject.toml); in a checkout (or an
     editable install) they are the top-level directories of the repository."""
     from importlib.resources import files
