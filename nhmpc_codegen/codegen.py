@@ -7,6 +7,8 @@ OUTDIR/
   <name>_demo.c       pure-C closed-loop simulation
   nhmpc_runtime.c/.h  copied from c_runtime/
   Makefile            `make` -> lib<name>.a, lib<name>.so, <name>_demo
+                      (`make firmware` -> <name>_firmware.elf, riccati backend only)
+  firmware/           board files for `make firmware` (copied from firmware/, riccati only)
   controller.json     name, dims, bounds, setpoint, dt, H, G(x) as strings, and the C
                       interface (cffi declarations, statuses, errors, options; interface.py)
 
@@ -37,6 +39,10 @@ BACKEND_FILES = {"ipopt": ("backend_ipopt.c",),
 
 TEMPLATES = data_dir("templates")
 RUNTIME = data_dir("c_runtime")
+# board files of `make firmware` (vector table, reset handler, clock hook, linker script): only
+# the riccati backend runs bare metal
+FIRMWARE = data_dir("firmware")
+FIRMWARE_BOARDS = {"mps2_an500": ("board.c", "nh_board.h", "startup.c", "mps2_an500.ld")}
 
 
 def _c(v: float) -> str:
@@ -87,6 +93,11 @@ def generate(spec, cost, outdir) -> list:
         (outdir / out).write_text(env.get_template(tpl).render(**ctx), encoding="utf-8")
     for f in runtime_files:
         shutil.copyfile(RUNTIME / f, outdir / f)
+    if spec.solver.backend == "riccati":
+        for board, files in FIRMWARE_BOARDS.items():
+            (outdir / "firmware" / board).mkdir(parents=True, exist_ok=True)
+            for f in files:
+                shutil.copyfile(FIRMWARE / board / f, outdir / "firmware" / board / f)
 
     meta = dict(
         name=name, states=list(spec.states), inputs=list(spec.inputs),

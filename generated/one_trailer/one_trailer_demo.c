@@ -5,12 +5,19 @@
  * Options default to the spec's solver settings; --opt=value works too. Errors: one line
  * "error: ..." on stderr, exit code 2.
  * CSV on stdout: t, states, inputs, value, solve_ms, iterations, status.
- * Plant: RK4 with 10x the controller's substeps. */
+ * Plant: RK4 with 10x the controller's substeps.
+ * -DNH_FIRMWARE (make firmware): the same loop on the board of firmware/ (nh_board.h): the
+ * controller in the board's block (one_trailer_create_in, no malloc), arguments from the
+ * semihosting command line, a CSV column instructions per step (the solve alone) and the
+ * first solve's (one_trailer_prepare) on stderr. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include "one_trailer.h"
+#ifdef NH_FIRMWARE
+#include "nh_board.h"
+#endif
 
 #define ONE_TRAILER_DEMO_USAGE \
     "usage: one_trailer_demo [--max-time S] [--max-iter N] [--tol T] [--budget S] x0_1,...,x0_4 steps"
@@ -84,6 +91,9 @@ int main(int argc, char **argv)
     long steps, k;
     int i, n_pos = 0, used, options_done = 0;
     double budget = 10.0;
+#ifdef NH_FIRMWARE
+    unsigned long long c0;
+#endif
     one_trailer_default_options(&opt);
     for (i = 1; i < argc; i += used) {
         used = 1;
@@ -122,19 +132,41 @@ int main(int argc, char **argv)
         fprintf(stderr, "error: steps must be a positive integer\n");
         return 2;
     }
+#ifdef NH_FIRMWARE
+    h = one_trailer_create_in(nh_board_work(one_trailer_work_size()), one_trailer_work_size(), &opt);
+#else
     h = one_trailer_create(&opt);
+#endif
     if (h == NULL) {
         fprintf(stderr, "error: cannot create the controller\n");
         return 1;
     }
+#ifdef NH_FIRMWARE
+    c0 = nh_board_instructions();
+#endif
     if (budget > 0.0) one_trailer_prepare(h, x, budget, NULL);   /* the first-solve budget */
+#ifdef NH_FIRMWARE
+    fprintf(stderr, "# prepare_instructions %llu\n", nh_board_instructions() - c0);
+    printf("t,x,y,theta,theta1,v,omega,value,solve_ms,iterations,status,instructions\n");
+#else
     printf("t,x,y,theta,theta1,v,omega,value,solve_ms,iterations,status\n");
+#endif
     for (k = 0; k < steps; ++k) {
+#ifdef NH_FIRMWARE
+        c0 = nh_board_instructions();
+#endif
         one_trailer_solve(h, x, u, &st);
+#ifdef NH_FIRMWARE
+        c0 = nh_board_instructions() - c0;
+#endif
         printf("%.17g", (double)k * ONE_TRAILER_DT);
         for (i = 0; i < ONE_TRAILER_NX; ++i) printf(",%.17g", x[i]);
         for (i = 0; i < ONE_TRAILER_NU; ++i) printf(",%.17g", u[i]);
+#ifdef NH_FIRMWARE
+        printf(",%.17g,%.3f,%d,%d,%llu\n", st.value, st.solve_ms, st.iterations, st.status, c0);
+#else
         printf(",%.17g,%.3f,%d,%d\n", st.value, st.solve_ms, st.iterations, st.status);
+#endif
         one_trailer_plant_step(x, u, ONE_TRAILER_DT, 10 * ONE_TRAILER_SUBSTEPS, xn);
         memcpy(x, xn, sizeof x);
     }

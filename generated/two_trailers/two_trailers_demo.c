@@ -5,12 +5,19 @@
  * Options default to the spec's solver settings; --opt=value works too. Errors: one line
  * "error: ..." on stderr, exit code 2.
  * CSV on stdout: t, states, inputs, value, solve_ms, iterations, status.
- * Plant: RK4 with 10x the controller's substeps. */
+ * Plant: RK4 with 10x the controller's substeps.
+ * -DNH_FIRMWARE (make firmware): the same loop on the board of firmware/ (nh_board.h): the
+ * controller in the board's block (two_trailers_create_in, no malloc), arguments from the
+ * semihosting command line, a CSV column instructions per step (the solve alone) and the
+ * first solve's (two_trailers_prepare) on stderr. */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
 #include "two_trailers.h"
+#ifdef NH_FIRMWARE
+#include "nh_board.h"
+#endif
 
 #define TWO_TRAILERS_DEMO_USAGE \
     "usage: two_trailers_demo [--max-time S] [--max-iter N] [--tol T] [--budget S] x0_1,...,x0_5 steps"
@@ -84,6 +91,9 @@ int main(int argc, char **argv)
     long steps, k;
     int i, n_pos = 0, used, options_done = 0;
     double budget = 10.0;
+#ifdef NH_FIRMWARE
+    unsigned long long c0;
+#endif
     two_trailers_default_options(&opt);
     for (i = 1; i < argc; i += used) {
         used = 1;
@@ -122,19 +132,41 @@ int main(int argc, char **argv)
         fprintf(stderr, "error: steps must be a positive integer\n");
         return 2;
     }
+#ifdef NH_FIRMWARE
+    h = two_trailers_create_in(nh_board_work(two_trailers_work_size()), two_trailers_work_size(), &opt);
+#else
     h = two_trailers_create(&opt);
+#endif
     if (h == NULL) {
         fprintf(stderr, "error: cannot create the controller\n");
         return 1;
     }
+#ifdef NH_FIRMWARE
+    c0 = nh_board_instructions();
+#endif
     if (budget > 0.0) two_trailers_prepare(h, x, budget, NULL);   /* the first-solve budget */
+#ifdef NH_FIRMWARE
+    fprintf(stderr, "# prepare_instructions %llu\n", nh_board_instructions() - c0);
+    printf("t,x,y,theta,theta1,theta2,v,omega,value,solve_ms,iterations,status,instructions\n");
+#else
     printf("t,x,y,theta,theta1,theta2,v,omega,value,solve_ms,iterations,status\n");
+#endif
     for (k = 0; k < steps; ++k) {
+#ifdef NH_FIRMWARE
+        c0 = nh_board_instructions();
+#endif
         two_trailers_solve(h, x, u, &st);
+#ifdef NH_FIRMWARE
+        c0 = nh_board_instructions() - c0;
+#endif
         printf("%.17g", (double)k * TWO_TRAILERS_DT);
         for (i = 0; i < TWO_TRAILERS_NX; ++i) printf(",%.17g", x[i]);
         for (i = 0; i < TWO_TRAILERS_NU; ++i) printf(",%.17g", u[i]);
+#ifdef NH_FIRMWARE
+        printf(",%.17g,%.3f,%d,%d,%llu\n", st.value, st.solve_ms, st.iterations, st.status, c0);
+#else
         printf(",%.17g,%.3f,%d,%d\n", st.value, st.solve_ms, st.iterations, st.status);
+#endif
         two_trailers_plant_step(x, u, TWO_TRAILERS_DT, 10 * TWO_TRAILERS_SUBSTEPS, xn);
         memcpy(x, xn, sizeof x);
     }
