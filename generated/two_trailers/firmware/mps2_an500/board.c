@@ -84,6 +84,67 @@ static void nh_board_report(void)
             2ul * NH_CALIBRATION_LOOP);
 }
 
+#ifdef NH_BOARD_PROFILE
+/* A sampling profiler (build board.c with -DNH_BOARD_PROFILE): the CMSDK timer 1 interrupts
+ * every NH_BOARD_PROFILE_TICKS ticks (x 40 instructions under -icount shift=0) and records
+ * the interrupted program counter; at exit the firmware prints "# pc ADDRESS SAMPLES" lines
+ * on stderr (map them to functions with arm-none-eabi-nm -n). */
+#define NH_TIMER1_CTRL     (*(volatile uint32_t *)0x40001000u)
+#define NH_TIMER1_VALUE    (*(volatile uint32_t *)0x40001004u)
+#define NH_TIMER1_RELOAD   (*(volatile uint32_t *)0x40001008u)
+#define NH_TIMER1_INTCLEAR (*(volatile uint32_t *)0x4000100Cu)
+#define NH_NVIC_ISER0      (*(volatile uint32_t *)0xE000E100u)
+#ifndef NH_BOARD_PROFILE_TICKS
+#define NH_BOARD_PROFILE_TICKS 250u                  /* 10000 instructions */
+#endif
+#define NH_BOARD_PROFILE_MAX 65536u
+static uint32_t nh_board_pc_[NH_BOARD_PROFILE_MAX];
+static uint32_t nh_board_samples_;
+void nh_board_irq_timer1(void) __attribute__((naked));
+void nh_board_sample(const uint32_t *frame);
+
+/* the exception frame the core pushed: r0-r3, r12, lr, pc, xpsr */
+void nh_board_irq_timer1(void)
+{
+    __asm volatile ("mov r0, sp\n\tb nh_board_sample");
+}
+
+void nh_board_sample(const uint32_t *frame)
+{
+    NH_TIMER1_INTCLEAR = 1u;
+    if (nh_board_samples_ < NH_BOARD_PROFILE_MAX) nh_board_pc_[nh_board_samples_++] = frame[6];
+}
+
+static int nh_board_cmp_(const void *a, const void *b)
+{
+    uint32_t x = *(const uint32_t *)a, y = *(const uint32_t *)b;
+    return x < y ? -1 : x > y;
+}
+
+static void nh_board_profile_report(void)
+{
+    uint32_t i, j, n = nh_board_samples_;
+    NH_TIMER1_CTRL = 0;
+    qsort(nh_board_pc_, n, sizeof nh_board_pc_[0], nh_board_cmp_);
+    for (i = 0; i < n; i = j) {
+        for (j = i; j < n && nh_board_pc_[j] == nh_board_pc_[i]; ++j) {}
+        fprintf(stderr, "# pc %08lx %lu\n", (unsigned long)nh_board_pc_[i], (unsigned long)(j - i));
+    }
+    fprintf(stderr, "# profile: %lu samples every %lu instructions\n", (unsigned long)n,
+            (unsigned long)(NH_BOARD_PROFILE_TICKS * NH_BOARD_INSTRUCTIONS_PER_TICK));
+}
+
+static void nh_board_profile_start(void)
+{
+    NH_TIMER1_CTRL = 0;
+    NH_TIMER1_RELOAD = NH_BOARD_PROFILE_TICKS;
+    NH_TIMER1_VALUE = NH_BOARD_PROFILE_TICKS;
+    NH_TIMER1_CTRL = 1u | 8u;                        /* enable, interrupt enable */
+    NH_NVIC_ISER0 = 1u << 9;
+    atexit(nh_board_profile_report);
+}
+#endif
+
 /* semihosting SYS_GET_CMDLINE (0x15): qemu's -semihosting-config arg=...,arg=... joined by
  * spaces, the first the program's name */
 static int nh_board_cmdline(char *buf, int size)
@@ -119,5 +180,8 @@ void nh_board_start(void)
     for (p = strtok(line, " "); p != NULL && argc < NH_MAX_ARGS; p = strtok(NULL, " "))
         argv[argc++] = p;
     argv[argc] = NULL;
+#ifdef NH_BOARD_PROFILE
+    nh_board_profile_start();
+#endif
     exit(main(argc, argv));
 }

@@ -54,10 +54,17 @@ void nh_board_fault(void)
     for (;;) {}
 }
 
-/* initial SP, reset, NMI, HardFault, MemManage, BusFault, UsageFault; the rest unused */
+/* the CMSDK timer 1 interrupt (IRQ 9): board.c's sampling profiler when built with
+ * -DNH_BOARD_PROFILE, otherwise never enabled */
+void nh_board_irq_timer1(void) __attribute__((weak, alias("nh_board_fault")));
+
+/* initial SP, reset, NMI, HardFault, MemManage, BusFault, UsageFault, ..., SVC, ..., PendSV,
+ * SysTick, then the board's IRQ 0..9 (only IRQ 9 is used) */
 __attribute__((section(".nh_vectors"), used))
-static void (*const nh_board_vectors[16])(void) = {
+static void (*const nh_board_vectors[16 + 10])(void) = {
     (void (*)(void))(uintptr_t)__nh_stack_top, nh_board_reset,
     nh_board_fault, nh_board_fault, nh_board_fault, nh_board_fault, nh_board_fault,
     0, 0, 0, 0, nh_board_fault, nh_board_fault, 0, nh_board_fault, nh_board_fault,
+    nh_board_fault, nh_board_fault, nh_board_fault, nh_board_fault, nh_board_fault,
+    nh_board_fault, nh_board_fault, nh_board_fault, nh_board_fault, nh_board_irq_timer1,
 };
