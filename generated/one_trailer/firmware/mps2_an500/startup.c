@@ -44,6 +44,14 @@ void nh_board_reset(void)
     for (;;) {}
 }
 
+/* newlib's __libc_init_array/__libc_fini_array call these (crti.o, which -nostartfiles
+ * leaves out, would have them): nothing to do, no C++ here.  Linked without --gc-sections
+ * (FW_GC=0) they are referenced. */
+void _init(void);
+void _fini(void);
+void _init(void) {}
+void _fini(void) {}
+
 /* any fault: leave qemu with a non-zero exit code (semihosting SYS_EXIT, reason
  * ADP_Stopped_RunTimeErrorUnknown) instead of hanging */
 void nh_board_fault(void)
