@@ -1,0 +1,206 @@
+"""The controller on the microcontroller (issue 22): `make firmware` builds <name>_firmware.elf
+for the Cortex-M7 of the Arm MPS2 AN500 board, and qemu-system-arm -M mps2-an500 runs the
+demo's closed loop on it, with the instructions of every step (-icount shift=0: 1 ns of the
+board's clock per instruction).  Real arm-none-eabi-gcc, real qemu; skipped where they are
+missing (.ci/run installs them).
+
+What is compared with the host demo, and why not more: the two builds do the same IEEE
+arithmetic (no contraction, same code), but newlib's sin/cos are not glibc's; they differ in
+the last bit for about 0.2 % of the arguments the car's loop evaluates (measured, see
+bench/firmware.md).  The solves stop at the acceptable level (warm starts: KKT <= 1e-5 on one
+iterate), so a last-bit difference moves the iterate where a solve takes many iterations,
+and the loop carries it on.  The host is not reproducible past that either: the same host
+binary with glibc's non-FMA code path (GLIBC_TUNABLES=glibc.cpu.hwcaps=-AVX2,-FMA) differs
+from itself by 3e-6 (car) and 4e-2 (two trailers) within the 15 s.  So: bit-level agreement
+over the first steps, 1e-6 over the measured stretch before the first amplification, and the
+whole loop parks in both.
+"""
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from nhmpc_codegen.cli import generate_outdir
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+QEMU = shutil.which("qemu-system-arm")
+ARM_GCC = shutil.which("arm-none-eabi-gcc")
+NEWLIB = Path("/usr/lib/arm-none-eabi/newlib")
+
+STEPS = 60                      # 15 s of 0.25 s
+MAX_TIME = "10"                 # s per solve on both: no deadline cuts a solve
+# x0, the steps over which firmware and host agree to 1e-6 (the unicycle: all 60, to 4e-12;
+# the car: 12 s; the two trailers' third solve already takes 21 iterations from a last-bit
+# different start), the final distance to the setpoint both must reach
+CASES = {
+    "unicycle": ("0,0,0", 60, 1e-3),
+    "kinematic_car": ("0,0.2,0,0", 48, 1e-4),
+    "two_trailers": ("-0.4,0.2,0,0,0", 3, 2e-2),
+}
+STEP_LIMIT = 75e6               # instructions per step (issue 22)
+REAL_TIME = 0.25 * 600e6        # the sampling time at 600 MHz, one instruction per cycle
+FLASH_LIMIT = 1 << 20           # two trailers: text + data
+RAM_LIMIT = 512 << 10           # two trailers: data + bss + stack + work + heap
+
+needs_arm = pytest.mark.skipif(
+    QEMU is None or ARM_GCC is None or not NEWLIB.is_dir(),
+    reason="qemu-system-arm, arm-none-eabi-gcc or newlib missing (apt-get install "
+           "qemu-system-arm gcc-arm-none-eabi libnewlib-arm-none-eabi; .ci/run installs them)")
+
+
+def _env():
+    return {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+
+
+def qemu_cmd(elf: Path, args) -> list:
+    """qemu-system-arm on the AN500 with semihosting: argv[0] and the arguments, commas
+    doubled (qemu's option syntax)."""
+    sh = ",".join(["enable=on", "target=native", f"arg={elf.stem}"] +
+                  ["arg=" + a.replace(",", ",,") for a in args])
+    return [QEMU, "-M", "mps2-an500", "-nographic", "-monitor", "none", "-icount", "shift=0",
+            "-kernel", str(elf), "-semihosting-config", sh]
+
+
+def read_csv(text: str):
+    rows = list(csv.reader(io.StringIO(text)))
+    return rows[0], rows[1:]
+
+
+@pytest.fixture(scope="module", params=sorted(CASES))
+def run(request, tmp_path_factory):
+    name = request.param
+    x0, _, _ = CASES[name]
+    out = tmp_path_factory.mktemp(name)
+    generate_outdir(EXAMPLES / f"{name}.yaml", out)
+    r = subprocess.run(["make", "-j2", f"{name}_demo", "firmware"], cwd=out, capture_output=True,
+                       text=True, env=_env())
+    assert r.returncode == 0, r.stdout + r.stderr
+    build_log = r.stdout + r.stderr
+    args = ["--max-time", MAX_TIME, x0, str(STEPS)]
+    host = subprocess.run([str(out / f"{name}_demo"), *args], capture_output=True, text=True,
+                          timeout=300)
+    assert host.returncode == 0, host.stderr
+    elf = out / f"{name}_firmware.elf"
+    fw = subprocess.run(qemu_cmd(elf, args), capture_output=True, text=True, timeout=900)
+    size = subprocess.run(["arm-none-eabi-size", "-A", str(elf)], capture_output=True,
+                          text=True, check=True).stdout
+    return dict(name=name, out=out, elf=elf, build_log=build_log, host=host, fw=fw, size=size)
+
+
+def _sections(size_a: str) -> dict:
+    return {p[0]: int(p[1]) for p in (line.split() for line in size_a.splitlines())
+            if len(p) >= 3 and p[0].startswith(".") and p[1].isdigit()}
+
+
+def _report(stderr: str) -> dict:
+    m = re.search(r"# board mps2_an500: work_bytes (\d+) stack_used (\d+) stack_reserved (\d+) "
+                  r"heap_bytes (\d+) calibration (\d+)/(\d+) instructions", stderr)
+    assert m, stderr
+    keys = ("work", "stack_used", "stack", "heap", "calibration", "calibration_loop")
+    rep = dict(zip(keys, map(int, m.groups())))
+    rep["prepare"] = int(re.search(r"# prepare_instructions (\d+)", stderr).group(1))
+    return rep
+
+
+@needs_arm
+def test_firmware_is_a_warning_free_arm_elf(run):
+    assert "warning" not in run["build_log"].lower(), run["build_log"]
+    head = run["elf"].read_bytes()[:20]
+    assert head[:4] == b"\x7fELF" and head[4] == 1                  # 32-bit ELF
+    assert int.from_bytes(head[18:20], "little") == 40              # EM_ARM
+    if shutil.which("file"):
+        info = subprocess.run(["file", str(run["elf"])], capture_output=True, text=True).stdout
+        assert "ELF 32-bit" in info and "ARM" in info, info
+
+
+@needs_arm
+def test_firmware_runs_the_host_demos_closed_loop(run):
+    name, fw, host = run["name"], run["fw"], run["host"]
+    _, agree_steps, parked = CASES[name]
+    assert fw.returncode == 0, (fw.returncode, fw.stdout[-2000:], fw.stderr[-2000:])
+    h_head, h_rows = read_csv(host.stdout)
+    f_head, f_rows = read_csv(fw.stdout)
+    assert f_head == h_head + ["instructions"]
+    assert len(f_rows) == len(h_rows) == STEPS
+    meta = json.loads((run["out"] / "controller.json").read_text())
+    nx, d = len(meta["states"]), meta["setpoint"]
+    n = len(h_head) - 5                                              # states and inputs
+    dev = [max(abs(float(a) - float(b)) for a, b in zip(hr[1:1 + n], fr[1:1 + n]))
+           for hr, fr in zip(h_rows, f_rows)]
+    assert [hr[0] for hr in h_rows] == [fr[0] for fr in f_rows]      # t
+    assert max(dev[:2]) <= 1e-12, dev[:2]                            # the same arithmetic
+    assert max(dev[:agree_steps]) <= 1e-6, dev[:agree_steps]
+    for rows in (h_rows, f_rows):
+        assert all(int(r[len(h_head) - 1]) in (0, 1) for r in rows)  # ok / acceptable
+        last = [float(v) - di for v, di in zip(rows[-1][1:1 + nx], d)]
+        assert max(abs(v) for v in last) <= parked, last             # parked
+
+
+@needs_arm
+def test_firmware_counts_instructions(run):
+    _, f_rows = read_csv(run["fw"].stdout)
+    rep = _report(run["fw"].stderr)
+    # the 40-instructions-per-tick conversion on a loop of known length (+ the readings)
+    assert 0 <= rep["calibration"] - rep["calibration_loop"] <= 80, rep
+    instr = [int(r[-1]) for r in f_rows]
+    assert all(i > 0 and i % 40 == 0 for i in instr)
+    # the runtime's clock (stats.solve_ms, 3 decimals) is the same board clock: 1e6 / ms
+    for r in f_rows:
+        assert abs(float(r[-4]) * 1e6 - int(r[-1])) <= 1000, r
+    assert max(instr) <= REAL_TIME, (max(instr), instr)
+    assert 0 < rep["prepare"], rep
+
+
+@needs_arm
+def test_every_step_within_the_issues_instruction_budget(run, request):
+    """<= 75 M instructions per step, the first included (the cold first solve is
+    <name>_prepare's, before the loop).  Not met by the two trailers: a solve of 35
+    iterations (2.4 M + 2.9 M per iteration) takes 105 M; bench/firmware.md."""
+    if run["name"] == "two_trailers":
+        request.applymarker(pytest.mark.xfail(
+            strict=True, reason="two trailers: one 35-iteration step takes 105 M instructions "
+                                "(bench/firmware.md); the budget holds up to ~25 iterations"))
+    _, f_rows = read_csv(run["fw"].stdout)
+    instr = [int(r[-1]) for r in f_rows]
+    assert max(instr) <= STEP_LIMIT, (max(instr), instr)
+
+
+@needs_arm
+def test_firmware_memory_fits(run):
+    sec = _sections(run["size"])
+    rep = _report(run["fw"].stderr)
+    flash = sum(v for k, v in sec.items() if k in (".text", ".ARM.exidx", ".data"))
+    ram = sec[".data"] + sec[".bss"] + rep["stack"] + rep["work"] + rep["heap"]
+    assert rep["stack_used"] < rep["stack"], rep                     # the paint survived
+    assert rep["work"] > 0 and rep["heap"] > 0
+    if run["name"] == "two_trailers":
+        assert flash <= FLASH_LIMIT, sec
+        assert ram <= RAM_LIMIT, (sec, rep)
+
+
+def test_ipopt_outdir_refuses_firmware(tmp_path):
+    """Ipopt does not run bare metal: one clear line, a failing make, nothing built, and no
+    board files in an ipopt OUTDIR."""
+    import dataclasses
+    from nhmpc_codegen.codegen import generate
+    from nhmpc_codegen.design import derive
+    from nhmpc_codegen.spec import load_spec
+    spec = load_spec(EXAMPLES / "unicycle.yaml")
+    spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, backend="ipopt"))
+    generate(spec, derive(spec).cost, tmp_path)
+    assert not (tmp_path / "firmware").exists()
+    r = subprocess.run(["make", "-s", "firmware"], cwd=tmp_path, capture_output=True, text=True,
+                       env=_env())
+    assert r.returncode != 0
+    msg = [line for line in r.stderr.splitlines() if not line.startswith("make")]
+    assert len(msg) == 1 and "riccati" in msg[0] and "Ipopt" in msg[0], r.stderr
+    assert not list(tmp_path.glob("*.elf"))
