@@ -112,7 +112,7 @@ def _report(stderr: str) -> dict:
 
 
 @needs_arm
-def test_firmware_is_a_warning_free_arm_elf(run):
+def test_firmware_is_a_warning_free_arm_elf_with_exit_codes(run):
     assert "warning" not in run["build_log"].lower(), run["build_log"]
     head = run["elf"].read_bytes()[:20]
     assert head[:4] == b"\x7fELF" and head[4] == 1                  # 32-bit ELF
@@ -120,6 +120,12 @@ def test_firmware_is_a_warning_free_arm_elf(run):
     if shutil.which("file"):
         info = subprocess.run(["file", str(run["elf"])], capture_output=True, text=True).stdout
         assert "ELF 32-bit" in info and "ARM" in info, info
+    # the demo's argument errors reach the host through semihosting: the message on stderr
+    # and exit code 2
+    r = subprocess.run(qemu_cmd(run["elf"], ["0,0.1"]), capture_output=True, text=True,
+                       timeout=120)
+    assert r.returncode == 2, (r.returncode, r.stderr)
+    assert "error: expected x0 and steps" in r.stderr, r.stderr
 
 
 @needs_arm
