@@ -13,6 +13,7 @@ extern char end[];                                   /* mps2_an500.ld: start of 
 extern uint32_t __nh_stack_top[], __nh_stack_limit[];
 void initialise_monitor_handles(void);               /* librdimon: stdin/stdout/stderr */
 void *_sbrk(ptrdiff_t incr);                         /* librdimon: newlib's heap */
+void _exit(int status);
 int main(int argc, char **argv);
 void nh_board_start(void);
 
@@ -28,6 +29,7 @@ void nh_board_start(void);
 static uint32_t nh_board_last_;                      /* the timer's last reading */
 static unsigned long long nh_board_ticks_;           /* ticks since start-up */
 static size_t nh_board_work_bytes_;
+static char *nh_board_work_start_;                   /* NULL: no block handed out */
 static unsigned long long nh_board_calibration_;
 
 /* ticks since start-up; the 32-bit counter wraps after 171 s of the board's clock, far more
@@ -57,7 +59,8 @@ void *nh_board_work(size_t bytes)
     /* leave newlib's heap 16 KiB to grow (stdio buffers, printf's number conversion) */
     if (heap == (char *)-1 || (size_t)(top - heap) < need + 16384u) return NULL;
     nh_board_work_bytes_ = bytes;
-    return top - need;
+    nh_board_work_start_ = top - need;
+    return nh_board_work_start_;
 }
 
 /* the instructions a loop of 2 x NH_CALIBRATION_LOOP instructions is counted as (plus the
@@ -70,18 +73,26 @@ static unsigned long long nh_board_calibrate(void)
     return nh_board_instructions() - t0;
 }
 
-/* at exit, on stderr: what the firmware used of the RAM, and the calibration */
+/* at exit, on stderr: what the firmware used of the RAM, and the calibration.  Nothing
+ * guards the stack's lower end or the heap's upper end at run time: if the stack used all of
+ * its reserve or the heap reached the controller's block, the run's results are void and
+ * the exit code becomes 3. */
 static void nh_board_report(void)
 {
     const uint32_t *p = __nh_stack_limit;
     size_t stack_bytes = (size_t)((char *)__nh_stack_top - (char *)__nh_stack_limit);
-    size_t heap_bytes = (size_t)((char *)_sbrk(0) - end);
+    char *heap_end = (char *)_sbrk(0);
+    size_t heap_bytes = (size_t)(heap_end - end);
     while (p < __nh_stack_top && *p == NH_STACK_PAINT) ++p;
     fprintf(stderr, "# board mps2_an500: work_bytes %lu stack_used %lu stack_reserved %lu "
             "heap_bytes %lu calibration %llu/%lu instructions\n",
             (unsigned long)nh_board_work_bytes_, (unsigned long)((char *)__nh_stack_top - (char *)p),
             (unsigned long)stack_bytes, (unsigned long)heap_bytes, nh_board_calibration_,
             2ul * NH_CALIBRATION_LOOP);
+    if (p == __nh_stack_limit || (nh_board_work_start_ != NULL && heap_end > nh_board_work_start_)) {
+        fprintf(stderr, "error: the stack or the heap overran its space (mps2_an500.ld)\n");
+        _exit(3);
+    }
 }
 
 #ifdef NH_BOARD_PROFILE
