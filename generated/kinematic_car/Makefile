@@ -77,7 +77,6 @@ $(NAME)_firmware.elf: $(FW_OBJS) $(BOARD_DIR)/mps2_an500.ld
 	$(ARM_CC) $(ARM_ARCH) $(ARM_CFLAGS) $(ARM_LDFLAGS) $(FW_LDFLAGS) -o $@ $(FW_OBJS) -lm
 	$(ARM_SIZE) $@
 
-
 $(NAME).o: $(NAME).c $(NAME).h $(NAME)_funcs.h $(RUNTIME)
 	$(CC) $(CPPFLAGS) $(BACKEND_CFLAGS) $(CFLAGS) -c $(NAME).c -o $@
 
