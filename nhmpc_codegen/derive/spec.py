@@ -46,6 +46,7 @@ class MpcSpec:
     sampling_time: float
     horizon: int
     substeps: int
+    input_delay: float = 0.0       # s; the runtime predicts through it (issue 20)
 
 
 @dataclass(frozen=True)
@@ -274,7 +275,8 @@ def vehicle_from_document(doc) -> VehicleSpec:
 
     cost = _cost(doc.cost or CostModel(), len(states), len(inputs))
     mpc, solver = doc.mpc or MpcModel(), doc.solver or SolverModel()
-    mpc = MpcSpec(sampling_time=float(mpc.sampling_time), horizon=mpc.horizon, substeps=mpc.substeps)
+    mpc = MpcSpec(sampling_time=float(mpc.sampling_time), horizon=mpc.horizon, substeps=mpc.substeps,
+                  input_delay=_input_delay(mpc))
     solver = SolverSpec(max_iter=solver.max_iter, tol=float(solver.tol),
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))
@@ -283,6 +285,19 @@ def vehicle_from_document(doc) -> VehicleSpec:
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
                        state_bounds=state_bounds)
+
+
+MAX_DELAY_STEPS = 4   # mpc.input_delay <= MAX_DELAY_STEPS sampling times
+
+
+def _input_delay(mpc) -> float:
+    """mpc.input_delay in seconds (>= 0 and finite by the model), at most MAX_DELAY_STEPS
+    sampling times (the runtime keeps that many committed inputs)."""
+    delay, dt = float(mpc.input_delay), float(mpc.sampling_time)
+    if delay > MAX_DELAY_STEPS * dt * (1 + 1e-12):
+        raise SpecError("mpc.input_delay", f"must be <= {MAX_DELAY_STEPS} sampling times "
+                                           f"({MAX_DELAY_STEPS * dt:g} s), got {delay:g}")
+    return delay
 
 
 def _per_input(raw: Mapping, field: str, inputs: tuple, missing: str) -> list:

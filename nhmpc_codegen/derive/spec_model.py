@@ -146,6 +146,10 @@ class MpcModel(_Strict):
     sampling_time: Positive = 0.25
     horizon: Annotated[int, Field(strict=True, ge=1, le=1000)] = 60
     substeps: Annotated[int, Field(strict=True, ge=1, le=100)] = 4
+    # issue 20, input delay: seconds from a measurement to the moment its input acts
+    input_delay: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] = Field(
+        0.0, description="seconds between a measurement and the moment the input computed "
+                         "from it starts to act (0 <= input_delay <= 4 sampling times; 0: none)")
 
 
 class SolverModel(_Strict):
@@ -433,7 +437,9 @@ def _message(err: dict, loc: tuple, data: dict) -> tuple:
     if kind == "greater_than":
         return _path(loc), f"must be > {ctx['gt']:g}, got {value!r}"
     if kind == "greater_than_equal":
-        return _path(loc), f"must be >= {ctx['ge']}, got {value!r}"
+        ge = ctx["ge"]
+        ge = f"{ge:g}" if isinstance(ge, float) else ge     # mpc.input_delay's 0.0: "0"
+        return _path(loc), f"must be >= {ge}, got {value!r}"
     if kind == "less_than_equal":
         return _path(loc), f"must be <= {ctx['le']}, got {value!r}"
     if kind == "literal_error":

@@ -45,6 +45,31 @@ def _c(v: float) -> str:
     return s if any(ch in s for ch in ".en") else s + ".0"
 
 
+def delay_pieces(delay: float, dt: float) -> tuple:
+    """An input delay D = n dt + f (0 <= f < dt) as (n, f): n whole sampling intervals and
+    the fraction f (a remainder within 1e-9 dt of 0 or of dt counts as a whole interval)."""
+    n = int(math.floor(delay / dt + 1e-9))
+    f = delay - n * dt
+    if f < 1e-9 * dt:
+        f = 0.0
+    return n, f
+
+
+def _delay(spec):
+    """The template context of mpc.input_delay, or None without one (the templates then
+    render exactly what they rendered before the field existed)."""
+    delay = float(getattr(spec.mpc, "input_delay", 0.0))
+    if delay <= 0.0:
+        return None
+    dt, m = float(spec.mpc.sampling_time), int(spec.mpc.substeps)
+    n, f = delay_pieces(delay, dt)
+    # the committed inputs still to act when a new one is computed: n whole intervals, plus
+    # one more whose last fraction f is still to come
+    pieces = n + (1 if f > 0 else 0)
+    return dict(seconds=_c(delay), n=n, f=_c(f), pieces=pieces,
+                f_substeps=max(1, math.ceil(m * f / dt - 1e-9)) if f > 0 else 0)
+
+
 def generate(spec, cost, outdir) -> list:
     """Generate the controller for ``spec`` with stage cost ``cost`` into ``outdir``; returns
     the CasADi stage functions it was generated from (ocp.stage_functions)."""
@@ -78,7 +103,8 @@ def generate(spec, cost, outdir) -> list:
         ubx=[_c(spec.state_bounds[i][1]) if math.isfinite(spec.state_bounds[i][1]) else "1e20"
              for i in spec.bounded_states] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
-        **interface.template_context(name),   # statuses, errors, options, stats, functions
+        **interface.template_context(name, delay=_delay(spec) is not None),
+        delay=_delay(spec),                   # None, or the input delay's pieces (issue 20)
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -97,8 +123,11 @@ def generate(spec, cost, outdir) -> list:
         G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
         state_bounds={spec.states[i]: list(spec.state_bounds[i]) for i in spec.bounded_states},
         # the same tables that filled <name>.h: controller.py declares the C API from this
-        interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u),
+        interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u,
+                                           delay=_delay(spec) is not None),
     )
+    if _delay(spec) is not None:   # only then: without a delay controller.json is as it was
+        meta["input_delay"] = float(spec.mpc.input_delay)
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
 

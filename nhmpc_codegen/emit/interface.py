@@ -80,6 +80,20 @@ STATS = (
     Field("double", "setpoint", "the setpoint d this solve steered to", ("NX",)),
 )
 
+# issue 20, input delay: appended to STATS only for a controller generated with
+# mpc.input_delay > 0 (without it the struct, the header and controller.json stay as they were)
+DELAY_STATS = (
+    Field("double", "x_pred", "the state predicted for the moment this solve's input starts "
+                              "to act (x carried through the committed inputs, see "
+                              "{NAME}_INPUT_DELAY); the OCP was solved from it", ("NX",)),
+)
+
+
+def stats_fields(delay: bool = False) -> tuple:
+    """The stats struct's fields: STATS, plus DELAY_STATS for a controller with input_delay."""
+    return STATS + (DELAY_STATS if delay else ())
+
+
 # the functions, with {n} for the vehicle name: (comment in <name>.h, prototype)
 FUNCTIONS = (
     ("defaults from the vehicle spec",
@@ -147,19 +161,19 @@ def _struct(fields, tag: str, H: int, nx: int, nu: int) -> str:
     return f"typedef struct {{ {members} }} {tag};"
 
 
-def cdef(name: str, H: int, nx: int, nu: int) -> str:
+def cdef(name: str, H: int, nx: int, nu: int, delay: bool = False) -> str:
     """cffi declarations of the whole header (numeric array lengths, no macros)."""
     lines = [_struct(OPTIONS, f"{name}_options", H, nx, nu),
-             _struct(STATS, f"{name}_stats", H, nx, nu),
+             _struct(stats_fields(delay), f"{name}_stats", H, nx, nu),
              f"typedef struct {name}_handle {name}_handle;"]
     lines += [proto.format(n=name) for _, proto in FUNCTIONS]
     return "\n".join(lines) + "\n"
 
 
-def interface_json(name: str, H: int, nx: int, nu: int) -> dict:
+def interface_json(name: str, H: int, nx: int, nu: int, delay: bool = False) -> dict:
     """The "interface" section of controller.json."""
     return {
-        "cdef": cdef(name, H, nx, nu),
+        "cdef": cdef(name, H, nx, nu, delay),
         "statuses": {str(c.code): c.name for c in STATUSES},
         "errors": {str(c.code): c.name for c in ERRORS},
         "options": {f.name: f.ctype for f in OPTIONS},
@@ -186,13 +200,14 @@ def _aligned(decls, comments, width: int = 100) -> list:
     return out
 
 
-def template_context(name: str) -> dict:
+def template_context(name: str, delay: bool = False) -> dict:
     """What templates/vehicle.{h,c}.j2 need to render the same tables: the names, and the
     header's lines (declaration + aligned comment)."""
     NAME = name.upper()
     fmt = dict(name=name, NAME=NAME)
+    stats = stats_fields(delay)
     stats_decl = [f"    {f.ctype} {f.name}" + (f"[{c_length(f, NAME)}]" if f.dims else "") + ";"
-                  for f in STATS]
+                  for f in stats]
     return dict(
         statuses=list(STATUSES),
         options=list(OPTIONS),
@@ -202,7 +217,7 @@ def template_context(name: str) -> dict:
                              [c.comment for c in ERRORS]),
         option_lines=_aligned([f"    {f.ctype} {f.name};" for f in OPTIONS],
                               [f.comment for f in OPTIONS]),
-        stats_lines=_aligned(stats_decl, [f.comment.format(**fmt) for f in STATS]),
+        stats_lines=_aligned(stats_decl, [f.comment.format(**fmt) for f in stats]),
         functions=[(None if c is None else c.format(n=name, NAME=NAME), proto.format(n=name))
                    for c, proto in FUNCTIONS],
     )

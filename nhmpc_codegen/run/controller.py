@@ -40,6 +40,7 @@ class SolveStats:
     plan_x: np.ndarray      # (H+1, nx)
     setpoint: np.ndarray = None   # the setpoint d this solve steered to
     anytime: bool = False   # the applied plan is the cut solve's rolled-out iterate
+    x_pred: np.ndarray = None   # input_delay > 0: the predicted state the OCP started from
 
     def __repr__(self):  # compact: the plans are summarised by their shapes
         sp = "None" if self.setpoint is None else _plain(self.setpoint)
@@ -83,6 +84,9 @@ class Controller:
         self.substeps = int(self.meta.get("substeps", 1))
         self.setpoint = np.asarray(self.meta["setpoint"], dtype=float)
         self.bounds = np.asarray(self.meta["input_bounds"], dtype=float)
+        # mpc.input_delay (s): <name>_solve predicts through it (controller.json has the key
+        # only for a controller generated with a delay)
+        self.input_delay = float(self.meta.get("input_delay", 0.0))
         iface = self.meta.get("interface")
         if iface is None:
             raise NotBuiltError(f"{self.outdir}: controller.json has no C interface description "
@@ -167,11 +171,14 @@ class Controller:
         plan_u = np.frombuffer(ffi.buffer(st.plan_u), dtype=float).copy().reshape(self.H, self.nu)
         plan_x = np.frombuffer(ffi.buffer(st.plan_x), dtype=float).copy().reshape(self.H + 1, self.nx)
         name = self.status_names.get(int(st.status), "unknown")
+        x_pred = (np.array([st.x_pred[i] for i in range(self.nx)]) if self.input_delay > 0
+                  else None)
         return u, SolveStats(status=int(st.status), status_name=name, fallback=bool(st.fallback),
                              anytime=bool(st.anytime),
                              iterations=int(st.iterations), solve_ms=float(st.solve_ms),
                              value=float(st.value), plan_u=plan_u, plan_x=plan_x,
-                             setpoint=np.array([st.setpoint[i] for i in range(self.nx)]))
+                             setpoint=np.array([st.setpoint[i] for i in range(self.nx)]),
+                             x_pred=x_pred)
 
     def prepare(self, x0, budget: float = 10.0) -> int:
         """The first-solve budget (<name>_prepare): a cold solve from x0 with ``budget``
