@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .controller import Controller
+from .plant import parse_plant_params, plant_for
 from ..derive.expressions import SpecError, parse_expression
 
 
@@ -37,12 +38,17 @@ def parse_vector(text: str, option: str) -> list:
 
 
 def simulate(controller: Controller, x0, duration: float, plant_substeps: int | None = None,
-             progress: bool = False) -> dict:
+             progress: bool = False, plant_delay: float | None = None, plant=None) -> dict:
     """Closed loop over ``duration`` seconds: N = round(duration/dt) plant steps, N+1 solves.
 
     Returns arrays t (N+1), x (N+1, nx), u (N+1, nu), value, solve_ms, iterations, status.
     Row k holds the state at t_k and the controller's answer there (row N: final state).
     ``x_fine`` holds the plant's state at every integration substep (for drawing paths).
+
+    Imperfections of the plant (issue 20, plant.py): ``plant_delay`` seconds (None: the
+    controller's own mpc.input_delay, 0 without one) by which the plant applies each input
+    late, and ``plant``, one RK4 step ``plant(x, u, h)`` of another model (e.g. a
+    plant.ParamPlant with other parameters; None: the controller's plant_step).
     """
     dt = controller.dt
     steps = int(round(duration / dt))
@@ -53,6 +59,12 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
         raise ValueError(f"x0 needs {controller.nx} entries, got {x.size}")
     out = {k: [] for k in ("t", "x", "u", "value", "solve_ms", "iterations", "status")}
     fine = [x.copy()]
+    delay = controller.input_delay if plant_delay is None else float(plant_delay)
+    line = None
+    if delay > 0.0:
+        from .plant import DelayLine
+        line = DelayLine(delay, dt, sub, controller.nu)
+    step = plant if plant is not None else (lambda xx, uu, hh: controller.plant_step(xx, uu, hh, 1))
     ticks = range(steps + 1)
     if progress:        # a progress line on a terminal (tqdm is silent when not a TTY)
         from tqdm import tqdm
@@ -64,12 +76,19 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
                          ("solve_ms", st.solve_ms), ("iterations", st.iterations),
                          ("status", st.status)):
             out[key].append(val)
-        if k < steps:
+        if k < steps and line is None and plant is None:
             # sub single RK4 steps of h = dt/sub: the same arithmetic as one call with
             # substeps = sub, but every substep's state is kept for drawing
             for _ in range(sub):
                 x = controller.plant_step(x, u, h, 1)
                 fine.append(x)
+        elif k < steps:     # a delayed plant and/or another model (plant.py)
+            if line is not None:
+                line.push(u)
+            for uu, span, m in (line.pieces() if line is not None else [(u, dt, sub)]):
+                for _ in range(m):
+                    x = step(x, uu, span / m)
+                    fine.append(x)
     res = {k: np.array(v) for k, v in out.items()}
     res["x_fine"] = np.array(fine)
     return res
@@ -143,6 +162,27 @@ def plot_run(result: dict, controller: Controller):
                x_fine=result.get("x_fine"))
 
 
+# ------------------------------------------------- issue 20: plant delay and parameters
+def check_delay(delay, dt: float) -> None:
+    """--delay: None (the controller's own) or 0 <= delay <= 4 sampling times."""
+    from ..derive.spec import MAX_DELAY_STEPS
+    if delay is None:
+        return
+    if not (math.isfinite(delay) and 0.0 <= delay <= MAX_DELAY_STEPS * dt * (1 + 1e-12)):
+        raise ValueError(f"--delay must be a number of seconds in [0, {MAX_DELAY_STEPS} "
+                         f"sampling times = {MAX_DELAY_STEPS * dt:g}], got {delay:g}")
+
+
+def plant_line(controller: Controller, delay, params) -> str:
+    """The summary's line on the plant's imperfections."""
+    d = controller.input_delay if delay is None else delay
+    text = (f"plant: inputs applied {d:g} s late (the controller predicts through "
+            f"{controller.input_delay:g} s)")
+    if params:
+        text += "; parameters " + ", ".join(f"{k} = {v:g}" for k, v in params.items())
+    return text
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise ValueError(message)
@@ -169,6 +209,14 @@ def main(argv=None) -> int:
     p.add_argument("--compare", default=None, metavar="OTHER_OUTDIR",
                    help="also run this controller from the same x0 and overlay it in --plot")
     p.add_argument("--animate", default=None, help="write an animation (.gif, or .mp4 with ffmpeg)")
+    # issue 20: the plant's imperfections (plant.py)
+    p.add_argument("--delay", type=float, default=None, metavar="SECONDS",
+                   help="the plant applies each input SECONDS late (default: the controller's "
+                        "mpc.input_delay, 0 without one; 0 <= SECONDS <= 4 sampling times)")
+    p.add_argument("--plant-param", default=None, metavar="NAME=VALUE[,..]",
+                   help="plant parameters other than the controller's (needs --spec)")
+    p.add_argument("--spec", default=None, metavar="SPEC.yaml",
+                   help="the spec OUTDIR was generated from (for --plant-param)")
     args = list(sys.argv[1:] if argv is None else argv)
     for opt in ("--x0", "--setpoint"):  # allow "--x0 -0.4,0.2,..." (argparse reads it as an option)
         for i in range(len(args) - 1):
@@ -197,9 +245,15 @@ def main(argv=None) -> int:
             if target is not None and not Path(target).resolve().parent.is_dir():
                 raise ValueError(f"--{opt}: directory of {target} does not exist")
         overrides = {} if a.max_time is None else {"max_time": a.max_time}
+        plant_params = None if a.plant_param is None else parse_plant_params(a.plant_param)
+        if plant_params is not None and a.spec is None:
+            raise ValueError("--plant-param needs --spec SPEC.yaml, the spec OUTDIR was generated "
+                             "from (controller.json keeps G(x) with the parameters substituted)")
         with Controller(outdir, **overrides) as c:
             if len(x0) != c.nx:
                 raise ValueError(f"--x0: expected {c.nx} values ({', '.join(c.states)}), got {len(x0)}")
+            check_delay(a.delay, c.dt)
+            plant = None if plant_params is None else plant_for(c, a.spec, plant_params)
             if d is not None:
                 try:
                     c.set_setpoint(d)
@@ -207,10 +261,13 @@ def main(argv=None) -> int:
                     raise ValueError(f"--setpoint: {exc}") from None
             if a.budget > 0:
                 c.prepare(x0, a.budget)      # what an embedded loop does before it starts
-            res = simulate(c, x0, a.duration, a.plant_substeps, progress=True)
+            res = simulate(c, x0, a.duration, a.plant_substeps, progress=True,
+                           plant_delay=a.delay, plant=plant)
             if a.csv:
                 write_csv(a.csv, res, c.states, c.inputs)
             print(summary(res, c))
+            if a.delay is not None or c.input_delay > 0 or plant is not None:
+                print(plant_line(c, a.delay, plant_params))
             run = plot_run(res, c)
         other = None
         if a.compare is not None:
@@ -219,7 +276,8 @@ def main(argv=None) -> int:
                     raise ValueError(f"--compare: {a.compare} has {c2.nx} states, x0 has {len(x0)}")
                 if a.budget > 0:
                     c2.prepare(x0, a.budget)
-                res2 = simulate(c2, x0, a.duration, a.plant_substeps, progress=True)
+                res2 = simulate(c2, x0, a.duration, a.plant_substeps, progress=True,
+                                plant_delay=a.delay, plant=plant)
                 print(summary(res2, c2))
                 other = plot_run(res2, c2)
         if a.plot:

@@ -19,6 +19,8 @@ import numpy as np
 
 from ..run.controller import read_metadata
 from ..run.sim import _Parser, parse_vector, simulate, stalled
+from ..run.sim import check_delay, plant_line
+from ..run.plant import parse_plant_params, plant_for
 from ..derive.expressions import SpecError
 
 NO_DEADLINE = 1e9   # max_time (s) when --max-time is not given: never reached, so deterministic
@@ -51,14 +53,16 @@ def draw_starts(cfg: StudyConfig) -> np.ndarray:
     return starts
 
 
-def run_sample(item, package, duration, options, tol) -> dict:
+def run_sample(item, package, duration, options, tol, plant_delay=None, plant=None) -> dict:
     """One closed loop on a worker: ``item = (index, x0, weights)`` with weights (q, r) for
-    Controller.set_weights or None; a fresh controller per sample (the tuner's trials too)."""
+    Controller.set_weights or None; a fresh controller per sample (the tuner's trials too).
+    ``plant_delay`` and ``plant``: the plant's imperfections of sim.simulate (--delay,
+    --plant-param)."""
     index, x0, weights = item
     with package.controller(**options) as c:
         if weights is not None:
             c.set_weights(*weights)
-        res = simulate(c, x0, duration, progress=False)
+        res = simulate(c, x0, duration, progress=False, plant_delay=plant_delay, plant=plant)
         setpoint = c.setpoint.copy()
     dev = res["x"] - setpoint
     err = np.max(np.abs(dev), axis=1)
@@ -76,11 +80,14 @@ def run_sample(item, package, duration, options, tol) -> dict:
             "max_solve_ms": float(np.max(res["solve_ms"]))}
 
 
-def run_study(cfg: StudyConfig, package, engine) -> list:
+def run_study(cfg: StudyConfig, package, engine, plant_delay=None, plant=None) -> list:
     starts = draw_starts(cfg)
     items = [(i, tuple(float(v) for v in starts[i]), cfg.weights) for i in range(cfg.samples)]
+    extra = {}
+    if plant_delay is not None or plant is not None:   # issue 20 (none: the call as before)
+        extra = dict(plant_delay=plant_delay, plant=plant)
     return engine.map(run_sample, items, package=package, duration=cfg.duration,
-                      options=cfg.options, tol=cfg.tol)
+                      options=cfg.options, tol=cfg.tol, **extra)
 
 
 def csv_header(states) -> list:
@@ -104,7 +111,7 @@ STALL_HINT = ("hint: {n} of {total} runs stalled (the value stopped decreasing w
 
 
 def summary_markdown(cfg: StudyConfig, rows, engine_description: str, wall_s: float,
-                     name: str, table_rows: int = 5) -> str:
+                     name: str, table_rows: int = 5, plant_note: str = "") -> str:
     n = len(rows)
     conv = [r for r in rows if r["converged"]]
     bad = [r for r in rows if not r["converged"] or r["stalled"]]
@@ -130,6 +137,8 @@ def summary_markdown(cfg: StudyConfig, rows, engine_description: str, wall_s: fl
              f"({len(conv) / n:.1%})",
              f"- stalled: {stalls}, failed or stalled: {len(bad)}",
              f"- engine: {engine_description}", f"- wall time: {wall_s:.1f} s", ""]
+    if plant_note:     # issue 20: --delay / --plant-param
+        lines[-1:-1] = [f"- {plant_note}"]
     if stalls:
         lines += [STALL_HINT.format(n=stalls, total=n), ""]
     slow = sorted(conv, key=lambda r: (-r["time_to_tol"], r["sample"]))[:table_rows]
@@ -232,6 +241,14 @@ def main(argv=None) -> int:
                    help="per-solve deadline in s (default: none, so results are deterministic)")
     p.add_argument("--weights", default=None, help="run-time cost weights Q1,..,Qn:R1,..,Rm")
     p.add_argument("--tol", type=float, default=1e-3, help="converged: max |final deviation| <= tol")
+    # issue 20: the plant's imperfections, as nhmpc-sim's
+    p.add_argument("--delay", type=float, default=None, metavar="SECONDS",
+                   help="the plant applies each input SECONDS late (default: the controller's "
+                        "mpc.input_delay)")
+    p.add_argument("--plant-param", default=None, metavar="NAME=VALUE[,..]",
+                   help="plant parameters other than the controller's (needs --spec)")
+    p.add_argument("--spec", default=None, metavar="SPEC.yaml",
+                   help="the spec OUTDIR was generated from (for --plant-param)")
     try:
         a = p.parse_args(argv)
         from .engine import ControllerPackage
@@ -261,7 +278,18 @@ def main(argv=None) -> int:
             raise ValueError(f"--out: {out} exists and is not a directory")
         package = ControllerPackage.from_outdir(outdir)
         options = {"max_time": NO_DEADLINE if a.max_time is None else a.max_time}
+        plant_params = None if a.plant_param is None else parse_plant_params(a.plant_param)
+        if plant_params is not None and a.spec is None:
+            raise ValueError("--plant-param needs --spec SPEC.yaml, the spec OUTDIR was generated "
+                             "from (controller.json keeps G(x) with the parameters substituted)")
+        plant = None
         with package.controller(**options) as probe:   # fail here, not on every worker
+            check_delay(a.delay, probe.dt)
+            if plant_params is not None:
+                plant = plant_for(probe, a.spec, plant_params)
+            plant_note = ""
+            if a.delay is not None or probe.input_delay > 0 or plant is not None:
+                plant_note = plant_line(probe, a.delay, plant_params)
             if weights is not None:
                 if not hasattr(probe, "set_weights"):
                     raise ValueError(WEIGHTS_MISSING)
@@ -289,13 +317,14 @@ def main(argv=None) -> int:
         return 2
     try:
         with engine:
-            rows = run_study(cfg, package, engine)
+            rows = run_study(cfg, package, engine, plant_delay=a.delay, plant=plant)
             description = engine.description
     except TaskError as exc:
         print(f"error: sample {exc.index} failed on a worker: {exc}", file=sys.stderr)
         return 3
     wall = time.perf_counter() - t0
-    text = summary_markdown(cfg, rows, description, wall, package.name)
+    text = summary_markdown(cfg, rows, description, wall, package.name,
+                            plant_note=plant_note)
 
     def write(tmp: Path) -> None:
         write_results(tmp / "results.csv", rows, states)
