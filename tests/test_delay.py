@@ -167,6 +167,12 @@ def test_delayed_plant_semantics(tmp_path_factory):
                      for line in demo.stdout.strip().splitlines()[1:]])
     np.testing.assert_array_equal(rows[:, :4], X)
     np.testing.assert_array_equal(rows[:, 4:6], U)
+    for bad in ("-0.1", "1.5", "x"):
+        p = subprocess.run([str(out / "kinematic_car_demo"), "--delay", bad, "0,0.2,0,0", "2"],
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2 and p.stdout == ""
+        assert p.stderr.splitlines() == [f"error: --delay: '{bad}' is not a number of seconds "
+                                         "in [0, 4 DT]"], p.stderr
 
 
 # ------------------------------------------------------------------------ closed loops

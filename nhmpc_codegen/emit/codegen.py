@@ -66,7 +66,7 @@ def _delay(spec):
     # the committed inputs still to act when a new one is computed: n whole intervals, plus
     # one more whose last fraction f is still to come
     pieces = n + (1 if f > 0 else 0)
-    return dict(seconds=_c(delay), n=n, f=_c(f), pieces=pieces,
+    return dict(seconds=_c(delay), n=n, f=_c(f), f_text=f"{f:.9g}", pieces=pieces,
                 f_substeps=max(1, math.ceil(m * f / dt - 1e-9)) if f > 0 else 0)
 
 

@@ -59,7 +59,7 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
         raise ValueError(f"x0 needs {controller.nx} entries, got {x.size}")
     out = {k: [] for k in ("t", "x", "u", "value", "solve_ms", "iterations", "status")}
     fine = [x.copy()]
-    delay = controller.input_delay if plant_delay is None else float(plant_delay)
+    delay = getattr(controller, "input_delay", 0.0) if plant_delay is None else float(plant_delay)
     line = None
     if delay > 0.0:
         from .plant import DelayLine
