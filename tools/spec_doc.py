@@ -132,6 +132,12 @@ NOTES = {
     "mpc.sampling_time": "dt, seconds: the controller's period and the OCP's interval.",
     "mpc.horizon": "H, the number of intervals.",
     "mpc.substeps": "RK4 steps per interval (zero-order hold on u).",
+    "mpc.input_delay": "Seconds between a measurement and the moment the input computed from it "
+                       "starts to act; the usual embedded schedule (measure at t_k, compute, "
+                       "apply at t_k+1) is one sampling time. Each solve first carries the "
+                       "measured state through the inputs already committed, with the "
+                       "controller's own model, and solves from there ([C API](c-api.md#input-"
+                       "delay)). 0 (default): no delay, generated files as without the field.",
     "solver": "The defaults of `<name>_default_options`; all but `backend` can be changed at run "
               "time (`<name>_set_options`, `nhmpc-sim --max-time`, the demo's flags).",
     "solver.max_iter": "Iteration cap per solve (status 2 when hit: anytime rule).",
