@@ -430,23 +430,37 @@ static double nh_stage_cost(nh_solver *s, const double *x, const double *u)
  * the phase; u = 0 is a KKT point of the tailored OCP at many states), x by forward
  * simulation of that guess through F.  The amplitude of input j balances its cost
  * r_j |u_j|^f_j against the cost of standing still, l(x0, 0) (eq:MPC_cost), capped
- * at 30% of the bound, in the scaled variables (so it is O(1) at every scale). */
+ * at 30% of the bound, in the scaled variables (so it is O(1) at every scale).  With path
+ * rows, the amplitude is halved until the guess keeps them (at most NH_GUESS_HALVINGS
+ * times; standing still keeps them, x0 does): a guess far outside a row (a steering angle
+ * driven past +-pi/2) is a start neither backend recovers from (bench/findings.md). */
+#define NH_GUESS_HALVINGS 12
 static void nh_cold_guess(nh_solver *s, int variant, double l0)
 {
-    int k, j, nu = s->m.nu, nx = s->m.nx;
-    for (k = 0; k < s->m.H; ++k) {
-        double *uk = s->w + k * s->nb;
-        for (j = 0; j < nu; ++j) {
-            double bound = s->xu[j] < -s->xl[j] ? s->xu[j] : -s->xl[j];
-            double a = pow(l0 / (s->m.dt * s->weights[nx + j]), 1.0 / s->m.input_exponents[j]);
-            double ph = 6.283185307179586 * (double)k / (double)s->m.H;
-            if (!(a < 0.3 * bound)) a = 0.3 * bound;
-            uk[j] = s->opt.zero_initial_guess ? 0.0
-                  : a * cos((double)(j + 1) * ph + 1.3 * (double)j + 2.1 * (double)variant);
+    int k, j, i, h, nu = s->m.nu, nx = s->m.nx, nc = s->m.nc;
+    double gain = 1.0;
+    for (h = 0; h <= NH_GUESS_HALVINGS; ++h, gain *= 0.5) {
+        int inside = 1;
+        for (k = 0; k < s->m.H; ++k) {
+            double *uk = s->w + k * s->nb, *xn = s->w + k * s->nb + nu;
+            for (j = 0; j < nu; ++j) {
+                double bound = s->xu[j] < -s->xl[j] ? s->xu[j] : -s->xl[j];
+                double a = pow(l0 / (s->m.dt * s->weights[nx + j]), 1.0 / s->m.input_exponents[j]);
+                double ph = 6.283185307179586 * (double)k / (double)s->m.H;
+                if (!(a < 0.3 * bound)) a = 0.3 * bound;
+                uk[j] = s->opt.zero_initial_guess ? 0.0
+                      : gain * a * cos((double)(j + 1) * ph + 1.3 * (double)j + 2.1 * (double)variant);
+            }
+            nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->p, NULL, xn, NULL);
+            for (j = 0; j < nx; ++j)
+                if (!isfinite(xn[j])) xn[j] = s->x0[j];
+            if (nc > 0 && inside && h < NH_GUESS_HALVINGS) {
+                if (nh_call(s, &s->m.path, xn, s->p, NULL, NULL, s->tmp2, NULL)) inside = 0;
+                for (i = 0; i < nc && inside; ++i)
+                    if (!(s->tmp2[i] >= s->m.lbx[i] && s->tmp2[i] <= s->m.ubx[i])) inside = 0;
+            }
         }
-        nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->p, NULL, s->w + k * s->nb + nu, NULL);
-        for (j = 0; j < nx; ++j)
-            if (!isfinite(s->w[k * s->nb + nu + j])) s->w[k * s->nb + nu + j] = s->x0[j];
+        if (inside || s->opt.zero_initial_guess) break;
     }
     memset(s->mg, 0, (size_t)s->ncon * sizeof(double));
     memset(s->ml, 0, (size_t)s->n * sizeof(double));
