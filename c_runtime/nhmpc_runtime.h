@@ -39,7 +39,9 @@ typedef struct {
     const double *input_weights, *input_exponents;  /* r_j, f_j of eq:MPC_cost */
     const int *r_deg, *s_deg; /* dilation degrees of z (nx) and u (nu) */
     double degree;            /* of the stage cost (scaling.py): l(delta_lambda) = lambda^degree l */
-    int nc;                   /* path rows c(x) on x_1..x_H: state_bounds, path_constraints */
+    int nc;                   /* path rows c(x) on x_1..x_H: state_bounds, path_constraints,
+                               * then ndr rows that keep plans inside the domain (domain.py) */
+    int ndr;
     const double *lbx, *ubx;  /* their bounds (nc; +-1e20 where a side is unbounded) */
     int nd;                   /* domain margins (domain.py) */
     nh_function F, l, l_grad, F_jac, hess, xdot, regularity;
@@ -64,7 +66,8 @@ enum {
     NH_MAX_ITER = 2,        /* iteration cap hit: fallback input applied */
     NH_TIMEOUT = 3,         /* max_time exceeded: fallback input applied */
     NH_SOLVER_FAILURE = 4,  /* any other Ipopt failure: fallback input applied */
-    NH_INVALID_INPUT = 5,   /* NaN/Inf/|x| > 1e6 or outside the domain: u = 0 (clipped), no solve */
+    NH_INVALID_INPUT = 5,   /* NaN/Inf/|x| > 1e6, outside the domain or its margin (the domain's
+                             * path rows): u = 0 (clipped), no solve */
     /* 6 is not used (was "no memory": create returns NULL instead) */
     NH_INVALID_SETPOINT = 7,/* set_setpoint: d not finite, not regular, outside the domain or bounds */
     NH_STATE_OUT_OF_BOUNDS = 8 /* the measured state violates state_bounds or path_constraints:

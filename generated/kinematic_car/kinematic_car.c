@@ -24,8 +24,8 @@ static const double kinematic_car_f_[KINEMATIC_CAR_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int kinematic_car_r_deg_[KINEMATIC_CAR_NX] = { 1, 1, 2, 3 };
 static const int kinematic_car_s_deg_[KINEMATIC_CAR_NU] = { 1, 1 };
-/* bounds of the path rows c(x): state_bounds' states, then path_constraints (+-1e20: none;
- * no rows: one unused entry) */
+/* bounds of the path rows c(x): state_bounds' states, path_constraints, then the last ndr
+ * rows the domain's (+-1e20: none; no rows: one unused entry) */
 static const double kinematic_car_lbx_[1] = { 0.0 };
 static const double kinematic_car_ubx_[1] = { 0.0 };
 
@@ -83,7 +83,7 @@ static void kinematic_car_model_(nh_model *m)
     m->state_weights = kinematic_car_q_;
     m->input_weights = kinematic_car_r_; m->input_exponents = kinematic_car_f_;
     m->r_deg = kinematic_car_r_deg_; m->s_deg = kinematic_car_s_deg_; m->degree = 12.0;
-    m->nc = 0; m->lbx = kinematic_car_lbx_; m->ubx = kinematic_car_ubx_;
+    m->nc = 0; m->ndr = 0; m->lbx = kinematic_car_lbx_; m->ubx = kinematic_car_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;

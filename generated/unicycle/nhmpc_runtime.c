@@ -365,20 +365,22 @@ static double nh_bound_tol(const nh_solver *s, int i)
     return NH_BOUND_TOL * fmax(1.0, lo > -1e19 ? fabs(lo) : fabs(hi));
 }
 
-/* x satisfies the path rows (state_bounds, path_constraints); a measured state may exceed a
- * bound by nh_bound_tol: the predicted x_1 meets it to the solver's tolerance, the plant
- * integrates more finely than the prediction.  strict: inside the open box (a setpoint). */
-static int nh_in_bounds(nh_solver *s, const double *x, int strict)
+/* 0 if x satisfies the path rows, else the status of the first row it violates:
+ * NH_STATE_OUT_OF_BOUNDS (state_bounds, path_constraints) or NH_INVALID_INPUT (the domain's
+ * rows).  A measured state may exceed a bound by nh_bound_tol: the predicted x_1 meets it to
+ * the solver's tolerance, the plant integrates more finely than the prediction.
+ * strict: inside the open box (a setpoint). */
+static int nh_row_status(nh_solver *s, const double *x, int strict)
 {
     int i;
-    if (s->m.nc == 0) return 1;
-    if (nh_call(s, &s->m.path_x, x, NULL, NULL, NULL, s->tmp2, NULL)) return 0;
+    if (s->m.nc == 0) return 0;
+    if (nh_call(s, &s->m.path_x, x, NULL, NULL, NULL, s->tmp2, NULL)) return NH_INVALID_INPUT;
     for (i = 0; i < s->m.nc; ++i) {
         double v = s->tmp2[i], lo = s->m.lbx[i], hi = s->m.ubx[i], tol = nh_bound_tol(s, i);
         if (strict ? !(v > lo && v < hi) : !(v >= lo - tol && v <= hi + tol))
-            return 0;
+            return i >= s->m.nc - s->m.ndr ? NH_INVALID_INPUT : NH_STATE_OUT_OF_BOUNDS;
     }
-    return 1;
+    return 0;
 }
 
 /* A run-time setpoint must be finite, inside the domain and the state bounds, and regular:
@@ -397,7 +399,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
             if (d[i] != s->m.setpoint[i]) return NH_INVALID_SETPOINT;
         return NH_OK;
     }
-    if (!nh_in_domain(s, d) || !nh_in_bounds(s, d, 1)) return NH_INVALID_SETPOINT;
+    if (!nh_in_domain(s, d) || nh_row_status(s, d, 1)) return NH_INVALID_SETPOINT;
     det = nh_regularity(s, d);
     if (!(isfinite(det) && fabs(det) >= NH_REGULAR_TOL * s->det_nominal)) return NH_INVALID_SETPOINT;
     /* the stored plan (scale rho_prev): absolute states kept, coordinates of the new d */
@@ -654,7 +656,7 @@ static void nh_zero_result(nh_solver *s, double *u, nh_result *res, int status)
 
 static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
-    int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
+    int i, st, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
     double obj = 0.0, value, l0, rho, jstill, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
@@ -672,8 +674,8 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_zero_result(s, u, res, NH_INVALID_INPUT);
         return res->status;
     }
-    if (!nh_in_bounds(s, x, 0)) {
-        nh_zero_result(s, u, res, NH_STATE_OUT_OF_BOUNDS);
+    if ((st = nh_row_status(s, x, 0)) != 0) {
+        nh_zero_result(s, u, res, st);
         return res->status;
     }
     for (i = 0; i < nx; ++i) s->xi0[i] = x[i] - s->d[i];   /* the NLP works in xi = x - d */

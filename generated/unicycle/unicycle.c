@@ -24,8 +24,8 @@ static const double unicycle_f_[UNICYCLE_NU] = { 4.0, 4.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int unicycle_r_deg_[UNICYCLE_NX] = { 1, 1, 2 };
 static const int unicycle_s_deg_[UNICYCLE_NU] = { 1, 1 };
-/* bounds of the path rows c(x): state_bounds' states, then path_constraints (+-1e20: none;
- * no rows: one unused entry) */
+/* bounds of the path rows c(x): state_bounds' states, path_constraints, then the last ndr
+ * rows the domain's (+-1e20: none; no rows: one unused entry) */
 static const double unicycle_lbx_[1] = { 0.0 };
 static const double unicycle_ubx_[1] = { 0.0 };
 
@@ -83,7 +83,7 @@ static void unicycle_model_(nh_model *m)
     m->state_weights = unicycle_q_;
     m->input_weights = unicycle_r_; m->input_exponents = unicycle_f_;
     m->r_deg = unicycle_r_deg_; m->s_deg = unicycle_s_deg_; m->degree = 4.0;
-    m->nc = 0; m->lbx = unicycle_lbx_; m->ubx = unicycle_ubx_;
+    m->nc = 0; m->ndr = 0; m->lbx = unicycle_lbx_; m->ubx = unicycle_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;

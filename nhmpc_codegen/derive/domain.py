@@ -13,6 +13,12 @@ A margin that can never vanish (SymPy proves it positive for real states, e.g. t
 
 The runtime refuses states and run-time setpoints whose smallest margin is below
 DOMAIN_TOL (status 5 resp. 7); a fixed setpoint outside the domain is a spec error.
+
+The domain as a constraint (fixed setpoints): a plan must not cross a singular set, so each
+margin becomes a path row on the setpoint's side of it, ``sign(m(d)) m(x) >= DOMAIN_MARGIN
+|m(d)|`` (``rows``), imposed like path_constraints after them; a measured state beyond a row
+gets status 5.  A tenth of the setpoint's margin keeps the rows' barrier terms of the order of
+the other rows' (a ZYX-Euler vehicle: |pitch| <= 1.47 rad instead of the singular pi/2).
 """
 from __future__ import annotations
 
@@ -24,6 +30,7 @@ from .exact import is_zero
 from .expressions import SpecError
 
 DOMAIN_TOL = 1e-9
+DOMAIN_MARGIN = 0.1
 
 
 @dataclass(frozen=True)
@@ -31,6 +38,7 @@ class Domain:
     margins: tuple                 # expressions in the state symbols, > 0 inside the domain
     conditions: tuple              # human-readable: "cos(phi) != 0", "x > 0", ...
     latex: tuple = ()              # the same conditions in LaTeX (report.md)
+    rows: tuple = ()               # ((g(x), lower), ...): g(x) >= lower on the setpoint's side
 
 
 def _walk(e, out: list) -> None:
@@ -53,7 +61,8 @@ def vehicle_domain(spec) -> Domain:
     for col in spec.vector_fields:
         for e in col:
             _walk(sp.sympify(e), found)
-    margins, conds, tex, seen = [], [], [], set()
+    margins, conds, tex, rows, seen = [], [], [], [], set()
+    at_d = None if spec.runtime_setpoint else dict(zip(spec.state_symbols, spec.setpoint))
     for kind, base in found:
         if base.is_number:
             continue
@@ -71,7 +80,14 @@ def vehicle_domain(spec) -> Domain:
             margins.append(base)
             conds.append(f"{sp.sstr(base)} > 0")
             tex.append(f"{sp.latex(base)} > 0")
-    return Domain(margins=tuple(margins), conditions=tuple(conds), latex=tuple(tex))
+        v = None if at_d is None else base.subs(at_d)
+        if v is not None and not is_zero(v) and v.is_real is not False:
+            v = float(v)
+            if kind == "abs" or v > 0:   # (outside: check_setpoint_in_domain refuses the spec)
+                sign = 1 if v > 0 else -1
+                rows.append((sign * base, DOMAIN_MARGIN * abs(v)))
+    return Domain(margins=tuple(margins), conditions=tuple(conds), latex=tuple(tex),
+                  rows=tuple(rows))
 
 
 def check_setpoint_in_domain(spec, domain: Domain) -> None:

@@ -94,9 +94,12 @@ def generate(spec, cost, outdir, funcs=None) -> list:
     _casadi_codegen(funcs, f"{name}_funcs", outdir)
 
     xdot = next(f for f in funcs if f.name() == f"{name}_xdot")
-    # the path rows of ocp.stage_functions: state_bounds' states, then path_constraints
+    # the path rows of ocp.stage_functions: state_bounds' states, path_constraints, then the
+    # domain's rows (g(x) >= lower, domain.py)
+    domain_rows = cost.domain.rows
     path_bounds = [spec.state_bounds[i] for i in spec.bounded_states] + \
-        [(pc.lower, pc.upper) for pc in spec.path_constraints]
+        [(pc.lower, pc.upper) for pc in spec.path_constraints] + \
+        [(lo, math.inf) for _, lo in domain_rows]
     runtime_files = list(RUNTIME_FILES) + list(BACKEND_FILES[spec.solver.backend])
     ctx = dict(
         name=name, NAME=name.upper(), nx=spec.n_x, nu=spec.n_u, H=spec.mpc.horizon,
@@ -113,7 +116,7 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
         xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
         r_deg=list(cost.chart.r), s_deg=list(cost.chart.s), degree=_c(float(cost.degree)),
-        nc=len(path_bounds), nc_arr=max(1, len(path_bounds)),
+        nc=len(path_bounds), nc_arr=max(1, len(path_bounds)), ndr=len(domain_rows),
         lbx=[_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in path_bounds] or ["0.0"],
         ubx=[_c(hi) if math.isfinite(hi) else "1e20" for _, hi in path_bounds] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),

@@ -20,7 +20,7 @@ the C runtime assembles the multiple-shooting NLP from them:
     <name>_chart(xi, p)          -> zh(x - d)             (scaled privileged coordinates)
     <name>_chart_inv(zh, p)      -> xi = x - d            (the exact polynomial inverse)
     <name>_chart_jac(p)          -> dz/dxi at xi = 0      (dense nx x nx, resolution guard)
-    <name>_path(zh, p)           -> c                     (state_bounds' states, then path_constraints)
+    <name>_path(zh, p)           -> c                     (state_bounds' states, path_constraints, domain rows)
     <name>_path_x(x)             -> c                     (the same rows at an absolute state)
     <name>_path_jac(zh, p), <name>_path_hess(zh, nuc, p)  (dc/dzh, tril Hessian of nuc^T c)
     <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
@@ -218,14 +218,18 @@ def stage_functions(spec, cost) -> list:
                      ["p"], ["dz_dxi"])
 
     # path constraints c(x) (eq:mpc_optprob_specific): the bounded states x_b (state_bounds),
-    # then the spec's path_constraints g(x), all imposed in the scaled coordinates through the
-    # exact inverse chart x = d + xi(z_hat); path_x is the same rows at an absolute state (the
-    # runtime checks the measured state and a run-time setpoint with it)
+    # the spec's path_constraints g(x), then the domain's rows (domain.py: a plan stays on the
+    # setpoint's side of every singular set), all imposed in the scaled coordinates through
+    # the exact inverse chart x = d + xi(z_hat); path_x is the same rows at an absolute state
+    # (the runtime checks the measured state and a run-time setpoint with it)
+    dom = cost.domain
+
     def rows(xa):
         xm = {s: xa[i] for i, s in enumerate(spec.states)}
         return [xa[i] for i in spec.bounded_states] + \
-            [to_casadi(pc.expr, xm) for pc in spec.path_constraints]
-    nc = len(spec.bounded_states) + len(spec.path_constraints)
+            [to_casadi(pc.expr, xm) for pc in spec.path_constraints] + \
+            [to_casadi(g, xm) for g, _ in dom.rows]
+    nc = len(spec.bounded_states) + len(spec.path_constraints) + len(dom.rows)
     c = ca.vertcat(*rows(d + xi)) if nc else ca.SX(0, 1)
     nuc = ca.SX.sym("nuc", nc)
     Pc = ca.Function(f"{name}_path", [zh, p], [c], ["zh", "p"], ["c"])
@@ -243,7 +247,6 @@ def stage_functions(spec, cost) -> list:
                       ["d"], ["det"])
     # the vehicle's domain (domain.py, derived once in design.derive): margins > 0 where G(x)
     # is finite
-    dom = cost.domain
     margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
     return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv, Px]
