@@ -53,6 +53,7 @@ GENERATIONS = 4
 VALIDATION_OFFSET = 0.2     # realistic distance along each state axis (m or rad)
 VALIDATION_TIME = 40.0      # s
 VALIDATION_TOL = 1e-3       # max-norm deviation that counts as converged
+VALIDATION_HALVINGS = 6     # an inadmissible start moves towards d: 0.2 -> 0.1 -> ... -> 0.003
 VALIDATE_BEST = 4           # candidates validated (best contraction first), plus the prior
 NO_DEADLINE = 1e6           # max_time for trials: results must not depend on the machine
 TRIAL_MAX_ITER = 60         # iterations per trial solve (bad candidates would burn the spec's cap)
@@ -251,16 +252,52 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
     return samples, chosen, len(seen), state["hit"]
 
 
-def validate(package, spec, weights, engine, max_iter: int | None = None) -> tuple:
-    """Closed loops from d + VALIDATION_OFFSET e_i (every state axis, both signs) over
-    VALIDATION_TIME s with the weights: ((start, final max deviation), ...)."""
+def admissible(spec, domain, x) -> bool:
+    """x lies where the controller may start: strictly inside state_bounds and path_constraints,
+    inside the domain and its rows (what the runtime checks with statuses 5 and 8)."""
+    import sympy as sp
+
+    from ..derive.domain import DOMAIN_TOL
+    for i, (lo, hi) in enumerate(spec.state_bounds):
+        if not lo < x[i] < hi:
+            return False
+    at = dict(zip(spec.state_symbols, (sp.Float(v) for v in x)))
+    for pc in spec.path_constraints:
+        if not pc.lower < float(pc.expr.subs(at)) < pc.upper:
+            return False
+    if domain is not None:
+        if any(not float(m.subs(at)) > DOMAIN_TOL for m in domain.margins):
+            return False
+        if any(not float(g.subs(at)) >= lower for g, lower in domain.rows):
+            return False
+    return True
+
+
+def validation_starts(spec, domain) -> tuple:
+    """d + VALIDATION_OFFSET e_i along every state axis, both signs; an offset that leaves the
+    admissible set (state_bounds, path_constraints, the domain: a loop from there cannot
+    move) is halved until the start is admissible, at most VALIDATION_HALVINGS times, else
+    the start is left out."""
     d = np.array(spec.setpoint_float, float)
     starts = []
     for i in range(spec.n_x):
         for sgn in (1.0, -1.0):
-            x0 = d.copy()
-            x0[i] += sgn * VALIDATION_OFFSET
-            starts.append(tuple(x0.tolist()))
+            off = VALIDATION_OFFSET
+            for _ in range(VALIDATION_HALVINGS + 1):
+                x0 = d.copy()
+                x0[i] += sgn * off
+                if admissible(spec, domain, x0):
+                    starts.append(tuple(x0.tolist()))
+                    break
+                off /= 2
+    return tuple(starts)
+
+
+def validate(package, spec, weights, engine, max_iter: int | None = None,
+             domain=None) -> tuple:
+    """Closed loops from validation_starts(spec, domain) over VALIDATION_TIME s with the
+    weights: ((start, final max deviation), ...)."""
+    starts = validation_starts(spec, domain)
     rows = engine.map(run_sample, [(k, x0, weights) for k, x0 in enumerate(starts)],
                       package=package, duration=VALIDATION_TIME, options=_trial_options(max_iter),
                       tol=VALIDATION_TOL)
@@ -368,7 +405,7 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
         best = None
         for obj, th, cs in ranked:      # fewest failed validation loops, then the smallest
             w = problem.weights(th)     # worst deviation, then the best contraction
-            val = validate(package, spec, w, eng, max_iter=TRIAL_MAX_ITER)
+            val = validate(package, spec, w, eng, max_iter=TRIAL_MAX_ITER, domain=cost.domain)
             ok = all(dev <= VALIDATION_TOL for _, dev in val)
             score = (sum(dev > VALIDATION_TOL for _, dev in val), max(dev for _, dev in val), obj)
             if best is None or score < best[0]:
