@@ -47,7 +47,7 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
                 f"worst contraction {tuning.worst_contraction:.3f} per step, "
                 + ("from the cache" if tuning.cached else
                    f"{tuning.evaluations} candidates in {tuning.seconds:.0f} s")
-                + ("" if tuning.validated else "; WARNING: not every validation loop converged")
+                + ("" if tuning.validated else "; WARNING: " + _unvalidated(tuning))
                 + ("; the search was cut by --tune-budget" if tuning.budget_hit else ""))
     spec = design.spec
 
@@ -59,6 +59,17 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
             generate(spec, design.cost, tmp, funcs=funcs)
 
     write_outdir(outdir, write)
+
+
+def _unvalidated(tuning) -> str:
+    """Which validation loops of the tuned weights did not converge, and what to set."""
+    from .study.tuning import VALIDATION_TIME, VALIDATION_TOL
+    bad = [(x0, dev) for x0, dev in tuning.validation if not dev <= VALIDATION_TOL]
+    starts = "; ".join(f"from ({', '.join(f'{v:.3g}' for v in x0)}) {dev:.1e} off"
+                       for x0, dev in bad[:3]) + ("; ..." if len(bad) > 3 else "")
+    return (f"{len(bad)} of {len(tuning.validation)} validation loops did not converge "
+            f"({VALIDATION_TIME:g} s, to {VALIDATION_TOL:g}): {starts}; set cost.state_weights in the spec (e.g. the "
+            "tuned ones with a 10x larger first weight) or a longer mpc.horizon")
 
 
 def schema_text() -> str:

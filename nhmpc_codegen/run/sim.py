@@ -144,10 +144,38 @@ def _hint(result: dict, controller: Controller) -> str:
         return (f"{timeouts} of {len(status)} solves hit the {controller.options['max_time']:g} s "
                 f"deadline; see --max-time or solver.backend (riccati is faster)")
     if stalled(dict(result, setpoint=controller.setpoint)):
-        return ("the value stopped decreasing while the state is still away from the setpoint: "
-                "the closed loop stalls; try other cost.state_weights / input_weights (omit them "
-                "and nhmpc-gen tunes them)")
+        return "the value stopped decreasing while the state is still away from the setpoint: " \
+            + stall_advice(controller)
     return ""
+
+
+def stall_advice(controller: Controller) -> str:
+    """What to try after a stall, by where the weights came from (design.json beside the
+    controller, written by nhmpc-gen): the quadratic cost stalls by design (Lemma 1), tuned
+    weights are refined by hand, hand-set ones can be left to the tuner."""
+    import json
+    design = {}
+    try:
+        design = json.loads((Path(controller.outdir) / "design.json").read_text(encoding="utf-8"))
+    except (OSError, ValueError, TypeError, AttributeError):
+        pass
+    if controller.meta.get("cost_type") == "quadratic":
+        w = design.get("quadratic_witnesses") or []
+        at = f" (e.g. at ({', '.join(f'{v:.3g}' for v in w[0])}))" if w else ""
+        return ("the quadratic cost stalls by design (Lemma 1: u = 0 satisfies its optimality "
+                f"conditions at such states{at}, see report.md); use cost.type: tailored")
+    source = (design.get("cost_weights") or {}).get("source")
+    if source == "tuned":
+        return ("the tuned weights stall from this start (the tuner validated from d +- 0.2 "
+                "along each state axis, report.md lists them): set cost.state_weights in the "
+                "spec, e.g. the tuned ones with a 10x larger first weight, or a longer "
+                "mpc.horizon")
+    if source == "prior":
+        return ("these are the tuner's untuned prior weights (--tune-budget 0 or "
+                "--derive-only): run nhmpc-gen with a tuning budget, or set "
+                "cost.state_weights / input_weights")
+    return ("the closed loop stalls; try other cost.state_weights / input_weights (omit them "
+            "and nhmpc-gen tunes them)")
 
 
 def plot_run(result: dict, controller: Controller):
