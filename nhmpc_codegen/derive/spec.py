@@ -83,6 +83,8 @@ class VehicleSpec:
     solver: SolverSpec
     drawing: Any = None            # DrawingSpec or None (plots only)
     state_bounds: tuple = ()       # ((lower, upper), ...) floats per state, +-inf where unbounded
+    tolerance: Any = None          # parking tolerance per state (floats, 0.0 = as precise as
+                                   # possible), or None without a `tolerance:` field
 
     @property
     def bounded_states(self) -> tuple:
@@ -278,11 +280,12 @@ def vehicle_from_document(doc) -> VehicleSpec:
     solver = SolverSpec(max_iter=solver.max_iter, tol=float(solver.tol),
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))
+    tolerance = _tolerance(doc.tolerance, states, dict(params))
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
-                       state_bounds=state_bounds)
+                       state_bounds=state_bounds, tolerance=tolerance)
 
 
 def _per_input(raw: Mapping, field: str, inputs: tuple, missing: str) -> list:
@@ -317,6 +320,26 @@ def _state_bounds(raw: Any, states: tuple, params: dict, setpoint: tuple) -> tup
             raise SpecError(f"state_bounds.{key}", f"the setpoint {float(d):g} must lie strictly "
                                                    f"inside [{lo:g}, {hi:g}]")
         out[i] = (lo, hi)
+    return tuple(out)
+
+
+def _tolerance(raw: Any, states: tuple, params: dict):
+    """The parking tolerance box (issue 20): None without the field, else one float per
+    state, 0.0 for a state the field leaves out ("as precise as possible")."""
+    if raw is None:
+        return None
+    out = [0.0] * len(states)
+    for key, v in raw.items():
+        label = key if IDENT_RE.match(key) else repr(key)
+        if key not in states:
+            raise SpecError(f"tolerance.{label}", f"'{key}' is not a state")
+        val = complex(parse_expression(v, params, f"tolerance.{key}").evalf())
+        if not (math.isfinite(val.real) and val.imag == 0):
+            raise SpecError(f"tolerance.{key}", "must be finite")
+        if not val.real > 0:
+            raise SpecError(f"tolerance.{key}", f"must be > 0, got {val.real:g} (leave the state "
+                                                "out for 'as precise as possible')")
+        out[states.index(key)] = float(val.real)
     return tuple(out)
 
 

@@ -206,6 +206,11 @@ class SpecDocument(_Strict):
     mpc: Optional[MpcModel] = None
     solver: Optional[SolverModel] = None
     drawing: Optional[DrawingModel] = None
+    # parking tolerance (issue 20): per state, in state units; a missing state: as precise
+    # as possible
+    tolerance: Optional[Dict[StrictStr, Expr]] = Field(
+        None, description="optional parking tolerance > 0 per state (state units): inside this "
+                          "box around the setpoint the controller rests (u = 0, no solve)")
 
     _vehicle: Any = PrivateAttr(None)
 
@@ -301,6 +306,18 @@ class SpecDocument(_Strict):
                 raise SpecError(f".{label}", f"'{key}' is not a state")
             if not isinstance(b, list) or len(b) != 2:
                 raise SpecError(f".{key}", "expected [lower, upper]")
+        return value
+
+    @field_validator("tolerance", mode="before")
+    @classmethod
+    def _tolerance_keys(cls, value, info: ValidationInfo):
+        states = info.data.get("states")
+        if states is None or not isinstance(value, dict):
+            return value
+        for key in value:
+            label = key if isinstance(key, str) and _IDENT.match(key) else repr(key)
+            if key not in states:
+                raise SpecError(f".{label}", f"'{key}' is not a state")
         return value
 
     @model_validator(mode="after")
