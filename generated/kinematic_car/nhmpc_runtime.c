@@ -65,10 +65,16 @@ typedef struct {
     double t_start;
     int timed_out, iters;
     double kkt;               /* KKT residual of the backend's last iterate (its own measure) */
+    /* parking tolerance (nh_set_tolerance; NULL: none, the solve is as without it) */
+    const double *tol;        /* nx: the box |x_i - d_i| <= tol_i (0: as precise as possible) */
+    int at_rest;              /* resting: u = 0, no solve, until the deviation leaves the
+                               * NH_REST_EXIT box */
+    int inside;               /* consecutive samples measured inside the box */
 } nh_solver;
 
 typedef struct {
     int status, iterations, fallback, anytime;
+    int at_rest;              /* 1: inside the tolerance box, u = 0, no solve */
     double solve_ms, value, kkt;
     double *plan_u, *plan_x;
 } nh_result;
@@ -274,6 +280,41 @@ static size_t nh_work_size(const nh_model *model)
     return a.used + NH_ALIGN;
 }
 
+/* ---------------------------------------------------------------------- parking tolerance
+ * (issue 20; only with a spec `tolerance:`, nh_set_tolerance).  The measured deviation
+ * xi = x - d against the box |xi_i| <= tol_i:
+ *   - not at rest: NH_REST_ENTER consecutive samples inside the box -> at rest;
+ *   - at rest: u = 0, no solve, until some |xi_i| > NH_REST_EXIT tol_i (hysteresis: noise
+ *     well inside the larger box never restarts it); leaving rest, the solve starts cold
+ *     (the warm start was dropped on entering rest).
+ * A state with tol_i = 0 (left out of `tolerance:`) is "as precise as possible": the box
+ * holds it only at xi_i = 0 exactly, and any deviation of it ends a rest.
+ * NH_TOL_MODE (bench/tolerance.md): how the box reaches into the OCP: 0 rest and hysteresis
+ * only; 1 also the scale rho never below the box's homogeneous norm (no effect measured: the
+ * tailored OCP is dilation invariant, rho only scales its variables); 2 (kept) also the
+ * deviation measured from the box: each |xi_i| is shrunk by NH_TOL_SHRINK tol_i before the
+ * OCP (a dead zone: the OCP steers to the nearest point of the half box, and noise smaller
+ * than half the box asks for no manoeuvre at all). */
+#ifndef NH_REST_EXIT
+#define NH_REST_EXIT 2.0
+#endif
+#ifndef NH_REST_ENTER
+#define NH_REST_ENTER 1
+#endif
+#ifndef NH_TOL_MODE
+#define NH_TOL_MODE 2
+#endif
+#ifndef NH_TOL_SHRINK
+#define NH_TOL_SHRINK 0.5
+#endif
+
+static void nh_set_tolerance(nh_solver *s, const double *tol)
+{
+    s->tol = tol;
+    s->at_rest = 0;
+    s->inside = 0;
+}
+
 /* the handle inside the caller's block mem[bytes] (>= nh_work_size); NULL if too small */
 static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, void *mem, size_t bytes)
 {
@@ -309,6 +350,7 @@ static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, voi
     }
     s->det_nominal = fabs(nh_regularity(s, s->d));
     nh_update_chart_jac(s);
+    nh_set_tolerance(s, NULL);   /* none unless <name>.c sets the spec's */
     return s;
 }
 
@@ -626,6 +668,59 @@ static void nh_zero_result(nh_solver *s, double *u, nh_result *res, int status)
     res->solve_ms = 1e3 * (nh_now() - s->t_start);
 }
 
+static void nh_reset(nh_solver *s);
+
+/* 1: rest this sample (u = 0, no solve); updates the rest state from s->xi0 */
+static int nh_rest(nh_solver *s)
+{
+    int i, inside = 1, beyond = 0;
+    for (i = 0; i < s->m.nx; ++i) {
+        double a = fabs(s->xi0[i]);
+        if (!(a <= s->tol[i])) inside = 0;
+        if (!(a <= NH_REST_EXIT * s->tol[i])) beyond = 1;
+    }
+    if (s->at_rest && !beyond) return 1;
+    s->at_rest = 0;
+    s->inside = inside ? s->inside + 1 : 0;
+    if (s->inside >= NH_REST_ENTER) {
+        s->at_rest = 1;
+        s->inside = 0;
+        nh_reset(s);          /* the plan that led here is stale when the rest ends */
+        return 1;
+    }
+#if NH_TOL_MODE == 2
+    for (i = 0; i < s->m.nx; ++i) {
+        double a = fabs(s->xi0[i]) - NH_TOL_SHRINK * s->tol[i];
+        s->xi0[i] = a > 0.0 ? (s->xi0[i] > 0.0 ? a : -a) : 0.0;
+    }
+#endif
+    return 0;
+}
+
+#if NH_TOL_MODE == 1
+/* the box's homogeneous norm: the smallest rho of a deviation tol_i e_i along one axis */
+static double nh_tol_rho(nh_solver *s)
+{
+    int i, j, nx = s->m.nx;
+    double best = INFINITY, *xi = s->aux, *z = s->aux + nx, keep = s->p[nx];
+    s->p[nx] = 1.0;
+    for (j = 0; j < nx; ++j) {
+        double r = 0.0;
+        if (!(s->tol[j] > 0.0)) continue;
+        memset(xi, 0, (size_t)nx * sizeof(double));
+        xi[j] = s->tol[j];
+        nh_call(s, &s->m.chart, xi, s->p, NULL, NULL, z, NULL);
+        for (i = 0; i < nx; ++i) {
+            double v = pow(fabs(z[i]), 1.0 / (double)s->m.r_deg[i]);
+            if (v > r) r = v;
+        }
+        if (r < best) best = r;
+    }
+    s->p[nx] = keep;
+    return isfinite(best) ? best : 0.0;
+}
+#endif
+
 static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
     int i, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
@@ -633,6 +728,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
     s->t_start = nh_now();
+    res->at_rest = 0;
     res->fallback = 0;
     res->anytime = 0;
     res->kkt = NAN;
@@ -651,12 +747,26 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         return res->status;
     }
     for (i = 0; i < nx; ++i) s->xi0[i] = x[i] - s->d[i];   /* the NLP works in xi = x - d */
+    if (s->tol != NULL && nh_rest(s)) {
+        res->at_rest = 1;
+        nh_zero_result(s, u, res, NH_OK);
+        return res->status;
+    }
     rho = nh_choose_rho(s);
     if (!(rho > 0.0)) {
         s->p[nx] = s->rho;
         nh_zero_result(s, u, res, rho == 0.0 ? NH_OK : NH_INVALID_INPUT);
         return res->status;
     }
+#if NH_TOL_MODE == 1
+    if (s->tol != NULL) {       /* z(x_0) is in s->x0 (rho = 1): keep it across nh_tol_rho */
+        double rt;
+        memcpy(s->tmp, s->x0, (size_t)nx * sizeof(double));
+        rt = nh_tol_rho(s);
+        memcpy(s->x0, s->tmp, (size_t)nx * sizeof(double));
+        if (rho < rt) rho = rt;
+    }
+#endif
     s->rho = s->p[nx] = rho;
     for (i = 0; i < nx; ++i) s->x0[i] /= nh_powi(rho, s->m.r_deg[i]);  /* z -> z_hat(x_0) */
     memset(zero, 0, (size_t)nu * sizeof(double));

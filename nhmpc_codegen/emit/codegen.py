@@ -78,7 +78,9 @@ def generate(spec, cost, outdir) -> list:
         ubx=[_c(spec.state_bounds[i][1]) if math.isfinite(spec.state_bounds[i][1]) else "1e20"
              for i in spec.bounded_states] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
-        **interface.template_context(name),   # statuses, errors, options, stats, functions
+        # parking tolerance (issue 20): None without a spec `tolerance:` (nothing rendered)
+        tolerance=None if spec.tolerance is None else [_c(v) for v in spec.tolerance],
+        **interface.template_context(name, spec.tolerance is not None),
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -97,8 +99,11 @@ def generate(spec, cost, outdir) -> list:
         G=[[str(spec.G[i, j]) for j in range(spec.n_u)] for i in range(spec.n_x)],
         state_bounds={spec.states[i]: list(spec.state_bounds[i]) for i in spec.bounded_states},
         # the same tables that filled <name>.h: controller.py declares the C API from this
-        interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u),
+        interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u,
+                                           spec.tolerance is not None),
     )
+    if spec.tolerance is not None:   # only then: controller.json stays as it was without it
+        meta["tolerance"] = list(spec.tolerance)
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
 

@@ -80,6 +80,19 @@ STATS = (
     Field("double", "setpoint", "the setpoint d this solve steered to", ("NX",)),
 )
 
+# appended to the stats only for a spec with `tolerance:` (issue 20; without it the header
+# and the ABI stay as they were)
+TOLERANCE_STATS = (
+    Field("int", "at_rest", "1: the measured state is inside the parking tolerance "
+                            "({NAME}_TOLERANCE, rest rule above): u = 0, no solve"),
+)
+
+
+def stats_fields(tolerance: bool = False) -> tuple:
+    """The stats struct's members for a vehicle with (or without) a parking tolerance."""
+    return STATS + (TOLERANCE_STATS if tolerance else ())
+
+
 # the functions, with {n} for the vehicle name: (comment in <name>.h, prototype)
 FUNCTIONS = (
     ("defaults from the vehicle spec",
@@ -147,19 +160,19 @@ def _struct(fields, tag: str, H: int, nx: int, nu: int) -> str:
     return f"typedef struct {{ {members} }} {tag};"
 
 
-def cdef(name: str, H: int, nx: int, nu: int) -> str:
+def cdef(name: str, H: int, nx: int, nu: int, tolerance: bool = False) -> str:
     """cffi declarations of the whole header (numeric array lengths, no macros)."""
     lines = [_struct(OPTIONS, f"{name}_options", H, nx, nu),
-             _struct(STATS, f"{name}_stats", H, nx, nu),
+             _struct(stats_fields(tolerance), f"{name}_stats", H, nx, nu),
              f"typedef struct {name}_handle {name}_handle;"]
     lines += [proto.format(n=name) for _, proto in FUNCTIONS]
     return "\n".join(lines) + "\n"
 
 
-def interface_json(name: str, H: int, nx: int, nu: int) -> dict:
+def interface_json(name: str, H: int, nx: int, nu: int, tolerance: bool = False) -> dict:
     """The "interface" section of controller.json."""
     return {
-        "cdef": cdef(name, H, nx, nu),
+        "cdef": cdef(name, H, nx, nu, tolerance),
         "statuses": {str(c.code): c.name for c in STATUSES},
         "errors": {str(c.code): c.name for c in ERRORS},
         "options": {f.name: f.ctype for f in OPTIONS},
@@ -186,13 +199,14 @@ def _aligned(decls, comments, width: int = 100) -> list:
     return out
 
 
-def template_context(name: str) -> dict:
+def template_context(name: str, tolerance: bool = False) -> dict:
     """What templates/vehicle.{h,c}.j2 need to render the same tables: the names, and the
     header's lines (declaration + aligned comment)."""
     NAME = name.upper()
     fmt = dict(name=name, NAME=NAME)
+    stats = stats_fields(tolerance)
     stats_decl = [f"    {f.ctype} {f.name}" + (f"[{c_length(f, NAME)}]" if f.dims else "") + ";"
-                  for f in STATS]
+                  for f in stats]
     return dict(
         statuses=list(STATUSES),
         options=list(OPTIONS),
@@ -202,7 +216,7 @@ def template_context(name: str) -> dict:
                              [c.comment for c in ERRORS]),
         option_lines=_aligned([f"    {f.ctype} {f.name};" for f in OPTIONS],
                               [f.comment for f in OPTIONS]),
-        stats_lines=_aligned(stats_decl, [f.comment.format(**fmt) for f in STATS]),
+        stats_lines=_aligned(stats_decl, [f.comment.format(**fmt) for f in stats]),
         functions=[(None if c is None else c.format(n=name, NAME=NAME), proto.format(n=name))
                    for c, proto in FUNCTIONS],
     )

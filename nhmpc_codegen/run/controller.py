@@ -40,6 +40,7 @@ class SolveStats:
     plan_x: np.ndarray      # (H+1, nx)
     setpoint: np.ndarray = None   # the setpoint d this solve steered to
     anytime: bool = False   # the applied plan is the cut solve's rolled-out iterate
+    at_rest: bool = False   # inside the parking tolerance: u = 0, no solve (spec `tolerance:`)
 
     def __repr__(self):  # compact: the plans are summarised by their shapes
         sp = "None" if self.setpoint is None else _plain(self.setpoint)
@@ -83,6 +84,9 @@ class Controller:
         self.substeps = int(self.meta.get("substeps", 1))
         self.setpoint = np.asarray(self.meta["setpoint"], dtype=float)
         self.bounds = np.asarray(self.meta["input_bounds"], dtype=float)
+        # the spec's parking tolerance per state (None without `tolerance:`; stats.at_rest)
+        tol = self.meta.get("tolerance")
+        self.tolerance = None if tol is None else np.asarray(tol, dtype=float)
         iface = self.meta.get("interface")
         if iface is None:
             raise NotBuiltError(f"{self.outdir}: controller.json has no C interface description "
@@ -171,7 +175,8 @@ class Controller:
                              anytime=bool(st.anytime),
                              iterations=int(st.iterations), solve_ms=float(st.solve_ms),
                              value=float(st.value), plan_u=plan_u, plan_x=plan_x,
-                             setpoint=np.array([st.setpoint[i] for i in range(self.nx)]))
+                             setpoint=np.array([st.setpoint[i] for i in range(self.nx)]),
+                             at_rest=self.tolerance is not None and bool(st.at_rest))
 
     def prepare(self, x0, budget: float = 10.0) -> int:
         """The first-solve budget (<name>_prepare): a cold solve from x0 with ``budget``
