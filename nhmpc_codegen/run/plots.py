@@ -32,6 +32,7 @@ class Run:
     solve_ms: np.ndarray
     iterations: np.ndarray
     x_fine: Optional[np.ndarray] = None   # plant states between samples (smooth path)
+    tolerance: Optional[tuple] = None     # the spec's parking tolerance per state (issue 20)
 
 
 def _rect(cx, cy, heading, x0, x1, half_w):
@@ -129,6 +130,8 @@ def figure(run: Run, compare: Optional[Run] = None):
     idx = {n: i for i, n in enumerate(run.states)}
     ax_path.plot(run.setpoint[idx[dr["position"][0]]], run.setpoint[idx[dr["position"][1]]],
                  "x", color="red", ms=10, mew=2, label="setpoint")
+    if run.tolerance is not None:
+        draw_tolerance_box(ax_path, run, idx[dr["position"][0]], idx[dr["position"][1]])
     ax_path.set_aspect("equal", adjustable="datalim")
     ax_path.grid(True, lw=0.3)
     ax_path.set_xlabel(f"{dr['position'][0]} in m")
@@ -146,6 +149,18 @@ def figure(run: Run, compare: Optional[Run] = None):
     ax_it.set_ylabel("iterations")
     ax_cpu.grid(True, lw=0.3)
     return fig
+
+
+def draw_tolerance_box(ax, run: Run, ix: int, iy: int, exit_factor: float = 2.0) -> None:
+    """The parking tolerance of the position states around the setpoint (solid: rest is
+    entered inside it; dashed: ``exit_factor`` times it, where a rest ends).  A position
+    state without a tolerance (0, as precise as possible) draws as a line."""
+    from matplotlib.patches import Rectangle
+    cx, cy = run.setpoint[ix], run.setpoint[iy]
+    tx, ty = run.tolerance[ix], run.tolerance[iy]
+    for f, ls, label in ((1.0, "-", "tolerance box"), (exit_factor, "--", f"{exit_factor:g}x (rest ends)")):
+        ax.add_patch(Rectangle((cx - f * tx, cy - f * ty), 2 * f * tx, 2 * f * ty, fill=False,
+                               edgecolor="red", lw=0.9, ls=ls, label=label))
 
 
 def save_figure(run: Run, path, compare: Optional[Run] = None) -> None:

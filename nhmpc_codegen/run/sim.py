@@ -37,13 +37,23 @@ def parse_vector(text: str, option: str) -> list:
 
 
 def simulate(controller: Controller, x0, duration: float, plant_substeps: int | None = None,
-             progress: bool = False) -> dict:
+             progress: bool = False, noise=None, seed: int = 0, kicks=()) -> dict:
     """Closed loop over ``duration`` seconds: N = round(duration/dt) plant steps, N+1 solves.
 
     Returns arrays t (N+1), x (N+1, nx), u (N+1, nu), value, solve_ms, iterations, status.
     Row k holds the state at t_k and the controller's answer there (row N: final state).
     ``x_fine`` holds the plant's state at every integration substep (for drawing paths).
+
+    Real-world imperfections (issue 20; none given: the loop is exactly as before):
+    ``noise``: measurement noise sigma, one number for every state or one per state; the
+    controller is fed y_k = x_k + sigma * N(0, 1) drawn from numpy's default_rng(seed), the
+    plant integrates the true x.  ``kicks``: ((T, dx), ...) jumps x += dx of the true state
+    at the sample nearest T.  Then also x_meas (the measurements) and at_rest are returned.
     """
+    imperfect = noise is not None or len(kicks) > 0
+    if imperfect:
+        return _simulate_imperfect(controller, x0, duration, plant_substeps, progress,
+                                   noise, seed, kicks)
     dt = controller.dt
     steps = int(round(duration / dt))
     sub = plant_substeps or 10 * controller.substeps
@@ -75,15 +85,135 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
     return res
 
 
+def _simulate_imperfect(controller, x0, duration, plant_substeps, progress, noise, seed, kicks):
+    """simulate() with measurement noise and kicks of the true state (see there)."""
+    dt = controller.dt
+    steps = int(round(duration / dt))
+    sub = plant_substeps or 10 * controller.substeps
+    h = dt / sub
+    nx = controller.nx
+    x = np.asarray(x0, dtype=float).reshape(-1)
+    if x.size != nx:
+        raise ValueError(f"x0 needs {nx} entries, got {x.size}")
+    sigma = np.zeros(nx) if noise is None else np.broadcast_to(
+        np.asarray(noise, dtype=float).reshape(-1), (nx,)).copy()
+    rng = np.random.default_rng(seed)
+    jumps = {}
+    for T, dx in kicks:
+        dx = np.asarray(dx, dtype=float).reshape(-1)
+        if dx.size != nx:
+            raise ValueError(f"kick at t = {T:g}: needs {nx} entries, got {dx.size}")
+        k = int(round(T / dt))
+        jumps[k] = jumps.get(k, 0.0) + dx
+    keys = ("t", "x", "x_meas", "u", "value", "solve_ms", "iterations", "status", "at_rest")
+    out = {k: [] for k in keys}
+    fine, segments = [x.copy()], []
+    ticks = range(steps + 1)
+    if progress:
+        from tqdm import tqdm
+        ticks = tqdm(ticks, desc=controller.name, unit="solve", leave=False,
+                     disable=not sys.stderr.isatty())
+    for k in ticks:
+        if k in jumps:
+            x = x + jumps[k]
+            fine.append(x.copy())
+        y = x + sigma * rng.standard_normal(nx)
+        u, st = controller.solve(y)
+        for key, val in (("t", k * dt), ("x", x.copy()), ("x_meas", y), ("u", u),
+                         ("value", st.value), ("solve_ms", st.solve_ms),
+                         ("iterations", st.iterations), ("status", st.status),
+                         ("at_rest", st.at_rest)):
+            out[key].append(val)
+        if k < steps:
+            n0 = len(fine) - 1
+            for _ in range(sub):
+                x = controller.plant_step(x, u, h, 1)
+                fine.append(x)
+            segments.append(path_length(controller, fine[n0:]))
+    res = {k: np.array(v) for k, v in out.items()}
+    res["x_fine"] = np.array(fine)
+    res["path"] = np.array(segments)    # path of P over each plant interval (kicks excluded)
+    return res
+
+
+def path_length(controller: Controller, x_fine) -> float:
+    """Length of the path of the reference point P (drawing.position, else the first two
+    states) along plant states ``x_fine``."""
+    dr = controller.meta.get("drawing") or {"position": list(controller.states[:2])}
+    i, j = (controller.states.index(n) for n in dr["position"])
+    xs = np.asarray(x_fine, float)
+    if len(xs) < 2:
+        return 0.0
+    return float(np.sum(np.hypot(np.diff(xs[:, i]), np.diff(xs[:, j]))))
+
+
+def rest_report(result: dict, controller: Controller) -> dict:
+    """When the vehicle came to rest and how much it moved after (issue 20): rest_from =
+    the time from which every sample to the end is at rest (None: not at rest at the end),
+    first_rest, restarts (rest -> moving), path_after (path of P after rest_from), and over
+    the last third of the run path_last_third and max_dev_ratio = max_i,k |x_i - d_i| /
+    tol_i of the true state (nan without a tolerance; states with tolerance 0 left out)."""
+    t, x = np.asarray(result["t"]), np.asarray(result["x"])
+    rest = np.asarray(result.get("at_rest", np.zeros(len(t), bool)), bool)
+    if "path" in result:
+        seg = np.asarray(result["path"], float)
+    else:       # a loop without kicks: the fine states split evenly into the intervals
+        fine = np.asarray(result.get("x_fine", x))
+        sub = max(1, (len(fine) - 1) // max(1, len(t) - 1))
+        seg = np.array([path_length(controller, fine[k * sub:(k + 1) * sub + 1])
+                        for k in range(len(t) - 1)])
+    k_rest = None
+    if len(rest) and rest[-1]:
+        k_rest = len(rest) - 1
+        while k_rest > 0 and rest[k_rest - 1]:
+            k_rest -= 1
+    first = int(np.argmax(rest)) if rest.any() else None
+    k3 = int(np.ceil(2 * (len(t) - 1) / 3))      # sample where the last third starts
+
+    def fine_from(k):   # path of P from sample k to the end
+        return float(np.sum(seg[k:]))
+    tol = controller.tolerance
+    ratio = float("nan")
+    if tol is not None and np.any(tol > 0):
+        dev = np.abs(x[k3:] - controller.setpoint)[:, tol > 0] / tol[tol > 0]
+        ratio = float(np.max(dev))
+    return dict(rest_from=None if k_rest is None else float(t[k_rest]),
+                first_rest=None if first is None else float(t[first]),
+                restarts=int(np.sum(rest[:-1] & ~rest[1:])),
+                path_after=0.0 if k_rest is None else fine_from(k_rest),
+                path_last_third=fine_from(k3), max_dev_ratio=ratio,
+                last_third_from=float(t[k3]))
+
+
+def rest_line(result: dict, controller: Controller) -> str:
+    r = rest_report(result, controller)
+    third = (f"last third (t >= {r['last_third_from']:g} s): path {r['path_last_third']:.4g} m"
+             + ("" if np.isnan(r["max_dev_ratio"]) else
+                f", max |x - d|/tolerance {r['max_dev_ratio']:.3g}"))
+    if controller.tolerance is None:
+        return f"rest: no tolerance in the spec, never at rest; {third}"
+    if r["rest_from"] is None:
+        when = ("not at rest at the end" if r["first_rest"] is None else
+                f"first at rest at t = {r['first_rest']:g} s, not at rest at the end")
+        return f"rest: {when} ({r['restarts']} restarts); {third}"
+    return (f"rest: at rest from t = {r['rest_from']:g} s to the end (first at t = "
+            f"{r['first_rest']:g} s, {r['restarts']} restarts), path after it "
+            f"{r['path_after']:.4g} m; {third}")
+
+
 def write_csv(path, result: dict, states, inputs) -> None:
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(["t", *states, *inputs, "value", "solve_ms", "iterations", "status"])
+        meas = "x_meas" in result    # noise/kicks: the measured state and the rest flag too
+        w.writerow(["t", *states, *inputs, "value", "solve_ms", "iterations", "status"]
+                   + ([f"{s}_measured" for s in states] + ["at_rest"] if meas else []))
         for k in range(len(result["t"])):
             w.writerow([repr(float(result["t"][k])), *(repr(float(v)) for v in result["x"][k]),
                         *(repr(float(v)) for v in result["u"][k]), repr(float(result["value"][k])),
                         f"{result['solve_ms'][k]:.3f}", int(result["iterations"][k]),
-                        int(result["status"][k])])
+                        int(result["status"][k])]
+                       + ([repr(float(v)) for v in result["x_meas"][k]]
+                          + [int(result["at_rest"][k])] if meas else []))
 
 
 def summary(result: dict, controller: Controller) -> str:
@@ -102,6 +232,8 @@ def summary(result: dict, controller: Controller) -> str:
                  f"iterations: median {np.median(it):g}; non-ok solves: {sum(bad.values())}"
                  + (" (" + ", ".join(f"{k} {names.get(c, c)}" for c, k in sorted(bad.items())) + ")"
                     if bad else ""))
+    if controller.tolerance is not None or "x_meas" in result:
+        lines.append(rest_line(result, controller))
     hint = _hint(result, controller)
     if hint:
         lines.append(f"hint: {hint}")
@@ -140,7 +272,28 @@ def plot_run(result: dict, controller: Controller):
                input_bounds=tuple(map(tuple, controller.bounds)), setpoint=tuple(controller.setpoint),
                drawing=meta.get("drawing"), t=result["t"], x=result["x"], u=result["u"],
                value=result["value"], solve_ms=result["solve_ms"], iterations=result["iterations"],
-               x_fine=result.get("x_fine"))
+               x_fine=result.get("x_fine"),
+               tolerance=None if controller.tolerance is None else tuple(controller.tolerance))
+
+
+def _imperfections(a) -> tuple:
+    """--noise and --kick as (sigmas or None, ((T, dx), ...)); ValueError naming the flag."""
+    noise = None
+    if a.noise is not None:
+        noise = parse_vector(a.noise, "--noise")
+        bad = [v for v in noise if v < 0]
+        if bad:
+            raise ValueError(f"--noise: sigma must be >= 0, got {bad[0]:g}")
+    kicks = []
+    for text in a.kick:
+        t_text, sep, dx_text = text.partition(":")
+        if not sep:
+            raise ValueError(f"--kick: expected T:DX1,DX2,.., got {text!r}")
+        T = parse_vector(t_text, "--kick time")
+        if len(T) != 1 or T[0] < 0:
+            raise ValueError(f"--kick: the time must be one number >= 0, got {t_text!r}")
+        kicks.append((T[0], parse_vector(dx_text, "--kick")))
+    return noise, tuple(kicks)
 
 
 class _Parser(argparse.ArgumentParser):
@@ -169,6 +322,12 @@ def main(argv=None) -> int:
     p.add_argument("--compare", default=None, metavar="OTHER_OUTDIR",
                    help="also run this controller from the same x0 and overlay it in --plot")
     p.add_argument("--animate", default=None, help="write an animation (.gif, or .mp4 with ffmpeg)")
+    p.add_argument("--noise", default=None, metavar="SIGMA[,SIGMA..]",
+                   help="measurement noise: Gaussian sigma added to the state fed to the "
+                        "controller (one value for every state, or one per state)")
+    p.add_argument("--seed", type=int, default=0, help="seed of the noise (numpy default_rng)")
+    p.add_argument("--kick", action="append", default=[], metavar="T:DX1,..",
+                   help="a jump of the true state by DX at time T (repeatable)")
     args = list(sys.argv[1:] if argv is None else argv)
     for opt in ("--x0", "--setpoint"):  # allow "--x0 -0.4,0.2,..." (argparse reads it as an option)
         for i in range(len(args) - 1):
@@ -196,6 +355,7 @@ def main(argv=None) -> int:
             target = getattr(a, opt)
             if target is not None and not Path(target).resolve().parent.is_dir():
                 raise ValueError(f"--{opt}: directory of {target} does not exist")
+        noise, kicks = _imperfections(a)
         overrides = {} if a.max_time is None else {"max_time": a.max_time}
         with Controller(outdir, **overrides) as c:
             if len(x0) != c.nx:
@@ -207,7 +367,15 @@ def main(argv=None) -> int:
                     raise ValueError(f"--setpoint: {exc}") from None
             if a.budget > 0:
                 c.prepare(x0, a.budget)      # what an embedded loop does before it starts
-            res = simulate(c, x0, a.duration, a.plant_substeps, progress=True)
+            if noise is not None and len(noise) not in (1, c.nx):
+                raise ValueError(f"--noise: expected 1 or {c.nx} values ({', '.join(c.states)}), "
+                                 f"got {len(noise)}")
+            for T, dx in kicks:
+                if len(dx) != c.nx:
+                    raise ValueError(f"--kick: expected T:{c.nx} values ({', '.join(c.states)}), "
+                                     f"got {len(dx)}")
+            res = simulate(c, x0, a.duration, a.plant_substeps, progress=True, noise=noise,
+                           seed=a.seed, kicks=kicks)
             if a.csv:
                 write_csv(a.csv, res, c.states, c.inputs)
             print(summary(res, c))
@@ -219,7 +387,8 @@ def main(argv=None) -> int:
                     raise ValueError(f"--compare: {a.compare} has {c2.nx} states, x0 has {len(x0)}")
                 if a.budget > 0:
                     c2.prepare(x0, a.budget)
-                res2 = simulate(c2, x0, a.duration, a.plant_substeps, progress=True)
+                res2 = simulate(c2, x0, a.duration, a.plant_substeps, progress=True,
+                                noise=noise, seed=a.seed, kicks=kicks)
                 print(summary(res2, c2))
                 other = plot_run(res2, c2)
         if a.plot:

@@ -37,6 +37,8 @@ class StudyConfig:
     tol: float
     options: dict             # controller options (max_time)
     weights: tuple | None     # (q, r) for Controller.set_weights, or None
+    noise: tuple | None = None      # measurement noise sigma (one, or one per state), or None
+    tolerance: tuple | None = None  # the controller's parking tolerance (spec), or None
 
 
 def draw_starts(cfg: StudyConfig) -> np.ndarray:
@@ -51,15 +53,21 @@ def draw_starts(cfg: StudyConfig) -> np.ndarray:
     return starts
 
 
-def run_sample(item, package, duration, options, tol) -> dict:
+def run_sample(item, package, duration, options, tol, noise=None, seed=0) -> dict:
     """One closed loop on a worker: ``item = (index, x0, weights)`` with weights (q, r) for
-    Controller.set_weights or None; a fresh controller per sample (the tuner's trials too)."""
+    Controller.set_weights or None; a fresh controller per sample (the tuner's trials too).
+    With ``noise`` (issue 20) the measurements carry Gaussian noise drawn from
+    default_rng([seed, index]), and the row adds the rest columns (rest_columns)."""
     index, x0, weights = item
     with package.controller(**options) as c:
         if weights is not None:
             c.set_weights(*weights)
-        res = simulate(c, x0, duration, progress=False)
+        if noise is None:
+            res = simulate(c, x0, duration, progress=False)
+        else:
+            res = simulate(c, x0, duration, progress=False, noise=noise, seed=[seed, index])
         setpoint = c.setpoint.copy()
+        rest = None if noise is None and c.tolerance is None else rest_columns(res, c)
     dev = res["x"] - setpoint
     err = np.max(np.abs(dev), axis=1)
     within = err <= tol
@@ -73,14 +81,31 @@ def run_sample(item, package, duration, options, tol) -> dict:
             "time_to_tol": time_to_tol, "non_ok": int(np.sum(res["status"][1:] > 1)),
             "stalled": stalled(dict(res, setpoint=setpoint)),
             "median_solve_ms": float(np.median(res["solve_ms"])),
-            "max_solve_ms": float(np.max(res["solve_ms"]))}
+            "max_solve_ms": float(np.max(res["solve_ms"])), **({} if rest is None else rest)}
+
+
+REST_COLUMNS = ("at_rest", "max_dev_over_tol", "path_last_third", "at_rest_within_tolerance")
+
+
+def rest_columns(res, c) -> dict:
+    """Issue 20's per-sample report: at rest at the end (stats.at_rest), max |x_i - d_i|/tol_i
+    of the true state over the last third, the path of P over the last third, and "at rest
+    within tolerance": at rest at the end and the true state within REST_EXIT (2) times the
+    tolerance over the last third (the box a rest holds in)."""
+    from ..run.sim import rest_report
+    r = rest_report(res, c)
+    at_rest = bool(len(res.get("at_rest", ())) and res["at_rest"][-1])
+    ratio = r["max_dev_ratio"]
+    return {"at_rest": at_rest, "max_dev_over_tol": ratio, "path_last_third": r["path_last_third"],
+            "at_rest_within_tolerance": bool(at_rest and ratio <= 2.0)}
 
 
 def run_study(cfg: StudyConfig, package, engine) -> list:
     starts = draw_starts(cfg)
     items = [(i, tuple(float(v) for v in starts[i]), cfg.weights) for i in range(cfg.samples)]
+    extra = {} if cfg.noise is None else {"noise": cfg.noise, "seed": cfg.seed}
     return engine.map(run_sample, items, package=package, duration=cfg.duration,
-                      options=cfg.options, tol=cfg.tol)
+                      options=cfg.options, tol=cfg.tol, **extra)
 
 
 def csv_header(states) -> list:
@@ -89,14 +114,18 @@ def csv_header(states) -> list:
 
 
 def write_results(path, rows, states) -> None:
+    rest = bool(rows) and "at_rest" in rows[0]      # noise or a tolerance: the rest columns
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
-        w.writerow(csv_header(states))
+        w.writerow(csv_header(states) + (list(REST_COLUMNS) if rest else []))
         for r in rows:
             w.writerow([r["sample"], *map(repr, r["start"]), *map(repr, r["final_dev"]),
                         int(r["converged"]), "" if r["time_to_tol"] is None else repr(r["time_to_tol"]),
                         r["non_ok"], int(r["stalled"]), repr(r["median_solve_ms"]),
-                        repr(r["max_solve_ms"])])
+                        repr(r["max_solve_ms"])]
+                       + ([int(r["at_rest"]), repr(r["max_dev_over_tol"]),
+                           repr(r["path_last_third"]), int(r["at_rest_within_tolerance"])]
+                          if rest else []))
 
 
 STALL_HINT = ("hint: {n} of {total} runs stalled (the value stopped decreasing while the state "
@@ -129,6 +158,7 @@ def summary_markdown(cfg: StudyConfig, rows, engine_description: str, wall_s: fl
              f"- converged (max |final deviation| <= {cfg.tol:g}): {len(conv)} of {n} "
              f"({len(conv) / n:.1%})",
              f"- stalled: {stalls}, failed or stalled: {len(bad)}",
+             *_rest_summary(cfg, rows),
              f"- engine: {engine_description}", f"- wall time: {wall_s:.1f} s", ""]
     if stalls:
         lines += [STALL_HINT.format(n=stalls, total=n), ""]
@@ -139,6 +169,16 @@ def summary_markdown(cfg: StudyConfig, rows, engine_description: str, wall_s: fl
         lines += table(bad[:table_rows], f"Failed or stalled starts (first {min(len(bad), table_rows)}"
                                          f" of {len(bad)})")
     return "\n".join(lines)
+
+
+def _rest_summary(cfg: StudyConfig, rows) -> list:
+    """The summary's rest lines (only with --noise or a tolerance in the spec)."""
+    if not rows or "at_rest" not in rows[0]:
+        return []
+    noise = "none" if cfg.noise is None else ",".join(f"{v:g}" for v in cfg.noise)
+    n = sum(r["at_rest_within_tolerance"] for r in rows)
+    return [f"- measurement noise sigma: {noise}; at rest within tolerance (at rest at the end, "
+            f"true state within 2x the tolerance in the last third): {n} of {len(rows)}"]
 
 
 def save_map(path, cfg: StudyConfig, rows) -> None:
@@ -232,6 +272,9 @@ def main(argv=None) -> int:
                    help="per-solve deadline in s (default: none, so results are deterministic)")
     p.add_argument("--weights", default=None, help="run-time cost weights Q1,..,Qn:R1,..,Rm")
     p.add_argument("--tol", type=float, default=1e-3, help="converged: max |final deviation| <= tol")
+    p.add_argument("--noise", default=None, metavar="SIGMA[,SIGMA..]",
+                   help="measurement noise sigma (one for every state, or one per state); "
+                        "adds the 'at rest within tolerance' columns")
     try:
         a = p.parse_args(argv)
         from .engine import ControllerPackage
@@ -256,6 +299,13 @@ def main(argv=None) -> int:
         if a.seed < 0:
             raise ValueError("--seed must be >= 0")
         weights = None if a.weights is None else _weights(a.weights)
+        noise = None
+        if a.noise is not None:
+            noise = tuple(parse_vector(a.noise, "--noise"))
+            if len(noise) not in (1, len(states)):
+                raise ValueError(f"--noise: expected 1 or {len(states)} values, got {len(noise)}")
+            if any(v < 0 for v in noise):
+                raise ValueError("--noise: sigma must be >= 0")
         out = Path(a.out)
         if out.exists() and not out.is_dir():
             raise ValueError(f"--out: {out} exists and is not a directory")
@@ -274,7 +324,7 @@ def main(argv=None) -> int:
             setpoint = tuple(float(v) for v in probe.setpoint)
         cfg = StudyConfig(states=states, setpoint=setpoint, box=box, samples=a.samples,
                           duration=a.duration, seed=a.seed, tol=a.tol, options=options,
-                          weights=weights)
+                          weights=weights, noise=noise, tolerance=meta.get("tolerance"))
     except (ValueError, SpecError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
@@ -306,6 +356,9 @@ def main(argv=None) -> int:
     conv = sum(r["converged"] for r in rows)
     print(f"{package.name}: {conv} of {len(rows)} converged ({description}, {wall:.1f} s); "
           f"wrote {out}/results.csv, summary.md, map.png")
+    if rows and "at_rest" in rows[0]:
+        print(f"at rest within tolerance: {sum(r['at_rest_within_tolerance'] for r in rows)} of "
+              f"{len(rows)}")
     stalls = sum(r["stalled"] for r in rows)
     if stalls:
         print(STALL_HINT.format(n=stalls, total=len(rows)))
