@@ -291,10 +291,12 @@ static size_t nh_work_size(const nh_model *model)
  * holds it only at xi_i = 0 exactly, and any deviation of it ends a rest.
  * NH_TOL_MODE (bench/tolerance.md): how the box reaches into the OCP: 0 rest and hysteresis
  * only; 1 also the scale rho never below the box's homogeneous norm (no effect measured: the
- * tailored OCP is dilation invariant, rho only scales its variables); 2 (kept) also the
- * deviation measured from the box: each |xi_i| is shrunk by NH_TOL_SHRINK tol_i before the
- * OCP (a dead zone: the OCP steers to the nearest point of the half box, and noise smaller
- * than half the box asks for no manoeuvre at all). */
+ * tailored OCP is dilation invariant, rho only scales its variables); 2 also the deviation
+ * measured from the box: each |xi_i| is shrunk by NH_TOL_SHRINK tol_i before the OCP (a dead
+ * zone: the OCP steers to the nearest point of the half box, and noise smaller than half the
+ * box asks for no manoeuvre at all); 3 (kept) the same dead zone, but only near the box,
+ * every |xi_i| <= NH_TOL_NEAR tol_i (farther out the OCP is the one without a tolerance:
+ * mode 2 sent ipopt's one trailer into its x = 0.86 m stall, bench/tolerance.md). */
 #ifndef NH_REST_EXIT
 #define NH_REST_EXIT 2.0
 #endif
@@ -302,10 +304,13 @@ static size_t nh_work_size(const nh_model *model)
 #define NH_REST_ENTER 1
 #endif
 #ifndef NH_TOL_MODE
-#define NH_TOL_MODE 2
+#define NH_TOL_MODE 3
 #endif
 #ifndef NH_TOL_SHRINK
 #define NH_TOL_SHRINK 0.5
+#endif
+#ifndef NH_TOL_NEAR
+#define NH_TOL_NEAR 4.0
 #endif
 
 static void nh_set_tolerance(nh_solver *s, const double *tol)
@@ -688,7 +693,11 @@ static int nh_rest(nh_solver *s)
         nh_reset(s);          /* the plan that led here is stale when the rest ends */
         return 1;
     }
-#if NH_TOL_MODE == 2
+#if NH_TOL_MODE >= 2
+#if NH_TOL_MODE == 3
+    for (i = 0; i < s->m.nx; ++i)          /* only near the box: the approach is unchanged */
+        if (fabs(s->xi0[i]) > NH_TOL_NEAR * s->tol[i] && s->tol[i] > 0.0) return 0;
+#endif
     for (i = 0; i < s->m.nx; ++i) {
         double a = fabs(s->xi0[i]) - NH_TOL_SHRINK * s->tol[i];
         s->xi0[i] = a > 0.0 ? (s->xi0[i] > 0.0 ? a : -a) : 0.0;
