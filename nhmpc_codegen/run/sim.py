@@ -334,6 +334,11 @@ def main(argv=None) -> int:
             if args[i] == opt:
                 args[i:i + 2] = [f"{opt}={args[i + 1]}"]
                 break
+    i = 0
+    while i < len(args) - 1:            # the same for "--noise -1e-4" and every "--kick -..."
+        if args[i] in ("--noise", "--kick"):
+            args[i:i + 2] = [f"{args[i]}={args[i + 1]}"]
+        i += 1
     try:
         a = p.parse_args(args)
         outdir = Path(a.outdir)
