@@ -116,6 +116,11 @@ NOTES = {
                         "1e-3 of the range, or of the finite bound of a one-sided row) gets status "
                         "8. The figure draws rows affine in the drawn position as walls and marks "
                         "the samples where a row is active.",
+    "tolerance": "Per state, in state units, each > 0; a state left out: as precise as "
+                 "possible. Inside the box the controller rests (u = 0, no solve, "
+                 "stats.at_rest); it leaves rest only beyond 2x the box; near the box the OCP "
+                 "measures the deviation from the half box ([C API](c-api.md#parking-"
+                 "tolerance)). Absent: nothing changes.",
     "path_constraints.*.expr": "States and parameters in the expression language; must depend on "
                                "a state.",
     "path_constraints.*.bounds": "lower < upper, at least one finite; a fixed setpoint must "

@@ -95,6 +95,8 @@ class VehicleSpec:
     drawing: Any = None            # DrawingSpec or None (plots only)
     state_bounds: tuple = ()       # ((lower, upper), ...) floats per state, +-inf where unbounded
     path_constraints: tuple = ()   # PathConstraint, ...: functions of the state, after state_bounds
+    tolerance: Any = None          # parking tolerance per state (floats, 0.0 = as precise as
+                                   # possible), or None without a `tolerance:` field
 
     @property
     def bounded_states(self) -> tuple:
@@ -293,11 +295,13 @@ def vehicle_from_document(doc) -> VehicleSpec:
     solver = SolverSpec(max_iter=solver.max_iter, tol=float(solver.tol),
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))
+    tolerance = _tolerance(doc.tolerance, states, dict(params))
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
-                       state_bounds=state_bounds, path_constraints=path_constraints)
+                       state_bounds=state_bounds, path_constraints=path_constraints,
+                       tolerance=tolerance)
 
 
 MAX_DELAY_STEPS = 4   # mpc.input_delay <= MAX_DELAY_STEPS sampling times
@@ -382,6 +386,26 @@ def _path_constraints(raw: Any, symbols: dict, params: dict, x_syms: dict,
                 raise SpecError(path, f"the setpoint gives {key} = {sp.sstr(at_d)}, which must lie "
                                       f"strictly inside [{lo:g}, {hi:g}]")
         out.append(PathConstraint(name=key, expr=expr, lower=lo, upper=hi))
+    return tuple(out)
+
+
+def _tolerance(raw: Any, states: tuple, params: dict):
+    """The parking tolerance box (issue 20): None without the field, else one float per
+    state, 0.0 for a state the field leaves out ("as precise as possible")."""
+    if raw is None:
+        return None
+    out = [0.0] * len(states)
+    for key, v in raw.items():
+        label = key if IDENT_RE.match(key) else repr(key)
+        if key not in states:
+            raise SpecError(f"tolerance.{label}", f"'{key}' is not a state")
+        val = complex(parse_expression(v, params, f"tolerance.{key}").evalf())
+        if not (math.isfinite(val.real) and val.imag == 0):
+            raise SpecError(f"tolerance.{key}", "must be finite")
+        if not val.real > 0:
+            raise SpecError(f"tolerance.{key}", f"must be > 0, got {val.real:g} (leave the state "
+                                                "out for 'as precise as possible')")
+        out[states.index(key)] = float(val.real)
     return tuple(out)
 
 

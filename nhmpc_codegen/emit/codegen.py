@@ -120,8 +120,11 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         lbx=[_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in path_bounds] or ["0.0"],
         ubx=[_c(hi) if math.isfinite(hi) else "1e20" for _, hi in path_bounds] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
-        **interface.template_context(name, delay=_delay(spec) is not None),
+        **interface.template_context(name, delay=_delay(spec) is not None,
+                                     tolerance=spec.tolerance is not None),
         delay=_delay(spec),                   # None, or the input delay's pieces (issue 20)
+        # parking tolerance (issue 20): None without a spec `tolerance:` (nothing rendered)
+        tolerance=None if spec.tolerance is None else [_c(v) for v in spec.tolerance],
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -147,10 +150,13 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         **({"path_constraints": path_constraints_json(spec)} if spec.path_constraints else {}),
         # the same tables that filled <name>.h: controller.py declares the C API from this
         interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u,
-                                           delay=_delay(spec) is not None),
+                                           delay=_delay(spec) is not None,
+                                           tolerance=spec.tolerance is not None),
     )
     if _delay(spec) is not None:   # only then: without a delay controller.json is as it was
         meta["input_delay"] = float(spec.mpc.input_delay)
+    if spec.tolerance is not None:   # only then: controller.json stays as it was without it
+        meta["tolerance"] = list(spec.tolerance)
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
 

@@ -90,9 +90,18 @@ DELAY_STATS = (
 )
 
 
-def stats_fields(delay: bool = False) -> tuple:
-    """The stats struct's fields: STATS, plus DELAY_STATS for a controller with input_delay."""
-    return STATS + (DELAY_STATS if delay else ())
+# appended to the stats only for a spec with `tolerance:` (issue 20; without it the header
+# and the ABI stay as they were)
+TOLERANCE_STATS = (
+    Field("int", "at_rest", "1: the measured state is inside the parking tolerance "
+                            "({NAME}_TOLERANCE, rest rule above): u = 0, no solve"),
+)
+
+
+def stats_fields(delay: bool = False, tolerance: bool = False) -> tuple:
+    """The stats struct's members: STATS, plus DELAY_STATS for a controller with input_delay
+    and TOLERANCE_STATS for one with a parking tolerance (in that order)."""
+    return STATS + (DELAY_STATS if delay else ()) + (TOLERANCE_STATS if tolerance else ())
 
 
 # the functions, with {n} for the vehicle name: (comment in <name>.h, prototype)
@@ -162,19 +171,21 @@ def _struct(fields, tag: str, H: int, nx: int, nu: int) -> str:
     return f"typedef struct {{ {members} }} {tag};"
 
 
-def cdef(name: str, H: int, nx: int, nu: int, delay: bool = False) -> str:
+def cdef(name: str, H: int, nx: int, nu: int, delay: bool = False,
+         tolerance: bool = False) -> str:
     """cffi declarations of the whole header (numeric array lengths, no macros)."""
     lines = [_struct(OPTIONS, f"{name}_options", H, nx, nu),
-             _struct(stats_fields(delay), f"{name}_stats", H, nx, nu),
+             _struct(stats_fields(delay, tolerance), f"{name}_stats", H, nx, nu),
              f"typedef struct {name}_handle {name}_handle;"]
     lines += [proto.format(n=name) for _, proto in FUNCTIONS]
     return "\n".join(lines) + "\n"
 
 
-def interface_json(name: str, H: int, nx: int, nu: int, delay: bool = False) -> dict:
+def interface_json(name: str, H: int, nx: int, nu: int, delay: bool = False,
+                   tolerance: bool = False) -> dict:
     """The "interface" section of controller.json."""
     return {
-        "cdef": cdef(name, H, nx, nu, delay),
+        "cdef": cdef(name, H, nx, nu, delay, tolerance),
         "statuses": {str(c.code): c.name for c in STATUSES},
         "errors": {str(c.code): c.name for c in ERRORS},
         "options": {f.name: f.ctype for f in OPTIONS},
@@ -201,12 +212,12 @@ def _aligned(decls, comments, width: int = 100) -> list:
     return out
 
 
-def template_context(name: str, delay: bool = False) -> dict:
+def template_context(name: str, delay: bool = False, tolerance: bool = False) -> dict:
     """What templates/vehicle.{h,c}.j2 need to render the same tables: the names, and the
     header's lines (declaration + aligned comment)."""
     NAME = name.upper()
     fmt = dict(name=name, NAME=NAME)
-    stats = stats_fields(delay)
+    stats = stats_fields(delay, tolerance)
     stats_decl = [f"    {f.ctype} {f.name}" + (f"[{c_length(f, NAME)}]" if f.dims else "") + ";"
                   for f in stats]
     return dict(

@@ -41,6 +41,7 @@ class SolveStats:
     setpoint: np.ndarray = None   # the setpoint d this solve steered to
     anytime: bool = False   # the applied plan is the cut solve's rolled-out iterate
     x_pred: np.ndarray = None   # input_delay > 0: the predicted state the OCP started from
+    at_rest: bool = False   # inside the parking tolerance: u = 0, no solve (spec `tolerance:`)
 
     def __repr__(self):  # compact: the plans are summarised by their shapes
         sp = "None" if self.setpoint is None else _plain(self.setpoint)
@@ -87,6 +88,9 @@ class Controller:
         # mpc.input_delay (s): <name>_solve predicts through it (controller.json has the key
         # only for a controller generated with a delay)
         self.input_delay = float(self.meta.get("input_delay", 0.0))
+        # the spec's parking tolerance per state (None without `tolerance:`; stats.at_rest)
+        tol = self.meta.get("tolerance")
+        self.tolerance = None if tol is None else np.asarray(tol, dtype=float)
         iface = self.meta.get("interface")
         if iface is None:
             raise NotBuiltError(f"{self.outdir}: controller.json has no C interface description "
@@ -178,7 +182,8 @@ class Controller:
                              iterations=int(st.iterations), solve_ms=float(st.solve_ms),
                              value=float(st.value), plan_u=plan_u, plan_x=plan_x,
                              setpoint=np.array([st.setpoint[i] for i in range(self.nx)]),
-                             x_pred=x_pred)
+                             x_pred=x_pred,
+                             at_rest=self.tolerance is not None and bool(st.at_rest))
 
     def prepare(self, x0, budget: float = 10.0) -> int:
         """The first-solve budget (<name>_prepare): a cold solve from x0 with ``budget``
