@@ -320,9 +320,10 @@ class SpecDocument(_Strict):
                 raise SpecError(f"[{i}]", exc.context["message"]) from None
         return value
 
-    @field_validator("state_bounds", mode="before")
+    @field_validator("state_bounds", "tolerance", mode="before")
     @classmethod
     def _state_keys(cls, value, info: ValidationInfo):
+        """Keyed by state name (state_bounds: each a pair)."""
         states = info.data.get("states")
         if states is None or not isinstance(value, dict):
             return value
@@ -330,20 +331,8 @@ class SpecDocument(_Strict):
             label = key if isinstance(key, str) and _IDENT.match(key) else repr(key)
             if key not in states:
                 raise SpecError(f".{label}", f"'{key}' is not a state")
-            if not isinstance(b, list) or len(b) != 2:
+            if info.field_name == "state_bounds" and not (isinstance(b, list) and len(b) == 2):
                 raise SpecError(f".{key}", "expected [lower, upper]")
-        return value
-
-    @field_validator("tolerance", mode="before")
-    @classmethod
-    def _tolerance_keys(cls, value, info: ValidationInfo):
-        states = info.data.get("states")
-        if states is None or not isinstance(value, dict):
-            return value
-        for key in value:
-            label = key if isinstance(key, str) and _IDENT.match(key) else repr(key)
-            if key not in states:
-                raise SpecError(f".{label}", f"'{key}' is not a state")
         return value
 
     @model_validator(mode="after")

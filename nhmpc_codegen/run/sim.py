@@ -339,6 +339,22 @@ def _imperfections(a) -> tuple:
     return noise, tuple(kicks)
 
 
+def add_imperfection_flags(p) -> None:
+    """The real world's flags of nhmpc-sim and nhmpc-study (issue 20): the plant's input
+    delay and parameters (plant.py) and measurement noise."""
+    p.add_argument("--delay", type=float, default=None, metavar="SECONDS",
+                   help="the plant applies each input SECONDS late (default: the controller's "
+                        "mpc.input_delay, 0 without one; 0 <= SECONDS <= 4 sampling times)")
+    p.add_argument("--plant-param", default=None, metavar="NAME=VALUE[,..]",
+                   help="plant parameters other than the controller's (needs --spec)")
+    p.add_argument("--spec", default=None, metavar="SPEC.yaml",
+                   help="the spec OUTDIR was generated from (for --plant-param)")
+    p.add_argument("--noise", default=None, metavar="SIGMA[,SIGMA..]",
+                   help="measurement noise: Gaussian sigma added to the state fed to the "
+                        "controller (one value for every state, or one per state; nhmpc-study "
+                        "then adds the 'at rest within tolerance' columns)")
+
+
 class _Parser(argparse.ArgumentParser):
     def error(self, message):
         raise ValueError(message)
@@ -365,17 +381,7 @@ def main(argv=None) -> int:
     p.add_argument("--compare", default=None, metavar="OTHER_OUTDIR",
                    help="also run this controller from the same x0 and overlay it in --plot")
     p.add_argument("--animate", default=None, help="write an animation (.gif, or .mp4 with ffmpeg)")
-    # issue 20: the plant's imperfections (plant.py)
-    p.add_argument("--delay", type=float, default=None, metavar="SECONDS",
-                   help="the plant applies each input SECONDS late (default: the controller's "
-                        "mpc.input_delay, 0 without one; 0 <= SECONDS <= 4 sampling times)")
-    p.add_argument("--plant-param", default=None, metavar="NAME=VALUE[,..]",
-                   help="plant parameters other than the controller's (needs --spec)")
-    p.add_argument("--spec", default=None, metavar="SPEC.yaml",
-                   help="the spec OUTDIR was generated from (for --plant-param)")
-    p.add_argument("--noise", default=None, metavar="SIGMA[,SIGMA..]",
-                   help="measurement noise: Gaussian sigma added to the state fed to the "
-                        "controller (one value for every state, or one per state)")
+    add_imperfection_flags(p)
     p.add_argument("--seed", type=int, default=0, help="seed of the noise (numpy default_rng)")
     p.add_argument("--kick", action="append", default=[], metavar="T:DX1,..",
                    help="a jump of the true state by DX at time T (repeatable)")

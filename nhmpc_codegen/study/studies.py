@@ -19,7 +19,7 @@ import numpy as np
 
 from ..run.controller import read_metadata
 from ..run.sim import _Parser, parse_vector, simulate, stalled
-from ..run.sim import check_delay, plant_line
+from ..run.sim import add_imperfection_flags, check_delay, plant_line
 from ..run.plant import parse_plant_params, plant_for
 from ..derive.expressions import SpecError
 
@@ -280,17 +280,7 @@ def main(argv=None) -> int:
                    help="per-solve deadline in s (default: none, so results are deterministic)")
     p.add_argument("--weights", default=None, help="run-time cost weights Q1,..,Qn:R1,..,Rm")
     p.add_argument("--tol", type=float, default=1e-3, help="converged: max |final deviation| <= tol")
-    # issue 20: the plant's imperfections, as nhmpc-sim's
-    p.add_argument("--delay", type=float, default=None, metavar="SECONDS",
-                   help="the plant applies each input SECONDS late (default: the controller's "
-                        "mpc.input_delay)")
-    p.add_argument("--plant-param", default=None, metavar="NAME=VALUE[,..]",
-                   help="plant parameters other than the controller's (needs --spec)")
-    p.add_argument("--spec", default=None, metavar="SPEC.yaml",
-                   help="the spec OUTDIR was generated from (for --plant-param)")
-    p.add_argument("--noise", default=None, metavar="SIGMA[,SIGMA..]",
-                   help="measurement noise sigma (one for every state, or one per state); "
-                        "adds the 'at rest within tolerance' columns")
+    add_imperfection_flags(p)      # issue 20: --delay, --plant-param, --spec, --noise
     try:
         a = p.parse_args(argv)
         from .engine import ControllerPackage
