@@ -337,3 +337,41 @@ def test_tolerance_controller_compiles_for_cortex_m7(tmp_path_factory, tmp_path)
     size = subprocess.run(["arm-none-eabi-size", str(obj)], capture_output=True,
                           text=True).stdout.splitlines()[1].split()
     assert int(size[1]) == 0 and int(size[2]) == 0
+
+
+# ------------------------------------------------------------------ imperfections together
+def _at_rest_within_2x(res, rep, tol_v, d):
+    k3 = int(np.ceil(2 * (len(res["t"]) - 1) / 3))
+    assert np.max(np.abs(res["x"][k3:] - d) / tol_v) <= 2.0
+    assert res["at_rest"][-1] and rep["rest_from"] is not None
+    assert rep["path_last_third"] <= 0.02, rep
+
+
+def test_delay_and_noise_together(tmp_path_factory, backend):
+    """The car with mpc.input_delay 0.25, a plant that applies every input one sample late
+    and sigma = 1e-4: at rest within 2x the tolerance (issue 20's acceptance)."""
+    data = yaml.safe_load(spec_text("kinematic_car", CAR_TOL, backend))
+    data["name"] = "car_delay_tol"
+    data["mpc"]["input_delay"] = 0.25
+    root = tmp_path_factory.mktemp(f"delay_tol_{backend}")
+    (root / "v.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    out = root / "out"
+    generate_outdir(root / "v.yaml", out)
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    assert subprocess.run(["make", "-j2"], cwd=out, capture_output=True, env=env).returncode == 0
+    with Controller(out, max_time=MAX_TIME) as c:
+        assert c.input_delay == 0.25
+        res = simulate(c, [0, 0.2, 0, 0], 45.0, noise=1e-4, seed=1, plant_delay=0.25)
+        _at_rest_within_2x(res, rest_report(res, c), c.tolerance, c.setpoint)
+
+
+def test_plant_parameter_off_and_noise(tmp_path_factory, backend):
+    """One trailer whose plant has l1 = 0.21 (+10 %, the controller's model 0.19), sigma = 1e-4,
+    60 s: at rest within 2x the tolerance."""
+    from nhmpc_codegen.run.plant import ParamPlant
+    tol = {"x": 0.01, "y": 0.002, "theta": 0.01, "theta1": 0.01}
+    out = built(tmp_path_factory, "one_trailer", tol, backend)
+    plant = ParamPlant((EXAMPLES / "one_trailer.yaml").read_text(), {"l1": 0.21})
+    with Controller(out, max_time=MAX_TIME) as c:
+        res = simulate(c, [0, 0.3, 0, 0], 60.0, noise=1e-4, seed=1, plant=plant)
+        _at_rest_within_2x(res, rest_report(res, c), c.tolerance, c.setpoint)
