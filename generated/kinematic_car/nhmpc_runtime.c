@@ -479,12 +479,14 @@ static double nh_stage_cost(nh_solver *s, const double *x, const double *u)
  * the phase; u = 0 is a KKT point of the tailored OCP at many states), x by forward
  * simulation of that guess through F.  The amplitude of input j balances its cost
  * r_j |u_j|^f_j against the cost of standing still, l(x0, 0) (eq:MPC_cost), capped
- * at 30% of the bound, in the scaled variables (so it is O(1) at every scale).  With path
- * rows, the amplitude is halved until the guess keeps them (at most NH_GUESS_HALVINGS
- * times; standing still keeps them, x0 does): a guess far outside a row (a steering angle
- * driven past +-pi/2) is a start neither backend recovers from (bench/findings.md). */
+ * at 30% of the bound, in the scaled variables (so it is O(1) at every scale).
+ * keep_rows (after a cold solve failed, nh_solve): the amplitude is halved until the guess
+ * keeps every path row (at most NH_GUESS_HALVINGS times; standing still keeps them, x0
+ * does): a guess far outside a row (the rear-axle car's steering angle driven past +-pi/2)
+ * is a start neither backend recovers from, while from other starts the full guess outside
+ * a row is the better one (the one trailer against a wall, bench/findings.md). */
 #define NH_GUESS_HALVINGS 12
-static void nh_cold_guess(nh_solver *s, int variant, double l0)
+static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
 {
     int k, j, i, h, nu = s->m.nu, nx = s->m.nx, nc = s->m.nc;
     double gain = 1.0;
@@ -503,7 +505,7 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0)
             nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->p, NULL, xn, NULL);
             for (j = 0; j < nx; ++j)
                 if (!isfinite(xn[j])) xn[j] = s->x0[j];
-            if (nc > 0 && inside && h < NH_GUESS_HALVINGS) {
+            if (keep_rows && nc > 0 && inside && h < NH_GUESS_HALVINGS) {
                 if (nh_call(s, &s->m.path, xn, s->p, NULL, NULL, s->tmp2, NULL)) inside = 0;
                 for (i = 0; i < nc && inside; ++i)
                     if (!(s->tmp2[i] >= s->m.lbx[i] && s->tmp2[i] <= s->m.ubx[i])) inside = 0;
@@ -820,12 +822,21 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_shift_guess(s, !s->unshifted);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 0);
     } else {
-        nh_cold_guess(s, 0, l0 / s->m.H);
+        nh_cold_guess(s, 0, l0 / s->m.H, 0);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
     }
     status = nhb_run(s, s->have_prev, &obj);
     iters = s->iters;
     value = obj;
+    if (!had_prev && status == NH_SOLVER_FAILURE && s->m.nc > 0 && !s->timed_out
+        && !s->opt.zero_initial_guess) {
+        /* a cold solve failed, with path rows: again from the guess shrunk into them */
+        nh_cold_guess(s, 0, l0 / s->m.H, 1);
+        nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
+        status = nhb_run(s, 0, &obj);
+        iters += s->iters;
+        value = obj;
+    }
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
      * a perturbed non-zero start and keep the better of the two (not after a timeout:
@@ -845,7 +856,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             int st1 = status;
             double v1 = value;
             nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
-            nh_cold_guess(s, v, l0 / s->m.H);
+            nh_cold_guess(s, v, l0 / s->m.H, 0);
             status = nhb_run(s, 0, &obj);
             iters += s->iters;
             value = obj;
@@ -902,7 +913,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             double *pu = res->plan_u;
             res->fallback = 1;
             if (ja == INFINITY) {       /* no usable iterate: start the next solve cold */
-                nh_cold_guess(s, 0, l0 / s->m.H);
+                nh_cold_guess(s, 0, l0 / s->m.H, 0);
                 nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
                 s->plan_valid = 0;
             }
