@@ -20,7 +20,8 @@ FIXTURES = Path(__file__).resolve().parent / "fixtures"
 
 
 def _files(d: Path) -> dict:
-    return {p.name: p.read_bytes() for p in sorted(d.iterdir())}
+    """Every file of an OUTDIR (board files under firmware/ too), by path relative to it."""
+    return {str(p.relative_to(d)): p.read_bytes() for p in sorted(d.rglob("*")) if p.is_file()}
 
 
 def test_the_ocp_domain_is_the_derivation_s():
