@@ -101,15 +101,22 @@ def path_xy(run: Run, xs=None) -> tuple:
     return xs[:, idx[dr["position"][0]]], xs[:, idx[dr["position"][1]]]
 
 
-def constraint_values(run: Run, xs) -> list:
-    """(constraint, values of its expression along the states xs), per path constraint."""
+def constraint_expressions(run: Run) -> list:
+    """(constraint, its expression in the state symbols, those symbols), per path constraint."""
     import sympy as sp
 
     from ..derive.expressions import parse_expression
     syms = {n: sp.Symbol(n, real=True) for n in run.states}
+    return [(pc, parse_expression(pc["expr"], syms, pc["name"]), syms)
+            for pc in run.path_constraints]
+
+
+def constraint_values(run: Run, xs, exprs=None) -> list:
+    """(constraint, values of its expression along the states xs), per path constraint
+    (``exprs``: constraint_expressions(run), when the caller has them)."""
+    import sympy as sp
     out = []
-    for pc in run.path_constraints:
-        e = parse_expression(pc["expr"], syms, pc["name"])
+    for pc, e, syms in (constraint_expressions(run) if exprs is None else exprs):
         f = sp.lambdify([syms[n] for n in run.states], e, "numpy")
         out.append((pc, np.broadcast_to(np.asarray(f(*xs.T), dtype=float), (len(xs),))))
     return out
@@ -122,17 +129,14 @@ def draw_path_constraints(ax, run: Run) -> None:
     if not run.path_constraints:
         return
     import sympy as sp
-
-    from ..derive.expressions import parse_expression
+    exprs = constraint_expressions(run)
     dr = run.drawing or {"position": run.states[:2]}
     pxn, pyn = dr["position"]
     px, py = sp.Symbol(pxn, real=True), sp.Symbol(pyn, real=True)
-    syms = {n: sp.Symbol(n, real=True) for n in run.states}
     pxs, pys = path_xy(run)      # walls drawn over the path's extent, and a margin
     m = 0.15 * max(np.ptp(pxs), np.ptp(pys), 0.2)
     x0, x1, y0, y1 = pxs.min() - m, pxs.max() + m, pys.min() - m, pys.max() + m
-    for pc in run.path_constraints:
-        e = parse_expression(pc["expr"], syms, pc["name"])
+    for pc, e, _ in exprs:
         if not e.free_symbols <= {px, py} or sp.Poly(e, px, py).total_degree() != 1:
             continue
         a, b = float(e.coeff(px)), float(e.coeff(py))
@@ -153,7 +157,7 @@ def draw_path_constraints(ax, run: Run) -> None:
             ax.plot(xs, ys, color="black", lw=1.2,
                     label=f"{pc['name']} {'>=' if k == 0 else '<='} {bound:g}")
     active = np.zeros(len(run.x), dtype=bool)
-    for pc, v in constraint_values(run, run.x):
+    for pc, v in constraint_values(run, run.x, exprs):
         lo, hi = (b if b is not None else s * np.inf for b, s in zip(pc["bounds"], (-1, 1)))
         size = hi - lo if np.isfinite(hi - lo) else max(1.0, abs(lo if np.isfinite(lo) else hi))
         active |= (v - lo < 0.01 * size) | (hi - v < 0.01 * size)
