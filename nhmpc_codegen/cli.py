@@ -20,9 +20,10 @@ def _fail(message: str, code: int) -> int:
 
 
 def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
-                    tune_budget: float = 120.0, log=None) -> None:
+                    tune_budget: float = 120.0, retune: bool = False, log=None) -> None:
     """Derivation (and code generation) of one vehicle into ``outdir``; raises SpecError.
-    Weights the spec omits are tuned first (study/tuning.py, at most ``tune_budget`` s, cached)."""
+    Weights the spec omits are tuned first (study/tuning.py, at most ``tune_budget`` s, cached;
+    ``retune``: a new search even if the cache holds one)."""
     from .derive.design import derive, with_tuned_weights
     from .emit.report import design_json, report_markdown
 
@@ -38,8 +39,9 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
             and tune_budget > 0:
         from .study.tuning import tune_weights
         if log:
-            log(f"cost weights omitted: tuning them (at most {tune_budget:g} s; cached by spec hash)")
-        tuning = tune_weights(spec, design.cost, budget=tune_budget, funcs=funcs)
+            log(f"cost weights omitted: tuning them (at most {tune_budget:g} s; cached by spec hash"
+                + ("; --retune: a new search" if retune else "") + ")")
+        tuning = tune_weights(spec, design.cost, budget=tune_budget, retune=retune, funcs=funcs)
         design = with_tuned_weights(design, tuning)
         if log:
             fmt = lambda v: ", ".join(f"{x:.3g}" for x in v)  # noqa: E731
@@ -47,8 +49,10 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
                 f"worst contraction {tuning.worst_contraction:.3f} per step, "
                 + ("from the cache" if tuning.cached else
                    f"{tuning.evaluations} candidates in {tuning.seconds:.0f} s")
-                + ("" if tuning.validated else "; WARNING: " + _unvalidated(tuning))
-                + ("; the search was cut by --tune-budget" if tuning.budget_hit else ""))
+                + (f"; the search was cut by --tune-budget {tuning.budget:g} {tuning.cut_note}"
+                   + (" (cached as cut: --retune searches again)" if tuning.cached else "")
+                   if tuning.cut else "")
+                + ("" if tuning.validated else "; WARNING: " + _unvalidated(tuning, spec)))
     spec = design.spec
 
     def write(tmp: Path) -> None:
@@ -61,15 +65,10 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
     write_outdir(outdir, write)
 
 
-def _unvalidated(tuning) -> str:
-    """Which validation loops of the tuned weights did not converge, and what to set."""
-    from .study.tuning import VALIDATION_TIME, VALIDATION_TOL
-    bad = [(x0, dev) for x0, dev in tuning.validation if not dev <= VALIDATION_TOL]
-    starts = "; ".join(f"from ({', '.join(f'{v:.3g}' for v in x0)}) {dev:.1e} off"
-                       for x0, dev in bad[:3]) + ("; ..." if len(bad) > 3 else "")
-    return (f"{len(bad)} of {len(tuning.validation)} validation loops did not converge "
-            f"({VALIDATION_TIME:g} s, to {VALIDATION_TOL:g}): {starts}; set cost.state_weights in the spec (e.g. the "
-            "tuned ones with a 10x larger first weight) or a longer mpc.horizon")
+def _unvalidated(tuning, spec) -> str:
+    """Which validation starts of the tuned weights do not park, by how much, what to set."""
+    from .study.tuning import failed_starts_text
+    return failed_starts_text(tuning, spec)
 
 
 def schema_text() -> str:
@@ -92,6 +91,9 @@ def gen_main(argv=None) -> int:
     parser.add_argument("--tune-budget", type=float, default=120.0, metavar="SECONDS",
                         help="time limit for choosing the cost weights the spec omits "
                              "(default 120; 0: use the tuner's prior without tuning)")
+    parser.add_argument("--retune", action="store_true",
+                        help="tune the omitted cost weights again even if the tuner's cache "
+                             "holds a result for this spec (and replace it)")
     parser.add_argument("--schema", action="store_true",
                         help="print the JSON Schema of the vehicle YAML and exit (for editors: "
                              "'# yaml-language-server: $schema=<file>')")
@@ -105,7 +107,8 @@ def gen_main(argv=None) -> int:
         return _fail("--tune-budget must be a number of seconds >= 0", EXIT_SPEC_ERROR)
     try:
         generate_outdir(args.spec, args.outdir, derive_only=args.derive_only,
-                        tune_budget=args.tune_budget, log=lambda m: print(m, flush=True))
+                        tune_budget=args.tune_budget, retune=args.retune,
+                        log=lambda m: print(m, flush=True))
     except SpecError as exc:
         return _fail(str(exc), EXIT_SPEC_ERROR)
     except KeyboardInterrupt:

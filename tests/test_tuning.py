@@ -110,7 +110,7 @@ def test_omitted_weights_are_tuned_and_converge(tuned, name):
     t = design["tuning"]
     summary = {k: t[k] for k in ("state_weights", "input_weights", "worst_contraction",
                                  "validation", "evaluations")}
-    assert t["validated"] and not t["budget_hit"], summary
+    assert t["validated"] and not t["cut"] and t["budget"] is None, summary
     assert len(t["validation"]) == 2 * len(design["states"])
     assert len(t["samples"]) == len(t["contraction"]) >= 2 * len(design["states"])
     assert t["worst_contraction"] < 1.0, summary     # every sphere direction contracts
@@ -122,6 +122,15 @@ def test_omitted_weights_are_tuned_and_converge(tuned, name):
         q, r = c.weights
     np.testing.assert_array_equal(q, t["state_weights"])
     np.testing.assert_array_equal(r, t["input_weights"])
+    # report.md lists every validation start with its final deviation (issue 24, item 2)
+    rows = [ln for ln in (out / "report.md").read_text(encoding="utf-8").splitlines()
+            if ln.startswith("| ") and ln.endswith(" |") and "=" in ln]
+    assert len(rows) == len(t["validation"])
+    for row, v in zip(rows, t["validation"]):
+        cells = [c.strip() for c in row.strip("|").split("|")]
+        assert cells[1] == f"{v['final_deviation']:.1e}" and cells[3] == "yes"
+        assert [float(c) for c in cells[2].split(",")] == pytest.approx(v["deviation"], rel=0.06)
+        assert max(v["deviation"]) == v["final_deviation"]
     _, x0, angles = CASES[name]
     res = closed_loop(out, x0, 40.0)
     dev = np.abs(res["x"][-1] - res["setpoint"])
@@ -180,3 +189,100 @@ def test_tuned_seeds_meet_the_papers_end_states(tuned, name):
     dev = np.abs(res["x"][-1] - res["setpoint"])
     for i, b in bounds.items():
         assert dev[i] <= b, (name, i, dev)
+
+
+# ------------------------------------------------- issue 24, item 2: a tuner that keeps its word
+def test_budget_projects_each_step_from_the_measured_seconds_per_step():
+    """The budget logic on a clock the test sets: a step is allowed when its projection (the
+    seconds per closed-loop step measured so far times its steps, plus a reserve) ends within
+    the budget; a validation step is projected at VALIDATION_STEP_FACTOR trial steps until one
+    is measured; the first cut is the one reported."""
+    from nhmpc_codegen.study.tuning import VALIDATION_STEP_FACTOR, Budget
+    now = [100.0]
+    b = Budget(10.0, clock=lambda: now[0])
+    started = b.now()
+    now[0] = 102.0
+    b.record("trial", 100, started)                          # 2 s for 100 steps
+    assert b.projected("trial", 200) == pytest.approx(4.0)
+    assert b.projected("validation", 100) == pytest.approx(2.0 * VALIDATION_STEP_FACTOR)
+    assert b.allows("trial", 400) and not b.allows("trial", 401)     # 2 + 8 = 10 s
+    assert b.allows("trial", 200, reserve=4.0) and not b.allows("trial", 200, reserve=4.1)
+    started = b.now()
+    now[0] = 103.0
+    b.record("validation", 20, started)                      # 0.05 s per validation step
+    assert b.projected("validation", 100) == pytest.approx(5.0)
+    assert not b.was_cut
+    b.cut("after the first trial")
+    b.cut("after 2 of 5 generations of the search")
+    assert b.was_cut and b.note == "after the first trial"
+
+
+def _unicycle_without_weights(tmp: Path, keep_state_weights=False, **edits) -> Path:
+    doc = yaml.safe_load((ROOT / "examples" / "unicycle.yaml").read_text(encoding="utf-8"))
+    if not keep_state_weights:
+        doc["cost"].pop("state_weights")
+    doc["cost"].pop("input_weights")
+    for key, value in edits.items():
+        doc[key] = value
+    path = tmp / "unicycle_untuned.yaml"
+    path.write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+    return path
+
+
+def test_a_tiny_budget_stops_after_the_first_trial_says_so_and_is_cached(tmp_path):
+    """--tune-budget 0.001: the trial build alone takes longer, so the search stops after its
+    first trial (the prior) and validates nothing; stdout, design.json and report.md say so.
+    The cut search is cached: the second generate does not tune (its output says "from the
+    cache", design.json is the same); --retune searches again."""
+    spec, cache = _unicycle_without_weights(tmp_path), tmp_path / "cache"
+    r = gen(spec, tmp_path / "a", cache, "--tune-budget", "0.001")
+    assert "cut by --tune-budget 0.001 after the first trial" in r.stdout
+    assert "not validated" in r.stdout and "omit them" not in r.stdout
+    first = (tmp_path / "a" / "design.json").read_text(encoding="utf-8")
+    t = json.loads(first)["tuning"]
+    assert t["cut"] is True and t["budget"] == 0.001 and t["cut_note"] == "after the first trial"
+    assert t["evaluations"] == 1 and t["validation"] == [] and not t["validated"]
+    assert t["validations"] == 0
+    assert t["state_weights"] == [1e-6, 1.0, 1.0]               # the prior (its first trial)
+    report = (tmp_path / "a" / "report.md").read_text(encoding="utf-8")
+    assert "**The search was cut by the time budget** (--tune-budget 0.001 s) after the first trial" in report
+    assert "**not validated**" in report
+    assert len(list(cache.glob("tune-*.json"))) == 1
+    again = gen(spec, tmp_path / "b", cache, "--tune-budget", "0.001")
+    assert "from the cache" in again.stdout and "cached as cut: --retune searches again" in again.stdout
+    assert (tmp_path / "b" / "design.json").read_text(encoding="utf-8") == first
+    fresh = gen(spec, tmp_path / "c", cache, "--tune-budget", "0.001", "--retune")
+    assert "--retune: a new search" in fresh.stdout and "from the cache" not in fresh.stdout
+    assert json.loads((tmp_path / "c" / "design.json").read_text(encoding="utf-8"))["tuning"] == t
+
+
+def test_starts_that_cannot_park_are_named_with_their_deviation_and_what_to_set(tmp_path):
+    """|v| <= 0.002 m/s: in 40 s the unicycle moves at most 0.08 m, so from 0.2 m along x or y
+    no weights park (the final deviation is >= 0.12 m).  The tuner does not stop at its first
+    candidates: the wider search moves the tuned weight too; then it names each start that
+    fails, its final deviation per state, how far over the tolerance, and which spec fields
+    to set -- never "omit them and nhmpc-gen tunes them" (they were omitted).  Only r is tuned
+    (state_weights given) and the horizon is short: a cheap search."""
+    from nhmpc_codegen.study.tuning import VALIDATION_TOL, WIDER_STEPS
+    spec = _unicycle_without_weights(
+        tmp_path, keep_state_weights=True,
+        input_bounds={"v": [-0.002, 0.002], "omega": [-1, 1]},
+        mpc={"sampling_time": 0.25, "horizon": 10, "substeps": 4})
+    r = gen(spec, tmp_path / "o", tmp_path / "cache", "--tune-budget", "900")
+    t = json.loads((tmp_path / "o" / "design.json").read_text(encoding="utf-8"))["tuning"]
+    assert not t["cut"] and not t["validated"]
+    assert t["wider"] >= len(WIDER_STEPS) and t["validations"] > t["wider"]
+    bad = [v for v in t["validation"] if v["final_deviation"] > VALIDATION_TOL]
+    d = (0.5, 0.3)
+    for axis, name in ((0, "x"), (1, "y")):
+        for sgn in (1, -1):
+            start = [0.5, 0.3, math.pi / 4]
+            start[axis] += sgn * 0.2
+            v = next(v for v in bad if v["start"] == pytest.approx(start))
+            assert v["deviation"][axis] >= 0.12 - 1e-9          # physics, whatever the weights
+            assert f"from {name} = {d[axis] + sgn * 0.2:.4g}: final deviation" in r.stdout
+    assert f"{len(bad)} of {len(t['validation'])} validation starts do not park" in r.stdout
+    assert "cost.state_weights" in r.stdout and "mpc.horizon (now 10)" in r.stdout
+    assert "omit them" not in r.stdout
+    report = (tmp_path / "o" / "report.md").read_text(encoding="utf-8")
+    assert report.count("| **no** |") == len(bad)

@@ -78,6 +78,7 @@ def _vec(entries) -> str:
 
 def report_context(design: Design) -> dict:
     """The values templates/report.md.j2 shows: LaTeX of the derivation's results."""
+    from ..study.tuning import VALIDATION_TIME, VALIDATION_TOL
     spec, lie, pc, na = design.spec, design.lie, design.privileged, design.nilpotent
     w = design.witnesses
     return dict(
@@ -111,8 +112,14 @@ def report_context(design: Design) -> dict:
             worst=f"{design.tuning.worst_contraction:.4f}",
             samples=len(design.tuning.samples), scale=f"{design.tuning.trial_scale:g}",
             steps=design.tuning.trial_steps, evaluations=design.tuning.evaluations,
-            validated=design.tuning.validated, budget_hit=design.tuning.budget_hit,
-            validation=", ".join(f"{dev:.1e}" for _, dev in design.tuning.validation)),
+            validated=design.tuning.validated, cut=design.tuning.cut,
+            budget=f"{design.tuning.budget:g}" if design.tuning.cut else "",
+            cut_note=design.tuning.cut_note,
+            validation=[(", ".join(f"{s} = {v:.4g}" for s, v in zip(spec.states, x0)),
+                         f"{dev:.1e}", ", ".join(f"{v:.1e}" for v in per),
+                         dev <= VALIDATION_TOL)
+                        for x0, dev, per in design.tuning.validation],
+            states=", ".join(spec.states), time=f"{VALIDATION_TIME:g}", tol=f"{VALIDATION_TOL:g}"),
         witnesses=[(f"{rho:g}", ", ".join(f"{c:.6g}" for c in x0), f"{res:.1e}")
                    for rho, x0, res in zip(w.radii, w.states, w.residuals)],
     )

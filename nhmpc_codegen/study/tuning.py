@@ -20,10 +20,18 @@ state, i.e. on a point of the unit homogeneous sphere.  The tuner
    start wins, else the fewest loops that miss, then the smallest worst deviation (the contraction at small scale
    does not see input bounds and long manoeuvres; the validation does).
 
+The budget (``--tune-budget``) is kept: it counts from the start of tune_weights, the trial
+build and the engine's start included, and before every expensive step (a generation of the
+search, the validation of a candidate) the tuner projects the step's cost from the seconds
+per closed-loop step it measured so far (Budget) and stops when the step would end after the
+deadline.  The first trial (the prior) always runs.  A search cut so is marked (``cut``,
+``budget``, ``cut_note``: what was left out).
+
 Deterministic: the samples, the search and the trials are seeded and use no wall-clock
 deadline, so the same spec gives the same weights; only a search cut by the budget
-(``budget_hit``) depends on the machine.  Results are cached by a hash of the spec without
-its weights (``cache_dir()``), so a rebuild does not re-tune.
+(``cut``) depends on the machine.  Results, cut ones included, are cached by a hash of the
+spec without its weights (``cache_dir()``), so a rebuild does not re-tune (``retune`` /
+``nhmpc-gen --retune`` forces a new search).
 """
 from __future__ import annotations
 
@@ -42,7 +50,7 @@ import numpy as np
 
 from .studies import run_sample
 
-TUNER_VERSION = 1
+TUNER_VERSION = 2
 TRIAL_SCALE = 1e-2          # rho_0 of the sphere samples (homogeneous regime)
 TRIAL_STEPS = 24            # K: closed-loop steps per trial
 EXTRA_SAMPLES = 2           # seeded random sphere points besides the 2n axis points
@@ -55,8 +63,17 @@ VALIDATION_TIME = 40.0      # s
 VALIDATION_TOL = 1e-3       # max-norm deviation that counts as converged
 VALIDATION_HALVINGS = 6     # an inadmissible start moves towards d: 0.2 -> 0.1 -> ... -> 0.003
 VALIDATE_BEST = 4           # candidates validated (best contraction first), plus the prior
+# when none of them parks from every validation start: the wider search moves one log-weight at
+# a time (the first weights first) by these decades, in a wider box, WIDER_ROUNDS times
+WIDER_STEPS = (1.0, 2.0, -1.0)
+WIDER_ROUNDS = 2
+LOG_Q_WIDE = (-12.0, 4.0)
+LOG_R_WIDE = (-14.0, 2.0)
 NO_DEADLINE = 1e6           # max_time for trials: results must not depend on the machine
 TRIAL_MAX_ITER = 60         # iterations per trial solve (bad candidates would burn the spec's cap)
+# before the first validation is measured, a validation step is projected at this many trial
+# steps (validation starts are farther from d than the trials': more iterations per solve)
+VALIDATION_STEP_FACTOR = 2.0
 
 
 @dataclass(frozen=True)
@@ -71,16 +88,21 @@ class Tuning:
     trial_steps: int
     evaluations: int                # candidates evaluated
     seconds: float
-    validation: tuple               # ((start, final max deviation), ...) of the chosen weights
+    validation: tuple               # ((start, final max deviation, per state), ...) of the chosen weights
     validated: bool                 # every validation loop reached VALIDATION_TOL
-    budget_hit: bool = False        # the search was cut by the time budget
+    cut: bool = False               # the budget cut the search (cut_note says where)
+    budget: float | None = None     # the budget that cut it (s), None if not cut
+    cut_note: str = ""              # what the cut left out, e.g. "after the first trial"
+    validations: int = 0            # candidates validated (the wider search's included)
+    wider: int = 0                  # of which in the wider search (none parked everywhere before)
     cached: bool = False
     seed: int = 0
 
     def as_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["samples"] = [list(s) for s in self.samples]
-        d["validation"] = [{"start": list(s), "final_deviation": v} for s, v in self.validation]
+        d["validation"] = [{"start": list(s), "final_deviation": v, "deviation": list(per)}
+                           for s, v, per in self.validation]
         return d
 
     @classmethod
@@ -90,7 +112,8 @@ class Tuning:
         d["input_weights"] = tuple(d["input_weights"])
         d["contraction"] = tuple(d["contraction"])
         d["samples"] = tuple(tuple(s) for s in d["samples"])
-        d["validation"] = tuple((tuple(v["start"]), v["final_deviation"]) for v in d["validation"])
+        d["validation"] = tuple((tuple(v["start"]), v["final_deviation"], tuple(v["deviation"]))
+                                for v in d["validation"])
         return cls(**d)
 
 
@@ -158,6 +181,54 @@ def _contraction(chart: Chart, row: dict, steps: int) -> float:
     return float((max(rhok, 1e-300) / rho0) ** (1.0 / steps))
 
 
+# ----------------------------------------------------------------------------- budget
+class Budget:
+    """The tuner's clock: ``seconds`` from its creation.  ``allows(kind, steps)``: a map of
+    ``steps`` closed-loop steps of ``kind`` ("trial" or "validation"), projected at the seconds
+    per step measured so far (``record``), ends before the deadline.  ``clock``: the time
+    source (time.monotonic; a test may pass its own to check the logic deterministically)."""
+
+    def __init__(self, seconds: float, clock=time.monotonic):
+        self.seconds = float(seconds)
+        self._clock = clock
+        self.t0 = clock()
+        self.rate: dict = {}          # kind -> measured seconds per closed-loop step
+        self.note = ""                # the first cut: what was left out
+
+    def now(self) -> float:
+        return self._clock()
+
+    def elapsed(self) -> float:
+        return self._clock() - self.t0
+
+    def record(self, kind: str, steps: int, started: float) -> None:
+        """A map of ``steps`` steps of ``kind`` that began at ``started`` (now()) has ended."""
+        if steps > 0:
+            self.rate[kind] = max(self._clock() - started, 0.0) / steps
+
+    def projected(self, kind: str, steps: int) -> float:
+        rate = self.rate.get(kind)
+        if rate is None:
+            rate = self.rate.get("trial", 0.0) * (VALIDATION_STEP_FACTOR if kind == "validation" else 1.0)
+        return rate * steps
+
+    def allows(self, kind: str, steps: int, reserve: float = 0.0) -> bool:
+        """Projected to end (with ``reserve`` s kept for later steps) within the budget."""
+        return self.elapsed() + self.projected(kind, steps) + reserve <= self.seconds
+
+    def cut(self, note: str) -> None:
+        if not self.note:
+            self.note = note
+
+    @property
+    def was_cut(self) -> bool:
+        return bool(self.note)
+
+
+class _Cut(Exception):
+    """Raised inside the search's population evaluation when the budget cuts a generation."""
+
+
 # ----------------------------------------------------------------------------- search
 class _Problem:
     """log10-weights theta <-> (q, r) over the free weights of the spec (tune_state /
@@ -190,58 +261,78 @@ class _Problem:
         return np.clip(th, [b[0] for b in self.bounds], [b[1] for b in self.bounds])
 
 
+def trials(package, chart: Chart, starts, weights, engine, *, dt: float, budget: Budget,
+           max_iter: int | None) -> list:
+    """The trials of each candidate (q, r) of ``weights`` from the sphere's ``starts``:
+    [(objective, contractions), ...]; the objective is the worst contraction, the mean
+    breaking ties between equally bad worst cases."""
+    items = [(k, tuple(x0.tolist()), w) for w in weights for k, x0 in enumerate(starts)]
+    started = budget.now()
+    rows = engine.map(run_sample, items, package=package, duration=TRIAL_STEPS * dt,
+                      options=_trial_options(max_iter), tol=VALIDATION_TOL) if items else []
+    budget.record("trial", len(items) * TRIAL_STEPS, started)
+    out = []
+    for k in range(len(weights)):
+        cs = [_contraction(chart, row, TRIAL_STEPS) for row in rows[k * len(starts):(k + 1) * len(starts)]]
+        out.append((max(cs) + 1e-3 * float(np.mean(cs)), cs))
+    return out
+
+
 def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed: int,
-           budget: float, progress: bool, max_iter: int | None = None):
-    """Differential evolution over the problem's log-weights, GENERATIONS generations (the
-    budget stops it after the generation in which it ran out).  Returns (samples, the
-    candidates to validate [(objective, theta, contractions)]: the VALIDATE_BEST best and the
-    prior, evaluations, budget_hit)."""
+           budget: Budget, progress: bool, max_iter: int | None = None,
+           validation_steps: int = 0):
+    """Differential evolution over the problem's log-weights, GENERATIONS generations after
+    the prior's trial.  Before each generation the budget must allow its trials plus one
+    validation (``validation_steps`` closed-loop steps, kept for tune_weights), else the
+    search stops there (budget.cut).  Returns (samples, the candidates to validate
+    [(objective, theta, contractions)]: the VALIDATE_BEST best and the prior, evaluations)."""
     from scipy.optimize import differential_evolution
 
     samples = sphere_samples(chart.r, seed)
     starts = [chart.state(z, TRIAL_SCALE) for z in samples]
     seen: dict = {}
-    t0 = time.monotonic()
-    state = {"hit": False}
     bar = None
+    generation = [0]
     if progress:
         import sys
         from tqdm import tqdm
         bar = tqdm(total=GENERATIONS + 1, desc="tuning weights", unit="generation", leave=False,
                    disable=not sys.stderr.isatty())
 
-    def evaluate_all(thetas):
+    def evaluate_all(thetas, check=True):
         todo = [tuple(float(v) for v in th) for th in thetas]
         new = [th for th in dict.fromkeys(todo) if th not in seen]
-        items = [(k, tuple(x0.tolist()), problem.weights(th))
-                 for th in new for k, x0 in enumerate(starts)]
-        rows = engine.map(run_sample, items, package=package, duration=TRIAL_STEPS * dt,
-                          options=_trial_options(max_iter), tol=VALIDATION_TOL) if items else []
-        for k, th in enumerate(new):
-            mine = rows[k * len(starts):(k + 1) * len(starts)]
-            cs = [_contraction(chart, row, TRIAL_STEPS) for row in mine]
-            # worst direction first; the mean breaks ties between equally bad worst cases
-            seen[th] = (max(cs) + 1e-3 * float(np.mean(cs)), cs)
+        steps = len(new) * len(starts) * TRIAL_STEPS
+        if check and not budget.allows("trial", steps,
+                                       reserve=budget.projected("validation", validation_steps)):
+            budget.cut("after the first trial" if generation[0] == 0 else
+                       f"after {generation[0]} of {GENERATIONS + 1} generations of the search")
+            raise _Cut
+        for th, value in zip(new, trials(package, chart, starts, [problem.weights(th) for th in new],
+                                         engine, dt=dt, budget=budget, max_iter=max_iter)):
+            seen[th] = value
         return [seen[th][0] for th in todo]
 
     def workers(_func, population):
-        return evaluate_all(list(population))
+        out = evaluate_all(list(population))
+        generation[0] += 1
+        return out
 
     def callback(*_args, **_kw):
         if bar is not None:
             bar.update(1)
-        if time.monotonic() - t0 > budget:
-            state["hit"] = True
-            return True
         return False
 
     prior = tuple(float(v) for v in problem.start())
-    evaluate_all([prior])
+    evaluate_all([prior], check=False)       # the first trial always runs
     if problem.bounds:
-        differential_evolution(lambda th: evaluate_all([th])[0], problem.bounds, seed=seed,
-                               popsize=POPSIZE, maxiter=GENERATIONS, x0=problem.start(),
-                               init="halton", polish=False, tol=0.0, atol=0.0,
-                               updating="deferred", workers=workers, callback=callback)
+        try:
+            differential_evolution(lambda th: evaluate_all([th])[0], problem.bounds, seed=seed,
+                                   popsize=POPSIZE, maxiter=GENERATIONS, x0=problem.start(),
+                                   init="halton", polish=False, tol=0.0, atol=0.0,
+                                   updating="deferred", workers=workers, callback=callback)
+        except _Cut:
+            pass
     if bar is not None:
         bar.close()
     ranked = sorted(((v[0], th, v[1]) for th, v in seen.items()), key=lambda e: (e[0], e[1]))
@@ -249,7 +340,7 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
     chosen = ranked[:VALIDATE_BEST]
     if all(th != prior for _, th, _ in chosen):
         chosen.append((seen[prior][0], prior, seen[prior][1]))
-    return samples, chosen, len(seen), state["hit"]
+    return samples, starts, chosen, len(seen)
 
 
 def admissible(spec, domain, x) -> bool:
@@ -294,18 +385,49 @@ def validation_starts(spec, domain) -> tuple:
 
 
 def validate(package, spec, weights, engine, max_iter: int | None = None,
-             domain=None) -> tuple:
-    """Closed loops from validation_starts(spec, domain) over VALIDATION_TIME s with the
-    weights: ((start, final max deviation), ...)."""
-    starts = validation_starts(spec, domain)
+             domain=None, starts=None) -> tuple:
+    """Closed loops from ``starts`` (default validation_starts(spec, domain)) over
+    VALIDATION_TIME s with the weights: ((start, final max deviation, final deviation per
+    state), ...); a loop that left the finite numbers has deviation inf."""
+    if starts is None:
+        starts = validation_starts(spec, domain)
     rows = engine.map(run_sample, [(k, x0, weights) for k, x0 in enumerate(starts)],
                       package=package, duration=VALIDATION_TIME, options=_trial_options(max_iter),
                       tol=VALIDATION_TOL)
     out = []
     for x0, row in zip(starts, rows):
         dev = np.asarray(row["final_dev"], float)
-        out.append((x0, float(np.max(np.abs(dev))) if np.all(np.isfinite(dev)) else math.inf))
+        ok = bool(np.all(np.isfinite(dev)))
+        out.append((tuple(x0), float(np.max(np.abs(dev))) if ok else math.inf,
+                    tuple(float(abs(v)) if math.isfinite(v) else math.inf for v in dev)))
     return tuple(out)
+
+
+def failed_starts_text(tuning: Tuning, spec) -> str:
+    """Which validation starts of the chosen weights do not park: each start (the state it is
+    offset in), its final deviation per state, how far over VALIDATION_TOL, and which spec
+    fields the user can set.  "" when every start parks."""
+    names = list(spec.states)
+    if not tuning.validation:
+        return ("the chosen weights are not validated (the budget left no time for a "
+                "validation loop): give --tune-budget more seconds, or set cost.state_weights "
+                "and cost.input_weights in the spec")
+    d = np.array(spec.setpoint_float, float)
+    bad = [(x0, dev, per) for x0, dev, per in tuning.validation if not dev <= VALIDATION_TOL]
+    if not bad:
+        return ""
+    parts = []
+    for x0, dev, per in bad:
+        moved = [f"{names[i]} = {v:.4g}" for i, v in enumerate(x0) if v != d[i]] or ["d"]
+        far = [f"{names[i]} {v:.1e}" for i, v in enumerate(per) if not v <= VALIDATION_TOL]
+        over = "diverged" if not math.isfinite(dev) else f"{dev / VALIDATION_TOL:.3g}x the tolerance"
+        parts.append(f"from {', '.join(moved)}: final deviation {', '.join(far)} ({over})")
+    q = ", ".join(f"{v:.3g}" for v in tuning.state_weights)
+    return (f"{len(bad)} of {len(tuning.validation)} validation starts do not park within "
+            f"{VALIDATION_TIME:g} s to {VALIDATION_TOL:g}: " + "; ".join(parts)
+            + f"; you can set cost.state_weights (tuned: [{q}]; e.g. a 10x larger weight on "
+            f"the states that stay off), a longer mpc.horizon (now {int(spec.mpc.horizon)}), or "
+            "state_bounds that keep those starts out")
 
 
 # ----------------------------------------------------------------------------- cache
@@ -338,7 +460,8 @@ def spec_hash(spec, seed: int) -> str:
         "cost": [c.type, str(c.degree), None if c.tune_state else list(c.state_weights),
                  None if c.tune_input else list(c.input_weights)],
         "tuner": [TUNER_VERSION, pkg, seed, TRIAL_SCALE, TRIAL_STEPS, TRIAL_MAX_ITER, EXTRA_SAMPLES, LOG_Q,
-                  LOG_R, POPSIZE, GENERATIONS, VALIDATION_OFFSET, VALIDATION_TIME, VALIDATION_TOL],
+                  LOG_R, POPSIZE, GENERATIONS, VALIDATION_OFFSET, VALIDATION_TIME, VALIDATION_TOL,
+                  WIDER_STEPS, WIDER_ROUNDS, LOG_Q_WIDE, LOG_R_WIDE],
     }
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
@@ -376,51 +499,133 @@ def _build_trial_controller(spec, cost, outdir: Path, funcs=None) -> list:
     return funcs
 
 
+def _wider(best, problem: _Problem, starts, per_start: int, run, score, count, budget: Budget,
+           contraction):
+    """No candidate of the search parks from every validation start: move one log-weight of
+    the best at a time (the first weights first) by WIDER_STEPS decades within the wider box
+    (LOG_Q_WIDE, LOG_R_WIDE), WIDER_ROUNDS rounds from the best so far.  A move is validated
+    from the starts the best fails first; only one that does better there is validated from
+    the others, and it replaces the best if its full score is better.  Stops when every start
+    parks or the budget (budget.cut) says so.  ``run(weights, starts)``: one validation;
+    ``contraction(weights)``: its trials (objective, contractions)."""
+    box = [LOG_Q_WIDE] * len(problem.iq) + ([LOG_R_WIDE] if problem.tr else [])
+    tried = set()
+    for _ in range(WIDER_ROUNDS):
+        center = best[1]
+        moved = False
+        for j in range(len(center)):
+            for step in WIDER_STEPS:
+                th = list(center)
+                th[j] = float(min(max(center[j] + step, box[j][0]), box[j][1]))
+                th = tuple(th)
+                if th == tuple(center) or th in tried:
+                    continue
+                tried.add(th)
+                val0 = best[5]
+                failing = [x0 for x0, dev, _ in val0 if not dev <= VALIDATION_TOL]
+                if not budget.allows("validation", len(failing) * per_start):
+                    budget.cut(f"in the wider search after {count['wider']} candidates")
+                    return best
+                w = problem.weights(th)
+                count["wider"] += 1
+                first = run(w, failing)
+                before = [(x0, dev, per) for x0, dev, per in val0 if not dev <= VALIDATION_TOL]
+                if score(first, 0.0)[:2] >= score(before, 0.0)[:2]:
+                    continue                          # no better where the best fails
+                rest = [x0 for x0, dev, _ in val0 if dev <= VALIDATION_TOL]
+                if rest and not budget.allows("validation", len(rest) * per_start):
+                    budget.cut(f"in the wider search after {count['wider']} candidates")
+                    return best
+                got = {tuple(v[0]): v for v in first + (run(w, rest) if rest else ())}
+                val = tuple(got[tuple(x0)] for x0 in starts)
+                obj, cs = contraction(w)
+                if score(val, obj) < best[0]:
+                    ok = all(dev <= VALIDATION_TOL for _, dev, _ in val)
+                    best = (score(val, obj), th, w, obj, cs, val, ok)
+                    moved = True
+                    if ok:
+                        return best
+        if not moved:
+            break
+    return best
+
+
 def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=None,
-                 progress: bool = True, use_cache: bool = True, funcs=None) -> Tuning:
+                 progress: bool = True, use_cache: bool = True, retune: bool = False,
+                 funcs=None, clock=time.monotonic) -> Tuning:
     """Weights for the spec's omitted ones (spec.cost.tune_state / tune_input) for the
     tailored ``cost`` of design.derive; see the module docstring.  ``funcs``: the stage
     functions ocp.stage_functions(spec, cost) if the caller has built them already (the
     weights are run-time parameters of them, so the same functions serve the trials and the
-    final controller: cli.generate_outdir builds them once)."""
+    final controller: cli.generate_outdir builds them once).  ``budget``: seconds for all of
+    it, kept (Budget); ``retune``: search even if the cache holds a result (and store the
+    new one); ``use_cache`` False: neither read nor write the cache."""
+    clock_budget = Budget(budget, clock)
     path = cache_dir() / f"tune-{spec_hash(spec, seed)}.json"
-    if use_cache:
+    if use_cache and not retune:
         hit = _load_cached(path)
         if hit is not None:
             return dataclasses.replace(hit, cached=True)
     from .engine import ControllerPackage, Engine
-    t0 = time.monotonic()
     problem = _Problem(spec.cost, cost.chart.r)
     with tempfile.TemporaryDirectory(prefix="nhmpc-tune-") as tmp:
         funcs = _build_trial_controller(spec, cost, Path(tmp), funcs=funcs)
         package = ControllerPackage.from_outdir(tmp)
     chart = Chart(spec, cost, funcs)
+    starts = validation_starts(spec, cost.domain)
+    val_steps = len(starts) * int(math.ceil(VALIDATION_TIME / float(spec.mpc.sampling_time) - 1e-9))
     own = engine is None
     eng = Engine(progress=progress) if own else engine
     try:
-        samples, ranked, evals, hit = search(package, chart, problem, eng,
-                                             dt=float(spec.mpc.sampling_time), seed=seed,
-                                             budget=budget, progress=progress,
-                                             max_iter=TRIAL_MAX_ITER)
-        best = None
-        for obj, th, cs in ranked:      # fewest failed validation loops, then the smallest
-            w = problem.weights(th)     # worst deviation, then the best contraction
-            val = validate(package, spec, w, eng, max_iter=TRIAL_MAX_ITER, domain=cost.domain)
-            ok = all(dev <= VALIDATION_TOL for _, dev in val)
-            score = (sum(dev > VALIDATION_TOL for _, dev in val), max(dev for _, dev in val), obj)
-            if best is None or score < best[0]:
-                best = (score, w, obj, cs, val, ok)
+        samples, sphere, ranked, evals = search(package, chart, problem, eng,
+                                                dt=float(spec.mpc.sampling_time), seed=seed,
+                                                budget=clock_budget, progress=progress,
+                                                max_iter=TRIAL_MAX_ITER, validation_steps=val_steps)
+        per_start = val_steps // max(len(starts), 1)
+        count = {"validations": 0, "wider": 0}
+
+        def run(w, subset):
+            count["validations"] += 1
+            started = clock_budget.now()
+            val = validate(package, spec, w, eng, max_iter=TRIAL_MAX_ITER, starts=subset)
+            clock_budget.record("validation", len(subset) * per_start, started)
+            return val
+
+        def score(val, obj):     # fewest failed loops, then the smallest worst deviation
+            return (sum(dev > VALIDATION_TOL for _, dev, _ in val), max(dev for _, dev, _ in val), obj)
+
+        best = None     # (score, theta, weights, objective, contractions, validation, ok)
+        for k, (obj, th, cs) in enumerate(ranked):
+            if not clock_budget.allows("validation", val_steps):
+                clock_budget.cut("before validating any candidate" if k == 0 else
+                                 f"after validating {k} of {len(ranked)} candidates")
+                break
+            w = problem.weights(th)
+            val = run(w, starts)
+            ok = all(dev <= VALIDATION_TOL for _, dev, _ in val)
+            if best is None or score(val, obj) < best[0]:
+                best = (score(val, obj), th, w, obj, cs, val, ok)
             if ok:
                 break
+        if best is not None and not best[-1]:
+            best = _wider(best, problem, starts, per_start, run, score, count, clock_budget,
+                          lambda w: trials(package, chart, sphere, [w], eng,
+                                           dt=float(spec.mpc.sampling_time), budget=clock_budget,
+                                           max_iter=TRIAL_MAX_ITER)[0])
+        if best is None:            # nothing validated: the best contraction, unvalidated
+            obj, th, cs = ranked[0]
+            best = (None, th, problem.weights(th), obj, cs, (), False)
     finally:
         if own:
             eng.close()
-    _, (q, r), obj, cs, val, ok = best
+    _, _, (q, r), obj, cs, val, ok = best
+    cut = clock_budget.was_cut
     tuning = Tuning(state_weights=q, input_weights=r, worst_contraction=float(max(cs)),
                     contraction=tuple(float(c) for c in cs), samples=samples,
                     trial_scale=TRIAL_SCALE, trial_steps=TRIAL_STEPS, evaluations=evals,
-                    seconds=round(time.monotonic() - t0, 3), validation=val, validated=ok,
-                    budget_hit=hit, seed=seed)
-    if use_cache and not hit:
+                    seconds=round(clock_budget.elapsed(), 3), validation=val, validated=ok,
+                    cut=cut, budget=float(budget) if cut else None, cut_note=clock_budget.note,
+                    validations=count["validations"], wider=count["wider"], seed=seed)
+    if use_cache:
         _store(path, tuning)
     return tuning
