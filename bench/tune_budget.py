@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import functools
 import os
+import resource
 import sys
 import tempfile
 import time
@@ -43,6 +44,10 @@ def main() -> int:
     cli.generate_outdir(spec, out, tune_budget=budget,
                         log=lambda m: print(f"[{time.monotonic() - T0:7.1f} s] {m}", flush=True))
     print(f"[{time.monotonic() - T0:7.1f} s] generate done", flush=True)
+    me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+    print(f"CPU: this process {me.ru_utime + me.ru_stime:.1f} s, its ended children (make, gcc, "
+          f"the engine's workers) {kids.ru_utime + kids.ru_stime:.1f} s; load average "
+          f"{os.getloadavg()[0]:.1f} on {os.cpu_count()} cores", flush=True)
     return 0
 
 

@@ -282,7 +282,9 @@ def test_starts_that_cannot_park_are_named_with_their_deviation_and_what_to_set(
             assert v["deviation"][axis] >= 0.12 - 1e-9          # physics, whatever the weights
             assert f"from {name} = {d[axis] + sgn * 0.2:.4g}: final deviation" in r.stdout
     assert f"{len(bad)} of {len(t['validation'])} validation starts do not park" in r.stdout
-    assert "cost.state_weights" in r.stdout and "mpc.horizon (now 10)" in r.stdout
+    assert "cost.state_weights (now [1, 1, 1], from the spec" in r.stdout
+    assert "cost.input_weights (now [" in r.stdout and "], tuned)" in r.stdout
+    assert "mpc.horizon (now 10)" in r.stdout and "wider input_bounds" in r.stdout
     assert "omit them" not in r.stdout
     report = (tmp_path / "o" / "report.md").read_text(encoding="utf-8")
     assert report.count("| **no** |") == len(bad)

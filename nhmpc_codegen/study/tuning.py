@@ -18,7 +18,10 @@ state, i.e. on a point of the unit homogeneous sphere.  The tuner
 4. validates the best candidates and the prior on the true dynamics from realistic distances
    (0.2 along every state axis, both signs, 40 s): the first that reaches 1e-3 from every
    start wins, else the fewest loops that miss, then the smallest worst deviation (the contraction at small scale
-   does not see input bounds and long manoeuvres; the validation does).
+   does not see input bounds and long manoeuvres; the validation does);
+5. if none parks from every start, a wider search (_wider) moves one log-weight of the best
+   at a time, in a wider box, validating from the failing starts first; what still fails is
+   named start by start, with its final deviation per state (failed_starts_text).
 
 The budget (``--tune-budget``) is kept: it counts from the start of tune_weights, the trial
 build and the engine's start included, and before every expensive step (a generation of the
@@ -71,6 +74,9 @@ LOG_Q_WIDE = (-12.0, 4.0)
 LOG_R_WIDE = (-14.0, 2.0)
 NO_DEADLINE = 1e6           # max_time for trials: results must not depend on the machine
 TRIAL_MAX_ITER = 60         # iterations per trial solve (bad candidates would burn the spec's cap)
+# the trial controller's CasADi C at -O1: half the compile time of -O2 (the underwater vehicle's
+# 1 MB of it: 15 s instead of 29 s of CPU) for ~5 % more per step, the same IEEE operations
+TRIAL_FUNCS_CFLAGS = "-Wno-unused-parameter -O1"
 # before the first validation is measured, a validation step is projected at this many trial
 # steps (validation starts are farther from d than the trials': more iterations per solve)
 VALIDATION_STEP_FACTOR = 2.0
@@ -262,15 +268,22 @@ class _Problem:
 
 
 def trials(package, chart: Chart, starts, weights, engine, *, dt: float, budget: Budget,
-           max_iter: int | None) -> list:
+           max_iter: int | None, warm_up: bool = False) -> list:
     """The trials of each candidate (q, r) of ``weights`` from the sphere's ``starts``:
     [(objective, contractions), ...]; the objective is the worst contraction, the mean
-    breaking ties between equally bad worst cases."""
+    breaking ties between equally bad worst cases.  ``warm_up`` (the first trial): two maps,
+    the budget's rate from the second only (the first also starts the workers' imports and
+    loads the controller, which later maps do not pay for); the same rows either way."""
     items = [(k, tuple(x0.tolist()), w) for w in weights for k, x0 in enumerate(starts)]
-    started = budget.now()
-    rows = engine.map(run_sample, items, package=package, duration=TRIAL_STEPS * dt,
-                      options=_trial_options(max_iter), tol=VALIDATION_TOL) if items else []
-    budget.record("trial", len(items) * TRIAL_STEPS, started)
+    cut = len(items) // 2 if warm_up and len(items) >= 4 else 0
+    rows = []
+    for part in (items[:cut], items[cut:]):
+        if not part:
+            continue
+        started = budget.now()
+        rows += engine.map(run_sample, part, package=package, duration=TRIAL_STEPS * dt,
+                           options=_trial_options(max_iter), tol=VALIDATION_TOL)
+        budget.record("trial", len(part) * TRIAL_STEPS, started)
     out = []
     for k in range(len(weights)):
         cs = [_contraction(chart, row, TRIAL_STEPS) for row in rows[k * len(starts):(k + 1) * len(starts)]]
@@ -299,7 +312,7 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
         bar = tqdm(total=GENERATIONS + 1, desc="tuning weights", unit="generation", leave=False,
                    disable=not sys.stderr.isatty())
 
-    def evaluate_all(thetas, check=True):
+    def evaluate_all(thetas, check=True, warm_up=False):
         todo = [tuple(float(v) for v in th) for th in thetas]
         new = [th for th in dict.fromkeys(todo) if th not in seen]
         steps = len(new) * len(starts) * TRIAL_STEPS
@@ -309,7 +322,8 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
                        f"after {generation[0]} of {GENERATIONS + 1} generations of the search")
             raise _Cut
         for th, value in zip(new, trials(package, chart, starts, [problem.weights(th) for th in new],
-                                         engine, dt=dt, budget=budget, max_iter=max_iter)):
+                                         engine, dt=dt, budget=budget, max_iter=max_iter,
+                                         warm_up=warm_up)):
             seen[th] = value
         return [seen[th][0] for th in todo]
 
@@ -324,7 +338,7 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
         return False
 
     prior = tuple(float(v) for v in problem.start())
-    evaluate_all([prior], check=False)       # the first trial always runs
+    evaluate_all([prior], check=False, warm_up=True)       # the first trial always runs
     if problem.bounds:
         try:
             differential_evolution(lambda th: evaluate_all([th])[0], problem.bounds, seed=seed,
@@ -422,11 +436,14 @@ def failed_starts_text(tuning: Tuning, spec) -> str:
         far = [f"{names[i]} {v:.1e}" for i, v in enumerate(per) if not v <= VALIDATION_TOL]
         over = "diverged" if not math.isfinite(dev) else f"{dev / VALIDATION_TOL:.3g}x the tolerance"
         parts.append(f"from {', '.join(moved)}: final deviation {', '.join(far)} ({over})")
-    q = ", ".join(f"{v:.3g}" for v in tuning.state_weights)
+    fmt = lambda v: ", ".join(f"{x:.3g}" for x in v)  # noqa: E731
+    said = lambda tuned: "tuned" if tuned else "from the spec"  # noqa: E731
     return (f"{len(bad)} of {len(tuning.validation)} validation starts do not park within "
             f"{VALIDATION_TIME:g} s to {VALIDATION_TOL:g}: " + "; ".join(parts)
-            + f"; you can set cost.state_weights (tuned: [{q}]; e.g. a 10x larger weight on "
-            f"the states that stay off), a longer mpc.horizon (now {int(spec.mpc.horizon)}), or "
+            + f"; you can set cost.state_weights (now [{fmt(tuning.state_weights)}], "
+            f"{said(spec.cost.tune_state)}; e.g. 10x larger on the states that stay off), "
+            f"cost.input_weights (now [{fmt(tuning.input_weights)}], {said(spec.cost.tune_input)}), "
+            f"a longer mpc.horizon (now {int(spec.mpc.horizon)}), wider input_bounds, or "
             "state_bounds that keep those starts out")
 
 
@@ -461,7 +478,7 @@ def spec_hash(spec, seed: int) -> str:
                  None if c.tune_input else list(c.input_weights)],
         "tuner": [TUNER_VERSION, pkg, seed, TRIAL_SCALE, TRIAL_STEPS, TRIAL_MAX_ITER, EXTRA_SAMPLES, LOG_Q,
                   LOG_R, POPSIZE, GENERATIONS, VALIDATION_OFFSET, VALIDATION_TIME, VALIDATION_TOL,
-                  WIDER_STEPS, WIDER_ROUNDS, LOG_Q_WIDE, LOG_R_WIDE],
+                  WIDER_STEPS, WIDER_ROUNDS, LOG_Q_WIDE, LOG_R_WIDE, TRIAL_FUNCS_CFLAGS],
     }
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
@@ -487,12 +504,13 @@ def _store(path: Path, tuning: Tuning) -> None:
 def _build_trial_controller(spec, cost, outdir: Path, funcs=None) -> list:
     """The controller the trials run: the spec's OCP on the riccati backend (the same NLP as
     ipopt's, ~15x faster per step), built with make, from the prebuilt stage functions
-    ``funcs`` if given.  Returns its stage functions."""
+    ``funcs`` if given, their C at TRIAL_FUNCS_CFLAGS.  Returns its stage functions."""
     from ..emit.codegen import generate
     tspec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, backend="riccati"))
     funcs = generate(tspec, cost, outdir, funcs=funcs)
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-s", "-j2", "-C", str(outdir), f"lib{spec.name}.so"],
+    r = subprocess.run(["make", "-s", "-j2", "-C", str(outdir), f"lib{spec.name}.so",
+                        f"FUNCS_CFLAGS={TRIAL_FUNCS_CFLAGS}"],
                        capture_output=True, text=True, env=env)
     if r.returncode != 0:
         raise RuntimeError(f"building the tuning controller failed:\n{r.stdout}{r.stderr}")
