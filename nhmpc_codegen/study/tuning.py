@@ -299,8 +299,6 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
     validation (``validation_steps`` closed-loop steps, kept for tune_weights), else the
     search stops there (budget.cut).  Returns (samples, the candidates to validate
     [(objective, theta, contractions)]: the VALIDATE_BEST best and the prior, evaluations)."""
-    from scipy.optimize import differential_evolution
-
     samples = sphere_samples(chart.r, seed)
     starts = [chart.state(z, TRIAL_SCALE) for z in samples]
     seen: dict = {}
@@ -339,7 +337,14 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
 
     prior = tuple(float(v) for v in problem.start())
     evaluate_all([prior], check=False, warm_up=True)       # the first trial always runs
-    if problem.bounds:
+    # the first generation (POPSIZE members per dimension, the prior among them) checked here
+    # too, before SciPy's optimizer and its quasi-random init are imported and set up
+    first = (POPSIZE * len(problem.bounds) - 1) * len(starts) * TRIAL_STEPS
+    if problem.bounds and not budget.allows(
+            "trial", first, reserve=budget.projected("validation", validation_steps)):
+        budget.cut("after the first trial")
+    elif problem.bounds:
+        from scipy.optimize import differential_evolution
         try:
             differential_evolution(lambda th: evaluate_all([th])[0], problem.bounds, seed=seed,
                                    popsize=POPSIZE, maxiter=GENERATIONS, x0=problem.start(),
