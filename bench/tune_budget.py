@@ -33,7 +33,7 @@ def main() -> int:
     os.environ["NHMPC_CACHE_DIR"] = tempfile.mkdtemp(prefix="nhmpc-tune-bench-")
     from nhmpc_codegen import cli
     from nhmpc_codegen.study import engine, tuning
-    _timed(tuning, "_build_trial_controller")
+    _timed(tuning, "_build_trial_controller")   # the engine starts meanwhile (__init__)
     _timed(tuning, "search")
     _timed(tuning, "tune_weights")
     _timed(engine.Engine, "map", lambda a, k: f" ({len(a[2])} loops of {k.get('duration'):g} s)")

@@ -506,19 +506,26 @@ def _store(path: Path, tuning: Tuning) -> None:
 
 
 # ----------------------------------------------------------------------------- entry point
-def _build_trial_controller(spec, cost, outdir: Path, funcs=None) -> list:
+def _build_trial_controller(spec, cost, outdir: Path, funcs=None, meanwhile=None) -> list:
     """The controller the trials run: the spec's OCP on the riccati backend (the same NLP as
     ipopt's, ~15x faster per step), built with make, from the prebuilt stage functions
-    ``funcs`` if given, their C at TRIAL_FUNCS_CFLAGS.  Returns its stage functions."""
+    ``funcs`` if given, their C at TRIAL_FUNCS_CFLAGS.  ``meanwhile()`` (e.g. the engine's
+    start) runs while make compiles.  Returns its stage functions."""
     from ..emit.codegen import generate
     tspec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, backend="riccati"))
     funcs = generate(tspec, cost, outdir, funcs=funcs)
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-s", "-j2", "-C", str(outdir), f"lib{spec.name}.so",
-                        f"FUNCS_CFLAGS={TRIAL_FUNCS_CFLAGS}"],
-                       capture_output=True, text=True, env=env)
-    if r.returncode != 0:
-        raise RuntimeError(f"building the tuning controller failed:\n{r.stdout}{r.stderr}")
+    with subprocess.Popen(["make", "-s", "-j2", "-C", str(outdir), f"lib{spec.name}.so",
+                           f"FUNCS_CFLAGS={TRIAL_FUNCS_CFLAGS}"],
+                          stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                          env=env) as proc:
+        try:
+            if meanwhile is not None:
+                meanwhile()
+        finally:
+            out, _ = proc.communicate()
+    if proc.returncode != 0:
+        raise RuntimeError(f"building the tuning controller failed:\n{out}")
     return funcs
 
 
@@ -591,15 +598,19 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
             return dataclasses.replace(hit, cached=True)
     from .engine import ControllerPackage, Engine
     problem = _Problem(spec.cost, cost.chart.r)
-    with tempfile.TemporaryDirectory(prefix="nhmpc-tune-") as tmp:
-        funcs = _build_trial_controller(spec, cost, Path(tmp), funcs=funcs)
-        package = ControllerPackage.from_outdir(tmp)
-    chart = Chart(spec, cost, funcs)
-    starts = validation_starts(spec, cost.domain)
-    val_steps = len(starts) * int(math.ceil(VALIDATION_TIME / float(spec.mpc.sampling_time) - 1e-9))
     own = engine is None
-    eng = Engine(progress=progress) if own else engine
+    engines = [] if own else [engine]
     try:
+        with tempfile.TemporaryDirectory(prefix="nhmpc-tune-") as tmp:
+            # the engine's workers start while make compiles the trial controller
+            funcs = _build_trial_controller(
+                spec, cost, Path(tmp), funcs=funcs,
+                meanwhile=(lambda: engines.append(Engine(progress=progress))) if own else None)
+            package = ControllerPackage.from_outdir(tmp)
+        eng = engines[0]
+        chart = Chart(spec, cost, funcs)
+        starts = validation_starts(spec, cost.domain)
+        val_steps = len(starts) * int(math.ceil(VALIDATION_TIME / float(spec.mpc.sampling_time) - 1e-9))
         samples, sphere, ranked, evals = search(package, chart, problem, eng,
                                                 dt=float(spec.mpc.sampling_time), seed=seed,
                                                 budget=clock_budget, progress=progress,
@@ -639,8 +650,8 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
             obj, th, cs = ranked[0]
             best = (None, th, problem.weights(th), obj, cs, (), False)
     finally:
-        if own:
-            eng.close()
+        if own and engines:
+            engines[0].close()
     _, _, (q, r), obj, cs, val, ok = best
     cut = clock_budget.was_cut
     tuning = Tuning(state_weights=q, input_weights=r, worst_contraction=float(max(cs)),
