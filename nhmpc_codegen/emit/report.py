@@ -78,7 +78,6 @@ def _vec(entries) -> str:
 
 def report_context(design: Design) -> dict:
     """The values templates/report.md.j2 shows: LaTeX of the derivation's results."""
-    from ..study.tuning import VALIDATION_TIME, VALIDATION_TOL
     spec, lie, pc, na = design.spec, design.lie, design.privileged, design.nilpotent
     w = design.witnesses
     return dict(
@@ -117,9 +116,10 @@ def report_context(design: Design) -> dict:
             cut_note=design.tuning.cut_note,
             validation=[(", ".join(f"{s} = {v:.4g}" for s, v in zip(spec.states, x0)),
                          f"{dev:.1e}", ", ".join(f"{v:.1e}" for v in per),
-                         dev <= VALIDATION_TOL)
+                         dev <= design.tuning.validation_tol)
                         for x0, dev, per in design.tuning.validation],
-            states=", ".join(spec.states), time=f"{VALIDATION_TIME:g}", tol=f"{VALIDATION_TOL:g}"),
+            states=", ".join(spec.states), time=f"{design.tuning.validation_time:g}",
+            tol=f"{design.tuning.validation_tol:g}"),
         witnesses=[(f"{rho:g}", ", ".join(f"{c:.6g}" for c in x0), f"{res:.1e}")
                    for rho, x0, res in zip(w.radii, w.states, w.residuals)],
     )

@@ -100,6 +100,8 @@ class Tuning:
     budget: float | None = None     # the budget that cut it (s), None if not cut
     cut_note: str = ""              # what the cut left out, e.g. "after the first trial"
     validations: int = 0            # candidates validated (the wider search's included)
+    validation_time: float = VALIDATION_TIME    # s per validation loop
+    validation_tol: float = VALIDATION_TOL      # max-norm deviation that counts as parked
     wider: int = 0                  # of which in the wider search (none parked everywhere before)
     cached: bool = False
     seed: int = 0
