@@ -111,8 +111,15 @@ def report_context(design: Design) -> dict:
             worst=f"{design.tuning.worst_contraction:.4f}",
             samples=len(design.tuning.samples), scale=f"{design.tuning.trial_scale:g}",
             steps=design.tuning.trial_steps, evaluations=design.tuning.evaluations,
-            validated=design.tuning.validated, budget_hit=design.tuning.budget_hit,
-            validation=", ".join(f"{dev:.1e}" for _, dev in design.tuning.validation)),
+            validated=design.tuning.validated, cut=design.tuning.cut,
+            budget=f"{design.tuning.budget:g}" if design.tuning.cut else "",
+            cut_note=design.tuning.cut_note,
+            validation=[(", ".join(f"{s} = {v:.4g}" for s, v in zip(spec.states, x0)),
+                         f"{dev:.1e}", ", ".join(f"{v:.1e}" for v in per),
+                         dev <= design.tuning.validation_tol)
+                        for x0, dev, per in design.tuning.validation],
+            states=", ".join(spec.states), time=f"{design.tuning.validation_time:g}",
+            tol=f"{design.tuning.validation_tol:g}"),
         witnesses=[(f"{rho:g}", ", ".join(f"{c:.6g}" for c in x0), f"{res:.1e}")
                    for rho, x0, res in zip(w.radii, w.states, w.residuals)],
     )
