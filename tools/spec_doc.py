@@ -46,6 +46,7 @@ state_bounds: {phi: [-0.6, 0.6]}     # optional box on original states, enforced
                                      # lower < upper, a fixed setpoint strictly inside
 path_constraints:                    # optional: lower <= expr(x) <= upper at x_1..x_H
   wall: {expr: y, bounds: [-0.5, .inf]}        # one side may be .inf / -.inf
+input_rate_bounds: {v: 2, omega: 4}  # optional: |u_k - u_{k-1}| / dt <= bound (units per second)
 cost:                                # optional
   type: tailored                     # tailored (default) | quadratic
   state_weights: [1, 1, 1, 1]        # q_i > 0 on z_1..z_n (tailored) or diag(Q) (quadratic);
@@ -116,6 +117,13 @@ NOTES = {
                         "1e-3 of the range, or of the finite bound of a one-sided row) gets status "
                         "8. The figure draws rows affine in the drawn position as walls and marks "
                         "the samples where a row is active.",
+    "input_rate_bounds": "Keyed by input name, each a finite number > 0 (units per second); an "
+                         "input left out is not limited. Between consecutive inputs of every plan "
+                         "and between the first one and the input applied last (the previous "
+                         "solve's, zero after create, or `<name>_set_last_input`'s), on both "
+                         "backends in the scaled coordinates; every returned input is clamped to "
+                         "the bound too ([C API](c-api.md#input-rate-limits)). Absent: nothing "
+                         "changes.",
     "tolerance": "Per state, in state units, each > 0; a state left out: as precise as "
                  "possible. Inside the box the controller rests (u = 0, no solve, "
                  "stats.at_rest); it leaves rest only beyond 2x the box; near the box the OCP "

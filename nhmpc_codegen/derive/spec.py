@@ -95,6 +95,8 @@ class VehicleSpec:
     drawing: Any = None            # DrawingSpec or None (plots only)
     state_bounds: tuple = ()       # ((lower, upper), ...) floats per state, +-inf where unbounded
     path_constraints: tuple = ()   # PathConstraint, ...: functions of the state, after state_bounds
+    input_rate_bounds: tuple = ()  # max |u_k - u_{k-1}| / dt per input (floats, inf where
+                                   # unlimited), or () without an `input_rate_bounds:` field
     tolerance: Any = None          # parking tolerance per state (floats, 0.0 = as precise as
                                    # possible), or None without a `tolerance:` field
 
@@ -301,7 +303,16 @@ def vehicle_from_document(doc) -> VehicleSpec:
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
                        state_bounds=state_bounds, path_constraints=path_constraints,
-                       tolerance=tolerance)
+                       tolerance=tolerance,
+                       input_rate_bounds=_input_rate_bounds(doc.input_rate_bounds, inputs))
+
+
+def _input_rate_bounds(raw: Any, inputs: tuple) -> tuple:
+    """Optional rate limits |u_k - u_{k-1}| / dt <= R_j per input (units per second; the model
+    checked the keys and that each is a finite number > 0): R_j per input, inf for an input
+    without one; () without the field (nothing changes then)."""
+    rates = tuple(float(raw[u]) if u in raw else math.inf for u in inputs) if raw else ()
+    return rates if any(math.isfinite(r) for r in rates) else ()
 
 
 MAX_DELAY_STEPS = 4   # mpc.input_delay <= MAX_DELAY_STEPS sampling times

@@ -228,6 +228,10 @@ class SpecDocument(_Strict):
     path_constraints: Optional[Dict[StrictStr, PathConstraintModel]] = Field(
         None, description="name: {expr, bounds}: lower <= expr(x) <= upper at x_1..x_H of every "
                           "plan (hitch angles, walls); the setpoint strictly inside")
+    input_rate_bounds: Optional[Dict[StrictStr, Positive]] = Field(
+        None, description="optional max |u_k - u_{k-1}| / dt per input (units per second): "
+                          "between consecutive inputs of every plan, and between the first one "
+                          "and the input applied last")
     cost: Optional[CostModel] = None
     mpc: Optional[MpcModel] = None
     solver: Optional[SolverModel] = None
@@ -299,6 +303,19 @@ class SpecDocument(_Strict):
                 if len(col) != len(states):
                     raise SpecError(f".{u}", f"expected {len(states)} entries (one per state), "
                                        f"got {len(col)}{_comma_split_hint(col)}")
+        return value
+
+    @field_validator("input_rate_bounds", mode="before")
+    @classmethod
+    def _input_keys(cls, value, info: ValidationInfo):
+        """Keyed by input name (input_rate_bounds: each input optional)."""
+        inputs = info.data.get("inputs")
+        if inputs is None or not isinstance(value, dict):
+            return value
+        for key in value:
+            label = key if isinstance(key, str) and _IDENT.match(key) else repr(key)
+            if key not in inputs:
+                raise SpecError(f".{label}", f"'{key}' is not an input")
         return value
 
     @field_validator("setpoint", mode="before")
