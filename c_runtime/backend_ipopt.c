@@ -4,6 +4,10 @@
  * stage functions' sparsity; Ipopt keeps its own algorithm objects per solve. */
 #include <IpStdCInterface.h>
 
+/* input rate limits (NH_RATE): one linear row u_k - u_{k-1} per input and stage, after the
+ * path rows (u_{-1} = u_last / rho^s, a constant of this solve) */
+#define NHB_RATE_MULT 1
+
 /* offset of x_k (k >= 1) in w */
 static int nh_xoff(const nh_solver *s, int k) { return (k - 1) * s->nb + s->m.nu; }
 
@@ -50,6 +54,11 @@ static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDa
         /* path constraints c(x_{k+1}) on the bounded states (state_bounds) */
         if (nc > 0 && nh_call(s, &s->m.path, xn, s->p, NULL, NULL, g + H * nx + k * nc, NULL))
             return FALSE;
+#if NH_RATE
+        for (i = 0; i < s->m.nu; ++i)
+            g[H * (nx + nc) + k * s->m.nu + i] = w[k * s->nb + i]
+                - (k == 0 ? s->ulh[i] : w[(k - 1) * s->nb + i]);
+#endif
     }
     return TRUE;
 }
@@ -96,6 +105,20 @@ static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, I
                     else { iRow[e] = H * nx + (k - 1) * nc + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
                 }
         }
+#if NH_RATE
+    for (k = 0; k < H; ++k)        /* the rate rows: +1 at u_k, -1 at u_{k-1} */
+        for (i = 0; i < nu; ++i) {
+            int row = H * (nx + nc) + k * nu + i;
+            if (values) values[e] = 1.0;
+            else { iRow[e] = row; jCol[e] = k * s->nb + i; }
+            ++e;
+            if (k > 0) {
+                if (values) values[e] = -1.0;
+                else { iRow[e] = row; jCol[e] = (k - 1) * s->nb + i; }
+                ++e;
+            }
+        }
+#endif
     return TRUE;
 }
 

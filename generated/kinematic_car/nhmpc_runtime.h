@@ -20,6 +20,15 @@
 #ifndef NHMPC_RUNTIME_H
 #define NHMPC_RUNTIME_H
 
+/* NH_RATE 1 (set by <name>.c for a spec with input_rate_bounds): rate limits
+ *   |u_hat_k - u_hat_{k-1}| <= R dt / rho^s,  k = 0..H-1,  u_hat_{-1} = u_last / rho^s
+ * (u_last: the input the previous nh_solve returned, zero at create, or the caller's,
+ * nh_set_last_input), and every input nh_solve returns is clamped to u_last +- R dt.
+ * Without it the runtime compiles exactly as before. */
+#ifndef NH_RATE
+#define NH_RATE 0
+#endif
+
 /* signatures of CasADi-generated code with casadi_int = int, casadi_real = double */
 typedef int (*nh_eval_fn)(const double **arg, double **res, int *iw, double *w, int mem);
 typedef int (*nh_work_fn)(int *sz_arg, int *sz_res, int *sz_iw, int *sz_w);
@@ -49,6 +58,10 @@ typedef struct {
     nh_function path_x;       /* the path rows at an absolute state (measured x, setpoint d) */
     nh_function derivs;       /* F_jac, l_grad and hess in one evaluation (ocp.py) */
     int runtime_setpoint;     /* 1: the cost depends on d, set with nh_set_setpoint */
+#if NH_RATE
+    const double *rate;       /* nu: max |u_k - u_{k-1}| / dt per input (units per second;
+                               * >= 1e20: none) */
+#endif
 } nh_model;
 
 typedef struct {

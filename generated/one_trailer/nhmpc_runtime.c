@@ -70,6 +70,16 @@ typedef struct {
     int at_rest;              /* resting: u = 0, no solve, until the deviation leaves the
                                * NH_REST_EXIT box */
     int inside;               /* consecutive samples measured inside the box */
+#if NH_RATE
+    /* input rate limits (nhmpc_runtime.h, NH_RATE): the extra multipliers of every stage
+     * (nq per stage, after the dynamics' and the path rows' in mg; NHB_RATE_MULT nu, the
+     * backend's) and this solve's scaled rate window */
+    int nq;
+    double *ulast;            /* nu: the input applied last (returned by nh_solve) */
+    double *rl;               /* nu: min(R dt, ubu - lbu) / rho^s, the largest |du_hat| */
+    double *ulh;              /* nu: u_last / rho^s, u_hat_{-1} of this solve */
+    double *ukeep;            /* nu: u_last across nh_prepare */
+#endif
 } nh_solver;
 
 typedef struct {
@@ -181,7 +191,29 @@ static void nh_scale_bounds(nh_solver *s)
             s->gu[H * nx + k * nc + i] = s->m.ubx[i];
         }
     }
+#if NH_RATE
+    for (j = 0; j < nu; ++j) {   /* |du| never needs to exceed the box's width */
+        double f = nh_powi(s->rho, s->m.s_deg[j]), w = s->m.rate[j] * s->m.dt;
+        if (!(w < s->m.ubu[j] - s->m.lbu[j])) w = s->m.ubu[j] - s->m.lbu[j];
+        s->rl[j] = w / f;
+        s->ulh[j] = s->ulast[j] / f;
+    }
+    for (k = 0; k < H; ++k)      /* the rate rows u_k - u_{k-1} (ipopt: the first nu) */
+        for (i = 0; i < s->nq; ++i) {
+            s->gl[H * (nx + nc) + k * s->nq + i] = i < nu ? -s->rl[i] : -NH_INF;
+            s->gu[H * (nx + nc) + k * s->nq + i] = i < nu ? s->rl[i] : NH_INF;
+        }
+#endif
 }
+
+#if NH_RATE
+/* v clipped to the rate window around prev (scaled, this solve's) and to the input box */
+static double nh_rate_clip(const nh_solver *s, int j, double v, double prev)
+{
+    v = nh_clip(v, prev - s->rl[j], prev + s->rl[j]);
+    return nh_clip(v, s->xl[j], s->xu[j]);
+}
+#endif
 
 /* the solver adapter: nhb_create, nhb_destroy, nhb_prepare, nhb_run, nhb_set_options */
 #if NH_BACKEND_RICCATI
@@ -247,6 +279,11 @@ static void nh_dims(nh_solver *s)
     s->nb = s->m.nu + nx;
     s->n = H * s->nb;
     s->ncon = H * (nx + nc);
+#if NH_RATE
+    s->nq = NHB_RATE_MULT * s->m.nu;
+    s->ncon += H * s->nq;
+    s->nnz_jac += (2 * H - 1) * s->m.nu;   /* ipopt's rate rows: +1 at u_k, -1 at u_{k-1} */
+#endif
 }
 
 /* every array of the handle, from the arena (a counting arena leaves them NULL) */
@@ -264,6 +301,10 @@ static void nh_carve(nh_solver *s, nh_arena *a)
     NH_TAKE(s->xl, s->n); NH_TAKE(s->xu, s->n); NH_TAKE(s->gl, s->ncon); NH_TAKE(s->gu, s->ncon);
     NH_TAKE(s->x0, nx); NH_TAKE(s->xi0, nx); NH_TAKE(s->p, 2 * nx + 1 + s->m.nu); NH_TAKE(s->aux, 2 * nx);
     NH_TAKE(s->fac, 2 * s->nb); NH_TAKE(s->uprep, s->m.nu); NH_TAKE(s->dzdxi, nx * nx);
+#if NH_RATE
+    NH_TAKE(s->ulast, s->m.nu); NH_TAKE(s->rl, s->m.nu); NH_TAKE(s->ulh, s->m.nu);
+    NH_TAKE(s->ukeep, s->m.nu);
+#endif
 #undef NH_TAKE
 }
 
@@ -501,6 +542,9 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
                 if (!(a < 0.3 * bound)) a = 0.3 * bound;
                 uk[j] = s->opt.zero_initial_guess ? 0.0
                       : gain * a * cos((double)(j + 1) * ph + 1.3 * (double)j + 2.1 * (double)variant);
+#if NH_RATE
+                uk[j] = nh_rate_clip(s, j, uk[j], k == 0 ? s->ulh[j] : uk[j - s->nb]);
+#endif
             }
             nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->p, NULL, xn, NULL);
             for (j = 0; j < nx; ++j)
@@ -545,6 +589,10 @@ static void nh_shift_guess(nh_solver *s, int shift)
         }
         for (i = 0; i < nx; ++i) s->gmg[k * nx + i] = s->pmg[src * nx + i] * lz[i];
         for (i = 0; i < nc; ++i) s->gmg[H * nx + k * nc + i] = s->pmg[H * nx + src * nc + i] * lc;
+#if NH_RATE
+        for (i = 0; i < s->nq; ++i)   /* per u_hat_j row: the factor of u_j's bound duals */
+            s->gmg[H * (nx + nc) + k * s->nq + i] = s->pmg[H * (nx + nc) + src * s->nq + i] * l[i % nu];
+#endif
     }
     if (shift)
         for (i = 0; i < nu; ++i)
@@ -567,6 +615,10 @@ static void nh_shift_stored(nh_solver *s)
         memmove(s->pmg + k * nx, s->pmg + (k + 1) * nx, (size_t)nx * sizeof(double));
         if (nc > 0)
             memmove(s->pmg + H * nx + k * nc, s->pmg + H * nx + (k + 1) * nc, (size_t)nc * sizeof(double));
+#if NH_RATE
+        memmove(s->pmg + H * (nx + nc) + k * s->nq, s->pmg + H * (nx + nc) + (k + 1) * s->nq,
+                (size_t)s->nq * sizeof(double));
+#endif
     }
 }
 
@@ -587,7 +639,12 @@ static double nh_rollout(nh_solver *s, const double *src, double *dst)
     for (k = 0; k < s->m.H; ++k) {
         double *uk = dst + k * nb, *xn = dst + k * nb + nu;
         const double *xk = k == 0 ? s->x0 : dst + (k - 1) * nb + nu;
+#if NH_RATE
+        for (j = 0; j < nu; ++j)    /* within the rate window of the input before it */
+            uk[j] = nh_rate_clip(s, j, src[k * nb + j], k == 0 ? s->ulh[j] : dst[(k - 1) * nb + j]);
+#else
         for (j = 0; j < nu; ++j) uk[j] = nh_clip(src[k * nb + j], s->xl[j], s->xu[j]);
+#endif
         J += nh_stage_cost(s, xk, uk);
         if (nh_call(s, &s->m.F, xk, uk, s->p, NULL, xn, NULL)) return INFINITY;
         if (nc > 0) {
@@ -760,7 +817,37 @@ static double nh_tol_rho(nh_solver *s)
 }
 #endif
 
+#if NH_RATE
+static int nh_solve_unlimited(nh_solver *s, const double *x, double *u, nh_result *res);
+
+/* nh_solve with input rate limits: the OCP keeps them (nh_scale_bounds, the backend), and
+ * the returned input is clamped to u_last +- R dt in any case (the solver's tolerance, a
+ * cut solve, u = 0 of a refused state: the drive never sees a larger step); it becomes
+ * u_last of the next solve */
 static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
+{
+    int j, st = nh_solve_unlimited(s, x, u, res);
+    for (j = 0; j < s->m.nu; ++j) {
+        double w = s->m.rate[j] * s->m.dt;
+        u[j] = nh_clip(nh_clip(u[j], s->ulast[j] - w, s->ulast[j] + w), s->m.lbu[j], s->m.ubu[j]);
+        s->ulast[j] = u[j];
+    }
+    return st;
+}
+
+/* the input applied last (u[nu], clipped to the box; NULL: zero), for the next solve's rate
+ * limit: e.g. the drive's actual input when the controller starts or takes over */
+static void nh_set_last_input(nh_solver *s, const double *u)
+{
+    int j;
+    for (j = 0; j < s->m.nu; ++j)
+        s->ulast[j] = nh_clip(u != NULL && isfinite(u[j]) ? u[j] : 0.0, s->m.lbu[j], s->m.ubu[j]);
+}
+
+static int nh_solve_unlimited(nh_solver *s, const double *x, double *u, nh_result *res)
+#else
+static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
+#endif
 {
     int i, st, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
     double obj = 0.0, value, l0, rho, jstill, *zero = s->tmp2;
@@ -956,7 +1043,15 @@ static int nh_prepare(nh_solver *s, const double *x0, double budget_s, nh_result
     s->opt.max_time = budget_s;
     if (s->opt.max_iter < 3000) s->opt.max_iter = 3000;
     nhb_set_options(s);
+#if NH_RATE
+    {   /* its input is dropped: the one applied last stays u_last */
+        memcpy(s->ukeep, s->ulast, (size_t)s->m.nu * sizeof(double));
+        st = nh_solve(s, x0, s->uprep, res);
+        memcpy(s->ulast, s->ukeep, (size_t)s->m.nu * sizeof(double));
+    }
+#else
     st = nh_solve(s, x0, s->uprep, res);
+#endif
     s->opt = saved;
     nhb_set_options(s);
     if (st != NH_INVALID_INPUT && st != NH_STATE_OUT_OF_BOUNDS) s->unshifted = 1;

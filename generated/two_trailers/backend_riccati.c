@@ -22,9 +22,17 @@
 #define NHB_ROLLOUT 2
 #endif
 
+/* input rate limits (NH_RATE): the solver sees the rate formulation of the OCP (below,
+ * "rate limits"); the core keeps 4 nu extra multipliers per stage for it */
+#define NHB_RATE_MULT 4
+
 typedef struct {
     nhr_solver *ws;
     void *mem;
+#if NH_RATE
+    /* the rate formulation's buffers (nhb_create) */
+    double *x0a, *ua, *Fx, *Fu, *g, *Hm, *C, *Hc, *lbc, *ubc, *lbv, *ubv;
+#endif
 } nhb_riccati;
 
 /* CasADi CCS (nrow, ncol, colind[ncol+1], row[nnz]) -> dense column-major; lower -> full */
@@ -130,18 +138,171 @@ static int nhb_should_stop(void *user)
     return 0;
 }
 
+#if NH_RATE
+/* ---------------------------------------------------------------------- rate limits
+ * The rate formulation (as acados/HPIPM users write rate constraints for a stage-wise
+ * solver): the state carries the previous input and the solver's input is its increment,
+ *   x~_k = [x_k; u_{k-1}],  v_k = u_k - u_{k-1},  x~_{k+1} = [F(x_k, u_{k-1} + v_k); u_{k-1} + v_k]
+ *   x~_0 = [x_0; u_hat_{-1}],  -rl <= v_k <= rl (the solver's input box, the same every stage),
+ *   lbu <= u_k <= ubu as nu extra path rows on x~_{k+1} (after the nc rows of c(x)).
+ * nh_riccati.c is unchanged: these callbacks wrap the stage functions' (u = u_prev + v:
+ * d/dx~ = [d/dx, d/du], d/dv = d/du; the Hessian is T^T H T for [x; u] = T [x; u_prev; v]).
+ * The core's iterate stays [u_k, x_{k+1}]: u_k = u_{k-1} + v_k.  The extra multipliers (of
+ * the u_prev rows of the dynamics, the box rows, and the box rows' bound duals; the rate
+ * duals are the core's input duals) live in the core's mg after the path rows, nq = 4 nu
+ * per stage, so that they are shifted with the plan. */
+static int nhb_rdyn(void *user, int k, const double *xa, const double *v, double *xn,
+                    double *Fxa, double *Fva)
+{
+    nh_solver *s = (nh_solver *)user;
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int nx = s->m.nx, nu = s->m.nu, na = nx + nu, i, j, jac = Fxa != NULL || Fva != NULL;
+    for (j = 0; j < nu; ++j) b->ua[j] = xa[nx + j] + v[j];
+    if (nhb_dyn(user, k, xa, b->ua, xn, jac ? b->Fx : NULL, jac ? b->Fu : NULL)) return 1;
+    if (xn) for (j = 0; j < nu; ++j) xn[nx + j] = b->ua[j];
+    if (Fxa) {
+        memset(Fxa, 0, (size_t)(na * na) * sizeof(double));
+        for (j = 0; j < nx; ++j)
+            for (i = 0; i < nx; ++i) Fxa[i + na * j] = b->Fx[i + nx * j];
+        for (j = 0; j < nu; ++j) {
+            for (i = 0; i < nx; ++i) Fxa[i + na * (nx + j)] = b->Fu[i + nx * j];
+            Fxa[nx + j + na * (nx + j)] = 1.0;
+        }
+    }
+    if (Fva) {
+        memset(Fva, 0, (size_t)(na * nu) * sizeof(double));
+        for (j = 0; j < nu; ++j) {
+            for (i = 0; i < nx; ++i) Fva[i + na * j] = b->Fu[i + nx * j];
+            Fva[nx + j + na * j] = 1.0;
+        }
+    }
+    return 0;
+}
+
+/* [l_x; l_u] -> [l_x; l_u; l_u] (d/dx, d/du_prev, d/dv) */
+static void nhb_rgrad(const nh_solver *s, const double *g, double *ga)
+{
+    int nx = s->m.nx, nu = s->m.nu, j;
+    for (j = 0; j < nx + nu; ++j) ga[j] = g[j];
+    for (j = 0; j < nu; ++j) ga[nx + nu + j] = g[nx + j];
+}
+
+/* the Hessian in [x; u] (n = nx + nu) -> T^T H T in [x; u_prev; v] */
+static void nhb_rhess_expand(const nh_solver *s, const double *Hm, double *Ha)
+{
+    int nx = s->m.nx, nu = s->m.nu, n = nx + nu, nt = n + nu, i, j;
+    for (j = 0; j < nt; ++j)
+        for (i = 0; i < nt; ++i)
+            Ha[i + nt * j] = Hm[(i < n ? i : i - nu) + n * (j < n ? j : j - nu)];
+    (void)nx;
+}
+
+static int nhb_rcost(void *user, int k, const double *xa, const double *v, double *l, double *g)
+{
+    nh_solver *s = (nh_solver *)user;
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int j, nx = s->m.nx;
+    for (j = 0; j < s->m.nu; ++j) b->ua[j] = xa[nx + j] + v[j];
+    if (nhb_cost(user, k, xa, b->ua, l, g ? b->g : NULL)) return 1;
+    if (g) nhb_rgrad(s, b->g, g);
+    return 0;
+}
+
+static int nhb_rhess(void *user, int k, const double *xa, const double *v, const double *lam,
+                     double sigma, double *Hm)
+{
+    nh_solver *s = (nh_solver *)user;
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int j, nx = s->m.nx;
+    for (j = 0; j < s->m.nu; ++j) b->ua[j] = xa[nx + j] + v[j];
+    if (nhb_hess(user, k, xa, b->ua, lam, sigma, b->Hm)) return 1;   /* lam's first nx */
+    nhb_rhess_expand(s, b->Hm, Hm);
+    return 0;
+}
+
+static int nhb_rderivs(void *user, int k, const double *xa, const double *v, const double *lam,
+                       double sigma, double *Fxa, double *Fva, double *g, double *Hm)
+{
+    nh_solver *s = (nh_solver *)user;
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int i, j, nx = s->m.nx, nu = s->m.nu, na = nx + nu;
+    for (j = 0; j < nu; ++j) b->ua[j] = xa[nx + j] + v[j];
+    if (nhb_derivs(user, k, xa, b->ua, lam, sigma, b->Fx, b->Fu, b->g, b->Hm)) return 1;
+    memset(Fxa, 0, (size_t)(na * na) * sizeof(double));
+    memset(Fva, 0, (size_t)(na * nu) * sizeof(double));
+    for (j = 0; j < nx; ++j)
+        for (i = 0; i < nx; ++i) Fxa[i + na * j] = b->Fx[i + nx * j];
+    for (j = 0; j < nu; ++j) {
+        for (i = 0; i < nx; ++i) Fxa[i + na * (nx + j)] = Fva[i + na * j] = b->Fu[i + nx * j];
+        Fxa[nx + j + na * (nx + j)] = Fva[nx + j + na * j] = 1.0;
+    }
+    nhb_rgrad(s, b->g, g);
+    nhb_rhess_expand(s, b->Hm, Hm);
+    return 0;
+}
+
+/* [c(x); u_prev] and its Jacobian [[C, 0], [0, I]] */
+static int nhb_rpath(void *user, int k, const double *xa, double *c, double *Ca)
+{
+    nh_solver *s = (nh_solver *)user;
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int i, j, nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, na = nx + nu, ncp = nc + nu;
+    if (nc > 0 && nhb_path(user, k, xa, c, Ca ? b->C : NULL)) return 1;
+    for (j = 0; j < nu; ++j) c[nc + j] = xa[nx + j];
+    if (Ca) {
+        memset(Ca, 0, (size_t)(ncp * na) * sizeof(double));
+        for (j = 0; j < nx; ++j)
+            for (i = 0; i < nc; ++i) Ca[i + ncp * j] = b->C[i + nc * j];
+        for (j = 0; j < nu; ++j) Ca[nc + j + ncp * (nx + j)] = 1.0;
+    }
+    return 0;
+}
+
+/* the input rows are linear: only c(x)'s curvature, into the x block */
+static int nhb_rpath_hess(void *user, int k, const double *xa, const double *nuc, double *Hxx)
+{
+    nh_solver *s = (nh_solver *)user;
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int i, j, nx = s->m.nx, na = nx + s->m.nu;
+    memset(b->Hc, 0, (size_t)(nx * nx) * sizeof(double));
+    if (nhb_path_hess(user, k, xa, nuc, b->Hc)) return 1;
+    for (j = 0; j < nx; ++j)
+        for (i = 0; i < nx; ++i) Hxx[i + na * j] += b->Hc[i + nx * j];
+    return 0;
+}
+#endif
+
 static nhr_dims nhb_dims(const nh_solver *s)
 {
     nhr_dims d;
     d.nx = s->m.nx; d.nu = s->m.nu; d.nc = s->m.nc; d.H = s->m.H;
+#if NH_RATE
+    d.nx += s->m.nu;          /* x~ = [x; u_prev] */
+    d.nc += s->m.nu;          /* the input box rows */
+#endif
     return d;
 }
+
+#if NH_RATE
+/* the rate formulation's buffers (doubles) */
+static size_t nhb_rate_doubles(const nh_solver *s)
+{
+    size_t nx = (size_t)s->m.nx, nu = (size_t)s->m.nu, nc = (size_t)s->m.nc, n = nx + nu;
+    return (n + 1) + nu + nx * nx + nx * nu + n + n * n + (nc * nx + 1) + nx * nx
+           + 2 * (nc + nu) + 2 * nu + 12 * (NH_ALIGN / sizeof(double));
+}
+#endif
 
 /* the adapter's state and the solver's workspace, from the handle's block */
 static size_t nhb_work_size(const nh_solver *s)
 {
     nhr_dims d = nhb_dims(s);
+#if NH_RATE
+    return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d) + NH_ALIGN
+           + nhb_rate_doubles(s) * sizeof(double);
+#else
     return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d);
+#endif
 }
 
 static int nhb_create(nh_solver *s, nh_arena *a)
@@ -154,6 +315,17 @@ static int nhb_create(nh_solver *s, nh_arena *a)
     b->mem = nh_take(a, bytes, 1);
     if (b->mem == NULL) return 0;
     b->ws = nhr_init(b->mem, bytes, &d);
+#if NH_RATE
+    {
+        int nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, n = nx + nu;
+#define NHB_TAKE(p, cnt) (p) = (double *)nh_take(a, (size_t)(cnt), sizeof(double))
+        NHB_TAKE(b->x0a, n); NHB_TAKE(b->ua, nu); NHB_TAKE(b->Fx, nx * nx); NHB_TAKE(b->Fu, nx * nu);
+        NHB_TAKE(b->g, n); NHB_TAKE(b->Hm, n * n); NHB_TAKE(b->C, nc * nx + 1); NHB_TAKE(b->Hc, nx * nx);
+        NHB_TAKE(b->lbc, nc + nu); NHB_TAKE(b->ubc, nc + nu); NHB_TAKE(b->lbv, nu); NHB_TAKE(b->ubv, nu);
+#undef NHB_TAKE
+        if (b->ubv == NULL) return 0;
+    }
+#endif
     return b->ws != NULL;
 }
 
@@ -163,6 +335,112 @@ static int nhb_prepare(nh_solver *s) { (void)s; return 1; }   /* bounds are read
 
 static void nhb_set_options(nh_solver *s) { (void)s; }       /* read per solve */
 
+/* this solve's options (warm: the core's shifted plan) */
+static void nhb_options(const nh_solver *s, int warm, nhr_options *o)
+{
+    memset(o, 0, sizeof *o);
+    o->max_iter = s->opt.max_iter;
+    o->tol = s->opt.tol;
+    o->mu_init = warm ? 1e-6 : 0.1;     /* as the Ipopt adapter (backend_ipopt.c) */
+    o->warm = warm;
+    o->mu_strategy = NHB_MU_STRATEGY;
+    o->rollout = NHB_ROLLOUT == 2 || (NHB_ROLLOUT == 1 && warm);
+    /* the cold solve's plan starts everything: run it on to tol while the KKT error still
+     * falls fast (with the rollout it reaches 1e-5 in 35-45 iterations, and stopping there
+     * left the car's value 1.2e-6 relative above Ipopt's).  Warm solves stop at the first
+     * iterate within acceptable_tol: on the flat costs the KKT error of a nearly optimal
+     * plan bounces around 1e-5 for tens of iterations while the value changes by 1e-5
+     * relative, and five in a row made 28 % of the two-trailer warm steps need > 30
+     * iterations (1.5 % with one; same closed loops, bench/findings.md) */
+    o->acceptable_progress = warm ? 0.0 : 0.1;
+    o->acceptable_iter = warm ? 1 : 5;
+    o->print_level = s->opt.print_level;
+}
+
+/* the solver's status -> the core's */
+static int nhb_status(const nh_solver *s, int st)
+{
+    if (s->timed_out || st == NHR_STOPPED) return NH_TIMEOUT;
+    switch (st) {
+    case NHR_OK: return NH_OK;
+    case NHR_ACCEPTABLE: return NH_ACCEPTABLE;
+    case NHR_MAX_ITER: return NH_MAX_ITER;
+    default: return NH_SOLVER_FAILURE;
+    }
+}
+
+#if NH_RATE
+/* the rate formulation (above): core iterate -> solver iterate, solve, and back */
+static int nhb_run(nh_solver *s, int warm, double *obj)
+{
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    nhr_solver *ws = b->ws;
+    nhr_problem pr;
+    nhr_options o;
+    nhr_info info;
+    int k, i, nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H, nb = s->nb, nq = s->nq, st;
+    int na = nx + nu, ncp = nc + nu;
+    double *x = nhr_x(ws), *u = nhr_u(ws), *lam = nhr_lam(ws), *zl = nhr_zl(ws), *zu = nhr_zu(ws);
+    double *y = nhr_y(ws), *sl = nhr_s(ws), *vl = nhr_vl(ws), *vu = nhr_vu(ws);
+    double *ext = s->mg + H * (nx + nc);
+    for (k = 0; k < H; ++k) {
+        const double *uk = s->w + k * nb, *up = k == 0 ? s->ulh : s->w + (k - 1) * nb;
+        double *xa = x + (k + 1) * na;
+        for (i = 0; i < nu; ++i) {
+            u[k * nu + i] = uk[i] - up[i];
+            xa[nx + i] = uk[i];
+            sl[k * ncp + nc + i] = uk[i];
+            lam[k * na + nx + i] = ext[k * nq + i];
+            y[k * ncp + nc + i] = ext[k * nq + nu + i];
+            vl[k * ncp + nc + i] = ext[k * nq + 2 * nu + i];
+            vu[k * ncp + nc + i] = ext[k * nq + 3 * nu + i];
+        }
+        memcpy(xa, s->w + k * nb + nu, (size_t)nx * sizeof(double));
+        memcpy(lam + k * na, s->mg + k * nx, (size_t)nx * sizeof(double));
+        memcpy(zl + k * nu, s->ml + k * nb, (size_t)nu * sizeof(double));
+        memcpy(zu + k * nu, s->mu + k * nb, (size_t)nu * sizeof(double));
+        if (nc > 0) memcpy(y + k * ncp, s->mg + H * nx + k * nc, (size_t)nc * sizeof(double));
+    }
+    memcpy(b->x0a, s->x0, (size_t)nx * sizeof(double));
+    memcpy(b->x0a + nx, s->ulh, (size_t)nu * sizeof(double));
+    for (i = 0; i < nc; ++i) { b->lbc[i] = s->m.lbx[i]; b->ubc[i] = s->m.ubx[i]; }
+    for (i = 0; i < nu; ++i) {
+        b->lbc[nc + i] = s->xl[i]; b->ubc[nc + i] = s->xu[i];   /* the scaled input box */
+        b->lbv[i] = -s->rl[i]; b->ubv[i] = s->rl[i];
+    }
+    memset(&pr, 0, sizeof pr);
+    pr.user = s;
+    pr.dyn = nhb_rdyn; pr.cost = nhb_rcost; pr.hess = nhb_rhess; pr.derivs = nhb_rderivs;
+    pr.path = nhb_rpath;
+    pr.path_hess = nc > 0 ? nhb_rpath_hess : NULL;
+    pr.should_stop = nhb_should_stop;
+    pr.lbu = b->lbv; pr.ubu = b->ubv;
+    pr.lbc = b->lbc; pr.ubc = b->ubc;
+    nhb_options(s, warm, &o);
+    s->timed_out = 0;
+    st = nhr_solve(ws, &pr, b->x0a, &o, &info);
+    s->iters = info.iterations;
+    s->kkt = info.kkt;
+    *obj = info.obj;
+    for (k = 0; k < H; ++k) {
+        double *uk = s->w + k * nb;
+        const double *up = k == 0 ? s->ulh : s->w + (k - 1) * nb;
+        for (i = 0; i < nu; ++i) {   /* u_k = u_{k-1} + v_k: within the rate window */
+            uk[i] = up[i] + u[k * nu + i];
+            ext[k * nq + i] = lam[k * na + nx + i];
+            ext[k * nq + nu + i] = y[k * ncp + nc + i];
+            ext[k * nq + 2 * nu + i] = vl[k * ncp + nc + i];
+            ext[k * nq + 3 * nu + i] = vu[k * ncp + nc + i];
+        }
+        memcpy(s->w + k * nb + nu, x + (k + 1) * na, (size_t)nx * sizeof(double));
+        memcpy(s->mg + k * nx, lam + k * na, (size_t)nx * sizeof(double));
+        memcpy(s->ml + k * nb, zl + k * nu, (size_t)nu * sizeof(double));
+        memcpy(s->mu + k * nb, zu + k * nu, (size_t)nu * sizeof(double));
+        if (nc > 0) memcpy(s->mg + H * nx + k * nc, y + k * ncp, (size_t)nc * sizeof(double));
+    }
+    return nhb_status(s, st);
+}
+#else
 /* core iterate -> solver iterate, solve, solver iterate -> core iterate */
 static int nhb_run(nh_solver *s, int warm, double *obj)
 {
@@ -192,23 +470,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     pr.should_stop = nhb_should_stop;
     pr.lbu = lbu; pr.ubu = ubu;
     pr.lbc = s->m.lbx; pr.ubc = s->m.ubx;
-    memset(&o, 0, sizeof o);
-    o.max_iter = s->opt.max_iter;
-    o.tol = s->opt.tol;
-    o.mu_init = warm ? 1e-6 : 0.1;     /* as the Ipopt adapter (backend_ipopt.c) */
-    o.warm = warm;
-    o.mu_strategy = NHB_MU_STRATEGY;
-    o.rollout = NHB_ROLLOUT == 2 || (NHB_ROLLOUT == 1 && warm);
-    /* the cold solve's plan starts everything: run it on to tol while the KKT error still
-     * falls fast (with the rollout it reaches 1e-5 in 35-45 iterations, and stopping there
-     * left the car's value 1.2e-6 relative above Ipopt's).  Warm solves stop at the first
-     * iterate within acceptable_tol: on the flat costs the KKT error of a nearly optimal
-     * plan bounces around 1e-5 for tens of iterations while the value changes by 1e-5
-     * relative, and five in a row made 28 % of the two-trailer warm steps need > 30
-     * iterations (1.5 % with one; same closed loops, bench/findings.md) */
-    o.acceptable_progress = warm ? 0.0 : 0.1;
-    o.acceptable_iter = warm ? 1 : 5;
-    o.print_level = s->opt.print_level;
+    nhb_options(s, warm, &o);
     s->timed_out = 0;
     st = nhr_solve(ws, &pr, s->x0, &o, &info);
     s->iters = info.iterations;
@@ -222,11 +484,6 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
         memcpy(s->mu + k * nb, zu + k * nu, (size_t)nu * sizeof(double));
         if (nc > 0) memcpy(s->mg + H * nx + k * nc, y + k * nc, (size_t)nc * sizeof(double));
     }
-    if (s->timed_out || st == NHR_STOPPED) return NH_TIMEOUT;
-    switch (st) {
-    case NHR_OK: return NH_OK;
-    case NHR_ACCEPTABLE: return NH_ACCEPTABLE;
-    case NHR_MAX_ITER: return NH_MAX_ITER;
-    default: return NH_SOLVER_FAILURE;
-    }
+    return nhb_status(s, st);
 }
+#endif

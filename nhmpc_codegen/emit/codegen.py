@@ -121,10 +121,14 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         ubx=[_c(hi) if math.isfinite(hi) else "1e20" for _, hi in path_bounds] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
         **interface.template_context(name, delay=_delay(spec) is not None,
-                                     tolerance=spec.tolerance is not None),
+                                     tolerance=spec.tolerance is not None,
+                                     rate=bool(spec.input_rate_bounds)),
         delay=_delay(spec),                   # None, or the input delay's pieces (issue 20)
         # parking tolerance (issue 20): None without a spec `tolerance:` (nothing rendered)
         tolerance=None if spec.tolerance is None else [_c(v) for v in spec.tolerance],
+        # input rate limits (issue 21): None without a spec `input_rate_bounds:` (nothing
+        # rendered); per input, 1e20 where unlimited
+        rate=[_c(r) if math.isfinite(r) else "1e20" for r in spec.input_rate_bounds] or None,
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -151,12 +155,16 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         # the same tables that filled <name>.h: controller.py declares the C API from this
         interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u,
                                            delay=_delay(spec) is not None,
-                                           tolerance=spec.tolerance is not None),
+                                           tolerance=spec.tolerance is not None,
+                                           rate=bool(spec.input_rate_bounds)),
     )
     if _delay(spec) is not None:   # only then: without a delay controller.json is as it was
         meta["input_delay"] = float(spec.mpc.input_delay)
     if spec.tolerance is not None:   # only then: controller.json stays as it was without it
         meta["tolerance"] = list(spec.tolerance)
+    if spec.input_rate_bounds:   # only then: controller.json stays as it was without it
+        meta["input_rate_bounds"] = [r if math.isfinite(r) else None
+                                     for r in spec.input_rate_bounds]
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
 

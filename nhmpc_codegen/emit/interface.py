@@ -150,6 +150,25 @@ FUNCTIONS = (
      "void {n}_plant_step(const double *x, const double *u, double dt, int substeps, double *x_next);"),
 )
 
+# issue 21, input rate limits: appended to FUNCTIONS only for a spec with input_rate_bounds
+# (without it the header and controller.json stay as they were)
+RATE_FUNCTIONS = (
+    ("the input applied last, u[NU] (clipped to [LBU, UBU]; NULL: zero), for the next solve's\n"
+     " * rate limit (RATE_BOUNDS): e.g. the drive's actual input when the controller starts or\n"
+     " * takes over from another one.  Without it, it is the input the previous {n}_solve\n"
+     " * returned (zero after create; reset and prepare keep it)",
+     "void {n}_set_last_input({n}_handle *h, const double *u);"),
+    ("the input applied last (see {n}_set_last_input) -> u[NU]",
+     "void {n}_get_last_input(const {n}_handle *h, double *u);"),
+)
+
+
+def functions(rate: bool = False) -> tuple:
+    """The C API's functions: FUNCTIONS, plus RATE_FUNCTIONS for a controller with input
+    rate limits."""
+    return FUNCTIONS + (RATE_FUNCTIONS if rate else ())
+
+
 _C_DIM = {"H": "{NAME}_H", "H1": "({NAME}_H + 1)", "NX": "{NAME}_NX", "NU": "{NAME}_NU"}
 
 
@@ -172,20 +191,20 @@ def _struct(fields, tag: str, H: int, nx: int, nu: int) -> str:
 
 
 def cdef(name: str, H: int, nx: int, nu: int, delay: bool = False,
-         tolerance: bool = False) -> str:
+         tolerance: bool = False, rate: bool = False) -> str:
     """cffi declarations of the whole header (numeric array lengths, no macros)."""
     lines = [_struct(OPTIONS, f"{name}_options", H, nx, nu),
              _struct(stats_fields(delay, tolerance), f"{name}_stats", H, nx, nu),
              f"typedef struct {name}_handle {name}_handle;"]
-    lines += [proto.format(n=name) for _, proto in FUNCTIONS]
+    lines += [proto.format(n=name) for _, proto in functions(rate)]
     return "\n".join(lines) + "\n"
 
 
 def interface_json(name: str, H: int, nx: int, nu: int, delay: bool = False,
-                   tolerance: bool = False) -> dict:
+                   tolerance: bool = False, rate: bool = False) -> dict:
     """The "interface" section of controller.json."""
     return {
-        "cdef": cdef(name, H, nx, nu, delay, tolerance),
+        "cdef": cdef(name, H, nx, nu, delay, tolerance, rate),
         "statuses": {str(c.code): c.name for c in STATUSES},
         "errors": {str(c.code): c.name for c in ERRORS},
         "options": {f.name: f.ctype for f in OPTIONS},
@@ -212,7 +231,8 @@ def _aligned(decls, comments, width: int = 100) -> list:
     return out
 
 
-def template_context(name: str, delay: bool = False, tolerance: bool = False) -> dict:
+def template_context(name: str, delay: bool = False, tolerance: bool = False,
+                     rate: bool = False) -> dict:
     """What templates/vehicle.{h,c}.j2 need to render the same tables: the names, and the
     header's lines (declaration + aligned comment)."""
     NAME = name.upper()
@@ -231,5 +251,5 @@ def template_context(name: str, delay: bool = False, tolerance: bool = False) ->
                               [f.comment for f in OPTIONS]),
         stats_lines=_aligned(stats_decl, [f.comment.format(**fmt) for f in stats]),
         functions=[(None if c is None else c.format(n=name, NAME=NAME), proto.format(n=name))
-                   for c, proto in FUNCTIONS],
+                   for c, proto in functions(rate)],
     )

@@ -91,6 +91,11 @@ class Controller:
         # the spec's parking tolerance per state (None without `tolerance:`; stats.at_rest)
         tol = self.meta.get("tolerance")
         self.tolerance = None if tol is None else np.asarray(tol, dtype=float)
+        # the spec's input rate limits per input, units per second (inf: none for that input;
+        # None without `input_rate_bounds:`): <name>_solve keeps |u - u_last| <= rate * dt
+        rates = self.meta.get("input_rate_bounds")
+        self.rate_bounds = None if rates is None else np.array(
+            [np.inf if r is None else float(r) for r in rates])
         iface = self.meta.get("interface")
         if iface is None:
             raise NotBuiltError(f"{self.outdir}: controller.json has no C interface description "
@@ -235,6 +240,31 @@ class Controller:
         if err != 0:
             raise ValueError(f"weights rejected ({self._errors.get(err, err)}): q = {_plain(q)}, "
                              f"r = {_plain(r)}; every weight must be finite and > 0")
+
+    @property
+    def last_input(self) -> np.ndarray:
+        """The input applied last (<name>_get_last_input): the previous solve's u, zero after
+        create, or the one given to :meth:`set_last_input`; the next solve's input stays
+        within rate_bounds * dt of it.  Only for a controller with input rate limits."""
+        self._live()
+        self._require_rates("last_input")
+        u = self._ffi.new("double[]", self.nu)
+        getattr(self._lib, f"{self.name}_get_last_input")(self._h, u)
+        return np.array(list(u))
+
+    def set_last_input(self, u) -> None:
+        """Tell the controller which input the drive applies now (<name>_set_last_input,
+        clipped to the input bounds), e.g. before the first solve of a vehicle that already
+        moves: the next solve's input stays within rate_bounds * dt of it."""
+        self._live()
+        self._require_rates("set_last_input")
+        getattr(self._lib, f"{self.name}_set_last_input")(
+            self._h, self._doubles(self._vector(u, self.nu, "input values")))
+
+    def _require_rates(self, what: str) -> None:
+        if self.rate_bounds is None:
+            raise RuntimeError(f"{what}: {self.name} has no input_rate_bounds (the C API has "
+                               "no last input then)")
 
     def reset(self):
         if self._h is not None:

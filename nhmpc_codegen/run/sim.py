@@ -228,10 +228,26 @@ def summary(result: dict, controller: Controller) -> str:
                     if bad else ""))
     if controller.tolerance is not None or "x_meas" in result:
         lines.append(rest_line(result, controller))
+    if getattr(controller, "rate_bounds", None) is not None:
+        lines.append(rate_line(result, controller))
     hint = _hint(result, controller)
     if hint:
         lines.append(f"hint: {hint}")
     return "\n".join(lines)
+
+
+def input_rates(result: dict, dt: float) -> np.ndarray:
+    """max_k |u_k - u_{k-1}| / dt per input along a loop, u_{-1} = 0 (a loop from rest)."""
+    u = np.asarray(result["u"], dtype=float)
+    return np.max(np.abs(np.diff(np.vstack([np.zeros((1, u.shape[1])), u]), axis=0)), axis=0) / dt
+
+
+def rate_line(result: dict, controller: Controller) -> str:
+    """The largest input rates of the loop beside the spec's input_rate_bounds."""
+    rates = input_rates(result, controller.dt)
+    parts = [f"{n} {r:.4g}" + (f" (bound {b:g})" if np.isfinite(b) else " (no bound)")
+             for n, r, b in zip(controller.inputs, rates, controller.rate_bounds)]
+    return "input rates: max |du|/dt " + ", ".join(parts)
 
 
 def stalled(result: dict, far: float = 1e-3, window: int = 10, drop: float = 0.01) -> bool:
