@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -199,3 +200,48 @@ def test_demo_keeps_the_rate(tmp_path_factory, backend):
     assert len(u) >= 12
     rates = np.max(np.abs(np.diff(np.vstack([np.zeros((1, 2)), u]), axis=0)), axis=0) / 0.25
     assert np.all(rates <= R * (1 + SLACK)) and rates[0] >= 0.99 * R[0], rates
+
+
+def test_rates_and_path_rows_together(tmp_path_factory):
+    """With a path row as well: both hold along the loop, the steering limit |phi| <= 0.15 is
+    active (the free loop steers to 0.204), and the car still approaches the setpoint.
+    riccati only (one build less): its rate formulation puts the input box after the spec's
+    rows, the index arithmetic this checks; ipopt's rate rows sit apart from its path rows."""
+    pc = {"steer": {"expr": "phi", "bounds": [-0.15, 0.15]}}
+    backend = "riccati"
+    key = ("pc", backend)
+    if key not in _BUILT:
+        data = yaml.safe_load(spec_text(RATES, backend))
+        data["path_constraints"] = pc
+        root = tmp_path_factory.mktemp(f"rate_pc_{backend}")
+        (root / "v.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+        generate_outdir(root / "v.yaml", root / "out")
+        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+        r = subprocess.run(["make", "-j2"], cwd=root / "out", capture_output=True, text=True, env=env)
+        assert r.returncode == 0 and "warning" not in (r.stdout + r.stderr).lower(), r.stderr
+        _BUILT[key] = root / "out"
+    with Controller(_BUILT[key], max_time=MAX_TIME) as c:
+        res = simulate(c, [0, 0.2, 0, 0], 8.0)
+    phi = np.abs(res["x_fine"][:, 3])
+    assert 0.149 <= phi.max() <= 0.15 * (1 + 1e-6), phi.max()
+    rates = input_rates(res, 0.25)
+    assert np.all(rates <= R * (1 + SLACK)), rates
+    assert np.max(np.abs(res["x"][-1])) <= 1e-2 and abs(res["x"][-1][1]) <= 1e-6, res["x"][-1]
+
+
+@pytest.mark.skipif(shutil.which("arm-none-eabi-gcc") is None,
+                    reason="arm-none-eabi-gcc missing (apt-get install gcc-arm-none-eabi "
+                           "libnewlib-arm-none-eabi)")
+def test_rate_controller_compiles_for_cortex_m7(tmp_path_factory, tmp_path):
+    """With rate limits <name>.c stays C99, warning-free (-pedantic), without data or bss (no
+    global mutable state: the bounds are a static const table, u_last lives in the handle)."""
+    out = built(tmp_path_factory, RATES)
+    m7 = ["-std=c99", "-mcpu=cortex-m7", "-mthumb", "-mfloat-abi=hard", "-mfpu=fpv5-d16", "-O2",
+          "-Wall", "-Wextra", "-pedantic", "-c", "-DNH_CLOCK=board_clock"]
+    obj = tmp_path / "car.o"
+    r = subprocess.run(["arm-none-eabi-gcc", *m7, "kinematic_car.c", "-o", str(obj)], cwd=out,
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "warning" not in r.stderr.lower(), r.stderr
+    size = subprocess.run(["arm-none-eabi-size", str(obj)], capture_output=True,
+                          text=True).stdout.splitlines()[1].split()
+    assert int(size[1]) == 0 and int(size[2]) == 0
