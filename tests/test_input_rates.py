@@ -245,3 +245,21 @@ def test_rate_controller_compiles_for_cortex_m7(tmp_path_factory, tmp_path):
     size = subprocess.run(["arm-none-eabi-size", str(obj)], capture_output=True,
                           text=True).stdout.splitlines()[1].split()
     assert int(size[1]) == 0 and int(size[2]) == 0
+
+
+def test_figure_marks_the_rate_limit(tmp_path_factory, tmp_path):
+    """nhmpc-sim's figure marks the samples where an input stepped by its rate bound."""
+    from nhmpc_codegen.run.plots import figure, rate_active
+    from nhmpc_codegen.run.sim import plot_run
+    out = built(tmp_path_factory, RATES)
+    with Controller(out, max_time=MAX_TIME) as c:
+        res = simulate(c, [0, 0.2, 0, 0], 3.0)
+        run = plot_run(res, c)
+    assert run.rate_bounds == (2.0, 4.0)
+    active = rate_active(run)
+    assert active[0, 0] and active[1, 0], res["u"][:3]       # v: 0 -> 0.5 -> 1.0 at the limit
+    fig = figure(run)
+    labels = [ln.get_label() for ax in fig.axes for ln in ax.get_lines()]
+    assert "v at its rate limit 2/s" in labels, labels
+    fig.savefig(tmp_path / "car.png")
+    assert (tmp_path / "car.png").stat().st_size > 10000

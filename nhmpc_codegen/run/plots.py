@@ -34,6 +34,8 @@ class Run:
     x_fine: Optional[np.ndarray] = None   # plant states between samples (smooth path)
     path_constraints: tuple = ()   # controller.json's path_constraints: {name, expr, bounds}
     tolerance: Optional[tuple] = None     # the spec's parking tolerance per state (issue 20)
+    rate_bounds: Optional[tuple] = None   # the spec's input rate limits per input, units/s
+                                          # (inf: none; None without input_rate_bounds, issue 21)
 
 
 def _rect(cx, cy, heading, x0, x1, half_w):
@@ -166,6 +168,26 @@ def draw_path_constraints(ax, run: Run) -> None:
         ax.plot(px_[active], py_[active], ".", color="red", ms=5, label="constraint active")
 
 
+def rate_active(run: Run) -> np.ndarray:
+    """(N, n_u): the samples whose input stepped by its rate bound x dt (to 1e-6 relative)
+    from the one before (u = 0 before the first)."""
+    u = np.asarray(run.u, dtype=float)
+    dt = float(run.t[1] - run.t[0]) if len(run.t) > 1 else 1.0
+    du = np.abs(np.diff(np.vstack([np.zeros((1, u.shape[1])), u]), axis=0))
+    bound = np.asarray(run.rate_bounds, dtype=float) * dt
+    return du >= (1 - 1e-6) * bound
+
+
+def mark_rate_limits(ax, run: Run, color) -> None:
+    """Open circles on the input steps where the rate limit is active."""
+    active = rate_active(run)
+    for j, name in enumerate(run.inputs):
+        if active[:, j].any():
+            ax.plot(np.asarray(run.t)[active[:, j]], np.asarray(run.u)[active[:, j], j], "o",
+                    mfc="none", color=color, ms=4,
+                    label=f"{name} at its rate limit {run.rate_bounds[j]:g}/s")
+
+
 def figure(run: Run, compare: Optional[Run] = None):
     """The four-panel figure; ``compare`` overlays a second controller."""
     runs = [run] + ([compare] if compare is not None else [])
@@ -187,6 +209,8 @@ def figure(run: Run, compare: Optional[Run] = None):
         for j, name in enumerate(r.inputs):
             ax_u.step(r.t, r.u[:, j], where="post", color=color, ls=("-", "--", ":", "-.")[j % 4],
                       label=f"{name} ({r.label})")
+        if r.rate_bounds is not None:
+            mark_rate_limits(ax_u, r, color)
         ax_cpu.plot(r.t, r.solve_ms, color=color, label=f"solve ms ({r.label})")
         ax_it.plot(r.t, r.iterations, color=color, ls=":", label=f"iterations ({r.label})")
     for j, (lo, hi) in enumerate(run.input_bounds):

@@ -311,7 +311,9 @@ def plot_run(result: dict, controller: Controller):
                drawing=meta.get("drawing"), t=result["t"], x=result["x"], u=result["u"],
                value=result["value"], solve_ms=result["solve_ms"], iterations=result["iterations"],
                x_fine=result.get("x_fine"), path_constraints=tuple(meta.get("path_constraints", ())),
-               tolerance=None if controller.tolerance is None else tuple(controller.tolerance))
+               tolerance=None if controller.tolerance is None else tuple(controller.tolerance),
+               rate_bounds=None if getattr(controller, "rate_bounds", None) is None
+               else tuple(controller.rate_bounds))
 
 
 # ------------------------------------------------- issue 20: plant delay and parameters
