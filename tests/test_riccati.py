@@ -325,3 +325,34 @@ def test_core_compiles_for_cortex_m7(tmp_path):
     # the M7 build may call the AEABI double helpers; nothing else beyond libm/string
     extra = {s for s in und - LIBM_AND_STRING if not s.startswith("__aeabi_")}
     assert not extra, extra
+
+
+# ------------------------------------------------------------------ 6. the fused warm start
+@pytest.mark.parametrize("name,x0,steps", [("kinematic_car", "0,0.2,0,0", 30),
+                                           ("two_trailers", "-0.4,0.2,0,0,0", 12)])
+def test_fused_warm_start_gives_the_same_closed_loop(tmp_path, name, x0, steps):
+    """A warm start takes its first and second derivatives from <name>_stage_derivs in one
+    evaluation per stage (NHR_FUSED_START, the default) instead of F_jac/l_grad and then
+    stage_hess: the generated demo's closed loop is the same bit for bit (solve_ms apart),
+    warm steps with and without iterations included (bench/firmware.md)."""
+    from nhmpc_codegen.cli import generate_outdir
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    generate_outdir(EXAMPLES / f"{name}.yaml", tmp_path / "fused")
+    shutil.copytree(tmp_path / "fused", tmp_path / "separate")
+    rows = {}
+    for tag, cpp in (("fused", ""), ("separate", "-DNHR_FUSED_START=0")):
+        out = tmp_path / tag
+        r = subprocess.run(["make", "-j2", f"{name}_demo", f"CPPFLAGS={cpp}"], cwd=out,
+                           capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stdout + r.stderr
+        r = subprocess.run([str(out / f"{name}_demo"), "--max-time", "10", x0, str(steps)],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        lines = r.stdout.strip().splitlines()
+        ms = lines[0].split(",").index("solve_ms")
+        rows[tag] = [[v for i, v in enumerate(line.split(",")) if i != ms] for line in lines]
+    assert len(rows["fused"]) == steps + 1
+    assert rows["fused"] == rows["separate"]
+    it = rows["fused"][0].index("iterations")
+    iters = [int(r[it]) for r in rows["fused"][2:]]              # the warm steps
+    assert 0 in iters and max(iters) >= 5, iters                 # both kinds are compared

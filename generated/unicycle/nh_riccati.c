@@ -59,6 +59,11 @@
 #ifndef NHR_ROLLOUT_AMIN
 #define NHR_ROLLOUT_AMIN 0.1  /* rollout trials down to this fraction of the first step */
 #endif
+#ifndef NHR_FUSED_START
+/* 1: a warm start takes its first and second derivatives from p->derivs in one evaluation
+ * per stage (bit for bit the values of dyn/cost/hess; bench/firmware.md), 0: separately */
+#define NHR_FUSED_START 1
+#endif
 #ifndef NHR_SHORT_TRIGGER
 #define NHR_SHORT_TRIGGER 10 /* shortened steps in a row before a projection (0: never) */
 #endif
@@ -941,12 +946,31 @@ static void nhr_loqo(const nhr_err *e, double *mu)
     *mu = 0.1 * sg * sg * sg * e->avg;
 }
 
+/* a warm start's duals and multipliers as given, made usable: bound duals >= 1e-9, 1 where
+ * not finite; the path multipliers and adjoints 0 where not finite */
+static void nhr_warm_duals(nhr_solver *s, const nhr_problem *p)
+{
+    int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
+    for (i = 0; i < H * nu; ++i) {
+        s->zl[i] = nhr_fin(s->zl[i]) ? nhr_max(s->zl[i], 1e-9) : 1.0;
+        s->zu[i] = nhr_fin(s->zu[i]) ? nhr_max(s->zu[i], 1e-9) : 1.0;
+    }
+    for (k = 0; k < H; ++k)
+        for (i = 0; i < nc; ++i) {
+            int t = k * nc + i;
+            s->vl[t] = nhr_hasl(p, i) ? (nhr_fin(s->vl[t]) ? nhr_max(s->vl[t], 1e-9) : 1.0) : 0.0;
+            s->vu[t] = nhr_hasu(p, i) ? (nhr_fin(s->vu[t]) ? nhr_max(s->vu[t], 1e-9) : 1.0) : 0.0;
+            if (!nhr_fin(s->y[t])) s->y[t] = 0.0;
+        }
+    for (i = 0; i < H * nx; ++i) if (!nhr_fin(s->lam[i])) s->lam[i] = 0.0;
+}
+
 static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                      const nhr_options *o, nhr_info *info)
 {
     int k, i, nx, nu, nc, H;
     int iter, status = NHR_FAILURE, nacc = 0, acc_iter, free_mode, tiny = 0, nfail = 0;
-    int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0, rollout;
+    int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0, rollout, fused0;
     double tol, acc_tol, mu, mu_min, mu_floor, kkt = 1e300, kkt_acc0 = 0.0;
     double theta_max = 0.0, theta_min = 0.0, refs[NHR_NREFS];
     int nrefs = 0;
@@ -980,7 +1004,13 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 s->u[k * nu + i] = nhr_push(s->u[k * nu + i], p->lbu[i], p->ubu[i], kap, 1, 1);
         for (i = 0; i < (H + 1) * nx; ++i) if (!nhr_fin(s->x[i])) s->x[i] = x0[i % nx];
     }
-    if (nhr_eval(s, p, 0, 0)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
+    /* warm: the multipliers are given (the previous solve's), so the start needs no first
+     * derivatives before its Hessians and takes all of them from one fused evaluation per
+     * stage (p->derivs), as every iteration does -- the same values; cold: the adjoint
+     * multipliers below come from the first derivatives, the Hessians after them */
+    fused0 = NHR_FUSED_START && o->warm && p->derivs != NULL;
+    if (fused0) nhr_warm_duals(s, p);
+    if (nhr_eval(s, p, 0, fused0)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
     for (k = 0; k < H; ++k)
         for (i = 0; i < nc; ++i) {
             int t = k * nc + i;
@@ -1010,21 +1040,10 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
         }
         for (i = 0; i < H * nx; ++i) lmax = nhr_max(lmax, fabs(s->lam[i]));
         if (!(lmax <= 1e3)) for (i = 0; i < H * nx; ++i) s->lam[i] = 0.0;
-    } else {
-        for (i = 0; i < H * nu; ++i) {
-            s->zl[i] = nhr_fin(s->zl[i]) ? nhr_max(s->zl[i], 1e-9) : 1.0;
-            s->zu[i] = nhr_fin(s->zu[i]) ? nhr_max(s->zu[i], 1e-9) : 1.0;
-        }
-        for (k = 0; k < H; ++k)
-            for (i = 0; i < nc; ++i) {
-                int t = k * nc + i;
-                s->vl[t] = nhr_hasl(p, i) ? (nhr_fin(s->vl[t]) ? nhr_max(s->vl[t], 1e-9) : 1.0) : 0.0;
-                s->vu[t] = nhr_hasu(p, i) ? (nhr_fin(s->vu[t]) ? nhr_max(s->vu[t], 1e-9) : 1.0) : 0.0;
-                if (!nhr_fin(s->y[t])) s->y[t] = 0.0;
-            }
-        for (i = 0; i < H * nx; ++i) if (!nhr_fin(s->lam[i])) s->lam[i] = 0.0;
+    } else if (!fused0) {
+        nhr_warm_duals(s, p);
     }
-    if (nhr_eval_second(s, p)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
+    if (!fused0 && nhr_eval_second(s, p)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
     {
         double th0 = nhr_theta(s, s->x, s->s, s->F, s->c);
         theta_max = 1e4 * nhr_max(1.0, th0);
