@@ -170,10 +170,11 @@ def test_firmware_counts_instructions(run):
 def test_every_step_within_the_issues_instruction_budget(run, request):
     """<= 75 M instructions per step, the first included (the cold first solve is
     <name>_prepare's, before the loop).  Not met by the two trailers: a solve of 35
-    iterations (2.4 M + 2.9 M per iteration) takes 105 M; bench/firmware.md."""
+    iterations (2.1 M + 2.9 M per iteration; 1.5 M of each iteration are the derivatives)
+    takes 104.8 M; bench/firmware.md."""
     if run["name"] == "two_trailers":
         request.applymarker(pytest.mark.xfail(
-            strict=True, reason="two trailers: one 35-iteration step takes 105 M instructions "
+            strict=True, reason="two trailers: one 35-iteration step takes 104.8 M instructions "
                                 "(bench/firmware.md); the budget holds up to ~25 iterations"))
     _, f_rows = read_csv(run["fw"].stdout)
     instr = [int(r[-1]) for r in f_rows]
