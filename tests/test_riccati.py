@@ -333,12 +333,19 @@ def test_core_compiles_for_cortex_m7(tmp_path):
 def test_fused_warm_start_gives_the_same_closed_loop(tmp_path, name, x0, steps):
     """A warm start takes its first and second derivatives from <name>_stage_derivs in one
     evaluation per stage (NHR_FUSED_START, the default) instead of F_jac/l_grad and then
-    stage_hess: the generated demo's closed loop is the same bit for bit (solve_ms apart),
-    warm steps with and without iterations included (bench/firmware.md)."""
+    stage_hess, and the Riccati recursion runs with the dimensions as compile-time constants
+    (NHR_CONST_NX/NU from the generated <name>.c): against a build with neither, the
+    generated demo's closed loop is the same bit for bit (solve_ms apart), warm steps with
+    and without iterations included (bench/firmware.md)."""
     from nhmpc_codegen.cli import generate_outdir
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     generate_outdir(EXAMPLES / f"{name}.yaml", tmp_path / "fused")
     shutil.copytree(tmp_path / "fused", tmp_path / "separate")
+    src = tmp_path / "separate" / f"{name}.c"
+    text = src.read_text()
+    generic = re.sub(r"#define NHR_CONST_N[XU] \d+[^\n]*\n", "", text)
+    assert text.count("#define NHR_CONST_N") == 2 and "NHR_CONST_N" not in generic
+    src.write_text(generic)
     rows = {}
     for tag, cpp in (("fused", ""), ("separate", "-DNHR_FUSED_START=0")):
         out = tmp_path / tag

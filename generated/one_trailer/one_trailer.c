@@ -5,6 +5,8 @@
 #define _POSIX_C_SOURCE 199309L   /* clock_gettime; -DNH_CLOCK=fn gives the runtime your clock */
 #endif
 #define NH_BACKEND_RICCATI 1   /* solver.backend: riccati */
+#define NHR_CONST_NX 4   /* the Riccati recursion with constant loop lengths */
+#define NHR_CONST_NU 2
 #include "nhmpc_runtime.c"
 #include "one_trailer.h"
 #include "one_trailer_funcs.h"

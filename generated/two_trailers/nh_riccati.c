@@ -64,6 +64,18 @@
  * per stage (bit for bit the values of dyn/cost/hess; bench/firmware.md), 0: separately */
 #define NHR_FUSED_START 1
 #endif
+/* the state and input dimensions as compile-time constants, where the includer knows them
+ * (the generated <name>.c defines NHR_CONST_NX and NHR_CONST_NU): the Riccati recursion's
+ * loops then have constant trip counts (same operations in the same order, the same bits;
+ * bench/firmware.md: -18 % instructions in nhr_backward).  A solver of other dimensions is
+ * refused (nhr_dims_ok) */
+#if defined(NHR_CONST_NX) && defined(NHR_CONST_NU)
+#define NHR_BW_NX(d) NHR_CONST_NX
+#define NHR_BW_NU(d) NHR_CONST_NU
+#else
+#define NHR_BW_NX(d) ((d).nx)
+#define NHR_BW_NU(d) ((d).nu)
+#endif
 #ifndef NHR_SHORT_TRIGGER
 #define NHR_SHORT_TRIGGER 10 /* shortened steps in a row before a projection (0: never) */
 #endif
@@ -114,6 +126,7 @@ static int nhr_dims_ok(const nhr_dims *d)
 {
     double n, est;
     if (d == NULL || d->nx < 1 || d->nu < 1 || d->nc < 0 || d->H < 1) return 0;
+    if (d->nx != NHR_BW_NX(*d) || d->nu != NHR_BW_NU(*d)) return 0;
     n = (double)d->nx + (double)d->nu;
     est = ((double)d->H + 1.0) * (8.0 * n * n + 16.0 * n + 12.0 * (double)d->nc +
                                   (double)d->nc * (double)d->nx) + 4.0 * n * n;
@@ -505,7 +518,7 @@ static double nhr_reg(double delta, double hii) { return delta * (1.0 + NHR_REG_
  * every reduced Hessian R_k + B_k^T P_{k+1} B_k is positive definite */
 static int nhr_backward(nhr_solver *s, double delta)
 {
-    int k, i, j, l, a, c2, nx = s->d.nx, nu = s->d.nu, H = s->d.H;
+    int k, i, j, l, a, c2, nx = NHR_BW_NX(s->d), nu = NHR_BW_NU(s->d), H = s->d.H;
     double *PH = s->P + H * nx * nx;
     ++s->nfact;
     for (i = 0; i < nx * nx; ++i) PH[i] = s->Q[H * nx * nx + i];
