@@ -170,12 +170,12 @@ def test_firmware_counts_instructions(run):
 def test_every_step_within_the_issues_instruction_budget(run, request):
     """<= 75 M instructions per step, the first included (the cold first solve is
     <name>_prepare's, before the loop).  Not met by the two trailers: a solve of 35
-    iterations (2.1 M + 2.9 M per iteration; 1.5 M of each iteration are the derivatives)
-    takes 104.8 M; bench/firmware.md."""
+    iterations (2.0 M + 2.8 M per iteration; 1.5 M of each iteration are the derivatives)
+    takes 100.2 M; bench/firmware.md."""
     if run["name"] == "two_trailers":
         request.applymarker(pytest.mark.xfail(
-            strict=True, reason="two trailers: one 35-iteration step takes 104.8 M instructions "
-                                "(bench/firmware.md); the budget holds up to ~25 iterations"))
+            strict=True, reason="two trailers: one 35-iteration step takes 100.2 M instructions "
+                                "(bench/firmware.md); the budget holds up to ~26 iterations"))
     _, f_rows = read_csv(run["fw"].stdout)
     instr = [int(r[-1]) for r in f_rows]
     assert max(instr) <= STEP_LIMIT, (max(instr), instr)
