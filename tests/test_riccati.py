@@ -363,3 +363,29 @@ def test_fused_warm_start_gives_the_same_closed_loop(tmp_path, name, x0, steps):
     it = rows["fused"][0].index("iterations")
     iters = [int(r[it]) for r in rows["fused"][2:]]              # the warm steps
     assert 0 in iters and max(iters) >= 5, iters                 # both kinds are compared
+
+
+def test_compile_time_dimensions_refuse_other_dimensions(tmp_path):
+    """With NHR_CONST_NX/NU (as the generated <name>.c defines them) the solver exists only
+    for those dimensions: a workspace of other ones has size 0 and nhr_init refuses it; the
+    same dimensions give the generic build's size."""
+    src = tmp_path / "dims.c"
+    src.write_text(
+        '#include <stdio.h>\n#include "nh_riccati.c"\n'
+        "int main(void)\n{\n"
+        "    static double mem[4096];\n"
+        "    int (*solve)(nhr_solver *, const nhr_problem *, const double *, const nhr_options *,\n"
+        "                 nhr_info *) = nhr_solve;\n"
+        "    nhr_dims ok = {3, 2, 1, 4}, nx = {4, 2, 1, 4}, nu = {3, 1, 1, 4};\n"
+        '    printf("%lu %lu %lu %d %d\\n", (unsigned long)nhr_work_size(&ok),\n'
+        "           (unsigned long)nhr_work_size(&nx), (unsigned long)nhr_work_size(&nu),\n"
+        "           nhr_init(mem, sizeof mem, &ok) != NULL, nhr_init(mem, sizeof mem, &nx) != NULL);\n"
+        "    return solve == NULL;\n}\n")
+    sizes = {}
+    for tag, extra in (("const", ["-DNHR_CONST_NX=3", "-DNHR_CONST_NU=2"]), ("generic", [])):
+        exe = tmp_path / f"dims_{tag}"
+        cc(src, exe, *extra)
+        sizes[tag] = [int(v) for v in run_driver(exe).split()]
+    ok, wrong_nx, wrong_nu, init_ok, init_wrong = sizes["const"]
+    assert ok > 0 and wrong_nx == 0 and wrong_nu == 0 and init_ok == 1 and init_wrong == 0
+    assert ok == sizes["generic"][0] and sizes["generic"][1] > ok and sizes["generic"][2] > 0
