@@ -325,3 +325,67 @@ def test_core_compiles_for_cortex_m7(tmp_path):
     # the M7 build may call the AEABI double helpers; nothing else beyond libm/string
     extra = {s for s in und - LIBM_AND_STRING if not s.startswith("__aeabi_")}
     assert not extra, extra
+
+
+# ------------------------------------------------------------------ 6. the fused warm start
+@pytest.mark.parametrize("name,x0,steps", [("kinematic_car", "0,0.2,0,0", 30),
+                                           ("two_trailers", "-0.4,0.2,0,0,0", 12)])
+def test_fused_warm_start_gives_the_same_closed_loop(tmp_path, name, x0, steps):
+    """A warm start takes its first and second derivatives from <name>_stage_derivs in one
+    evaluation per stage (NHR_FUSED_START, the default) instead of F_jac/l_grad and then
+    stage_hess, and the Riccati recursion runs with the dimensions as compile-time constants
+    (NHR_CONST_NX/NU from the generated <name>.c): against a build with neither, the
+    generated demo's closed loop is the same bit for bit (solve_ms apart), warm steps with
+    and without iterations included (bench/firmware.md)."""
+    from nhmpc_codegen.cli import generate_outdir
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    generate_outdir(EXAMPLES / f"{name}.yaml", tmp_path / "fused")
+    shutil.copytree(tmp_path / "fused", tmp_path / "separate")
+    src = tmp_path / "separate" / f"{name}.c"
+    text = src.read_text()
+    generic = re.sub(r"#define NHR_CONST_N[XU] \d+[^\n]*\n", "", text)
+    assert text.count("#define NHR_CONST_N") == 2 and "NHR_CONST_N" not in generic
+    src.write_text(generic)
+    rows = {}
+    for tag, cpp in (("fused", ""), ("separate", "-DNHR_FUSED_START=0")):
+        out = tmp_path / tag
+        r = subprocess.run(["make", "-j2", f"{name}_demo", f"CPPFLAGS={cpp}"], cwd=out,
+                           capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stdout + r.stderr
+        r = subprocess.run([str(out / f"{name}_demo"), "--max-time", "10", x0, str(steps)],
+                           capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        lines = r.stdout.strip().splitlines()
+        ms = lines[0].split(",").index("solve_ms")
+        rows[tag] = [[v for i, v in enumerate(line.split(",")) if i != ms] for line in lines]
+    assert len(rows["fused"]) == steps + 1
+    assert rows["fused"] == rows["separate"]
+    it = rows["fused"][0].index("iterations")
+    iters = [int(r[it]) for r in rows["fused"][2:]]              # the warm steps
+    assert 0 in iters and max(iters) >= 5, iters                 # both kinds are compared
+
+
+def test_compile_time_dimensions_refuse_other_dimensions(tmp_path):
+    """With NHR_CONST_NX/NU (as the generated <name>.c defines them) the solver exists only
+    for those dimensions: a workspace of other ones has size 0 and nhr_init refuses it; the
+    same dimensions give the generic build's size."""
+    src = tmp_path / "dims.c"
+    src.write_text(
+        '#include <stdio.h>\n#include "nh_riccati.c"\n'
+        "int main(void)\n{\n"
+        "    static double mem[4096];\n"
+        "    int (*solve)(nhr_solver *, const nhr_problem *, const double *, const nhr_options *,\n"
+        "                 nhr_info *) = nhr_solve;\n"
+        "    nhr_dims ok = {3, 2, 1, 4}, nx = {4, 2, 1, 4}, nu = {3, 1, 1, 4};\n"
+        '    printf("%lu %lu %lu %d %d\\n", (unsigned long)nhr_work_size(&ok),\n'
+        "           (unsigned long)nhr_work_size(&nx), (unsigned long)nhr_work_size(&nu),\n"
+        "           nhr_init(mem, sizeof mem, &ok) != NULL, nhr_init(mem, sizeof mem, &nx) != NULL);\n"
+        "    return solve == NULL;\n}\n")
+    sizes = {}
+    for tag, extra in (("const", ["-DNHR_CONST_NX=3", "-DNHR_CONST_NU=2"]), ("generic", [])):
+        exe = tmp_path / f"dims_{tag}"
+        cc(src, exe, *extra)
+        sizes[tag] = [int(v) for v in run_driver(exe).split()]
+    ok, wrong_nx, wrong_nu, init_ok, init_wrong = sizes["const"]
+    assert ok > 0 and wrong_nx == 0 and wrong_nu == 0 and init_ok == 1 and init_wrong == 0
+    assert ok == sizes["generic"][0] and sizes["generic"][1] > ok and sizes["generic"][2] > 0

@@ -59,6 +59,23 @@
 #ifndef NHR_ROLLOUT_AMIN
 #define NHR_ROLLOUT_AMIN 0.1  /* rollout trials down to this fraction of the first step */
 #endif
+#ifndef NHR_FUSED_START
+/* 1: a warm start takes its first and second derivatives from p->derivs in one evaluation
+ * per stage (bit for bit the values of dyn/cost/hess; bench/firmware.md), 0: separately */
+#define NHR_FUSED_START 1
+#endif
+/* the state and input dimensions as compile-time constants, where the includer knows them
+ * (the generated <name>.c defines NHR_CONST_NX and NHR_CONST_NU): the Riccati recursion's
+ * loops then have constant trip counts (same operations in the same order, the same bits;
+ * bench/firmware.md: -18 % instructions in nhr_backward).  A solver of other dimensions is
+ * refused (nhr_dims_ok) */
+#if defined(NHR_CONST_NX) && defined(NHR_CONST_NU)
+#define NHR_BW_NX(d) NHR_CONST_NX
+#define NHR_BW_NU(d) NHR_CONST_NU
+#else
+#define NHR_BW_NX(d) ((d).nx)
+#define NHR_BW_NU(d) ((d).nu)
+#endif
 #ifndef NHR_SHORT_TRIGGER
 #define NHR_SHORT_TRIGGER 10 /* shortened steps in a row before a projection (0: never) */
 #endif
@@ -109,6 +126,7 @@ static int nhr_dims_ok(const nhr_dims *d)
 {
     double n, est;
     if (d == NULL || d->nx < 1 || d->nu < 1 || d->nc < 0 || d->H < 1) return 0;
+    if (d->nx != NHR_BW_NX(*d) || d->nu != NHR_BW_NU(*d)) return 0;
     n = (double)d->nx + (double)d->nu;
     est = ((double)d->H + 1.0) * (8.0 * n * n + 16.0 * n + 12.0 * (double)d->nc +
                                   (double)d->nc * (double)d->nx) + 4.0 * n * n;
@@ -500,7 +518,7 @@ static double nhr_reg(double delta, double hii) { return delta * (1.0 + NHR_REG_
  * every reduced Hessian R_k + B_k^T P_{k+1} B_k is positive definite */
 static int nhr_backward(nhr_solver *s, double delta)
 {
-    int k, i, j, l, a, c2, nx = s->d.nx, nu = s->d.nu, H = s->d.H;
+    int k, i, j, l, a, c2, nx = NHR_BW_NX(s->d), nu = NHR_BW_NU(s->d), H = s->d.H;
     double *PH = s->P + H * nx * nx;
     ++s->nfact;
     for (i = 0; i < nx * nx; ++i) PH[i] = s->Q[H * nx * nx + i];
@@ -941,12 +959,31 @@ static void nhr_loqo(const nhr_err *e, double *mu)
     *mu = 0.1 * sg * sg * sg * e->avg;
 }
 
+/* a warm start's duals and multipliers as given, made usable: bound duals >= 1e-9, 1 where
+ * not finite; the path multipliers and adjoints 0 where not finite */
+static void nhr_warm_duals(nhr_solver *s, const nhr_problem *p)
+{
+    int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
+    for (i = 0; i < H * nu; ++i) {
+        s->zl[i] = nhr_fin(s->zl[i]) ? nhr_max(s->zl[i], 1e-9) : 1.0;
+        s->zu[i] = nhr_fin(s->zu[i]) ? nhr_max(s->zu[i], 1e-9) : 1.0;
+    }
+    for (k = 0; k < H; ++k)
+        for (i = 0; i < nc; ++i) {
+            int t = k * nc + i;
+            s->vl[t] = nhr_hasl(p, i) ? (nhr_fin(s->vl[t]) ? nhr_max(s->vl[t], 1e-9) : 1.0) : 0.0;
+            s->vu[t] = nhr_hasu(p, i) ? (nhr_fin(s->vu[t]) ? nhr_max(s->vu[t], 1e-9) : 1.0) : 0.0;
+            if (!nhr_fin(s->y[t])) s->y[t] = 0.0;
+        }
+    for (i = 0; i < H * nx; ++i) if (!nhr_fin(s->lam[i])) s->lam[i] = 0.0;
+}
+
 static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                      const nhr_options *o, nhr_info *info)
 {
     int k, i, nx, nu, nc, H;
     int iter, status = NHR_FAILURE, nacc = 0, acc_iter, free_mode, tiny = 0, nfail = 0;
-    int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0, rollout;
+    int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0, rollout, fused0;
     double tol, acc_tol, mu, mu_min, mu_floor, kkt = 1e300, kkt_acc0 = 0.0;
     double theta_max = 0.0, theta_min = 0.0, refs[NHR_NREFS];
     int nrefs = 0;
@@ -980,7 +1017,13 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 s->u[k * nu + i] = nhr_push(s->u[k * nu + i], p->lbu[i], p->ubu[i], kap, 1, 1);
         for (i = 0; i < (H + 1) * nx; ++i) if (!nhr_fin(s->x[i])) s->x[i] = x0[i % nx];
     }
-    if (nhr_eval(s, p, 0, 0)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
+    /* warm: the multipliers are given (the previous solve's), so the start needs no first
+     * derivatives before its Hessians and takes all of them from one fused evaluation per
+     * stage (p->derivs), as every iteration does -- the same values; cold: the adjoint
+     * multipliers below come from the first derivatives, the Hessians after them */
+    fused0 = NHR_FUSED_START && o->warm && p->derivs != NULL;
+    if (fused0) nhr_warm_duals(s, p);
+    if (nhr_eval(s, p, 0, fused0)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
     for (k = 0; k < H; ++k)
         for (i = 0; i < nc; ++i) {
             int t = k * nc + i;
@@ -1010,21 +1053,10 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
         }
         for (i = 0; i < H * nx; ++i) lmax = nhr_max(lmax, fabs(s->lam[i]));
         if (!(lmax <= 1e3)) for (i = 0; i < H * nx; ++i) s->lam[i] = 0.0;
-    } else {
-        for (i = 0; i < H * nu; ++i) {
-            s->zl[i] = nhr_fin(s->zl[i]) ? nhr_max(s->zl[i], 1e-9) : 1.0;
-            s->zu[i] = nhr_fin(s->zu[i]) ? nhr_max(s->zu[i], 1e-9) : 1.0;
-        }
-        for (k = 0; k < H; ++k)
-            for (i = 0; i < nc; ++i) {
-                int t = k * nc + i;
-                s->vl[t] = nhr_hasl(p, i) ? (nhr_fin(s->vl[t]) ? nhr_max(s->vl[t], 1e-9) : 1.0) : 0.0;
-                s->vu[t] = nhr_hasu(p, i) ? (nhr_fin(s->vu[t]) ? nhr_max(s->vu[t], 1e-9) : 1.0) : 0.0;
-                if (!nhr_fin(s->y[t])) s->y[t] = 0.0;
-            }
-        for (i = 0; i < H * nx; ++i) if (!nhr_fin(s->lam[i])) s->lam[i] = 0.0;
+    } else if (!fused0) {
+        nhr_warm_duals(s, p);
     }
-    if (nhr_eval_second(s, p)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
+    if (!fused0 && nhr_eval_second(s, p)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
     {
         double th0 = nhr_theta(s, s->x, s->s, s->F, s->c);
         theta_max = 1e4 * nhr_max(1.0, th0);
