@@ -10,7 +10,10 @@ mpc.input_delay 0.25 s and the plant applying its inputs one sample late), each 
     of that same generated RK4 in this prototype), Q = diag((q_rel sigma)^2) per sample.
 
     .venv/bin/python -m bench.estimate [--backends riccati,ipopt] [--q 0.03,0.1,0.3]
-        [--seeds 1] [--only LABEL]
+        [--gate G] [--seeds 1] [--only LABEL,..] [--acceptance] [--no-baseline]
+
+--gate G: the filter restarts from the measurement when an innovation exceeds G times its
+predicted standard deviation (a kick of the true state, the model's error while moving).
 
 Prints one line per run: final true error (max_i |x_i - d_i| / tol_i at the end), its max over
 the last third, the path of P in the last third, when the vehicle came to rest and stayed,
@@ -55,13 +58,16 @@ SCENARIOS = (
     ("car s=1e-3 1x", "kinematic_car", CAR_TOL, (0, 0.2, 0, 0), 1e-3, 45.0, 0.0),
     ("unicycle s=2e-3", "unicycle", {"x": 0.005, "y": 0.005, "theta": 0.01}, (0, 0, 0), 2e-3,
      45.0, 0.0),
+    ("unicycle s=5e-3", "unicycle", {"x": 0.005, "y": 0.005, "theta": 0.01}, (0, 0, 0), 5e-3,
+     45.0, 0.0),
     ("two trailers s=1e-3", "two_trailers",
      {"x": 0.02, "y": 0.005, "theta": 0.02, "theta1": 0.02, "theta2": 0.02},
      (-0.4, 0.2, 0, 0, 0), 1e-3, 60.0, 0.0),
 )
 
 ACCEPTANCE = tuple(s[0] for s in SCENARIOS if s[0] not in (
-    "car no tolerance s=1e-4", "car s=1e-3 1x", "unicycle s=2e-3", "two trailers s=1e-3"))
+    "car no tolerance s=1e-4", "car s=1e-3 1x", "unicycle s=2e-3", "unicycle s=5e-3",
+    "two trailers s=1e-3"))
 
 
 def spec_text(example: str, tolerance, backend: str, delay: float, extra=None) -> str:

@@ -97,6 +97,8 @@ class VehicleSpec:
     path_constraints: tuple = ()   # PathConstraint, ...: functions of the state, after state_bounds
     tolerance: Any = None          # parking tolerance per state (floats, 0.0 = as precise as
                                    # possible), or None without a `tolerance:` field
+    noise: Any = None              # measurement noise sigma per state (floats, 0.0 = measured
+                                   # exactly), or None without a `noise:` field (no filter)
 
     @property
     def bounded_states(self) -> tuple:
@@ -296,12 +298,17 @@ def vehicle_from_document(doc) -> VehicleSpec:
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))
     tolerance = _tolerance(doc.tolerance, states, dict(params))
+    noise = _tolerance(doc.noise, states, dict(params), field="noise",
+                       missing="measured exactly")
+    if noise is not None and mpc.input_delay > 0:
+        raise SpecError("noise", "the state estimator does not support mpc.input_delay yet "
+                                 "(leave out one of the two)")
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
                        state_bounds=state_bounds, path_constraints=path_constraints,
-                       tolerance=tolerance)
+                       tolerance=tolerance, noise=noise)
 
 
 MAX_DELAY_STEPS = 4   # mpc.input_delay <= MAX_DELAY_STEPS sampling times
@@ -389,22 +396,24 @@ def _path_constraints(raw: Any, symbols: dict, params: dict, x_syms: dict,
     return tuple(out)
 
 
-def _tolerance(raw: Any, states: tuple, params: dict):
+def _tolerance(raw: Any, states: tuple, params: dict, field: str = "tolerance",
+               missing: str = "as precise as possible"):
     """The parking tolerance box (issue 20): None without the field, else one float per
-    state, 0.0 for a state the field leaves out ("as precise as possible")."""
+    state, 0.0 for a state the field leaves out ("as precise as possible").  The same for
+    ``field`` = "noise" (the measurement noise's sigma; a missing state is measured exactly)."""
     if raw is None:
         return None
     out = [0.0] * len(states)
     for key, v in raw.items():
         label = key if IDENT_RE.match(key) else repr(key)
         if key not in states:
-            raise SpecError(f"tolerance.{label}", f"'{key}' is not a state")
-        val = complex(parse_expression(v, params, f"tolerance.{key}").evalf())
+            raise SpecError(f"{field}.{label}", f"'{key}' is not a state")
+        val = complex(parse_expression(v, params, f"{field}.{key}").evalf())
         if not (math.isfinite(val.real) and val.imag == 0):
-            raise SpecError(f"tolerance.{key}", "must be finite")
+            raise SpecError(f"{field}.{key}", "must be finite")
         if not val.real > 0:
-            raise SpecError(f"tolerance.{key}", f"must be > 0, got {val.real:g} (leave the state "
-                                                "out for 'as precise as possible')")
+            raise SpecError(f"{field}.{key}", f"must be > 0, got {val.real:g} (leave the state "
+                                              f"out for '{missing}')")
         out[states.index(key)] = float(val.real)
     return tuple(out)
 

@@ -237,6 +237,13 @@ class SpecDocument(_Strict):
     tolerance: Optional[Dict[StrictStr, Expr]] = Field(
         None, description="optional parking tolerance > 0 per state (state units): inside this "
                           "box around the setpoint the controller rests (u = 0, no solve)")
+    # measurement noise (issue 20, item 3): per state, the standard deviation (state units);
+    # a missing state is measured exactly.  With it the controller filters its measurements
+    # (an extended Kalman filter on the same model) before the rest rule and the solve.
+    noise: Optional[Dict[StrictStr, Expr]] = Field(
+        None, description="optional standard deviation > 0 of the measurement noise per state "
+                          "(state units; a missing state is measured exactly): the controller "
+                          "then filters its measurements (extended Kalman filter)")
 
     _vehicle: Any = PrivateAttr(None)
 
@@ -320,7 +327,7 @@ class SpecDocument(_Strict):
                 raise SpecError(f"[{i}]", exc.context["message"]) from None
         return value
 
-    @field_validator("state_bounds", "tolerance", mode="before")
+    @field_validator("state_bounds", "tolerance", "noise", mode="before")
     @classmethod
     def _state_keys(cls, value, info: ValidationInfo):
         """Keyed by state name (state_bounds: each a pair)."""

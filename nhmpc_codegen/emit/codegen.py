@@ -62,6 +62,21 @@ def delay_pieces(delay: float, dt: float) -> tuple:
     return n, f
 
 
+def _estimate(spec, funcs):
+    """The template context of the state estimator (spec `noise:`), or None without one:
+    the noise's sigma per state and the work sizes of <name>_est_step."""
+    noise = getattr(spec, "noise", None)
+    if noise is None:
+        return None
+    step = next((f for f in funcs if f.name() == f"{spec.name}_est_step"), None)
+    if step is None:
+        raise ValueError(f"the prebuilt stage functions have no {spec.name}_est_step "
+                         "(built for the spec without `noise:`?)")
+    return dict(noise=[_c(v) for v in noise],
+                sz=[max(1, int(v)) for v in (step.sz_arg(), step.sz_res(), step.sz_iw(),
+                                             step.sz_w())])
+
+
 def _delay(spec):
     """The template context of mpc.input_delay, or None without one (the templates then
     render exactly what they rendered before the field existed)."""
@@ -121,10 +136,13 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         ubx=[_c(hi) if math.isfinite(hi) else "1e20" for _, hi in path_bounds] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
         **interface.template_context(name, delay=_delay(spec) is not None,
-                                     tolerance=spec.tolerance is not None),
+                                     tolerance=spec.tolerance is not None,
+                                     estimate=_estimate(spec, funcs) is not None),
         delay=_delay(spec),                   # None, or the input delay's pieces (issue 20)
         # parking tolerance (issue 20): None without a spec `tolerance:` (nothing rendered)
         tolerance=None if spec.tolerance is None else [_c(v) for v in spec.tolerance],
+        # the state estimator (issue 20): None without a spec `noise:` (nothing rendered)
+        estimate=_estimate(spec, funcs),
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -151,12 +169,15 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         # the same tables that filled <name>.h: controller.py declares the C API from this
         interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u,
                                            delay=_delay(spec) is not None,
-                                           tolerance=spec.tolerance is not None),
+                                           tolerance=spec.tolerance is not None,
+                                           estimate=_estimate(spec, funcs) is not None),
     )
     if _delay(spec) is not None:   # only then: without a delay controller.json is as it was
         meta["input_delay"] = float(spec.mpc.input_delay)
     if spec.tolerance is not None:   # only then: controller.json stays as it was without it
         meta["tolerance"] = list(spec.tolerance)
+    if _estimate(spec, funcs) is not None:   # the same for `noise:`
+        meta["noise"] = list(spec.noise)
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
 

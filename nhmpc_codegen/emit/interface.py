@@ -98,10 +98,21 @@ TOLERANCE_STATS = (
 )
 
 
-def stats_fields(delay: bool = False, tolerance: bool = False) -> tuple:
-    """The stats struct's members: STATS, plus DELAY_STATS for a controller with input_delay
-    and TOLERANCE_STATS for one with a parking tolerance (in that order)."""
-    return STATS + (DELAY_STATS if delay else ()) + (TOLERANCE_STATS if tolerance else ())
+# appended to the stats only for a spec with `noise:` (issue 20, the state estimator; without
+# it the header and the ABI stay as they were)
+ESTIMATE_STATS = (
+    Field("double", "x_hat", "the filtered state (the estimate from this and the earlier "
+                             "measurements, {NAME}_NOISE) the rest rule and the OCP used",
+          ("NX",)),
+)
+
+
+def stats_fields(delay: bool = False, tolerance: bool = False, estimate: bool = False) -> tuple:
+    """The stats struct's members: STATS, plus DELAY_STATS for a controller with input_delay,
+    TOLERANCE_STATS for one with a parking tolerance and ESTIMATE_STATS for one with `noise:`
+    (in that order)."""
+    return (STATS + (DELAY_STATS if delay else ()) + (TOLERANCE_STATS if tolerance else ())
+            + (ESTIMATE_STATS if estimate else ()))
 
 
 # the functions, with {n} for the vehicle name: (comment in <name>.h, prototype)
@@ -172,20 +183,20 @@ def _struct(fields, tag: str, H: int, nx: int, nu: int) -> str:
 
 
 def cdef(name: str, H: int, nx: int, nu: int, delay: bool = False,
-         tolerance: bool = False) -> str:
+         tolerance: bool = False, estimate: bool = False) -> str:
     """cffi declarations of the whole header (numeric array lengths, no macros)."""
     lines = [_struct(OPTIONS, f"{name}_options", H, nx, nu),
-             _struct(stats_fields(delay, tolerance), f"{name}_stats", H, nx, nu),
+             _struct(stats_fields(delay, tolerance, estimate), f"{name}_stats", H, nx, nu),
              f"typedef struct {name}_handle {name}_handle;"]
     lines += [proto.format(n=name) for _, proto in FUNCTIONS]
     return "\n".join(lines) + "\n"
 
 
 def interface_json(name: str, H: int, nx: int, nu: int, delay: bool = False,
-                   tolerance: bool = False) -> dict:
+                   tolerance: bool = False, estimate: bool = False) -> dict:
     """The "interface" section of controller.json."""
     return {
-        "cdef": cdef(name, H, nx, nu, delay, tolerance),
+        "cdef": cdef(name, H, nx, nu, delay, tolerance, estimate),
         "statuses": {str(c.code): c.name for c in STATUSES},
         "errors": {str(c.code): c.name for c in ERRORS},
         "options": {f.name: f.ctype for f in OPTIONS},
@@ -212,12 +223,13 @@ def _aligned(decls, comments, width: int = 100) -> list:
     return out
 
 
-def template_context(name: str, delay: bool = False, tolerance: bool = False) -> dict:
+def template_context(name: str, delay: bool = False, tolerance: bool = False,
+                     estimate: bool = False) -> dict:
     """What templates/vehicle.{h,c}.j2 need to render the same tables: the names, and the
     header's lines (declaration + aligned comment)."""
     NAME = name.upper()
     fmt = dict(name=name, NAME=NAME)
-    stats = stats_fields(delay, tolerance)
+    stats = stats_fields(delay, tolerance, estimate)
     stats_decl = [f"    {f.ctype} {f.name}" + (f"[{c_length(f, NAME)}]" if f.dims else "") + ";"
                   for f in stats]
     return dict(

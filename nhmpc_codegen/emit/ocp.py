@@ -26,6 +26,8 @@ the C runtime assembles the multiple-shooting NLP from them:
     <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
     <name>_regularity(d)         -> det A^T(d)            (run-time setpoints: valid if != 0)
     <name>_domain(x)             -> margins, > 0 where G is finite (domain.py)
+    <name>_est_step(x, u, h)     -> x_next, dx_next/dx    (one RK4 step and its Jacobian, dense:
+                                  the state estimator's prediction; only with a spec `noise:`)
 """
 from __future__ import annotations
 
@@ -249,4 +251,21 @@ def stage_functions(spec, cost) -> list:
     # is finite
     margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
-    return [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv, Px]
+    funcs = [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv, Px]
+    if getattr(spec, "noise", None) is not None:   # the state estimator (issue 20)
+        funcs.append(estimator_step(name, x, u, f_cont))
+    return funcs
+
+
+def estimator_step(name: str, x, u, f_cont) -> ca.Function:
+    """<name>_est_step(x, u, h) -> (x_next, A = dx_next/dx): one RK4 step of length h on
+    x' = G(x) u (the arithmetic of the runtime's nh_rk4), A dense (column-major), for the
+    prediction of the extended Kalman filter of a spec with `noise:`."""
+    h = ca.SX.sym("h")
+    k1 = f_cont(x, u)
+    k2 = f_cont(x + h / 2 * k1, u)
+    k3 = f_cont(x + h / 2 * k2, u)
+    k4 = f_cont(x + h * k3, u)
+    xn = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return ca.Function(f"{name}_est_step", [x, u, h], [xn, ca.densify(ca.jacobian(xn, x))],
+                       ["x", "u", "h"], ["x_next", "A"])

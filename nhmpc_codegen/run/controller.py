@@ -42,6 +42,7 @@ class SolveStats:
     anytime: bool = False   # the applied plan is the cut solve's rolled-out iterate
     x_pred: np.ndarray = None   # input_delay > 0: the predicted state the OCP started from
     at_rest: bool = False   # inside the parking tolerance: u = 0, no solve (spec `tolerance:`)
+    x_hat: np.ndarray = None    # spec `noise:`: the filtered state the solve used
 
     def __repr__(self):  # compact: the plans are summarised by their shapes
         sp = "None" if self.setpoint is None else _plain(self.setpoint)
@@ -91,6 +92,9 @@ class Controller:
         # the spec's parking tolerance per state (None without `tolerance:`; stats.at_rest)
         tol = self.meta.get("tolerance")
         self.tolerance = None if tol is None else np.asarray(tol, dtype=float)
+        # the spec's measurement noise per state (None without `noise:`; the C side filters)
+        noise = self.meta.get("noise")
+        self.noise = None if noise is None else np.asarray(noise, dtype=float)
         iface = self.meta.get("interface")
         if iface is None:
             raise NotBuiltError(f"{self.outdir}: controller.json has no C interface description "
@@ -183,6 +187,8 @@ class Controller:
                              value=float(st.value), plan_u=plan_u, plan_x=plan_x,
                              setpoint=np.array([st.setpoint[i] for i in range(self.nx)]),
                              x_pred=x_pred,
+                             x_hat=(None if self.noise is None else
+                                    np.array([st.x_hat[i] for i in range(self.nx)])),
                              at_rest=self.tolerance is not None and bool(st.at_rest))
 
     def prepare(self, x0, budget: float = 10.0) -> int:
