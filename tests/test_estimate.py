@@ -1,0 +1,164 @@
+"""State estimate (issue 20, item 3): a spec `noise:` makes the generated controller filter its
+measurements (extended Kalman filter on its own model, innovation gate) before the rest rule
+and the OCP.
+
+Real pipeline throughout: the shipped unicycle plus `tolerance:`/`noise:`, derived with SymPy,
+generated, compiled by gcc, called through cffi; measurement noise from numpy's
+default_rng(seed) on the state fed to the controller, the plant integrating the true state
+(sim.simulate).  The expected estimates come from an independent numpy EKF whose Jacobian is
+a central difference of the library's plant step.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from nhmpc_codegen.cli import generate_outdir
+from nhmpc_codegen.derive.expressions import SpecError
+from nhmpc_codegen.derive.spec import parse_spec
+from nhmpc_codegen.run.controller import Controller
+from nhmpc_codegen.run.sim import rest_report, simulate
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+UNI_TOL = {"x": 0.005, "y": 0.005, "theta": 0.01}
+
+
+def spec_text(noise=None, tolerance=UNI_TOL, backend="riccati", example="unicycle", **extra):
+    data = yaml.safe_load((EXAMPLES / f"{example}.yaml").read_text())
+    data["solver"]["backend"] = backend
+    if tolerance is not None:
+        data["tolerance"] = dict(tolerance)
+    if noise is not None:
+        data["noise"] = noise
+    for k, v in extra.items():
+        data.setdefault("mpc", {})[k] = v
+    return yaml.safe_dump(data, sort_keys=False)
+
+
+_BUILT: dict = {}
+
+
+def built(tmp_path_factory, text: str) -> Path:
+    if text not in _BUILT:
+        root = tmp_path_factory.mktemp("est")
+        (root / "v.yaml").write_text(text)
+        out = root / "out"
+        generate_outdir(root / "v.yaml", out)
+        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+        r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
+        assert r.returncode == 0, r.stdout + r.stderr
+        assert "warning" not in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
+        _BUILT[text] = out
+    return _BUILT[text]
+
+
+@pytest.mark.parametrize("noise, message", [
+    ({"x": -1e-3}, "noise.x: must be > 0, got -0.001 (leave the state out for 'measured exactly')"),
+    ({"x": 0}, "noise.x: must be > 0, got 0 (leave the state out for 'measured exactly')"),
+    ({"q": 1e-3}, "noise.q: 'q' is not a state"),
+    ({"x": float("inf")}, "noise.x: number must be finite, got inf"),
+    ([1e-3], "noise: expected a mapping, got a list"),
+])
+def test_noise_spec_errors(noise, message):
+    with pytest.raises(SpecError) as exc:
+        parse_spec(spec_text(noise))
+    assert str(exc.value) == message
+
+
+def test_noise_spec_values_and_exact_states():
+    spec = parse_spec(spec_text({"x": 1e-3, "theta": "2*1e-3"}))
+    assert spec.noise == (1e-3, 0.0, 2e-3)
+    assert parse_spec(spec_text()).noise is None
+
+
+def test_noise_with_input_delay_exits_2_with_one_line(tmp_path):
+    spec = tmp_path / "v.yaml"
+    spec.write_text(spec_text({"x": 1e-3}, input_delay=0.25))
+    p = subprocess.run([sys.executable, "-m", "nhmpc_codegen.cli", str(spec), "-o",
+                        str(tmp_path / "out")], capture_output=True, text=True)
+    assert p.returncode == 2
+    assert p.stderr.strip().splitlines() == [
+        "error: noise: the state estimator does not support mpc.input_delay yet (leave out one "
+        "of the two)"]
+    assert not (tmp_path / "out").exists()
+
+
+class NumpyEKF:
+    """An independent EKF: the library's plant step (RK4, SUBSTEPS steps) as the model, its
+    Jacobian by central differences, Q = (0.1 sigma)^2, gate 4 predicted standard deviations."""
+
+    def __init__(self, c, sigma):
+        self.c, self.R = c, np.diag(np.asarray(sigma) ** 2)
+        self.Q = np.diag((0.1 * np.asarray(sigma)) ** 2)
+        self.x = self.P = None
+
+    def __call__(self, y, u):
+        c = self.c
+        if self.x is None:
+            self.x, self.P = np.array(y, float), self.R.copy()
+            return self.x
+        f = lambda x: c.plant_step(x, u, c.dt, c.substeps)  # noqa: E731
+        A = np.column_stack([(f(self.x + e) - f(self.x - e)) / 2e-6
+                             for e in 1e-6 * np.eye(c.nx)])
+        x, P = f(self.x), A @ self.P @ A.T + self.Q
+        S = P + self.R
+        if np.any(np.abs(y - x) > 4.0 * np.sqrt(np.diag(S))):
+            self.x, self.P = np.array(y, float), self.R.copy()
+            return self.x
+        K = P @ np.linalg.inv(S)
+        self.x = x + K @ (y - x)
+        self.P = (np.eye(c.nx) - K) @ P
+        return self.x
+
+
+def test_estimate_matches_an_independent_ekf_and_the_gate_restarts_it(tmp_path_factory):
+    sigma = np.array([2e-3, 1e-3, 3e-3])
+    out = built(tmp_path_factory, spec_text(dict(zip(("x", "y", "theta"), sigma.tolist())),
+                                            tolerance=None))
+    rng = np.random.default_rng(7)
+    with Controller(out, max_time=10.0) as c:
+        assert np.array_equal(c.noise, sigma)
+        ref = NumpyEKF(c, sigma)
+        x, u_prev = np.zeros(3), np.zeros(2)
+        for k in range(12):
+            y = x + sigma * rng.standard_normal(3)
+            expect = ref(y, u_prev).copy()
+            u, st = c.solve(y)
+            assert np.allclose(st.x_hat, expect, rtol=0, atol=1e-9), (k, st.x_hat, expect)
+            if k > 2:   # filtered: not the measurement any more
+                assert np.max(np.abs(st.x_hat - y)) > 1e-4
+            assert np.allclose(st.plan_x[0], st.x_hat, rtol=0, atol=1e-12)   # the OCP's x_0
+            x = c.plant_step(x, u, c.dt, 40)
+            u_prev = u
+        # a push of 5 cm: far beyond 4 standard deviations, the filter restarts from y
+        y = x + np.array([0.05, 0.0, 0.0])
+        u, st = c.solve(y)
+        assert np.array_equal(st.x_hat, y)
+        # a non-finite measurement: reported as invalid input, u = 0
+        u, st = c.solve([np.nan, 0.0, 0.0])
+        assert st.status_name == "invalid_input" and np.all(u == 0.0)
+
+
+@pytest.mark.parametrize("backend", ["riccati", "ipopt"])
+def test_filter_parks_the_unicycle_where_noise_equals_the_box(tmp_path_factory, backend):
+    """sigma = 5e-3 = the unicycle's box (bench/estimate.md): with `noise:` it comes to rest
+    within the box and stays; the same controller without `noise:` (riccati) never rests."""
+    sigma = 5e-3
+    out = built(tmp_path_factory, spec_text({"x": sigma, "y": sigma, "theta": sigma},
+                                            backend=backend))
+    with Controller(out, max_time=10.0) as c:
+        r = rest_report(simulate(c, (0, 0, 0), 45.0, noise=sigma, seed=1), c)
+    assert r["rest_from"] is not None and r["rest_from"] <= 15.0, r
+    assert r["max_dev_ratio"] <= 2.0 and r["path_last_third"] <= 0.005, r
+    if backend == "riccati":
+        plain = built(tmp_path_factory, spec_text(None, backend=backend))
+        with Controller(plain, max_time=10.0) as c:
+            r0 = rest_report(simulate(c, (0, 0, 0), 45.0, noise=sigma, seed=1), c)
+        assert r0["rest_from"] is None and r0["path_last_third"] > 0.5, r0
