@@ -162,3 +162,24 @@ def test_filter_parks_the_unicycle_where_noise_equals_the_box(tmp_path_factory, 
         with Controller(plain, max_time=10.0) as c:
             r0 = rest_report(simulate(c, (0, 0, 0), 45.0, noise=sigma, seed=1), c)
         assert r0["rest_from"] is None and r0["path_last_third"] > 0.5, r0
+
+
+def test_nhmpc_sim_csv_has_the_estimate(tmp_path_factory, tmp_path):
+    """nhmpc-sim with --noise on a controller with `noise:`: the CSV adds <state>_estimated,
+    the controller's filtered state, which is closer to the true state than the measurement."""
+    import csv
+    from nhmpc_codegen.run.sim import main as sim_main
+    sigma = 5e-3
+    out = built(tmp_path_factory, spec_text({"x": sigma, "y": sigma, "theta": sigma}))
+    path = tmp_path / "run.csv"
+    assert sim_main([str(out), "--x0", "0,0,0", "--duration", "10", "--noise", str(sigma),
+                     "--seed", "1", "--csv", str(path)]) == 0
+    rows = list(csv.DictReader(path.open()))
+    assert len(rows) == 41
+    states = ("x", "y", "theta")
+    true = np.array([[float(r[s]) for s in states] for r in rows])
+    meas = np.array([[float(r[f"{s}_measured"]) for s in states] for r in rows])
+    est = np.array([[float(r[f"{s}_estimated"]) for s in states] for r in rows])
+    assert np.array_equal(est[0], meas[0])          # the first solve takes the measurement
+    rms = lambda e: float(np.sqrt(np.mean(e[20:] ** 2)))  # noqa: E731  (at rest by then)
+    assert rms(est - true) < 0.5 * rms(meas - true), (rms(est - true), rms(meas - true))

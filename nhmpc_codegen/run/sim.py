@@ -54,7 +54,8 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
     ``noise``: measurement noise sigma, one number for every state or one per state; the
     controller is fed y_k = x_k + sigma * N(0, 1) drawn from numpy's default_rng(seed), the
     plant integrates the true x.  ``kicks``: ((T, dx), ...) jumps x += dx of the true state
-    at the sample nearest T.  Then also x_meas (the measurements) and at_rest are returned.
+    at the sample nearest T.  Then also x_meas (the measurements) and at_rest are returned,
+    and x_hat (the controller's filtered state) for a controller generated with `noise:`.
     """
     dt = controller.dt
     steps = int(round(duration / dt))
@@ -68,6 +69,8 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
     keys = ("t", "x", "u", "value", "solve_ms", "iterations", "status")
     if imperfect:
         keys += ("x_meas", "at_rest")
+        if getattr(controller, "noise", None) is not None:
+            keys += ("x_hat",)
         sigma = np.zeros(nx) if noise is None else np.broadcast_to(
             np.asarray(noise, dtype=float).reshape(-1), (nx,)).copy()
         rng = np.random.default_rng(seed)
@@ -106,6 +109,8 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
         if imperfect:
             out["x_meas"].append(y)
             out["at_rest"].append(st.at_rest)
+            if "x_hat" in out:
+                out["x_hat"].append(st.x_hat)
         if k < steps:
             n0 = len(fine) - 1
             if line is None and plant is None:
@@ -199,15 +204,18 @@ def write_csv(path, result: dict, states, inputs) -> None:
     with open(path, "w", newline="", encoding="utf-8") as fh:
         w = csv.writer(fh)
         meas = "x_meas" in result    # noise/kicks: the measured state and the rest flag too
+        est = "x_hat" in result      # a controller with `noise:`: its filtered state too
         w.writerow(["t", *states, *inputs, "value", "solve_ms", "iterations", "status"]
-                   + ([f"{s}_measured" for s in states] + ["at_rest"] if meas else []))
+                   + ([f"{s}_measured" for s in states] + ["at_rest"] if meas else [])
+                   + ([f"{s}_estimated" for s in states] if est else []))
         for k in range(len(result["t"])):
             w.writerow([repr(float(result["t"][k])), *(repr(float(v)) for v in result["x"][k]),
                         *(repr(float(v)) for v in result["u"][k]), repr(float(result["value"][k])),
                         f"{result['solve_ms'][k]:.3f}", int(result["iterations"][k]),
                         int(result["status"][k])]
                        + ([repr(float(v)) for v in result["x_meas"][k]]
-                          + [int(result["at_rest"][k])] if meas else []))
+                          + [int(result["at_rest"][k])] if meas else [])
+                       + ([repr(float(v)) for v in result["x_hat"][k]] if est else []))
 
 
 def summary(result: dict, controller: Controller) -> str:
