@@ -163,7 +163,7 @@ def closed_loop(c, x0, duration, sigma, seed, q_rel=None, kicks=(), plant=None, 
         out["t"].append(k * dt)
         out["x"].append(x.copy())
         out["x_meas"].append(y)
-        out["x_hat"].append(xh)
+        out["x_hat"].append(xh if st.x_hat is None else st.x_hat)   # the shipped filter's
         out["at_rest"].append(st.at_rest)
         if model_line is not None:
             model_line.push(u)
@@ -229,6 +229,9 @@ def main(argv=None):
     p.add_argument("--acceptance", action="store_true",
                    help="only issue 20's acceptance scenarios (not the ones beyond them)")
     p.add_argument("--no-baseline", action="store_true")
+    p.add_argument("--shipped", action="store_true",
+                   help="also the shipped filter: the spec plus `noise:` (sigma on every state), "
+                        "filtered inside <name>_solve (not with an input delay)")
     p.add_argument("--gate", type=float, default=0.0,
                    help="restart the filter from the measurement when an innovation exceeds "
                         "GATE times its predicted standard deviation (0: never)")
@@ -250,7 +253,20 @@ def main(argv=None):
             ref_tol = tol if tol is not None else CAR_TOL
             tv = [ref_tol.get(s, 0.0) for s in yaml.safe_load(
                 (ROOT / "examples" / f"{ex}.yaml").read_text())["states"]]
+            shipped = None
+            if a.shipped and not delay:
+                states = yaml.safe_load((ROOT / "examples" / f"{ex}.yaml").read_text())["states"]
+                shipped = build(spec_text(ex, tol, backend, delay,
+                                          {"noise": {st: sigma for st in states}}), root)
             for seed in map(int, a.seeds.split(",")):
+                if shipped is not None:
+                    r = run(shipped, x0, sigma, dur, seed, None, tv, extras)
+                    print(f"| {backend} | {label} | {seed} | shipped (spec noise:) | "
+                          f"{r['final']:.3f} | {r['max_dev_ratio']:.3f} | "
+                          f"{r['path_last_third']:.4f} | {r['rest_from']} | {r['restarts']} | "
+                          f"{r['est_err']:.3f} |"
+                          + (f" rest by 40 s: {r['rest_by_40']}, max dev/tol after 40 s "
+                             f"{r['after40']:.3f} |" if "after40" in r else ""), flush=True)
                 for q in qs:
                     r = run(out, x0, sigma, dur, seed, q, tv, extras, a.gate)
                     name = "none" if q is None else f"EKF q={q:g}s" + (
