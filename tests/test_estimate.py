@@ -183,3 +183,29 @@ def test_nhmpc_sim_csv_has_the_estimate(tmp_path_factory, tmp_path):
     assert np.array_equal(est[0], meas[0])          # the first solve takes the measurement
     rms = lambda e: float(np.sqrt(np.mean(e[20:] ** 2)))  # noqa: E731  (at rest by then)
     assert rms(est - true) < 0.5 * rms(meas - true), (rms(est - true), rms(meas - true))
+
+
+def test_estimator_on_cortex_m7_and_without_malloc(tmp_path_factory, tmp_path):
+    """The filter's state lives in the handle, its work on the stack: <name>.c with `noise:`
+    compiles for a Cortex-M7 warning-free with no data or bss, and create_in + 20 solves
+    allocate nothing (test_backends.py's checks, on this build)."""
+    sys.path.insert(0, str(Path(__file__).resolve().parent))
+    from test_backends import CREATE_IN_DRIVER, M7
+    out = built(tmp_path_factory, spec_text({"x": 1e-4, "y": 1e-4, "theta": 1e-4, "phi": 1e-4},
+                                            tolerance=None, example="kinematic_car"))
+    r = subprocess.run(["arm-none-eabi-gcc", *M7, "-DNH_CLOCK=board_clock", "kinematic_car.c",
+                        "-o", str(tmp_path / "car.o")], cwd=out, capture_output=True, text=True)
+    assert r.returncode == 0 and "warning" not in r.stderr.lower(), r.stderr
+    size = subprocess.run(["arm-none-eabi-size", str(tmp_path / "car.o")],
+                          capture_output=True, text=True).stdout.splitlines()[1].split()
+    assert int(size[1]) == 0 and int(size[2]) == 0
+    (tmp_path / "drv.c").write_text(CREATE_IN_DRIVER)
+    exe = tmp_path / "drv"
+    r = subprocess.run(["cc", "-std=c99", "-O2", "-Wall", "-Wextra", f"-I{out}",
+                        str(tmp_path / "drv.c"), str(out / "libkinematic_car.a"), "-lm",
+                        "-Wl,--wrap=malloc,--wrap=calloc,--wrap=realloc", "-o", str(exe)],
+                       capture_output=True, text=True)
+    assert r.returncode == 0 and "warning" not in r.stderr.lower(), r.stderr
+    r = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, (r.returncode, r.stdout, r.stderr)
+    assert int(r.stdout.split()[3]) == 0, r.stdout
