@@ -231,7 +231,7 @@ def main(argv=None):
     p.add_argument("--no-baseline", action="store_true")
     p.add_argument("--shipped", action="store_true",
                    help="also the shipped filter: the spec plus `noise:` (sigma on every state), "
-                        "filtered inside <name>_solve (not with an input delay)")
+                        "filtered inside <name>_solve")
     p.add_argument("--gate", type=float, default=0.0,
                    help="restart the filter from the measurement when an innovation exceeds "
                         "GATE times its predicted standard deviation (0: never)")
@@ -254,7 +254,7 @@ def main(argv=None):
             tv = [ref_tol.get(s, 0.0) for s in yaml.safe_load(
                 (ROOT / "examples" / f"{ex}.yaml").read_text())["states"]]
             shipped = None
-            if a.shipped and not delay:
+            if a.shipped:
                 states = yaml.safe_load((ROOT / "examples" / f"{ex}.yaml").read_text())["states"]
                 shipped = build(spec_text(ex, tol, backend, delay,
                                           {"noise": {st: sigma for st in states}}), root)

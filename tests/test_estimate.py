@@ -78,15 +78,14 @@ def test_noise_spec_values_and_exact_states():
     assert parse_spec(spec_text()).noise is None
 
 
-def test_noise_with_input_delay_exits_2_with_one_line(tmp_path):
+def test_noise_error_through_the_cli_exits_2_with_one_line(tmp_path):
     spec = tmp_path / "v.yaml"
-    spec.write_text(spec_text({"x": 1e-3}, input_delay=0.25))
+    spec.write_text(spec_text({"x": -1e-3}))
     p = subprocess.run([sys.executable, "-m", "nhmpc_codegen.cli", str(spec), "-o",
-                        str(tmp_path / "out")], capture_output=True, text=True)
+                        str(tmp_path / "out")], capture_output=True, text=True, timeout=300)
     assert p.returncode == 2
     assert p.stderr.strip().splitlines() == [
-        "error: noise: the state estimator does not support mpc.input_delay yet (leave out one "
-        "of the two)"]
+        "error: noise.x: must be > 0, got -0.001 (leave the state out for 'measured exactly')"]
     assert not (tmp_path / "out").exists()
 
 
@@ -99,12 +98,19 @@ class NumpyEKF:
         self.Q = np.diag((0.1 * np.asarray(sigma)) ** 2)
         self.x = self.P = None
 
-    def __call__(self, y, u):
+    def __call__(self, y, u, pieces=None):
+        """pieces: [(u, seconds, substeps), ..] that acted since the last measurement
+        (default: u over one sampling interval)."""
         c = self.c
         if self.x is None:
             self.x, self.P = np.array(y, float), self.R.copy()
             return self.x
-        f = lambda x: c.plant_step(x, u, c.dt, c.substeps)  # noqa: E731
+        pieces = pieces or [(u, c.dt, c.substeps)]
+
+        def f(x):
+            for uu, span, m in pieces:
+                x = c.plant_step(x, uu, span, m)
+            return x
         A = np.column_stack([(f(self.x + e) - f(self.x - e)) / 2e-6
                              for e in 1e-6 * np.eye(c.nx)])
         x, P = f(self.x), A @ self.P @ A.T + self.Q
@@ -144,6 +150,29 @@ def test_estimate_matches_an_independent_ekf_and_the_gate_restarts_it(tmp_path_f
         # a non-finite measurement: reported as invalid input, u = 0
         u, st = c.solve([np.nan, 0.0, 0.0])
         assert st.status_name == "invalid_input" and np.all(u == 0.0)
+
+
+def test_estimate_with_an_input_delay_predicts_through_the_inputs_that_acted(tmp_path_factory):
+    """input_delay 0.35 s = 1 dt + 0.1 s: the measurement at t_k follows u_{k-3} over 0.1 s and
+    u_{k-2} over 0.15 s (2 + 2 of the model's 4 substeps); the OCP starts from the estimate
+    carried through the committed inputs (stats.x_pred)."""
+    sigma = np.array([1e-3, 1e-3, 2e-3])
+    out = built(tmp_path_factory, spec_text(dict(zip(("x", "y", "theta"), sigma.tolist())),
+                                            tolerance=None, input_delay=0.35))
+    rng = np.random.default_rng(3)
+    with Controller(out, max_time=10.0) as c:
+        ref = NumpyEKF(c, sigma)
+        x, us = np.zeros(3), [np.zeros(2)] * 3      # us[-1] = u_{k-1}
+        for k in range(14):
+            y = x + sigma * rng.standard_normal(3)
+            expect = ref(y, None, [(us[-3], 0.1, 2), (us[-2], 0.15, 2)]).copy()
+            u, st = c.solve(y)
+            assert np.allclose(st.x_hat, expect, rtol=0, atol=1e-9), (k, st.x_hat, expect)
+            pred = c.plant_step(c.plant_step(st.x_hat, us[-2], 0.1, 2), us[-1], 0.25, 4)
+            assert np.allclose(st.x_pred, pred, rtol=0, atol=1e-12)
+            # the plant: u_{k-2} over 0.1 s, u_{k-1} over 0.15 s (40 substeps a sample)
+            x = c.plant_step(c.plant_step(x, us[-2], 0.1, 16), us[-1], 0.15, 24)
+            us = us[1:] + [u]
 
 
 @pytest.mark.parametrize("backend", ["riccati", "ipopt"])
@@ -209,3 +238,22 @@ def test_estimator_on_cortex_m7_and_without_malloc(tmp_path_factory, tmp_path):
     r = subprocess.run([str(exe)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, (r.returncode, r.stdout, r.stderr)
     assert int(r.stdout.split()[3]) == 0, r.stdout
+
+
+@pytest.mark.parametrize("backend", ["riccati", "ipopt"])
+def test_filter_with_delay_and_noise_rests_within_twice_the_box(tmp_path_factory, backend):
+    """Issue 20's delay + noise scenario with the filter: the car with mpc.input_delay 0.25,
+    the plant applying each input one sample late, sigma = 1e-4 on every state, 45 s."""
+    tol = {"x": 0.01, "y": 0.002, "theta": 0.01, "phi": 0.02}
+    out = built(tmp_path_factory, spec_text({s: 1e-4 for s in tol}, tolerance=tol,
+                                            backend=backend, example="kinematic_car",
+                                            input_delay=0.25))
+    with Controller(out, max_time=10.0) as c:
+        res = simulate(c, (0, 0.2, 0, 0), 45.0, noise=1e-4, seed=1)
+        r = rest_report(res, c)
+    assert r["rest_from"] is not None and r["restarts"] == 0, r
+    assert r["max_dev_ratio"] <= 2.0 and r["path_last_third"] <= 0.02, r
+    # the controller's belief in the last third is closer to the truth than the measurement
+    k3 = int(np.ceil(2 * (len(res["t"]) - 1) / 3))
+    err = lambda z: float(np.max(np.abs(z[k3:] - res["x"][k3:])))  # noqa: E731
+    assert err(res["x_hat"]) < 0.5 * err(res["x_meas"])

@@ -124,8 +124,8 @@ NOTES = {
     "noise": "Per state, the standard deviation of the measurement noise, each > 0; a state "
              "left out is measured exactly. The generated controller then filters its "
              "measurements with an extended Kalman filter on its own model before the rest "
-             "rule and the OCP (stats.x_hat; [C API](c-api.md#state-estimate)). Not together "
-             "with mpc.input_delay yet. Absent: nothing changes.",
+             "rule and the OCP (stats.x_hat; [C API](c-api.md#state-estimate)). Absent: "
+             "nothing changes.",
     "path_constraints.*.expr": "States and parameters in the expression language; must depend on "
                                "a state.",
     "path_constraints.*.bounds": "lower < upper, at least one finite; a fixed setpoint must "

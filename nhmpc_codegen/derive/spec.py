@@ -300,9 +300,6 @@ def vehicle_from_document(doc) -> VehicleSpec:
     tolerance = _tolerance(doc.tolerance, states, dict(params))
     noise = _tolerance(doc.noise, states, dict(params), field="noise",
                        missing="measured exactly")
-    if noise is not None and mpc.input_delay > 0:
-        raise SpecError("noise", "the state estimator does not support mpc.input_delay yet "
-                                 "(leave out one of the two)")
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
                        parameters=params, vector_fields=fields, setpoint=setpoint,
