@@ -219,6 +219,15 @@ def run(outdir, x0, sigma, duration, seed, q_rel, tol, extras, gate=0.0):
         return rep
 
 
+def row(backend, label, seed, name, r) -> str:
+    """One line of the table (the kick's re-parking appended)."""
+    return (f"| {backend} | {label} | {seed} | {name} | {r['final']:.3f} | "
+            f"{r['max_dev_ratio']:.3f} | {r['path_last_third']:.4f} | {r['rest_from']} | "
+            f"{r['restarts']} | {r['est_err']:.3f} |"
+            + (f" rest by 40 s: {r['rest_by_40']}, max dev/tol after 40 s {r['after40']:.3f} |"
+               if "after40" in r else ""))
+
+
 def main(argv=None):
     p = argparse.ArgumentParser()
     p.add_argument("--backends", default="riccati,ipopt")
@@ -261,22 +270,12 @@ def main(argv=None):
             for seed in map(int, a.seeds.split(",")):
                 if shipped is not None:
                     r = run(shipped, x0, sigma, dur, seed, None, tv, extras)
-                    print(f"| {backend} | {label} | {seed} | shipped (spec noise:) | "
-                          f"{r['final']:.3f} | {r['max_dev_ratio']:.3f} | "
-                          f"{r['path_last_third']:.4f} | {r['rest_from']} | {r['restarts']} | "
-                          f"{r['est_err']:.3f} |"
-                          + (f" rest by 40 s: {r['rest_by_40']}, max dev/tol after 40 s "
-                             f"{r['after40']:.3f} |" if "after40" in r else ""), flush=True)
+                    print(row(backend, label, seed, "shipped (spec noise:)", r), flush=True)
                 for q in qs:
                     r = run(out, x0, sigma, dur, seed, q, tv, extras, a.gate)
                     name = "none" if q is None else f"EKF q={q:g}s" + (
                         f" gate {a.gate:g}" if a.gate else "")
-                    print(f"| {backend} | {label} | {seed} | {name} | {r['final']:.3f} | "
-                          f"{r['max_dev_ratio']:.3f} | {r['path_last_third']:.4f} | "
-                          f"{r['rest_from']} | {r['restarts']} | {r['est_err']:.3f} |"
-                          + (f" rest by 40 s: {r['rest_by_40']}, max dev/tol after 40 s "
-                             f"{r['after40']:.3f} |" if "after40" in r else ""),
-                          flush=True)
+                    print(row(backend, label, seed, name, r), flush=True)
 
 
 if __name__ == "__main__":
