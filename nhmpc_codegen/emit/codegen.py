@@ -62,6 +62,21 @@ def delay_pieces(delay: float, dt: float) -> tuple:
     return n, f
 
 
+def _estimate(spec, funcs):
+    """The template context of the state estimator (spec `noise:`), or None without one:
+    the noise's sigma per state and the work sizes of <name>_est_step."""
+    noise = getattr(spec, "noise", None)
+    if noise is None:
+        return None
+    step = next((f for f in funcs if f.name() == f"{spec.name}_est_step"), None)
+    if step is None:
+        raise ValueError(f"the prebuilt stage functions have no {spec.name}_est_step "
+                         "(built for the spec without `noise:`?)")
+    return dict(noise=[_c(v) for v in noise],
+                sz=[max(1, int(v)) for v in (step.sz_arg(), step.sz_res(), step.sz_iw(),
+                                             step.sz_w())])
+
+
 def _delay(spec):
     """The template context of mpc.input_delay, or None without one (the templates then
     render exactly what they rendered before the field existed)."""
@@ -122,13 +137,16 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
         **interface.template_context(name, delay=_delay(spec) is not None,
                                      tolerance=spec.tolerance is not None,
-                                     rate=bool(spec.input_rate_bounds)),
+                                     rate=bool(spec.input_rate_bounds),
+                                     estimate=_estimate(spec, funcs) is not None),
         delay=_delay(spec),                   # None, or the input delay's pieces (issue 20)
         # parking tolerance (issue 20): None without a spec `tolerance:` (nothing rendered)
         tolerance=None if spec.tolerance is None else [_c(v) for v in spec.tolerance],
         # input rate limits (issue 21): None without a spec `input_rate_bounds:` (nothing
         # rendered); per input, 1e20 where unlimited
         rate=[_c(r) if math.isfinite(r) else "1e20" for r in spec.input_rate_bounds] or None,
+        # the state estimator (issue 20): None without a spec `noise:` (nothing rendered)
+        estimate=_estimate(spec, funcs),
     )
     env = jinja2.Environment(loader=jinja2.FileSystemLoader(str(TEMPLATES)), autoescape=False,
                              keep_trailing_newline=True, undefined=jinja2.StrictUndefined)
@@ -156,7 +174,8 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         interface=interface.interface_json(name, spec.mpc.horizon, spec.n_x, spec.n_u,
                                            delay=_delay(spec) is not None,
                                            tolerance=spec.tolerance is not None,
-                                           rate=bool(spec.input_rate_bounds)),
+                                           rate=bool(spec.input_rate_bounds),
+                                           estimate=_estimate(spec, funcs) is not None),
     )
     if _delay(spec) is not None:   # only then: without a delay controller.json is as it was
         meta["input_delay"] = float(spec.mpc.input_delay)
@@ -165,6 +184,8 @@ def generate(spec, cost, outdir, funcs=None) -> list:
     if spec.input_rate_bounds:   # only then: controller.json stays as it was without it
         meta["input_rate_bounds"] = [r if math.isfinite(r) else None
                                      for r in spec.input_rate_bounds]
+    if _estimate(spec, funcs) is not None:   # the same for `noise:`
+        meta["noise"] = list(spec.noise)
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
 
