@@ -375,3 +375,33 @@ def test_plant_parameter_off_and_noise(tmp_path_factory, backend):
     with Controller(out, max_time=MAX_TIME) as c:
         res = simulate(c, [0, 0.3, 0, 0], 60.0, noise=1e-4, seed=1, plant=plant)
         _at_rest_within_2x(res, rest_report(res, c), c.tolerance, c.setpoint)
+
+
+def test_every_real_robot_field_at_once(tmp_path_factory):
+    """The car with everything a real robot declares at once: tolerance, mpc.input_delay 0.25
+    (the plant applies each input one sample late), input_rate_bounds {v: 2, omega: 4} and
+    noise: (the state estimate), sigma = 1e-4 in the loop, 45 s (riccati): at rest within 2x the
+    tolerance, and no applied input steps by more than the bound x dt.  The options are
+    optional blocks of one template; this checks that they compose."""
+    data = yaml.safe_load(spec_text("kinematic_car", CAR_TOL, "riccati"))
+    data["name"] = "car_everything"
+    data["mpc"]["input_delay"] = 0.25
+    data["input_rate_bounds"] = {"v": 2, "omega": 4}
+    data["noise"] = {s: 1e-4 for s in data["states"]}
+    root = tmp_path_factory.mktemp("everything")
+    (root / "v.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
+    out = root / "out"
+    generate_outdir(root / "v.yaml", out)
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
+    assert r.returncode == 0 and "warning" not in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
+    with Controller(out, max_time=MAX_TIME) as c:
+        assert c.input_delay == 0.25 and c.noise is not None and c.rate_bounds is not None
+        res = simulate(c, [0, 0.2, 0, 0], 45.0, noise=1e-4, seed=1, plant_delay=0.25)
+        _at_rest_within_2x(res, rest_report(res, c), c.tolerance, c.setpoint)
+        du = np.abs(np.diff(np.vstack([np.zeros(c.nu), res["u"][:-1]]), axis=0))
+        assert np.all(du <= np.array([2.0, 4.0]) * c.dt * (1 + 1e-9) + 1e-12), du.max(axis=0)
+        k3 = int(np.ceil(2 * (len(res["t"]) - 1) / 3))   # at rest: the filter averages
+        err_hat = np.mean(np.abs(res["x_hat"][k3:] - res["x"][k3:]))
+        err_meas = np.mean(np.abs(res["x_meas"][k3:] - res["x"][k3:]))
+        assert err_hat < 0.5 * err_meas, (err_hat, err_meas)
