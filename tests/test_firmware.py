@@ -182,6 +182,38 @@ def test_every_step_within_the_issues_instruction_budget(run, request):
 
 
 @needs_arm
+def test_the_deadline_keeps_every_step_within_the_budget_on_the_board(run):
+    """What an engineer does on the part: set max_time to the budget.  On the board the
+    runtime's clock counts instructions (1 ns each), so --max-time 0.07 is a deadline of 70 M
+    instructions; the anytime rule returns the cut solve's iterate.  With --budget 0 (no
+    <name>_prepare: the first loop step is the cold solve) every step, the first included,
+    stays within the issue's 75 M (the deadline is checked between iterations, one iteration
+    is <= ~2.8 M), and the loop still parks: to the case's final distance, and the two
+    trailers (whose uncut worst step takes 100 M) to the paper's end state (test_closed_loop's
+    thresholds on y, theta1, theta2 at 15 s) at the last row, 14.75 s."""
+    name = run["name"]
+    x0, _, parked = CASES[name]
+    fw = subprocess.run(qemu_cmd(run["elf"], ["--max-time", "0.07", "--budget", "0", x0,
+                                              str(STEPS)]),
+                        capture_output=True, text=True, timeout=900)
+    assert fw.returncode == 0, (fw.returncode, fw.stderr[-2000:])
+    head, rows = read_csv(fw.stdout)
+    instr = [int(r[-1]) for r in rows]
+    assert max(instr) <= STEP_LIMIT, (max(instr), instr)
+    meta = json.loads((run["out"] / "controller.json").read_text())
+    last = dict(zip(head, map(float, rows[-1])))
+    dev = [abs(last[s] - d) for s, d in zip(meta["states"], meta["setpoint"])]
+    if name != "two_trailers":
+        assert max(dev) <= parked, (dev, parked)
+    else:   # the paper's thresholds (its x is still 2 cm off at 14.75 s without a prepare)
+        status = [int(r[head.index("status")]) for r in rows]
+        assert instr[0] > 50e6 and 3 in status   # the cold first step and others were cut
+        deg = 3.141592653589793 / 180
+        assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
+            and abs(last["theta2"]) <= 0.002 * deg, last
+
+
+@needs_arm
 def test_firmware_memory_fits(run):
     sec = _sections(run["size"])
     rep = _report(run["fw"].stderr)
