@@ -1,6 +1,6 @@
-"""Convergence studies: many closed loops (``sim.simulate``) from starts drawn in a box, run on
-the :mod:`engine` (a LocalCluster or a Dask scheduler), written as DIR/results.csv,
-DIR/summary.md and DIR/map.png.
+"""Convergence studies: many closed loops (``sim.simulate``) from starts drawn in a box (or
+read from a CSV file, --starts), run on the :mod:`engine` (a LocalCluster or a Dask scheduler),
+written as DIR/results.csv, DIR/summary.md and DIR/map.png.
 
 The starts are drawn upfront in the client from ``numpy.random.default_rng(seed)`` and there is
 no wall-clock deadline unless --max-time is given, so results.csv is the same (apart from the
@@ -32,7 +32,7 @@ WEIGHTS_MISSING = "--weights: this controller has no run-time weights (regenerat
 class StudyConfig:
     states: tuple             # the controller's state names
     setpoint: tuple
-    box: tuple                # ((name, lo, hi), ...) in the order given
+    box: tuple                # ((name, lo, hi), ...) in the order given; name "a-b": a difference
     samples: int
     duration: float
     seed: int
@@ -41,18 +41,80 @@ class StudyConfig:
     weights: tuple | None     # (q, r) for Controller.set_weights, or None
     noise: tuple | None = None      # measurement noise sigma (one, or one per state), or None
     tolerance: tuple | None = None  # the controller's parking tolerance (spec), or None
+    starts: tuple | None = None     # --starts: the rows of the file (then box is empty), or None
+    starts_file: str = ""           # --starts: the file's name (for the summary)
+    path_constraints: tuple = ()    # the controller's path constraints' names (summary)
+
+
+def shown_entries(cfg: StudyConfig) -> list:
+    """The start coordinates the summary's tables and the map show: the box's entries, or with
+    --starts the states that differ between the rows (all states if none does)."""
+    if cfg.box:
+        return [b[0] for b in cfg.box]
+    rows = np.asarray(cfg.starts, dtype=float).reshape(-1, len(cfg.states))
+    varied = [s for j, s in enumerate(cfg.states) if np.ptp(rows[:, j]) > 0]
+    return varied or list(cfg.states)
+
+
+def difference(name: str) -> tuple | None:
+    """("a", "b") for a box entry "a-b" (a difference of two states), None for a state."""
+    a, minus, b = name.partition("-")
+    return (a.strip(), b.strip()) if minus else None
 
 
 def draw_starts(cfg: StudyConfig) -> np.ndarray:
-    """(samples, nx): the setpoint, with the box's states uniform in [lo, hi)."""
+    """(samples, nx): the rows of --starts, or the setpoint with the box's entries uniform in
+    [lo, hi): a state is drawn directly, a difference "a-b" by drawing b = a - U(lo, hi) after
+    the entries before it (a keeps its value: drawn by its own entry, derived by an earlier
+    difference, or the setpoint's).  One draw per entry and sample, in the order given."""
+    if cfg.starts is not None:
+        return np.array(cfg.starts, dtype=float).reshape(len(cfg.starts), len(cfg.states))
     starts = np.tile(np.asarray(cfg.setpoint, float), (cfg.samples, 1))
     if cfg.box:
         lo = np.array([b[1] for b in cfg.box])
         hi = np.array([b[2] for b in cfg.box])
         draws = np.random.default_rng(cfg.seed).uniform(lo, hi, size=(cfg.samples, len(cfg.box)))
         for j, (name, _, _) in enumerate(cfg.box):
-            starts[:, cfg.states.index(name)] = draws[:, j]
+            pair = difference(name)
+            if pair is None:
+                starts[:, cfg.states.index(name)] = draws[:, j]
+        for j, (name, _, _) in enumerate(cfg.box):
+            pair = difference(name)
+            if pair is not None:
+                a, b = (cfg.states.index(s) for s in pair)
+                starts[:, b] = starts[:, a] - draws[:, j]
     return starts
+
+
+def box_value(entry: str, states, start) -> float:
+    """The start's value of a box entry (a state, or the difference "a-b")."""
+    pair = difference(entry)
+    if pair is None:
+        return float(start[states.index(entry)])
+    return float(start[states.index(pair[0])] - start[states.index(pair[1])])
+
+
+def path_violation(constraints, states, xs) -> float:
+    """The largest violation max(lower - g(x), g(x) - upper, 0) of the path constraints
+    (controller.json's {name, expr, bounds}) over the states ``xs`` (rows); 0 without any."""
+    if not constraints:
+        return 0.0
+    import sympy as sp
+
+    from ..derive.expressions import parse_expression
+    syms = {n: sp.Symbol(n, real=True) for n in states}
+    xs = np.asarray(xs, dtype=float)
+    worst = 0.0
+    for pc in constraints:
+        f = sp.lambdify([syms[n] for n in states], parse_expression(pc["expr"], syms, pc["name"]),
+                        "numpy")
+        g = np.broadcast_to(np.asarray(f(*xs.T), dtype=float), (len(xs),))
+        lo, hi = pc["bounds"]
+        if lo is not None:
+            worst = max(worst, float(np.max(lo - g)))
+        if hi is not None:
+            worst = max(worst, float(np.max(g - hi)))
+    return worst
 
 
 def run_sample(item, package, duration, options, tol, plant_delay=None, plant=None, noise=None,
@@ -70,6 +132,8 @@ def run_sample(item, package, duration, options, tol, plant_delay=None, plant=No
                        **({} if noise is None else dict(noise=noise, seed=[seed, index])))
         setpoint = c.setpoint.copy()
         rest = None if noise is None and c.tolerance is None else rest_columns(res, c)
+        # the true state at every plant substep (the path the vehicle drove)
+        violation = path_violation(c.meta.get("path_constraints", ()), c.states, res["x_fine"])
     dev = res["x"] - setpoint
     err = np.max(np.abs(dev), axis=1)
     within = err <= tol
@@ -82,6 +146,7 @@ def run_sample(item, package, duration, options, tol, plant_delay=None, plant=No
             "final_dev": [float(v) for v in dev[-1]], "converged": converged,
             "time_to_tol": time_to_tol, "non_ok": int(np.sum(res["status"][1:] > 1)),
             "stalled": stalled(dict(res, setpoint=setpoint)),
+            "max_path_violation": violation,
             "median_solve_ms": float(np.median(res["solve_ms"])),
             "max_solve_ms": float(np.max(res["solve_ms"])), **({} if rest is None else rest)}
 
@@ -116,7 +181,8 @@ def run_study(cfg: StudyConfig, package, engine, plant_delay=None, plant=None) -
 
 def csv_header(states) -> list:
     return (["sample", *(f"start_{s}" for s in states), *(f"dev_{s}" for s in states),
-             "converged", "time_to_tol", "non_ok", "stalled", *TIMING_COLUMNS])
+             "converged", "time_to_tol", "non_ok", "stalled", "max_path_violation",
+             *TIMING_COLUMNS])
 
 
 def write_results(path, rows, states) -> None:
@@ -127,7 +193,8 @@ def write_results(path, rows, states) -> None:
         for r in rows:
             w.writerow([r["sample"], *map(repr, r["start"]), *map(repr, r["final_dev"]),
                         int(r["converged"]), "" if r["time_to_tol"] is None else repr(r["time_to_tol"]),
-                        r["non_ok"], int(r["stalled"]), repr(r["median_solve_ms"]),
+                        r["non_ok"], int(r["stalled"]), repr(r["max_path_violation"]),
+                        repr(r["median_solve_ms"]),
                         repr(r["max_solve_ms"])]
                        + ([int(r["at_rest"]), repr(r["max_dev_over_tol"]),
                            repr(r["path_last_third"]), int(r["at_rest_within_tolerance"])]
@@ -145,25 +212,31 @@ def summary_markdown(cfg: StudyConfig, rows, engine_description: str, wall_s: fl
     bad = [r for r in rows if not r["converged"] or r["stalled"]]
     stalls = sum(r["stalled"] for r in rows)
     box = ", ".join(f"{b[0]} in [{b[1]:g}, {b[2]:g}]" for b in cfg.box) or "(none)"
-    names = [b[0] for b in cfg.box]
+    where = f"box: {box}" if cfg.starts is None else f"starts: {cfg.starts_file}"
+    names = shown_entries(cfg)
+    pcs = bool(cfg.path_constraints)
 
     def table(rs, title):
-        cols = [f"start {s}" for s in names] + ["max \\|dev\\|", "time to tol (s)", "stalled", "non-ok"]
+        cols = [f"start {s}" for s in names] + ["max \\|dev\\|", "time to tol (s)", "stalled", "non-ok"] \
+            + (["max path violation"] if pcs else [])
         out = [f"### {title}", "", "| sample | " + " | ".join(cols) + " |",
                "|---" * (len(cols) + 1) + "|"]
         for r in rs:
             t = "" if r["time_to_tol"] is None else f"{r['time_to_tol']:g}"
-            starts = [f"{r['start'][cfg.states.index(s)]:.4g}" for s in names]
+            starts = [f"{box_value(s, cfg.states, r['start']):.4g}" for s in names]
             out.append(f"| {r['sample']} | " + " | ".join(
                 starts + [f"{max(abs(v) for v in r['final_dev']):.3e}", t,
-                          "yes" if r["stalled"] else "no", str(r["non_ok"])]) + " |")
+                          "yes" if r["stalled"] else "no", str(r["non_ok"])]
+                + ([f"{r['max_path_violation']:.3g}"] if pcs else [])) + " |")
         return out + [""]
 
     lines = [f"# Convergence study: {name}", "",
-             f"- samples: {n} (seed {cfg.seed}), box: {box}, duration {cfg.duration:g} s",
+             f"- samples: {n} (seed {cfg.seed}), {where}, duration {cfg.duration:g} s"
+             if cfg.starts is None else f"- samples: {n}, {where}, duration {cfg.duration:g} s",
              f"- converged (max |final deviation| <= {cfg.tol:g}): {len(conv)} of {n} "
              f"({len(conv) / n:.1%})",
              f"- stalled: {stalls}, failed or stalled: {len(bad)}",
+             *_path_summary(cfg, rows),
              *_rest_summary(cfg, rows),
              f"- engine: {engine_description}", f"- wall time: {wall_s:.1f} s", ""]
     if plant_note:     # issue 20: --delay / --plant-param
@@ -177,6 +250,16 @@ def summary_markdown(cfg: StudyConfig, rows, engine_description: str, wall_s: fl
         lines += table(bad[:table_rows], f"Failed or stalled starts (first {min(len(bad), table_rows)}"
                                          f" of {len(bad)})")
     return "\n".join(lines)
+
+
+def _path_summary(cfg: StudyConfig, rows) -> list:
+    """The summary's path-constraint line (only when the controller has path constraints)."""
+    if not cfg.path_constraints or not rows:
+        return []
+    past = sum(r["max_path_violation"] > 0.0 for r in rows)
+    return [f"- path constraints ({', '.join(cfg.path_constraints)}): {past} of {len(rows)} runs "
+            f"went past a bound (largest violation "
+            f"{max(r['max_path_violation'] for r in rows):.3g}, true state at every plant substep)"]
 
 
 def _rest_summary(cfg: StudyConfig, rows) -> list:
@@ -196,15 +279,14 @@ def save_map(path, cfg: StudyConfig, rows) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    names = [b[0] for b in cfg.box][:2]
-    ix = [cfg.states.index(s) for s in names]
+    names = shown_entries(cfg)[:2]
     ok = [r for r in rows if r["converged"] and not r["stalled"]]
     bad = [r for r in rows if not (r["converged"] and not r["stalled"])]
 
     def coords(rs):
-        xs = np.array([r["start"][ix[0]] for r in rs])
-        if len(ix) > 1:
-            ys = np.array([r["start"][ix[1]] for r in rs])
+        xs = np.array([box_value(names[0], cfg.states, r["start"]) for r in rs])
+        if len(names) > 1:
+            ys = np.array([box_value(names[1], cfg.states, r["start"]) for r in rs])
         else:
             ys = np.array([max(max(abs(v) for v in r["final_dev"]), 1e-300) for r in rs])
         return xs, ys
@@ -219,7 +301,7 @@ def save_map(path, cfg: StudyConfig, rows) -> None:
         xs, ys = coords(bad)
         ax.scatter(xs, ys, marker="x", color="#d7191c", s=36, label=f"failed or stalled ({len(bad)})")
     ax.set_xlabel(f"start {names[0]}")
-    if len(ix) > 1:
+    if len(names) > 1:
         ax.set_ylabel(f"start {names[1]}")
     else:
         ax.set_ylabel("max |final deviation|")
@@ -232,18 +314,38 @@ def save_map(path, cfg: StudyConfig, rows) -> None:
 
 
 def _box(text: str, states) -> tuple:
-    out, seen = [], set()
+    """--box NAME=LO:HI[,...]: NAME a state, or the difference of two states "a-b" (then b is
+    drawn as a - U(LO, HI), a keeping its own value: boxed, derived by an earlier difference or
+    the setpoint's).  Refused: b boxed itself or derived twice (over-determined), a derived by
+    a later difference (list it first)."""
+    out, seen, derived = [], set(), {}
     for k, part in enumerate(text.split(",")):
         field = f"--box[{k}]"
         name, eq, rng = part.partition("=")
         name = name.strip()
         lo_t, colon, hi_t = rng.partition(":")
         if not eq or not colon or not name:
-            raise ValueError(f"{field}: expected NAME=LO:HI, got {part.strip()!r}")
-        if name not in states:
-            raise ValueError(f"{field}: {name!r} is not a state (states: {', '.join(states)})")
-        if name in seen:
+            raise ValueError(f"{field}: expected NAME=LO:HI or A-B=LO:HI, got {part.strip()!r}")
+        pair = difference(name)
+        for s in (pair or (name,)):
+            if s not in states:
+                raise ValueError(f"{field}: {s!r} is not a state (states: {', '.join(states)})")
+        if pair is not None:
+            a, b = pair
+            if a == b:
+                raise ValueError(f"{field}: {name!r} is the difference of a state with itself")
+            name = f"{a}-{b}"
+            if b in seen:
+                raise ValueError(f"{field}: {name}: {b!r} is boxed itself; box either {b!r} or "
+                                 f"the difference {name}, not both")
+            if b in derived:
+                raise ValueError(f"{field}: {name}: {b!r} is already given by {derived[b]}")
+            derived[b] = name
+        elif name in seen:
             raise ValueError(f"{field}: state {name!r} given twice")
+        elif name in derived:
+            raise ValueError(f"{field}: {name}: {name!r} is already given by {derived[name]}; box "
+                             f"either {name!r} or the difference, not both")
         seen.add(name)
         lo = parse_vector(lo_t, f"{field}.{name}.LO")
         hi = parse_vector(hi_t, f"{field}.{name}.HI")
@@ -252,6 +354,57 @@ def _box(text: str, states) -> tuple:
         if not lo[0] < hi[0]:
             raise ValueError(f"{field}: {name}: LO must be < HI, got {lo[0]:g}:{hi[0]:g}")
         out.append((name, lo[0], hi[0]))
+    for k, (name, _, _) in enumerate(out):     # a difference's a derived only later: refuse
+        pair = difference(name)
+        if pair is not None and pair[0] in derived:
+            later = [j for j, e in enumerate(out) if e[0] == derived[pair[0]]][0]
+            if later > k:
+                raise ValueError(f"--box[{k}]: {name}: {pair[0]!r} is given by "
+                                 f"{derived[pair[0]]} (--box[{later}]); list that entry first")
+    return tuple(out)
+
+
+def _starts(path: str, states) -> tuple:
+    """--starts FILE.csv: a header of state names (every state once, any order), then one start
+    per row of numbers; the rows in the controller's state order."""
+    field = f"--starts {path}"
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if any(c.strip() for c in r)]
+    except UnicodeDecodeError:
+        raise ValueError(f"{field}: not a text CSV file") from None
+    except csv.Error as exc:
+        raise ValueError(f"{field}: not a CSV file ({exc})") from None
+    if not rows:
+        raise ValueError(f"{field}: empty file (expected a header of state names, then one start "
+                         f"per row)")
+    header = [h.strip() for h in rows[0]]
+    for h in header:
+        if h not in states:
+            raise ValueError(f"{field}: column {h!r} is not a state (states: {', '.join(states)})")
+        if header.count(h) > 1:
+            raise ValueError(f"{field}: column {h!r} given twice")
+    missing = [s for s in states if s not in header]
+    if missing:
+        raise ValueError(f"{field}: no column for state{'s' if len(missing) > 1 else ''} "
+                         f"{', '.join(missing)} (the header names every state)")
+    if len(rows) == 1:
+        raise ValueError(f"{field}: no starts (only the header)")
+    out = []
+    for i, row in enumerate(rows[1:], start=2):
+        if len(row) != len(header):
+            raise ValueError(f"{field}: line {i}: {len(row)} cells, the header has {len(header)}")
+        vals = {}
+        for h, cell in zip(header, row):
+            try:
+                v = float(cell)
+            except ValueError:
+                raise ValueError(f"{field}: line {i}, column {h}: not a number: {cell.strip()!r}") \
+                    from None
+            if not math.isfinite(v):
+                raise ValueError(f"{field}: line {i}, column {h}: not finite: {cell.strip()!r}")
+            vals[h] = v
+        out.append(tuple(vals[s] for s in states))
     return tuple(out)
 
 
@@ -263,13 +416,19 @@ def _weights(text: str) -> tuple:
 
 
 def main(argv=None) -> int:
-    """nhmpc-study OUTDIR --box NAME=LO:HI[,...] --samples N --duration T --seed S --out DIR
-    [--scheduler ADDRESS] [--workers K] [--max-time S] [--weights Q:R] [--tol 1e-3]"""
+    """nhmpc-study OUTDIR (--box NAME=LO:HI[,...] --samples N | --starts FILE.csv) --duration T
+    --seed S --out DIR [--scheduler ADDRESS] [--workers K] [--max-time S] [--weights Q:R]
+    [--tol 1e-3]"""
     p = _Parser(prog="nhmpc-study",
-                description="convergence study: closed loops from starts drawn in a box, on Dask")
+                description="convergence study: closed loops from starts drawn in a box (or "
+                            "listed in a CSV file), on Dask")
     p.add_argument("outdir")
-    p.add_argument("--box", required=True, help="NAME=LO:HI[,NAME=LO:HI...] over state names")
-    p.add_argument("--samples", type=int, required=True)
+    p.add_argument("--box", default=None, help="NAME=LO:HI[,NAME=LO:HI...] over state names or "
+                   "differences of two (theta-theta1=-1:1: theta1 drawn so that theta-theta1 is "
+                   "in the range)")
+    p.add_argument("--starts", default=None, help="CSV file: a header of state names, one start "
+                   "per row (instead of --box and --samples)")
+    p.add_argument("--samples", type=int, default=None, help="starts drawn in the --box")
     p.add_argument("--duration", type=float, required=True, help="closed-loop seconds per sample")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="directory for results.csv, summary.md, map.png")
@@ -289,9 +448,22 @@ def main(argv=None) -> int:
             raise ValueError(f"{outdir}: no controller.json (run the generator first)")
         meta = read_metadata(outdir)
         states = tuple(meta["states"])
-        box = _box(a.box, states)
-        if a.samples < 1:
-            raise ValueError(f"--samples must be >= 1, got {a.samples}")
+        if (a.box is None) == (a.starts is None):
+            raise ValueError("give either --box (with --samples) or --starts FILE.csv")
+        starts = None
+        if a.starts is not None:
+            if a.samples is not None:
+                raise ValueError("--samples: not with --starts (every row of the file is a "
+                                 "sample)")
+            starts = _starts(a.starts, states)
+            box, samples = (), len(starts)
+        else:
+            box = _box(a.box, states)
+            if a.samples is None:
+                raise ValueError("--samples: required with --box")
+            if a.samples < 1:
+                raise ValueError(f"--samples must be >= 1, got {a.samples}")
+            samples = a.samples
         if not (math.isfinite(a.duration) and a.duration > 0):
             raise ValueError("--duration must be > 0")
         if a.workers is not None and a.workers < 1:
@@ -339,9 +511,12 @@ def main(argv=None) -> int:
                 except ValueError as exc:
                     raise ValueError(f"--weights: {exc}") from None
             setpoint = tuple(float(v) for v in probe.setpoint)
-        cfg = StudyConfig(states=states, setpoint=setpoint, box=box, samples=a.samples,
+        cfg = StudyConfig(states=states, setpoint=setpoint, box=box, samples=samples,
                           duration=a.duration, seed=a.seed, tol=a.tol, options=options,
-                          weights=weights, noise=noise, tolerance=meta.get("tolerance"))
+                          weights=weights, noise=noise, tolerance=meta.get("tolerance"),
+                          starts=starts, starts_file="" if a.starts is None else a.starts,
+                          path_constraints=tuple(pc["name"]
+                                                 for pc in meta.get("path_constraints", ())))
     except (ValueError, SpecError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
