@@ -90,6 +90,12 @@ enum {
                                 * standing still's is a stand-still KKT point: solved again from
                                 * the cold guesses 0 and 1, the better kept (bench/findings.md) */
 #endif
+#ifndef NH_WARM_FAIL_COLD
+#define NH_WARM_FAIL_COLD 1    /* a failed warm solve is solved again cold (issue 21) */
+#endif
+#ifndef NH_STILL_GUESSES
+#define NH_STILL_GUESSES 6     /* cold guess variants the stand-still retry tries (0..N-1) */
+#endif
 #define NH_MAX_ABS_STATE 1e6
 #define NH_REGULAR_TOL 1e-6
 

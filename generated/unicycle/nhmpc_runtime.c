@@ -490,6 +490,9 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
 {
     int k, j, i, h, nu = s->m.nu, nx = s->m.nx, nc = s->m.nc;
     double gain = 1.0;
+    /* variants 0 and 1: the pattern's two phases; from 2 on (NH_STILL_GUESSES > 2) also
+     * faster patterns, 1 + v/2 periods over the horizon, up to 80 % of the bound */
+    double freq = (double)(1 + variant / 2), cap = variant < 2 ? 0.3 : 0.8;
     for (h = 0; h <= NH_GUESS_HALVINGS; ++h, gain *= 0.5) {
         int inside = 1;
         for (k = 0; k < s->m.H; ++k) {
@@ -497,8 +500,8 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
             for (j = 0; j < nu; ++j) {
                 double bound = s->xu[j] < -s->xl[j] ? s->xu[j] : -s->xl[j];
                 double a = pow(l0 / (s->m.dt * s->weights[nx + j]), 1.0 / s->m.input_exponents[j]);
-                double ph = 6.283185307179586 * (double)k / (double)s->m.H;
-                if (!(a < 0.3 * bound)) a = 0.3 * bound;
+                double ph = freq * 6.283185307179586 * (double)k / (double)s->m.H;
+                if (!(a < cap * bound)) a = cap * bound;
                 uk[j] = s->opt.zero_initial_guess ? 0.0
                       : gain * a * cos((double)(j + 1) * ph + 1.3 * (double)j + 2.1 * (double)variant);
             }
@@ -837,6 +840,24 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         iters += s->iters;
         value = obj;
     }
+#if NH_WARM_FAIL_COLD
+    if (had_prev && status == NH_SOLVER_FAILURE && !s->timed_out && !s->opt.zero_initial_guess) {
+        /* a warm solve failed: solve again cold (then, with path rows, from the guess shrunk
+         * into them).  Without this a failure at a path row's bound repeats: the anytime rule
+         * keeps the shifted plan as the next warm start, from which the solver fails again
+         * (at 0 iterations), and the loop creeps along the fallback plans and stalls with the
+         * trailer at the hitch limit (issue 21, bench/findings.md).  gw keeps the shifted
+         * plan for the anytime rule. */
+        int pass;
+        for (pass = 0; pass < (s->m.nc > 0 ? 2 : 1) && status == NH_SOLVER_FAILURE
+                       && !s->timed_out; ++pass) {
+            nh_cold_guess(s, 0, l0 / s->m.H, pass);
+            status = nhb_run(s, 0, &obj);
+            iters += s->iters;
+            value = obj;
+        }
+    }
+#endif
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
      * a perturbed non-zero start and keep the better of the two (not after a timeout:
@@ -852,7 +873,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     if (!still) s->still_retried = 0;
     if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (zplan || (still && !s->still_retried))) {
         int v, v0 = zplan ? 1 : 0;   /* cold guess variants: 0 is the first solve's */
-        for (v = v0; v <= 1 && !s->timed_out; ++v) {
+        for (v = v0; v < NH_STILL_GUESSES && !s->timed_out; ++v) {
             int st1 = status;
             double v1 = value;
             nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
