@@ -47,12 +47,8 @@ demo: setup
 	  --csv $(OUT)/kinematic_car.csv --plot $(OUT)/kinematic_car.png
 	@echo "parallel-parking figure: $(OUT)/kinematic_car.png (closed loop as CSV: $(OUT)/kinematic_car.csv)"
 
-# the suite on TEST_JOBS processes (pytest-xdist; one test file stays on one process, so its
-# module fixtures build once), then the tests that load the CPU themselves alone
-TEST_JOBS ?= 2
 test: test-deps setup
-	$(PY) -m pytest -q -p no:cacheprovider -n $(TEST_JOBS) --dist loadfile tests --ignore=tests/test_load.py
-	$(PY) -m pytest -q -p no:cacheprovider tests/test_load.py
+	$(PY) -m pytest -q -p no:cacheprovider tests
 
 bench: test-deps setup
 	$(PY) -m bench
