@@ -47,15 +47,20 @@ def built(tmp_path_factory, example: str, tolerance, backend: str = "riccati") -
     key = (example, None if tolerance is None else tuple(sorted(tolerance.items())), backend)
     if key not in _BUILT:
         root = tmp_path_factory.mktemp(f"{example}_{backend}")
-        (root / "v.yaml").write_text(spec_text(example, tolerance, backend))
-        out = root / "out"
-        generate_outdir(root / "v.yaml", out)
-        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-        r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
-        assert r.returncode == 0, r.stdout + r.stderr
-        assert "warning" not in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
-        _BUILT[key] = out
+        _BUILT[key] = build_text(root, spec_text(example, tolerance, backend))
     return _BUILT[key]
+
+
+def build_text(root: Path, text: str) -> Path:
+    """nhmpc-gen + make of the spec ``text`` in root/out, warning-free; returns the OUTDIR."""
+    (root / "v.yaml").write_text(text)
+    out = root / "out"
+    generate_outdir(root / "v.yaml", out)
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert "warning" not in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
+    return out
 
 
 @pytest.fixture(scope="module", params=BACKENDS)
@@ -388,13 +393,7 @@ def test_every_real_robot_field_at_once(tmp_path_factory):
     data["mpc"]["input_delay"] = 0.25
     data["input_rate_bounds"] = {"v": 2, "omega": 4}
     data["noise"] = {s: 1e-4 for s in data["states"]}
-    root = tmp_path_factory.mktemp("everything")
-    (root / "v.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-    out = root / "out"
-    generate_outdir(root / "v.yaml", out)
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
-    assert r.returncode == 0 and "warning" not in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
+    out = build_text(tmp_path_factory.mktemp("everything"), yaml.safe_dump(data, sort_keys=False))
     with Controller(out, max_time=MAX_TIME) as c:
         assert c.input_delay == 0.25 and c.noise is not None and c.rate_bounds is not None
         res = simulate(c, [0, 0.2, 0, 0], 45.0, noise=1e-4, seed=1, plant_delay=0.25)
