@@ -59,6 +59,12 @@ static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDa
             g[H * (nx + nc) + k * s->m.nu + i] = w[k * s->nb + i]
                 - (k == 0 ? s->ulh[i] : w[(k - 1) * s->nb + i]);
 #endif
+#if NH_INTER
+        /* the path rows at the substep states inside interval k: g(x_k, u_k) */
+        if (nh_call(s, &s->m.ipath, nh_xk(s, w, k), w + k * s->nb, s->p, NULL,
+                    g + nh_ioff(s) + k * s->m.ni, NULL))
+            return FALSE;
+#endif
     }
     return TRUE;
 }
@@ -119,6 +125,29 @@ static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, I
             }
         }
 #endif
+#if NH_INTER
+    {   /* the intersample rows g(x_k, u_k): blocks G_x (k >= 1) and G_u */
+        const int *sgx = s->m.ipath_jac.sparsity_out(0), *sgu = s->m.ipath_jac.sparsity_out(1);
+        double *gx = s->tmp, *gu = s->tmp + nh_nnz(sgx);
+        for (k = 0; k < H; ++k) {
+            int r0 = nh_ioff(s) + k * s->m.ni;
+            if (values != NULL &&
+                nh_call(s, &s->m.ipath_jac, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, gx, gu))
+                return FALSE;
+            if (k > 0)
+                for (c = 0; c < sgx[1]; ++c)
+                    for (p = sgx[2 + c]; p < sgx[3 + c]; ++p, ++e) {
+                        if (values) values[e] = gx[p];
+                        else { iRow[e] = r0 + sgx[3 + sgx[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
+                    }
+            for (c = 0; c < sgu[1]; ++c)
+                for (p = sgu[2 + c]; p < sgu[3 + c]; ++p, ++e) {
+                    if (values) values[e] = gu[p];
+                    else { iRow[e] = r0 + sgu[3 + sgu[1] + p]; jCol[e] = k * s->nb + c; }
+                }
+        }
+    }
+#endif
     return TRUE;
 }
 
@@ -162,6 +191,26 @@ static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m
                     else { iRow[e] = nh_xoff(s, k) + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
                 }
         }
+#if NH_INTER
+    {   /* nug^T g''(x_k, u_k) of the intersample rows, mapped as the stage Hessian */
+        const int *sg = s->m.ipath_hess.sparsity_out(0);
+        for (k = 0; k < H; ++k) {
+            if (values != NULL &&
+                nh_call(s, &s->m.ipath_hess, nh_xk(s, w, k), w + k * s->nb,
+                        lambda + nh_ioff(s) + k * s->m.ni, s->p, s->tmp, NULL))
+                return FALSE;
+            for (c = (k == 0 ? nx : 0); c < sg[1]; ++c)
+                for (p = sg[2 + c]; p < sg[3 + c]; ++p, ++e) {
+                    if (values) values[e] = s->tmp[p];
+                    else {
+                        int r = sg[3 + sg[1] + p];
+                        iRow[e] = r < nx ? nh_xoff(s, k) + r : k * s->nb + (r - nx);
+                        jCol[e] = c < nx ? nh_xoff(s, k) + c : k * s->nb + (c - nx);
+                    }
+                }
+        }
+    }
+#endif
     return TRUE;
 }
 

@@ -47,6 +47,7 @@ class MpcSpec:
     horizon: int
     substeps: int
     input_delay: float = 0.0       # s; the runtime predicts through it (issue 20)
+    path_between_samples: bool = True  # the path rows also at the substep states (issue 21)
 
 
 @dataclass(frozen=True)
@@ -295,7 +296,7 @@ def vehicle_from_document(doc) -> VehicleSpec:
     cost = _cost(doc.cost or CostModel(), len(states), len(inputs))
     mpc, solver = doc.mpc or MpcModel(), doc.solver or SolverModel()
     mpc = MpcSpec(sampling_time=float(mpc.sampling_time), horizon=mpc.horizon, substeps=mpc.substeps,
-                  input_delay=_input_delay(mpc))
+                  input_delay=_input_delay(mpc), path_between_samples=mpc.path_between_samples)
     solver = SolverSpec(max_iter=solver.max_iter, tol=float(solver.tol),
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))

@@ -15,7 +15,8 @@ import re
 import typing
 from typing import Any, Dict, List, Literal, Optional, Union
 
-from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, StrictFloat,
+from pydantic import (BaseModel, BeforeValidator, ConfigDict, Field, PrivateAttr, StrictBool,
+                      StrictFloat,
                       StrictInt, StrictStr, ValidationError, ValidationInfo, WithJsonSchema,
                       field_validator, model_validator)
 from pydantic_core import PydanticCustomError
@@ -163,6 +164,12 @@ class MpcModel(_Strict):
     input_delay: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] = Field(
         0.0, description="seconds between a measurement and the moment the input computed "
                          "from it starts to act (0 <= input_delay <= 4 sampling times; 0: none)")
+    # issue 21: path rows (state_bounds, path_constraints, the domain's) also between samples
+    path_between_samples: StrictBool = Field(
+        True, description="true: the path rows also hold at the RK4 substep states inside "
+                          "every sampling interval (rows c(x(t)) of stage k's x_k and u_k), "
+                          "not only at the sampling instants; false: only at the instants "
+                          "(no effect without path rows)")
 
 
 class SolverModel(_Strict):

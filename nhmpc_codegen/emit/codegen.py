@@ -29,7 +29,7 @@ import jinja2
 
 from . import interface
 from ._resources import data_dir
-from .ocp import stage_functions
+from .ocp import intersample_rows, stage_functions
 from .report import path_constraints_json
 
 RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h")
@@ -135,6 +135,8 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         lbx=[_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in path_bounds] or ["0.0"],
         ubx=[_c(hi) if math.isfinite(hi) else "1e20" for _, hi in path_bounds] or ["0.0"],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
+        # the path rows between the samples (issue 21): 0 without them (nothing rendered)
+        ni=intersample_rows(spec, len(path_bounds)),
         **interface.template_context(name, delay=_delay(spec) is not None,
                                      tolerance=spec.tolerance is not None,
                                      rate=bool(spec.input_rate_bounds),

@@ -23,6 +23,11 @@ the C runtime assembles the multiple-shooting NLP from them:
     <name>_path(zh, p)           -> c                     (state_bounds' states, path_constraints, domain rows)
     <name>_path_x(x)             -> c                     (the same rows at an absolute state)
     <name>_path_jac(zh, p), <name>_path_hess(zh, nuc, p)  (dc/dzh, tril Hessian of nuc^T c)
+    <name>_ipath(zh, uh, p)      -> g: the path rows at the substep states 1..m-1 of the
+                                  interval from zh with uh (only with path rows, m > 1 and
+                                  mpc.path_between_samples; intersample_rows(spec, nc) of them)
+    <name>_ipath_jac(zh, uh, p), <name>_ipath_hess(zh, uh, nug, p)
+                                 (dg/dzh, dg/duh; tril Hessian wrt [zh; uh] of nug^T g)
     <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
     <name>_regularity(d)         -> det A^T(d)            (run-time setpoints: valid if != 0)
     <name>_domain(x)             -> margins, > 0 where G is finite (domain.py)
@@ -162,13 +167,16 @@ def stage_functions(spec, cost) -> list:
     m = int(spec.mpc.substeps)
     h = dt / m
     dxi = ca.SX.zeros(nx)
-    for _ in range(m):  # RK4 on xi' = G(d + xi) u with zero-order hold input, as increments
+    substates = []      # xi at the substeps 1..m-1 inside the interval (the intersample rows)
+    for j in range(m):  # RK4 on xi' = G(d + xi) u with zero-order hold input, as increments
         xn = xi + dxi
         k1 = f_cont(d + xn, us)
         k2 = f_cont(d + xn + h / 2 * k1, us)
         k3 = f_cont(d + xn + h / 2 * k2, us)
         k4 = f_cont(d + xn + h * k3, us)
         dxi = dxi + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if j < m - 1:
+            substates.append(xi + dxi)
     # z_{k+1} = z(F(x(z_k), u_k)): the increment is mapped by A^{-T}, so y keeps the
     # digits of the current state exactly (no round trip x -> y for the O(rho^{r_i}) parts)
     y_next = y + ca.mtimes(Ainv, dxi)
@@ -242,6 +250,23 @@ def stage_functions(spec, cost) -> list:
     Px = ca.Function(f"{name}_path_x", [x], [ca.vertcat(*rows(x)) if nc else ca.SX(1, 1)],
                      ["x"], ["c"])
 
+    # the same rows between the sampling instants (issue 21): at the RK4 substep states
+    # x = d + xi + dxi_j, j = 1..m-1, of the interval that starts at x_k with input u_k, so
+    # rows c(Phi_j(x_k, u_k)) of stage k's state AND input (x_{k+1} = Phi_m has its own rows
+    # above); only when there are path rows, m > 1 and mpc.path_between_samples
+    ni = intersample_rows(spec, nc)
+    inter = []
+    if ni:
+        g = ca.vertcat(*[r for xj in substates for r in rows(d + xj)])
+        nug = ca.SX.sym("nug", ni)
+        inter = [ca.Function(f"{name}_ipath", [zh, uh, p], [g], ["zh", "uh", "p"], ["g"]),
+                 ca.Function(f"{name}_ipath_jac", [zh, uh, p],
+                             [ca.jacobian(g, zh), ca.jacobian(g, uh)], ["zh", "uh", "p"],
+                             ["G_zh", "G_uh"], {"cse": True}),
+                 ca.Function(f"{name}_ipath_hess", [zh, uh, nug, p],
+                             [ca.tril(ca.hessian(ca.dot(nug, g), w)[0])],
+                             ["zh", "uh", "nug", "p"], ["hess"], {"cse": True})]
+
     # det A^T(d): a run-time setpoint is accepted only where the adapted frame is a basis
     dd = ca.SX.sym("d", nx)
     ds = {q.name: dd[i] for i, q in enumerate(spec.setpoint) if isinstance(q, sp.Symbol)}
@@ -251,10 +276,19 @@ def stage_functions(spec, cost) -> list:
     # is finite
     margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
-    funcs = [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv, Px]
+    funcs = [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv, Px] + inter
     if getattr(spec, "noise", None) is not None:   # the state estimator (issue 20)
         funcs.append(estimator_step(name, x, u, f_cont))
     return funcs
+
+
+def intersample_rows(spec, nc: int) -> int:
+    """Rows per stage of <name>_ipath: the nc path rows at each of the substeps - 1 RK4
+    substep states inside an interval (0 without path rows, with one substep, or with
+    mpc.path_between_samples false)."""
+    m = int(spec.mpc.substeps)
+    on = bool(getattr(spec.mpc, "path_between_samples", True))
+    return nc * (m - 1) if on and nc > 0 and m > 1 else 0
 
 
 def estimator_step(name: str, x, u, f_cont) -> ca.Function:
