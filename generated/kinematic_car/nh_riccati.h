@@ -11,8 +11,16 @@
  *               lbu <= u_k <= ubu                                duals zl_k, zu_k  (nu)
  *               c_k(x_k) - s_k = 0,  k = 1..H                    multiplier y_k    (nc)
  *               lbc <= s_k <= ubc                                duals vl_k, vu_k  (nc)
+ *               g_k(x_k, u_k) - t_k = 0,  k = 0..H-1             multiplier yg_k   (ng)
+ *               lbg <= t_k <= ubg                                duals wl_k, wu_k  (ng)
  *   Lagrangian  L = sum l_k + sum lam_k^T (x_{k+1} - F_k) + sum y_k^T (c_k - s_k)
+ *                   + sum yg_k^T (g_k - t_k)
  *                   - zl^T (u - lbu) - zu^T (ubu - u) - vl^T (s - lbc) - vu^T (ubc - s)
+ *                   - wl^T (t - lbg) - wu^T (ubg - t)
+ *   The mixed rows g_k (state AND input of stage k, acados' "general constraints" C x + D u
+ *   linearised) are condensed like the path rows: Sigma_t = wl/(t-lbg) + wu/(ubg-t) gives
+ *   [G_x G_u]^T Sigma_t [G_x G_u] on [Q_k S_k^T; S_k R_k] (at k = 0 only the u part counts,
+ *   x_0 being fixed).  With ng = 0 nothing of them is computed (the same bits as without).
  *   (lam has Ipopt's sign for g = x_{k+1} - F_k = 0; zl, zu, vl, vu >= 0; the duals of an
  *   infinite bound stay 0).
  *
@@ -24,6 +32,8 @@
  *   nhr_s   H*nc       slacks s_1 .. s_H of the path constraints (index k-1 for stage k)
  *   nhr_y   H*nc       multipliers y_1 .. y_H of c_k(x_k) - s_k = 0
  *   nhr_vl, nhr_vu H*nc   bound duals of s_k
+ *   nhr_yg  H*ng       multipliers yg_0 .. yg_{H-1} of g_k(x_k, u_k) - t_k = 0 (their
+ *                      slacks t_k and duals wl, wu stay in the workspace, like s, vl, vu)
  * A cold start (warm = 0) uses x, u as the primal guess (pushed strictly inside the u
  * bounds, s = c(x) pushed inside [lbc, ubc]) and resets all multipliers and duals (lam from
  * the adjoint recursion, y = 0, bound duals 1).  A warm start (warm = 1) uses everything as
@@ -49,6 +59,7 @@
 
 typedef struct {
     int nx, nu, nc, H;          /* states, inputs, path constraints per stage, horizon */
+    int ng;                     /* mixed rows g_k(x_k, u_k) per stage (0: none) */
 } nhr_dims;
 
 typedef struct {
@@ -77,6 +88,14 @@ typedef struct {
     int (*should_stop)(void *user);
     const double *lbu, *ubu;    /* nu: finite box on every u_k */
     const double *lbc, *ubc;    /* nc: bounds of c_k; <= -1e19 / >= 1e19 (or +-INFINITY): none */
+    /* mixed rows lbg <= g_k(x_k, u_k) <= ubg, k = 0..H-1 (only read when ng > 0): g (ng),
+     * Gx = dg/dx (ng*nx), Gu = dg/du (ng*nu), column-major, either may be NULL */
+    int (*mixed)(void *user, int k, const double *x, const double *u, double *g, double *Gx,
+                 double *Gu);
+    /* ADD yg^T g''(x, u) to the full (nx+nu)^2 col-major stage Hessian; may be NULL (g linear) */
+    int (*mixed_hess)(void *user, int k, const double *x, const double *u, const double *yg,
+                      double *Hm);
+    const double *lbg, *ubg;    /* ng: bounds of g_k, as lbc, ubc */
 } nhr_problem;
 
 typedef struct {
@@ -139,6 +158,7 @@ static double *nhr_s(nhr_solver *s);
 static double *nhr_y(nhr_solver *s);
 static double *nhr_vl(nhr_solver *s);
 static double *nhr_vu(nhr_solver *s);
+static double *nhr_yg(nhr_solver *s);
 
 /* one solve from the current iterate; x0 is copied into x_0 */
 static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,

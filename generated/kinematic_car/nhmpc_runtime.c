@@ -169,6 +169,11 @@ static void *nh_take(nh_arena *a, size_t count, size_t elem)
     return a->base + off;
 }
 
+#if NH_INTER
+/* the intersample rows (NH_INTER): their multipliers, ni per stage, after all others in mg */
+static int nh_ioff(const nh_solver *s) { return s->ncon - s->m.H * s->m.ni; }
+#endif
+
 /* ---------------------------------------------------------------------- backend */
 /* This solve's NLP bounds: in the scaled variables the input bounds are lbu/rho^s,
  * ubu/rho^s; the path rows (state_bounds) keep their original bounds. */
@@ -204,6 +209,12 @@ static void nh_scale_bounds(nh_solver *s)
             s->gu[H * (nx + nc) + k * s->nq + i] = i < nu ? s->rl[i] : NH_INF;
         }
 #endif
+#if NH_INTER
+    for (i = 0; i < H * s->m.ni; ++i) {   /* row i % nc of the path rows at a substep */
+        s->gl[nh_ioff(s) + i] = s->m.lbx[i % nc];
+        s->gu[nh_ioff(s) + i] = s->m.ubx[i % nc];
+    }
+#endif
 }
 
 #if NH_RATE
@@ -232,6 +243,17 @@ static void nh_destroy(nh_solver *s)
     free(owned);              /* s lives inside it when nh_create made it */
 }
 
+/* the CasADi work arrays large enough for f too */
+static void nh_fit_work(nh_solver *s, const nh_function *f)
+{
+    int a = 0, r = 0, iw = 0, w = 0;
+    f->work(&a, &r, &iw, &w);
+    if (a > s->sz_arg) s->sz_arg = a;
+    if (r > s->sz_res) s->sz_res = r;
+    if (iw > s->sz_iw) s->sz_iw = iw;
+    if (w > s->sz_w) s->sz_w = w;
+}
+
 /* sizes that follow from the model: CasADi work arrays, scratch, the NLP's dimensions */
 static void nh_dims(nh_solver *s)
 {
@@ -243,14 +265,7 @@ static void nh_dims(nh_solver *s)
     fs[11] = &s->m.path_hess; fs[12] = &s->m.domain; fs[13] = &s->m.chart_jac;
     fs[14] = &s->m.derivs; fs[15] = &s->m.path_x;
     s->sz_arg = 5; s->sz_res = 4; s->sz_iw = 1; s->sz_w = 1;
-    for (i = 0; i < 16; ++i) {
-        int a = 0, r = 0, iw = 0, w = 0;
-        fs[i]->work(&a, &r, &iw, &w);
-        if (a > s->sz_arg) s->sz_arg = a;
-        if (r > s->sz_res) s->sz_res = r;
-        if (iw > s->sz_iw) s->sz_iw = iw;
-        if (w > s->sz_w) s->sz_w = w;
-    }
+    for (i = 0; i < 16; ++i) nh_fit_work(s, fs[i]);
     {
         const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
         const int *sph = s->m.hess.sparsity_out(0);
@@ -283,6 +298,21 @@ static void nh_dims(nh_solver *s)
     s->nq = NHB_RATE_MULT * s->m.nu;
     s->ncon += H * s->nq;
     s->nnz_jac += (2 * H - 1) * s->m.nu;   /* ipopt's rate rows: +1 at u_k, -1 at u_{k-1} */
+#endif
+#if NH_INTER
+    {   /* the intersample rows: ni per stage of x_k (k >= 1) and u_k, after all others */
+        const int *sgx = s->m.ipath_jac.sparsity_out(0), *sgu = s->m.ipath_jac.sparsity_out(1);
+        const int *sgh = s->m.ipath_hess.sparsity_out(0);
+        int c, nh0 = 0;
+        nh_fit_work(s, &s->m.ipath); nh_fit_work(s, &s->m.ipath_jac); nh_fit_work(s, &s->m.ipath_hess);
+        for (c = nx; c < sgh[1]; ++c) nh0 += sgh[3 + c] - sgh[2 + c];
+        s->ncon += H * s->m.ni;
+        s->nnz_jac += H * nh_nnz(sgu) + (H - 1) * nh_nnz(sgx);
+        s->nnz_hess += (H - 1) * nh_nnz(sgh) + nh0;
+        if (nh_nnz(sgx) + nh_nnz(sgu) > s->ntmp) s->ntmp = nh_nnz(sgx) + nh_nnz(sgu);
+        if (nh_nnz(sgh) > s->ntmp) s->ntmp = nh_nnz(sgh);
+        if (s->m.ni > s->ntmp) s->ntmp = s->m.ni;
+    }
 #endif
 }
 
@@ -453,6 +483,24 @@ static double nh_bound_tol(const nh_solver *s, int i)
     return NH_BOUND_TOL * fmax(1.0, lo > -1e19 ? fabs(lo) : fabs(hi));
 }
 
+#if NH_INTER
+/* 1 if the intersample rows of the interval from x_k (scaled) with u_k hold: within
+ * nh_bound_tol (slack, the anytime rule's rollout) or exactly (the cold guess) */
+static int nh_inter_inside(nh_solver *s, const double *xk, const double *uk, int slack)
+{
+    int j, r;
+    double *g = s->tmp2;
+    if (nh_call(s, &s->m.ipath, xk, uk, s->p, NULL, g, NULL)) return 0;
+    for (j = 0; j < s->m.ni; ++j) {
+        double tol;
+        r = j % s->m.nc;
+        tol = slack ? nh_bound_tol(s, r) : 0.0;
+        if (!(g[j] >= s->m.lbx[r] - tol && g[j] <= s->m.ubx[r] + tol)) return 0;
+    }
+    return 1;
+}
+#endif
+
 /* 0 if x satisfies the path rows, else the status of the first row it violates:
  * NH_STATE_OUT_OF_BOUNDS (state_bounds, path_constraints) or NH_INVALID_INPUT (the domain's
  * rows).  A measured state may exceed a bound by nh_bound_tol: the predicted x_1 meets it to
@@ -556,6 +604,9 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
                 if (nh_call(s, &s->m.path, xn, s->p, NULL, NULL, s->tmp2, NULL)) inside = 0;
                 for (i = 0; i < nc && inside; ++i)
                     if (!(s->tmp2[i] >= s->m.lbx[i] && s->tmp2[i] <= s->m.ubx[i])) inside = 0;
+#if NH_INTER
+                if (inside && !nh_inter_inside(s, nh_xk(s, s->w, k), uk, 0)) inside = 0;
+#endif
             }
         }
         if (inside || s->opt.zero_initial_guess) break;
@@ -596,6 +647,10 @@ static void nh_shift_guess(nh_solver *s, int shift)
         for (i = 0; i < s->nq; ++i)   /* per u_hat_j row: the factor of u_j's bound duals */
             s->gmg[H * (nx + nc) + k * s->nq + i] = s->pmg[H * (nx + nc) + src * s->nq + i] * l[i % nu];
 #endif
+#if NH_INTER
+        for (i = 0; i < s->m.ni; ++i)  /* undilated rows, as the path rows' */
+            s->gmg[nh_ioff(s) + k * s->m.ni + i] = s->pmg[nh_ioff(s) + src * s->m.ni + i] * lc;
+#endif
     }
     if (shift)
         for (i = 0; i < nu; ++i)
@@ -621,6 +676,10 @@ static void nh_shift_stored(nh_solver *s)
 #if NH_RATE
         memmove(s->pmg + H * (nx + nc) + k * s->nq, s->pmg + H * (nx + nc) + (k + 1) * s->nq,
                 (size_t)s->nq * sizeof(double));
+#endif
+#if NH_INTER
+        memmove(s->pmg + nh_ioff(s) + k * s->m.ni, s->pmg + nh_ioff(s) + (k + 1) * s->m.ni,
+                (size_t)s->m.ni * sizeof(double));
 #endif
     }
 }
@@ -649,6 +708,9 @@ static double nh_rollout(nh_solver *s, const double *src, double *dst)
         for (j = 0; j < nu; ++j) uk[j] = nh_clip(src[k * nb + j], s->xl[j], s->xu[j]);
 #endif
         J += nh_stage_cost(s, xk, uk);
+#if NH_INTER
+        if (!nh_inter_inside(s, xk, uk, 1)) return INFINITY;   /* between the samples too */
+#endif
         if (nh_call(s, &s->m.F, xk, uk, s->p, NULL, xn, NULL)) return INFINITY;
         if (nc > 0) {
             if (nh_call(s, &s->m.path, xn, s->p, NULL, NULL, c, NULL)) return INFINITY;

@@ -96,6 +96,10 @@ struct nhr_solver {
     /* Riccati */
     double *P, *p, *K, *kff;
     double *PA, *PB, *Rb, *Sb, *pb, *hv, *tmp;
+    /* the mixed rows g_k(x_k, u_k) (ng per stage; all NULL-sized when ng = 0): slacks t,
+     * multipliers yg, bound duals wl, wu, their steps, trial values, g, G_x, G_u at the
+     * iterate and the residual g - t */
+    double *sg, *yg, *wl, *wu, *dsg, *dyg, *dwl, *dwu, *sgt, *gt, *g, *Gx, *Gu, *rg;
     double delta, delta_last, mu_step, alpha_last;
     int nfact;
     /* filter */
@@ -107,7 +111,7 @@ struct nhr_solver {
 static size_t nhr_ndoubles(const nhr_dims *d)
 {
     size_t nx = (size_t)d->nx, nu = (size_t)d->nu, nc = (size_t)d->nc, H = (size_t)d->H;
-    size_t n = nx + nu, m = nx > nu ? nx : nu;
+    size_t ng = (size_t)d->ng, n = nx + nu, m = nx > nu ? nx : nu;
     size_t t = 0;
     t += (H + 1) * nx + H * nu + H * nx + 2 * H * nu + 4 * H * nc;         /* iterate */
     t += (H + 1) * nx + H * nu + H * nx + 2 * H * nu + 4 * H * nc;         /* step */
@@ -117,6 +121,7 @@ static size_t nhr_ndoubles(const nhr_dims *d)
     t += (H + 1) * nx * nx + (H + 1) * nx + H * nu * nx + H * nu * nu + H * nu + H * nx + H * nc;
     t += (H + 1) * nx * nx + (H + 1) * nx + H * nu * nx + H * nu;          /* P p K k */
     t += nx * nx + nx * nu + nu * nu + nu * nx + nx + nu + m * m + 2 * m + n; /* temps */
+    t += H * ng * (12 + nx + nu);                                          /* mixed rows */
     return t;
 }
 
@@ -125,11 +130,12 @@ static size_t nhr_ndoubles(const nhr_dims *d)
 static int nhr_dims_ok(const nhr_dims *d)
 {
     double n, est;
-    if (d == NULL || d->nx < 1 || d->nu < 1 || d->nc < 0 || d->H < 1) return 0;
+    if (d == NULL || d->nx < 1 || d->nu < 1 || d->nc < 0 || d->H < 1 || d->ng < 0) return 0;
     if (d->nx != NHR_BW_NX(*d) || d->nu != NHR_BW_NU(*d)) return 0;
     n = (double)d->nx + (double)d->nu;
     est = ((double)d->H + 1.0) * (8.0 * n * n + 16.0 * n + 12.0 * (double)d->nc +
-                                  (double)d->nc * (double)d->nx) + 4.0 * n * n;
+                                  (double)d->nc * (double)d->nx +
+                                  (double)d->ng * (12.0 + n)) + 4.0 * n * n;
     return est < (double)INT_MAX / 16.0;
 }
 
@@ -179,11 +185,19 @@ static nhr_solver *nhr_init(void *mem, size_t bytes, const nhr_dims *d)
     NHR_TAKE(s->PA, nx * nx); NHR_TAKE(s->PB, nx * nu); NHR_TAKE(s->Rb, nu * nu);
     NHR_TAKE(s->Sb, nu * nx); NHR_TAKE(s->pb, nx); NHR_TAKE(s->hv, nu);
     NHR_TAKE(s->tmp, m * m + 2 * m + n);
+    {
+        int ng = d->ng;
+        NHR_TAKE(s->sg, H * ng); NHR_TAKE(s->yg, H * ng); NHR_TAKE(s->wl, H * ng);
+        NHR_TAKE(s->wu, H * ng); NHR_TAKE(s->dsg, H * ng); NHR_TAKE(s->dyg, H * ng);
+        NHR_TAKE(s->dwl, H * ng); NHR_TAKE(s->dwu, H * ng); NHR_TAKE(s->sgt, H * ng);
+        NHR_TAKE(s->gt, H * ng); NHR_TAKE(s->g, H * ng); NHR_TAKE(s->Gx, H * ng * nx);
+        NHR_TAKE(s->Gu, H * ng * nu); NHR_TAKE(s->rg, H * ng);
+    }
 #undef NHR_TAKE
     /* the accessors are part of the interface: reference them so that a translation
      * unit using only some of them compiles without -Wunused-function */
     (void)nhr_x; (void)nhr_u; (void)nhr_lam; (void)nhr_zl; (void)nhr_zu; (void)nhr_s;
-    (void)nhr_y; (void)nhr_vl; (void)nhr_vu; (void)nhr_factor_solve_again;
+    (void)nhr_y; (void)nhr_vl; (void)nhr_vu; (void)nhr_yg; (void)nhr_factor_solve_again;
     return s;
 }
 
@@ -196,6 +210,7 @@ static double *nhr_s(nhr_solver *s) { return s->s; }
 static double *nhr_y(nhr_solver *s) { return s->y; }
 static double *nhr_vl(nhr_solver *s) { return s->vl; }
 static double *nhr_vu(nhr_solver *s) { return s->vu; }
+static double *nhr_yg(nhr_solver *s) { return s->yg; }
 
 /* ------------------------------------------------------------------------ helpers */
 static int nhr_fin(double v) { return v == v && v - v == 0.0; }   /* finite, no isfinite() needed */
@@ -203,6 +218,8 @@ static double nhr_max(double a, double b) { return a > b ? a : b; }
 static double nhr_min(double a, double b) { return a < b ? a : b; }
 static int nhr_hasl(const nhr_problem *p, int i) { return p->lbc[i] > -1e19; }   /* Ipopt: <= -1e19 is none */
 static int nhr_hasu(const nhr_problem *p, int i) { return p->ubc[i] < 1e19; }
+static int nhr_hasgl(const nhr_problem *p, int i) { return p->lbg[i] > -1e19; }   /* mixed rows */
+static int nhr_hasgu(const nhr_problem *p, int i) { return p->ubg[i] < 1e19; }
 
 /* push v strictly inside [lo, hi] (Ipopt's bound_push / bound_frac with k1 = k2 = kap) */
 static double nhr_push(double v, double lo, double hi, double kap, int hl, int hu)
@@ -265,9 +282,9 @@ static void nhr_cholsolve(const double *L, int n, double *v)
 /* ------------------------------------------------------------------------ evaluations */
 /* F, l, c at the point (x, u, sv) into (F, c), objective into *obj; 0 on success */
 static int nhr_eval_values(nhr_solver *s, const nhr_problem *p, const double *x,
-                           const double *u, double *F, double *c, double *obj)
+                           const double *u, double *F, double *c, double *gv, double *obj)
 {
-    int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
+    int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H, ng = s->d.ng;
     double acc = 0.0, lk;
     for (k = 0; k < H; ++k) {
         if (p->dyn(p->user, k, x + k * nx, u + k * nu, F + k * nx, NULL, NULL)) return 1;
@@ -277,6 +294,10 @@ static int nhr_eval_values(nhr_solver *s, const nhr_problem *p, const double *x,
         if (nc > 0) {
             if (p->path(p->user, k + 1, x + (k + 1) * nx, c + k * nc, NULL)) return 1;
             for (i = 0; i < nc; ++i) if (!nhr_fin(c[k * nc + i])) return 1;
+        }
+        if (ng > 0) {
+            if (p->mixed(p->user, k, x + k * nx, u + k * nu, gv + k * ng, NULL, NULL)) return 1;
+            for (i = 0; i < ng; ++i) if (!nhr_fin(gv[k * ng + i])) return 1;
         }
     }
     if (!nhr_fin(acc)) return 1;
@@ -297,6 +318,15 @@ static int nhr_stage_first(nhr_solver *s, const nhr_problem *p, int k)
             return 1;
         for (i = 0; i < nc * nx; ++i) if (!nhr_fin(s->C[k * nc * nx + i])) return 1;
     }
+    if (s->d.ng > 0) {
+        int ng = s->d.ng;
+        if (p->mixed(p->user, k, s->x + k * nx, s->u + k * nu, s->g + k * ng, s->Gx + k * ng * nx,
+                     s->Gu + k * ng * nu))
+            return 1;
+        for (i = 0; i < ng; ++i) if (!nhr_fin(s->g[k * ng + i])) return 1;
+        for (i = 0; i < ng * nx; ++i) if (!nhr_fin(s->Gx[k * ng * nx + i])) return 1;
+        for (i = 0; i < ng * nu; ++i) if (!nhr_fin(s->Gu[k * ng * nu + i])) return 1;
+    }
     return 0;
 }
 
@@ -310,6 +340,11 @@ static int nhr_stage_second(nhr_solver *s, const nhr_problem *p, int k)
     if (nc > 0 && p->path_hess != NULL) {
         if (p->path_hess(p->user, k + 1, s->x + (k + 1) * nx, s->y + k * nc, HPk)) return 1;
         for (i = 0; i < nx * nx; ++i) if (!nhr_fin(HPk[i])) return 1;
+    }
+    if (s->d.ng > 0 && p->mixed_hess != NULL) {   /* yg^T g'' into the stage's Hessian */
+        if (p->mixed_hess(p->user, k, s->x + k * nx, s->u + k * s->d.nu, s->yg + k * s->d.ng, Hk))
+            return 1;
+        for (i = 0; i < n * n; ++i) if (!nhr_fin(Hk[i])) return 1;
     }
     return 0;
 }
@@ -360,19 +395,20 @@ static int nhr_eval(nhr_solver *s, const nhr_problem *p, int Fknown, int second)
 
 /* ------------------------------------------------------------------------ measures */
 static double nhr_theta(const nhr_solver *s, const double *x, const double *sv, const double *F,
-                        const double *c)
+                        const double *c, const double *tv, const double *gv)
 {
     int i, nx = s->d.nx, nc = s->d.nc, H = s->d.H;
     double t = 0.0;
     for (i = 0; i < H * nx; ++i) t += fabs(x[nx + i] - F[i]);
     for (i = 0; i < H * nc; ++i) t += fabs(c[i] - sv[i]);
+    for (i = 0; i < H * s->d.ng; ++i) t += fabs(gv[i] - tv[i]);
     return t;
 }
 
 static double nhr_barrier(const nhr_solver *s, const nhr_problem *p, const double *u,
-                          const double *sv, double mu)
+                          const double *sv, const double *tv, double mu)
 {
-    int k, i, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
+    int k, i, nu = s->d.nu, nc = s->d.nc, H = s->d.H, ng = s->d.ng;
     double acc = 0.0;
     for (k = 0; k < H; ++k) {
         for (i = 0; i < nu; ++i)
@@ -380,6 +416,10 @@ static double nhr_barrier(const nhr_solver *s, const nhr_problem *p, const doubl
         for (i = 0; i < nc; ++i) {
             if (nhr_hasl(p, i)) acc += log(sv[k * nc + i] - p->lbc[i]);
             if (nhr_hasu(p, i)) acc += log(p->ubc[i] - sv[k * nc + i]);
+        }
+        for (i = 0; i < ng; ++i) {
+            if (nhr_hasgl(p, i)) acc += log(tv[k * ng + i] - p->lbg[i]);
+            if (nhr_hasgu(p, i)) acc += log(p->ubg[i] - tv[k * ng + i]);
         }
     }
     return -mu * acc;
@@ -390,7 +430,7 @@ typedef struct { double du, pr, co, sd, sc, avg, mincompl; int ncompl; } nhr_err
 /* optimality errors at the iterate (Ipopt's scaled NLP error with s_max = 100) */
 static void nhr_errors(const nhr_solver *s, const nhr_problem *p, double mu, nhr_err *e)
 {
-    int k, i, j, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H, n = nx + nu;
+    int k, i, j, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H, n = nx + nu, ng = s->d.ng;
     double du = 0.0, pr = 0.0, co = 0.0, sm = 0.0, sz = 0.0, csum = 0.0, cmin = 1e300;
     int nm = 0, nz = 0;
     for (k = 0; k < H; ++k) {
@@ -400,6 +440,7 @@ static void nhr_errors(const nhr_solver *s, const nhr_problem *p, double mu, nhr
             double v = g[nx + j] - s->zl[t] + s->zu[t], sl = s->u[t] - p->lbu[j],
                    su = p->ubu[j] - s->u[t];
             for (i = 0; i < nx; ++i) v -= Bk[i + nx * j] * lk[i];
+            for (i = 0; i < ng; ++i) v += s->Gu[k * ng * nu + i + ng * j] * s->yg[k * ng + i];
             du = nhr_max(du, fabs(v));
             co = nhr_max(co, nhr_max(fabs(sl * s->zl[t] - mu), fabs(su * s->zu[t] - mu)));
             csum += sl * s->zl[t] + su * s->zu[t];
@@ -413,6 +454,8 @@ static void nhr_errors(const nhr_solver *s, const nhr_problem *p, double mu, nhr
                 const double *A1 = s->A + (k + 1) * nx * nx, *l1 = s->lam + (k + 1) * nx;
                 v += s->grad[(k + 1) * n + j];
                 for (i = 0; i < nx; ++i) v -= A1[i + nx * j] * l1[i];
+                for (i = 0; i < ng; ++i)
+                    v += s->Gx[(k + 1) * ng * nx + i + ng * j] * s->yg[(k + 1) * ng + i];
             }
             for (i = 0; i < nc; ++i) v += s->C[k * nc * nx + i + nc * j] * s->y[k * nc + i];
             du = nhr_max(du, fabs(v));
@@ -438,6 +481,26 @@ static void nhr_errors(const nhr_solver *s, const nhr_problem *p, double mu, nhr
                 co = nhr_max(co, fabs(su * s->vu[t] - mu));
                 csum += su * s->vu[t]; cmin = nhr_min(cmin, su * s->vu[t]);
                 sz += s->vu[t]; ++nz;
+            }
+        }
+        for (i = 0; i < ng; ++i) {   /* the mixed rows g_k(x_k, u_k) - t_k */
+            int t = k * ng + i;
+            double v = -s->yg[t] - s->wl[t] + s->wu[t];
+            du = nhr_max(du, fabs(v));
+            pr = nhr_max(pr, fabs(s->g[t] - s->sg[t]));
+            sm += fabs(s->yg[t]);
+            ++nm;
+            if (nhr_hasgl(p, i)) {
+                double sl = s->sg[t] - p->lbg[i];
+                co = nhr_max(co, fabs(sl * s->wl[t] - mu));
+                csum += sl * s->wl[t]; cmin = nhr_min(cmin, sl * s->wl[t]);
+                sz += s->wl[t]; ++nz;
+            }
+            if (nhr_hasgu(p, i)) {
+                double su = p->ubg[i] - s->sg[t];
+                co = nhr_max(co, fabs(su * s->wu[t] - mu));
+                csum += su * s->wu[t]; cmin = nhr_min(cmin, su * s->wu[t]);
+                sz += s->wu[t]; ++nz;
             }
         }
     }
@@ -475,10 +538,55 @@ static void nhr_assemble(nhr_solver *s, const nhr_problem *p, double mu)
         for (i = 0; i < nx; ++i) s->b[k * nx + i] = s->F[k * nx + i] - s->x[(k + 1) * nx + i];
     }
     for (i = 0; i < H * nc; ++i) s->rc[i] = s->c[i] - s->s[i];
+    for (i = 0; i < H * s->d.ng; ++i) s->rg[i] = s->g[i] - s->sg[i];
     nhr_assemble_path(s, p, mu, 1);
 }
 
-/* Q_k (if withQ) and q_k for k = 1..H from the path residuals rc */
+/* the mixed rows' barrier terms and Newton residuals rg (after the path rows): with
+ * sig = wl/(t-lbg) + wu/(ubg-t) and rs = -mu/(t-lbg) + mu/(ubg-t) per row,
+ *   [Q S^T; S R] += [G_x G_u]^T diag(sig) [G_x G_u],  [q; r] += [G_x G_u]^T (sig rg + rs)
+ * (the yg terms cancel as for the path rows); withQ = 0 (second-order correction): only the
+ * linear terms, r_k recomputed from its barrier part first */
+static void nhr_assemble_mixed(nhr_solver *s, const nhr_problem *p, double mu, int withQ)
+{
+    int k, i, j, a, nx = s->d.nx, nu = s->d.nu, ng = s->d.ng, H = s->d.H, n = nx + nu;
+    for (k = 0; k < H; ++k) {
+        const double *Gxk = s->Gx + k * ng * nx, *Guk = s->Gu + k * ng * nu;
+        double *Qk = s->Q + k * nx * nx, *qk = s->q + k * nx;
+        double *Rk = s->R + k * nu * nu, *Sk = s->S + k * nu * nx, *rk = s->r + k * nu;
+        if (!withQ)
+            for (a = 0; a < nu; ++a) {
+                int t = k * nu + a;
+                double sl = s->u[t] - p->lbu[a], su = p->ubu[a] - s->u[t];
+                rk[a] = s->grad[k * n + nx + a] - mu / sl + mu / su;
+            }
+        for (a = 0; a < ng; ++a) {
+            int t = k * ng + a;
+            double sig = 0.0, rs = 0.0, v;
+            if (nhr_hasgl(p, a)) {
+                double sl = s->sg[t] - p->lbg[a];
+                sig += s->wl[t] / sl; rs -= mu / sl;
+            }
+            if (nhr_hasgu(p, a)) {
+                double su = p->ubg[a] - s->sg[t];
+                sig += s->wu[t] / su; rs += mu / su;
+            }
+            v = sig * s->rg[t] + rs;
+            for (i = 0; i < nu; ++i) rk[i] += Guk[a + ng * i] * v;
+            if (k >= 1) for (i = 0; i < nx; ++i) qk[i] += Gxk[a + ng * i] * v;
+            if (sig == 0.0 || !withQ) continue;
+            for (j = 0; j < nu; ++j)
+                for (i = 0; i < nu; ++i) Rk[i + nu * j] += sig * Guk[a + ng * i] * Guk[a + ng * j];
+            for (j = 0; j < nx; ++j)
+                for (i = 0; i < nu; ++i) Sk[i + nu * j] += sig * Guk[a + ng * i] * Gxk[a + ng * j];
+            if (k >= 1)
+                for (j = 0; j < nx; ++j)
+                    for (i = 0; i < nx; ++i) Qk[i + nx * j] += sig * Gxk[a + ng * i] * Gxk[a + ng * j];
+        }
+    }
+}
+
+/* Q_k (if withQ) and q_k for k = 1..H from the path residuals rc (and the mixed rows' rg) */
 static void nhr_assemble_path(nhr_solver *s, const nhr_problem *p, double mu, int withQ)
 {
     int k, i, j, a, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H, n = nx + nu;
@@ -509,6 +617,7 @@ static void nhr_assemble_path(nhr_solver *s, const nhr_problem *p, double mu, in
                         Qk[i + nx * j] += sig * Ck[a + nc * i] * Ck[a + nc * j];
         }
     }
+    if (s->d.ng > 0) nhr_assemble_mixed(s, p, mu, withQ);
 }
 
 /* the inertia correction added to a diagonal entry h_ii of a stage Hessian */
@@ -661,6 +770,26 @@ static void nhr_forward(nhr_solver *s, const nhr_problem *p, double mu)
             s->dvu[t] = nhr_hasu(p, a) ? nvu - s->vu[t] : 0.0;
             s->dy[t] = (-nvl + nvu) - s->y[t];
         }
+        for (a = 0; a < s->d.ng; ++a) {   /* mixed rows: dt = rg + G_x dx_k + G_u du_k */
+            int ng = s->d.ng, t = k * ng + a;
+            const double *Gxk = s->Gx + k * ng * nx, *Guk = s->Gu + k * ng * nu;
+            const double *dxk = s->dx + k * nx;
+            double dsv = s->rg[t], nvl = 0.0, nvu = 0.0;
+            for (j = 0; j < nx; ++j) dsv += Gxk[a + ng * j] * dxk[j];
+            for (j = 0; j < nu; ++j) dsv += Guk[a + ng * j] * duk[j];
+            s->dsg[t] = dsv;
+            if (nhr_hasgl(p, a)) {
+                double sl = s->sg[t] - p->lbg[a];
+                nvl = mu / sl - s->wl[t] / sl * dsv;
+            }
+            if (nhr_hasgu(p, a)) {
+                double su = p->ubg[a] - s->sg[t];
+                nvu = mu / su + s->wu[t] / su * dsv;
+            }
+            s->dwl[t] = nhr_hasgl(p, a) ? nvl - s->wl[t] : 0.0;
+            s->dwu[t] = nhr_hasgu(p, a) ? nvu - s->wu[t] : 0.0;
+            s->dyg[t] = (-nvl + nvu) - s->yg[t];
+        }
     }
 }
 
@@ -728,6 +857,12 @@ static double nhr_alpha_primal(const nhr_solver *s, const nhr_problem *p, double
             if (nhr_hasl(p, i)) { double sl = s->s[t] - p->lbc[i]; a = nhr_ftb(&sl, &d, 1, tau, a); }
             if (nhr_hasu(p, i)) { double su = p->ubc[i] - s->s[t]; a = nhr_ftb(&su, &md, 1, tau, a); }
         }
+        for (i = 0; i < s->d.ng; ++i) {
+            int t = k * s->d.ng + i;
+            double d = s->dsg[t], md = -d;
+            if (nhr_hasgl(p, i)) { double sl = s->sg[t] - p->lbg[i]; a = nhr_ftb(&sl, &d, 1, tau, a); }
+            if (nhr_hasgu(p, i)) { double su = p->ubg[i] - s->sg[t]; a = nhr_ftb(&su, &md, 1, tau, a); }
+        }
     }
     return a;
 }
@@ -740,6 +875,10 @@ static double nhr_alpha_dual(const nhr_solver *s, double tau)
     a = nhr_ftb(s->zu, s->dzu, H * nu, tau, a);
     a = nhr_ftb(s->vl, s->dvl, H * nc, tau, a);
     a = nhr_ftb(s->vu, s->dvu, H * nc, tau, a);
+    if (s->d.ng > 0) {
+        a = nhr_ftb(s->wl, s->dwl, H * s->d.ng, tau, a);
+        a = nhr_ftb(s->wu, s->dwu, H * s->d.ng, tau, a);
+    }
     return a;
 }
 
@@ -762,6 +901,13 @@ static double nhr_dphi(const nhr_solver *s, const nhr_problem *p, double mu)
             if (nhr_hasu(p, i)) v += mu / (p->ubc[i] - s->s[t]);
             g += v * s->ds[t];
         }
+        for (i = 0; i < s->d.ng; ++i) {
+            int t = k * s->d.ng + i;
+            double v = 0.0;
+            if (nhr_hasgl(p, i)) v -= mu / (s->sg[t] - p->lbg[i]);
+            if (nhr_hasgu(p, i)) v += mu / (p->ubg[i] - s->sg[t]);
+            g += v * s->dsg[t];
+        }
     }
     return g;
 }
@@ -773,6 +919,7 @@ static void nhr_trial_point(nhr_solver *s, double alpha)
     for (i = nx; i < (H + 1) * nx; ++i) s->xt[i] = s->x[i] + alpha * s->dx[i];
     for (i = 0; i < H * nu; ++i) s->ut[i] = s->u[i] + alpha * s->du[i];
     for (i = 0; i < H * nc; ++i) s->st[i] = s->s[i] + alpha * s->ds[i];
+    for (i = 0; i < H * s->d.ng; ++i) s->sgt[i] = s->sg[i] + alpha * s->dsg[i];
 }
 
 static int nhr_filter_ok(const nhr_solver *s, double th, double ph)
@@ -823,6 +970,7 @@ static void nhr_take_trial(nhr_solver *s)
     memcpy(s->x, s->xt, (size_t)((H + 1) * nx) * sizeof(double));
     memcpy(s->u, s->ut, (size_t)(H * nu) * sizeof(double));
     if (nc > 0) memcpy(s->s, s->st, (size_t)(H * nc) * sizeof(double));
+    if (s->d.ng > 0) memcpy(s->sg, s->sgt, (size_t)(H * s->d.ng) * sizeof(double));
 }
 
 static void nhr_update_duals(nhr_solver *s, const nhr_problem *p, double ap, double ad, double mu)
@@ -831,6 +979,7 @@ static void nhr_update_duals(nhr_solver *s, const nhr_problem *p, double ap, dou
     const double ks = 1e10;
     for (i = 0; i < H * nx; ++i) s->lam[i] += ap * s->dlam[i];
     for (i = 0; i < H * nc; ++i) s->y[i] += ap * s->dy[i];
+    for (i = 0; i < H * s->d.ng; ++i) s->yg[i] += ap * s->dyg[i];
     for (k = 0; k < H; ++k) {
         for (i = 0; i < nu; ++i) {
             int t = k * nu + i;
@@ -851,6 +1000,19 @@ static void nhr_update_duals(nhr_solver *s, const nhr_problem *p, double ap, dou
                 double su = p->ubc[i] - s->s[t];
                 s->vu[t] += ad * s->dvu[t];
                 s->vu[t] = nhr_max(nhr_min(s->vu[t], ks * mu / su), mu / (ks * su));
+            }
+        }
+        for (i = 0; i < s->d.ng; ++i) {
+            int t = k * s->d.ng + i;
+            if (nhr_hasgl(p, i)) {
+                double sl = s->sg[t] - p->lbg[i];
+                s->wl[t] += ad * s->dwl[t];
+                s->wl[t] = nhr_max(nhr_min(s->wl[t], ks * mu / sl), mu / (ks * sl));
+            }
+            if (nhr_hasgu(p, i)) {
+                double su = p->ubg[i] - s->sg[t];
+                s->wu[t] += ad * s->dwu[t];
+                s->wu[t] = nhr_max(nhr_min(s->wu[t], ks * mu / su), mu / (ks * su));
             }
         }
     }
@@ -879,6 +1041,16 @@ static int nhr_restore(nhr_solver *s, const nhr_problem *p)
                                              nhr_hasl(p, i), nhr_hasu(p, i));
             }
         }
+        if (s->d.ng > 0) {
+            int ng = s->d.ng;
+            if (p->mixed(p->user, k, s->xt + k * nx, s->ut + k * nu, s->gt + k * ng, NULL, NULL))
+                return 1;
+            for (i = 0; i < ng; ++i) {
+                if (!nhr_fin(s->gt[k * ng + i])) return 1;
+                s->sgt[k * ng + i] = nhr_push(s->gt[k * ng + i], p->lbg[i], p->ubg[i], 1e-8,
+                                              nhr_hasgl(p, i), nhr_hasgu(p, i));
+            }
+        }
     }
     return nhr_fin(acc) ? 0 : 1;
 }
@@ -896,6 +1068,7 @@ static int nhr_rollout_trial(nhr_solver *s, const nhr_problem *p, double alpha, 
     double acc = 0.0, lk;
     for (i = 0; i < nx; ++i) s->xt[i] = s->x[i];
     for (i = 0; i < H * nc; ++i) s->st[i] = s->s[i] + alpha * s->ds[i];
+    for (i = 0; i < H * s->d.ng; ++i) s->sgt[i] = s->sg[i] + alpha * s->dsg[i];
     for (k = 0; k < H; ++k) {
         const double *Kk = s->K + k * nu * nx, *xk = s->x + k * nx, *xtk = s->xt + k * nx;
         double *utk = s->ut + k * nu;
@@ -916,6 +1089,11 @@ static int nhr_rollout_trial(nhr_solver *s, const nhr_problem *p, double alpha, 
         if (nc > 0) {
             if (p->path(p->user, k + 1, s->xt + (k + 1) * nx, s->ct + k * nc, NULL)) return 1;
             for (i = 0; i < nc; ++i) if (!nhr_fin(s->ct[k * nc + i])) return 1;
+        }
+        if (s->d.ng > 0) {
+            int ng = s->d.ng;
+            if (p->mixed(p->user, k, xtk, utk, s->gt + k * ng, NULL, NULL)) return 1;
+            for (i = 0; i < ng; ++i) if (!nhr_fin(s->gt[k * ng + i])) return 1;
         }
     }
     if (!nhr_fin(acc)) return 1;
@@ -943,6 +1121,17 @@ static double nhr_compl_after(const nhr_solver *s, const nhr_problem *p, double 
             }
             if (nhr_hasu(p, i)) {
                 acc += (p->ubc[i] - s->s[t] - ap * s->ds[t]) * (s->vu[t] + ad * s->dvu[t]);
+                ++n;
+            }
+        }
+        for (i = 0; i < s->d.ng; ++i) {
+            int t = k * s->d.ng + i;
+            if (nhr_hasgl(p, i)) {
+                acc += (s->sg[t] + ap * s->dsg[t] - p->lbg[i]) * (s->wl[t] + ad * s->dwl[t]);
+                ++n;
+            }
+            if (nhr_hasgu(p, i)) {
+                acc += (p->ubg[i] - s->sg[t] - ap * s->dsg[t]) * (s->wu[t] + ad * s->dwu[t]);
                 ++n;
             }
         }
@@ -975,6 +1164,13 @@ static void nhr_warm_duals(nhr_solver *s, const nhr_problem *p)
             s->vu[t] = nhr_hasu(p, i) ? (nhr_fin(s->vu[t]) ? nhr_max(s->vu[t], 1e-9) : 1.0) : 0.0;
             if (!nhr_fin(s->y[t])) s->y[t] = 0.0;
         }
+    for (k = 0; k < H; ++k)
+        for (i = 0; i < s->d.ng; ++i) {
+            int t = k * s->d.ng + i;
+            s->wl[t] = nhr_hasgl(p, i) ? (nhr_fin(s->wl[t]) ? nhr_max(s->wl[t], 1e-9) : 1.0) : 0.0;
+            s->wu[t] = nhr_hasgu(p, i) ? (nhr_fin(s->wu[t]) ? nhr_max(s->wu[t], 1e-9) : 1.0) : 0.0;
+            if (!nhr_fin(s->yg[t])) s->yg[t] = 0.0;
+        }
     for (i = 0; i < H * nx; ++i) if (!nhr_fin(s->lam[i])) s->lam[i] = 0.0;
 }
 
@@ -993,7 +1189,8 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
     memset(info, 0, sizeof *info);
     if (s == NULL || p == NULL || o == NULL || x0 == NULL || p->dyn == NULL || p->cost == NULL ||
         p->hess == NULL || p->lbu == NULL || p->ubu == NULL ||
-        (s->d.nc > 0 && (p->path == NULL || p->lbc == NULL || p->ubc == NULL))) {
+        (s->d.nc > 0 && (p->path == NULL || p->lbc == NULL || p->ubc == NULL)) ||
+        (s->d.ng > 0 && (p->mixed == NULL || p->lbg == NULL || p->ubg == NULL))) {
         info->status = NHR_FAILURE;
         return NHR_FAILURE;
     }
@@ -1031,6 +1228,13 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
             s->s[t] = nhr_push(s->s[t], p->lbc[i], p->ubc[i], o->warm ? 1e-9 : 1e-2,
                                nhr_hasl(p, i), nhr_hasu(p, i));
         }
+    for (k = 0; k < H; ++k)
+        for (i = 0; i < s->d.ng; ++i) {
+            int t = k * s->d.ng + i;
+            if (!o->warm) s->sg[t] = s->g[t];
+            s->sg[t] = nhr_push(s->sg[t], p->lbg[i], p->ubg[i], o->warm ? 1e-9 : 1e-2,
+                                nhr_hasgl(p, i), nhr_hasgu(p, i));
+        }
     if (!o->warm) {
         double lmax = 0.0;
         for (i = 0; i < H * nu; ++i) s->zl[i] = s->zu[i] = 1.0;
@@ -1039,6 +1243,12 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 s->y[k * nc + i] = 0.0;
                 s->vl[k * nc + i] = nhr_hasl(p, i) ? 1.0 : 0.0;
                 s->vu[k * nc + i] = nhr_hasu(p, i) ? 1.0 : 0.0;
+            }
+        for (k = 0; k < H; ++k)
+            for (i = 0; i < s->d.ng; ++i) {
+                s->yg[k * s->d.ng + i] = 0.0;
+                s->wl[k * s->d.ng + i] = nhr_hasgl(p, i) ? 1.0 : 0.0;
+                s->wu[k * s->d.ng + i] = nhr_hasgu(p, i) ? 1.0 : 0.0;
             }
         /* adjoint multipliers: exact stationarity in x_1..x_H for y = 0 */
         for (i = 0; i < nx; ++i) s->lam[(H - 1) * nx + i] = 0.0;
@@ -1058,7 +1268,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
     }
     if (!fused0 && nhr_eval_second(s, p)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
     {
-        double th0 = nhr_theta(s, s->x, s->s, s->F, s->c);
+        double th0 = nhr_theta(s, s->x, s->s, s->F, s->c, s->sg, s->g);
         theta_max = 1e4 * nhr_max(1.0, th0);
         theta_min = 1e-4 * nhr_max(1.0, th0);
     }
@@ -1156,11 +1366,13 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
             for (i = nx; i < (H + 1) * nx; ++i) rel = nhr_max(rel, fabs(s->dx[i]) / (1.0 + fabs(s->x[i])));
             for (i = 0; i < H * nu; ++i) rel = nhr_max(rel, fabs(s->du[i]) / (1.0 + fabs(s->u[i])));
             for (i = 0; i < H * nc; ++i) rel = nhr_max(rel, fabs(s->ds[i]) / (1.0 + fabs(s->s[i])));
+            for (i = 0; i < H * s->d.ng; ++i)
+                rel = nhr_max(rel, fabs(s->dsg[i]) / (1.0 + fabs(s->sg[i])));
             tiny = rel < 10.0 * DBL_EPSILON && e.pr < 1e-8;
         }
 
-        th = nhr_theta(s, s->x, s->s, s->F, s->c);
-        ph = s->obj + nhr_barrier(s, p, s->u, s->s, mu);
+        th = nhr_theta(s, s->x, s->s, s->F, s->c, s->sg, s->g);
+        ph = s->obj + nhr_barrier(s, p, s->u, s->s, s->sg, mu);
 #ifdef NHR_DEBUG
         if (o->print_level > 0) {
             int kmx = 0, kmu = 0; double mxx = 0, mxu = 0;
@@ -1191,8 +1403,8 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
             if (alpha < alpha_min && !tiny) break;
             if (rollout && !tiny) {
                 if (nhr_rollout_trial(s, p, alpha, tau, &objt)) continue;
-                tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct);
-                pht = objt + nhr_barrier(s, p, s->ut, s->st, mu);
+                tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct, s->sgt, s->gt);
+                pht = objt + nhr_barrier(s, p, s->ut, s->st, s->sgt, mu);
                 if (nhr_accept(s, th, ph, tht, pht, alpha, dphi, theta_min, theta_max, &ftype) &&
                     (ftype || th > 0.0 || pht < ph)) {
                     accepted = 1;
@@ -1201,13 +1413,13 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 continue;
             }
             nhr_trial_point(s, alpha);
-            if (nhr_eval_values(s, p, s->xt, s->ut, s->Ft, s->ct, &objt)) {
+            if (nhr_eval_values(s, p, s->xt, s->ut, s->Ft, s->ct, s->gt, &objt)) {
                 if (tiny) break;
                 continue;
             }
             if (tiny) { accepted = 1; break; }
-            tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct);
-            pht = objt + nhr_barrier(s, p, s->ut, s->st, mu);
+            tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct, s->sgt, s->gt);
+            pht = objt + nhr_barrier(s, p, s->ut, s->st, s->sgt, mu);
             if (nhr_accept(s, th, ph, tht, pht, alpha, dphi, theta_min, theta_max, &ftype)) {
                 accepted = 1;
                 break;
@@ -1220,15 +1432,17 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 for (ksoc = 0; ksoc < 4; ++ksoc) {
                     for (i = 0; i < H * nx; ++i) s->b[i] = asoc * s->b[i] + (s->Ft[i] - s->xt[nx + i]);
                     for (i = 0; i < H * nc; ++i) s->rc[i] = asoc * s->rc[i] + (s->ct[i] - s->st[i]);
+                    for (i = 0; i < H * s->d.ng; ++i)
+                        s->rg[i] = asoc * s->rg[i] + (s->gt[i] - s->sgt[i]);
                     nhr_assemble_path(s, p, mu, 0);
                     if (nhr_backward(s, s->delta)) break;
                     nhr_forward(s, p, mu);
                     asoc = nhr_alpha_primal(s, p, tau);
                     nhr_trial_point(s, asoc);
-                    if (nhr_eval_values(s, p, s->xt, s->ut, s->Ft, s->ct, &objt)) break;
+                    if (nhr_eval_values(s, p, s->xt, s->ut, s->Ft, s->ct, s->gt, &objt)) break;
                     thold = tht;
-                    tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct);
-                    pht = objt + nhr_barrier(s, p, s->ut, s->st, mu);
+                    tht = nhr_theta(s, s->xt, s->st, s->Ft, s->ct, s->sgt, s->gt);
+                    pht = objt + nhr_barrier(s, p, s->ut, s->st, s->sgt, mu);
                     if (nhr_accept(s, th, ph, tht, pht, asoc, dphi, theta_min, theta_max, &ftype)) {
                         accepted = 1;
                         break;
@@ -1259,7 +1473,7 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 /* many shortened steps in a row (filter blocking on a flat cost, cf.
                  * Ipopt's watchdog trigger of 10): project onto the dynamics, reset
                  * the filter */
-                double th1 = nhr_theta(s, s->x, s->s, s->Ft, s->ct);
+                double th1 = nhr_theta(s, s->x, s->s, s->Ft, s->ct, s->sg, s->gt);
                 nshort = 0;
                 if (th1 > 0.0) {
                     nhr_trial_point(s, 0.0);

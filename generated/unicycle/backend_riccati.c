@@ -33,6 +33,10 @@ typedef struct {
     /* the rate formulation's buffers (nhb_create) */
     double *x0a, *ua, *Fx, *Fu, *g, *Hm, *C, *Hc, *lbc, *ubc, *lbv, *ubv;
 #endif
+#if NH_INTER
+    /* the intersample rows (NH_INTER): their bounds (ni) and the rate formulation's buffers */
+    double *lbg, *ubg, *Gx, *Gu, *Hg, *Hga;
+#endif
 } nhb_riccati;
 
 /* CasADi CCS (nrow, ncol, colind[ncol+1], row[nnz]) -> dense column-major; lower -> full */
@@ -127,6 +131,49 @@ static int nhb_path_hess(void *user, int k, const double *x, const double *nuc, 
     nhb_densify(s->m.path_hess.sparsity_out(0), s->tmp, Hxx, 1, 1);
     return 0;
 }
+
+#if NH_INTER
+/* the intersample rows g_k(x_k, u_k) = c(x at the substeps inside interval k) (ocp.py
+ * <name>_ipath): nh_riccati's mixed rows, G_x and G_u from <name>_ipath_jac */
+static int nhb_mixed(void *user, int k, const double *x, const double *u, double *g,
+                     double *Gx, double *Gu)
+{
+    nh_solver *s = (nh_solver *)user;
+    const nh_function *f = &s->m.ipath_jac;
+    double *vx = s->tmp, *vu = s->tmp + nh_nnz(f->sparsity_out(0));
+    (void)k;
+    if (g != NULL && nh_call(s, &s->m.ipath, x, u, s->p, NULL, g, NULL)) return 1;
+    if (Gx != NULL || Gu != NULL) {
+        if (nh_call(s, f, x, u, s->p, NULL, vx, vu)) return 1;
+        if (Gx) nhb_densify(f->sparsity_out(0), vx, Gx, 0, 0);
+        if (Gu) nhb_densify(f->sparsity_out(1), vu, Gu, 0, 0);
+    }
+    return 0;
+}
+
+/* ADD yg^T g''(x, u) (full, [x; u]) to the stage Hessian */
+static int nhb_mixed_hess(void *user, int k, const double *x, const double *u, const double *yg,
+                          double *Hm)
+{
+    nh_solver *s = (nh_solver *)user;
+    (void)k;
+    if (nh_call(s, &s->m.ipath_hess, x, u, yg, s->p, s->tmp, NULL)) return 1;
+    nhb_densify(s->m.ipath_hess.sparsity_out(0), s->tmp, Hm, 1, 1);
+    return 0;
+}
+
+/* the rows' bounds: the nc path rows' bounds at every substep */
+static void nhb_mixed_bounds(nh_solver *s, nhr_problem *pr)
+{
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int i;
+    for (i = 0; i < s->m.ni; ++i) {
+        b->lbg[i] = s->m.lbx[i % s->m.nc];
+        b->ubg[i] = s->m.ubx[i % s->m.nc];
+    }
+    pr->lbg = b->lbg; pr->ubg = b->ubg;
+}
+#endif
 
 static int nhb_should_stop(void *user)
 {
@@ -258,6 +305,44 @@ static int nhb_rpath(void *user, int k, const double *xa, double *c, double *Ca)
     return 0;
 }
 
+#if NH_INTER
+/* the intersample rows in the rate formulation: g(x, u_prev + v), d/dx~ = [G_x, G_u],
+ * d/dv = G_u */
+static int nhb_rmixed(void *user, int k, const double *xa, const double *v, double *g,
+                      double *Gxa, double *Gva)
+{
+    nh_solver *s = (nh_solver *)user;
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int i, j, nx = s->m.nx, nu = s->m.nu, ni = s->m.ni, jac = Gxa != NULL || Gva != NULL;
+    for (j = 0; j < nu; ++j) b->ua[j] = xa[nx + j] + v[j];
+    if (nhb_mixed(user, k, xa, b->ua, g, jac ? b->Gx : NULL, jac ? b->Gu : NULL)) return 1;
+    if (Gxa) {
+        for (j = 0; j < nx; ++j)
+            for (i = 0; i < ni; ++i) Gxa[i + ni * j] = b->Gx[i + ni * j];
+        for (j = 0; j < nu; ++j)
+            for (i = 0; i < ni; ++i) Gxa[i + ni * (nx + j)] = b->Gu[i + ni * j];
+    }
+    if (Gva) memcpy(Gva, b->Gu, (size_t)(ni * nu) * sizeof(double));
+    return 0;
+}
+
+/* T^T (yg^T g'') T added to the stage Hessian in [x; u_prev; v] */
+static int nhb_rmixed_hess(void *user, int k, const double *xa, const double *v,
+                           const double *yg, double *Hm)
+{
+    nh_solver *s = (nh_solver *)user;
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    int i, j, nx = s->m.nx, nu = s->m.nu, n = nx + nu, nt = n + nu;
+    for (j = 0; j < nu; ++j) b->ua[j] = xa[nx + j] + v[j];
+    memset(b->Hg, 0, (size_t)(n * n) * sizeof(double));
+    if (nhb_mixed_hess(user, k, xa, b->ua, yg, b->Hg)) return 1;
+    nhb_rhess_expand(s, b->Hg, b->Hga);
+    for (j = 0; j < nt * nt; ++j) Hm[j] += b->Hga[j];
+    (void)i;
+    return 0;
+}
+#endif
+
 /* the input rows are linear: only c(x)'s curvature, into the x block */
 static int nhb_rpath_hess(void *user, int k, const double *xa, const double *nuc, double *Hxx)
 {
@@ -272,10 +357,29 @@ static int nhb_rpath_hess(void *user, int k, const double *xa, const double *nuc
 }
 #endif
 
+#if NH_INTER
+/* the intersample rows' multipliers: the core's mg (after all other rows, nh_ioff) <->
+ * the solver's yg (their slacks and bound duals stay in the solver's workspace) */
+static void nhb_mixed_in(nh_solver *s, nhr_solver *ws)
+{
+    memcpy(nhr_yg(ws), s->mg + nh_ioff(s), (size_t)(s->m.H * s->m.ni) * sizeof(double));
+}
+
+static void nhb_mixed_out(nh_solver *s, nhr_solver *ws)
+{
+    memcpy(s->mg + nh_ioff(s), nhr_yg(ws), (size_t)(s->m.H * s->m.ni) * sizeof(double));
+}
+#endif
+
 static nhr_dims nhb_dims(const nh_solver *s)
 {
     nhr_dims d;
     d.nx = s->m.nx; d.nu = s->m.nu; d.nc = s->m.nc; d.H = s->m.H;
+#if NH_INTER
+    d.ng = s->m.ni;           /* the intersample rows: mixed rows of stage k's x_k and u_k */
+#else
+    d.ng = 0;
+#endif
 #if NH_RATE
     d.nx += s->m.nu;          /* x~ = [x; u_prev] */
     d.nc += s->m.nu;          /* the input box rows */
@@ -297,11 +401,19 @@ static size_t nhb_rate_doubles(const nh_solver *s)
 static size_t nhb_work_size(const nh_solver *s)
 {
     nhr_dims d = nhb_dims(s);
+#if NH_INTER
+    /* bounds 2 ni, the rate formulation's G_x, G_u, H and T^T H T; 6 alignments */
+    size_t ni = (size_t)s->m.ni, n = (size_t)(s->m.nx + s->m.nu), nt = n + (size_t)s->m.nu;
+    size_t inter = (2 * ni + ni * n + n * n + nt * nt + 6 * (NH_ALIGN / sizeof(double)))
+                   * sizeof(double);
+#else
+    size_t inter = 0;
+#endif
 #if NH_RATE
     return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d) + NH_ALIGN
-           + nhb_rate_doubles(s) * sizeof(double);
+           + nhb_rate_doubles(s) * sizeof(double) + inter;
 #else
-    return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d);
+    return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d) + inter;
 #endif
 }
 
@@ -324,6 +436,16 @@ static int nhb_create(nh_solver *s, nh_arena *a)
         NHB_TAKE(b->lbc, nc + nu); NHB_TAKE(b->ubc, nc + nu); NHB_TAKE(b->lbv, nu); NHB_TAKE(b->ubv, nu);
 #undef NHB_TAKE
         if (b->ubv == NULL) return 0;
+    }
+#endif
+#if NH_INTER
+    {
+        int ni = s->m.ni, n = s->m.nx + s->m.nu, nt = n + s->m.nu;
+#define NHB_TAKE(p, cnt) (p) = (double *)nh_take(a, (size_t)(cnt), sizeof(double))
+        NHB_TAKE(b->lbg, ni); NHB_TAKE(b->ubg, ni); NHB_TAKE(b->Gx, ni * s->m.nx);
+        NHB_TAKE(b->Gu, ni * s->m.nu); NHB_TAKE(b->Hg, n * n); NHB_TAKE(b->Hga, nt * nt);
+#undef NHB_TAKE
+        if (b->Hga == NULL) return 0;
     }
 #endif
     return b->ws != NULL;
@@ -416,6 +538,11 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     pr.should_stop = nhb_should_stop;
     pr.lbu = b->lbv; pr.ubu = b->ubv;
     pr.lbc = b->lbc; pr.ubc = b->ubc;
+#if NH_INTER
+    pr.mixed = nhb_rmixed; pr.mixed_hess = nhb_rmixed_hess;
+    nhb_mixed_bounds(s, &pr);
+    nhb_mixed_in(s, ws);
+#endif
     nhb_options(s, warm, &o);
     s->timed_out = 0;
     st = nhr_solve(ws, &pr, b->x0a, &o, &info);
@@ -438,6 +565,9 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
         memcpy(s->mu + k * nb, zu + k * nu, (size_t)nu * sizeof(double));
         if (nc > 0) memcpy(s->mg + H * nx + k * nc, y + k * ncp, (size_t)nc * sizeof(double));
     }
+#if NH_INTER
+    nhb_mixed_out(s, ws);
+#endif
     return nhb_status(s, st);
 }
 #else
@@ -470,6 +600,11 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     pr.should_stop = nhb_should_stop;
     pr.lbu = lbu; pr.ubu = ubu;
     pr.lbc = s->m.lbx; pr.ubc = s->m.ubx;
+#if NH_INTER
+    pr.mixed = nhb_mixed; pr.mixed_hess = nhb_mixed_hess;
+    nhb_mixed_bounds(s, &pr);
+    nhb_mixed_in(s, ws);
+#endif
     nhb_options(s, warm, &o);
     s->timed_out = 0;
     st = nhr_solve(ws, &pr, s->x0, &o, &info);
@@ -484,6 +619,9 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
         memcpy(s->mu + k * nb, zu + k * nu, (size_t)nu * sizeof(double));
         if (nc > 0) memcpy(s->mg + H * nx + k * nc, y + k * nc, (size_t)nc * sizeof(double));
     }
+#if NH_INTER
+    nhb_mixed_out(s, ws);
+#endif
     return nhb_status(s, st);
 }
 #endif

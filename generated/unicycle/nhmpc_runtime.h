@@ -29,6 +29,14 @@
 #define NH_RATE 0
 #endif
 
+/* NH_INTER 1 (set by <name>.c for a spec with path rows and mpc.path_between_samples):
+ * the path rows also at the RK4 substep states inside every interval, ni rows
+ * g_k(z_hat_k, u_hat_k) per stage k = 0..H-1 (ocp.py <name>_ipath), their multipliers in mg
+ * after all other rows.  Without it the runtime compiles exactly as before. */
+#ifndef NH_INTER
+#define NH_INTER 0
+#endif
+
 /* signatures of CasADi-generated code with casadi_int = int, casadi_real = double */
 typedef int (*nh_eval_fn)(const double **arg, double **res, int *iw, double *w, int mem);
 typedef int (*nh_work_fn)(int *sz_arg, int *sz_res, int *sz_iw, int *sz_w);
@@ -61,6 +69,11 @@ typedef struct {
 #if NH_RATE
     const double *rate;       /* nu: max |u_k - u_{k-1}| / dt per input (units per second;
                                * >= 1e20: none) */
+#endif
+#if NH_INTER
+    int ni;                   /* intersample rows per stage: the nc path rows at each substep
+                               * state inside an interval (bounds lbx, ubx of row i % nc) */
+    nh_function ipath, ipath_jac, ipath_hess;
 #endif
 } nh_model;
 
