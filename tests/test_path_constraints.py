@@ -124,3 +124,149 @@ def test_spec_errors_are_one_line_exit_2(tmp_path, capsys, field, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith(message), err
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------ between the samples
+# The path rows also hold at the RK4 substep states inside every interval (issue 21:
+# mpc.path_between_samples, default true), as rows c(Phi_j(x_k, u_k)) of stage k's state and
+# input.  X_FOLDED: the state the two-trailer loop from bench/roa.py's start 0 (seed 2121,
+# rows at the sampling instants only, riccati, no deadline) reaches at t = 12 s; two
+# intervals later that loop keeps theta1 - theta2 = -1.4 at both samples and reaches -1.535
+# in between (bench/intersample.md).
+TWO = (ROOT / "examples" / "two_trailers.yaml").read_text(encoding="utf-8")
+HITCHES2 = ("path_constraints: {hitch1: {expr: theta - theta1, bounds: [-1.4, 1.4]},\n"
+            "                   hitch2: {expr: theta1 - theta2, bounds: [-1.4, 1.4]}}\n")
+SAMPLES_ONLY = "mpc: {sampling_time: 0.25, horizon: 80, substeps: 4}"
+X_FOLDED = [0.527031315712482, 0.2830171092780368, 0.5924138446854998, 1.3545752962334179,
+            2.7429980521274846]
+
+
+def _hitches_fine(res) -> float:
+    xf = res["x_fine"]
+    return float(np.max(np.abs(np.vstack([xf[:, 2] - xf[:, 3], xf[:, 3] - xf[:, 4]]))))
+
+
+def _hitches_samples(res) -> float:
+    x = res["x"]
+    return float(np.max(np.abs(np.vstack([x[:, 2] - x[:, 3], x[:, 3] - x[:, 4]]))))
+
+
+_BUILT2: dict = {}
+
+
+def _two(backend: str, between: bool, tmp_path_factory) -> Path:
+    key = (backend, between)
+    if key not in _BUILT2:
+        text = TWO.replace("name: two_trailers", "name: tt_pc") + HITCHES2
+        if not between:
+            assert SAMPLES_ONLY in text
+            text = text.replace(SAMPLES_ONLY, SAMPLES_ONLY[:-1] + ", path_between_samples: false}")
+        _BUILT2[key] = _build(text, backend, tmp_path_factory.mktemp(f"tt_{backend}_{between}"))
+    return _BUILT2[key]
+
+
+def test_rows_at_the_samples_only_cross_the_hitch_limit_between_them(tmp_path_factory):
+    """The control: with path_between_samples false the rows hold at every sample and the
+    plant's fine path folds past 1.4 inside an interval."""
+    out = _two("riccati", False, tmp_path_factory)
+    assert "NH_INTER" not in (out / "tt_pc.c").read_text()
+    res = _loop(out, X_FOLDED, 1.0)
+    assert _hitches_samples(res) <= HITCH + 1e-4, _hitches_samples(res)
+    assert _hitches_fine(res) > HITCH + 0.1, _hitches_fine(res)
+
+
+@pytest.mark.parametrize("backend", ["riccati", "ipopt"])
+def test_rows_between_the_samples_hold_along_the_fine_path(tmp_path_factory, backend):
+    out = _two(backend, True, tmp_path_factory)
+    assert "#define NH_INTER 1" in (out / "tt_pc.c").read_text()
+    res = _loop(out, X_FOLDED, 1.0)
+    # the plant's fine path (10 substeps per solver substep) to the runtime's slack 1e-3 of
+    # the row's range (a bound is met to the solver's tolerance at the solver's substeps)
+    assert _hitches_fine(res) <= HITCH + 1e-3 * 2 * HITCH, _hitches_fine(res)
+    assert np.all(res["status"] != 8)
+    assert float(np.max(np.abs(res["u"][:, 0]))) > 0.05      # it drives, it does not stand
+
+
+def _stage(text: str):
+    from nhmpc_codegen.emit.ocp import parameters, stage_functions
+    spec = parse_spec(text)
+    cost = derive(spec).cost
+    return spec, cost, {f.name(): f for f in stage_functions(spec, cost)}, parameters
+
+
+def test_intersample_rows_are_the_rows_at_the_rk4_substeps_and_their_derivatives():
+    """<name>_ipath against an RK4 of x' = G(x) u written here (numpy, G from SymPy), its
+    Jacobians and Hessian against central differences."""
+    import sympy as sp
+    spec, cost, fs, parameters = _stage(TRAILER + CONSTRAINTS)
+    name, nx, nu, m = spec.name, spec.n_x, spec.n_u, spec.mpc.substeps
+    assert fs[f"{name}_ipath"].size1_out(0) == 2 * (m - 1)      # hitch1 and wall, 3 substeps
+    rng = np.random.default_rng(5)
+    d = np.array(spec.setpoint_float)
+    rho = 0.7
+    p = parameters(d, rho, cost)
+    xs = sp.symbols(spec.states)
+    G = sp.lambdify([xs], spec.G, "numpy")
+    h = spec.mpc.sampling_time / m
+    for _ in range(3):
+        zh, uh = rng.uniform(-0.5, 0.5, nx), rng.uniform(-0.5, 0.5, nu)
+        x = d + np.array(fs[f"{name}_chart_inv"](zh, p)).ravel()
+        u = uh * rho ** np.array(cost.chart.s)
+        f = lambda v: np.asarray(G(v), dtype=float) @ u  # noqa: E731
+        want = []
+        for _j in range(m - 1):
+            k1 = f(x); k2 = f(x + h / 2 * k1); k3 = f(x + h / 2 * k2); k4 = f(x + h * k3)  # noqa: E702
+            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            want += [x[2] - x[3], x[1]]
+        got = np.array(fs[f"{name}_ipath"](zh, uh, p)).ravel()
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        # derivatives: central differences of the function itself
+        gx, gu = (np.array(v) for v in fs[f"{name}_ipath_jac"](zh, uh, p))
+        e = 1e-6
+        ipath = lambda a, b: np.array(fs[f"{name}_ipath"](a, b, p)).ravel()  # noqa: E731
+        fdx = np.column_stack([(ipath(zh + e * I, uh) - ipath(zh - e * I, uh)) / (2 * e) for I in np.eye(nx)])
+        fdu = np.column_stack([(ipath(zh, uh + e * I) - ipath(zh, uh - e * I)) / (2 * e) for I in np.eye(nu)])
+        np.testing.assert_allclose(gx, fdx, atol=1e-7)
+        np.testing.assert_allclose(gu, fdu, atol=1e-7)
+        nug = rng.uniform(-1, 1, 2 * (m - 1))
+        hess = np.array(fs[f"{name}_ipath_hess"](zh, uh, nug, p))
+        hess = hess + np.tril(hess, -1).T
+        w = np.concatenate([zh, uh])
+        grad = lambda v: np.concatenate([nug @ np.array(a) for a in fs[f"{name}_ipath_jac"](v[:nx], v[nx:], p)])  # noqa: E731,E501
+        fdh = np.column_stack([(grad(w + e * I) - grad(w - e * I)) / (2 * e) for I in np.eye(nx + nu)])
+        np.testing.assert_allclose(hess, fdh, atol=1e-6)
+
+
+def test_no_intersample_rows_without_path_rows_or_when_switched_off():
+    _, _, fs, _ = _stage(TRAILER)
+    assert not any(n.endswith("_ipath") for n in fs)
+    off = TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: false}") + CONSTRAINTS
+    _, _, fs, _ = _stage(off)
+    assert not any(n.endswith("_ipath") for n in fs)
+
+
+def test_path_between_samples_must_be_a_boolean(tmp_path, capsys):
+    spec = tmp_path / "bad.yaml"
+    spec.write_text(TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: 1}")
+                    + CONSTRAINTS, encoding="utf-8")
+    code = gen_main([str(spec), "-o", str(tmp_path / "out"), "--derive-only"])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and err[0].startswith("error: mpc.path_between_samples"), err
+    assert not (tmp_path / "out").exists()
+
+
+def test_rate_bounds_and_rows_between_the_samples_together(tmp_path):
+    """The rate formulation of the riccati backend (state [x; u_prev]) with the intersample
+    rows: the applied inputs keep the rate window, the rows hold along the fine path."""
+    rates = "input_rate_bounds: {v: 2, omega: 4}\n"
+    out = _build(TRAILER.replace("name: one_trailer", "name: trailer_rate_pc") + CONSTRAINTS + rates,
+                 "riccati", tmp_path / "rate")
+    text = (out / "trailer_rate_pc.c").read_text()
+    assert "#define NH_RATE 1" in text and "#define NH_INTER 1" in text
+    res = _loop(out, START_C, 6.0)
+    du = np.abs(np.diff(res["u"], axis=0)).max(axis=0)
+    assert du[0] <= 2 * 0.25 + 1e-9 and du[1] <= 4 * 0.25 + 1e-9, du
+    assert _hitch(res) <= HITCH * (1 + 1e-3), _hitch(res)
+    assert float(np.min(res["x_fine"][:, 1])) >= WALL - 1e-3 * abs(WALL)
+    assert np.all(res["status"] <= 2), res["status"]
+    assert res["value"][-1] < 0.5 * res["value"][0], res["value"][[0, -1]]
