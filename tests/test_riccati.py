@@ -50,10 +50,13 @@ def reference(variant: int):
         g.append(X[:, k + 1] - (A @ xk + B @ uk)); lbg += [0, 0]; ubg += [0, 0]
         x1 = X[:, k + 1]
         g.append(x1[1]); lbg.append(-0.3); ubg.append(ca.inf)
-        if variant == 0:
+        if variant in (0, 2):
             g.append(x1[0] + x1[1]); lbg.append(-0.5); ubg.append(0.96)
         else:
             g.append(x1[0] ** 2 + 4 * x1[1] ** 2); lbg.append(-ca.inf); ubg.append(1.1)
+        if variant == 2:     # the mixed rows of (x_k, u_k), k = 0..H-1 (x_0 fixed)
+            g.append(xk[1] + 0.5 * DT * uk[0]); lbg.append(-0.2); ubg.append(ca.inf)
+            g.append(uk[0] ** 2); lbg.append(-ca.inf); ubg.append(0.2)
     w = ca.vertcat(ca.vec(X), ca.vec(U))
     lbw = [1.0, 0.0] + [-ca.inf] * (NX * H) + [-0.5] * (NU * H)
     ubw = [1.0, 0.0] + [ca.inf] * (NX * H) + [0.5] * (NU * H)
@@ -76,7 +79,7 @@ def lq_driver(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("variant", [0, 1])
+@pytest.mark.parametrize("variant", [0, 1, 2])
 def test_lq_ocp_matches_casadi(lq_driver, variant):
     r = subprocess.run([str(lq_driver), str(variant)], capture_output=True, text=True, timeout=30)
     assert r.returncode == 0, r.stdout + r.stderr
@@ -84,7 +87,12 @@ def test_lq_ocp_matches_casadi(lq_driver, variant):
     assert info["status"] == 0, r.stdout[:300]
     uref, xref, fref = reference(variant)
     # the bounds and path constraints are active somewhere (else the test would be weak)
-    assert np.max(np.abs(uref)) > 0.5 - 1e-9
+    if variant == 2:     # the mixed rows instead of the input box
+        xr = xref.reshape(-1, NX)
+        assert np.max(uref ** 2) > 0.2 - 1e-9
+        assert np.min(xr[:-1, 1] + 0.5 * DT * uref) < -0.2 + 1e-9
+    else:
+        assert np.max(np.abs(uref)) > 0.5 - 1e-9
     assert np.max(np.abs(u - uref)) < 1e-8, np.max(np.abs(u - uref))
     assert np.max(np.abs(x - xref)) < 1e-8
     assert abs(info["obj"] - fref) < 1e-8 * max(1.0, abs(fref))
@@ -376,7 +384,7 @@ def test_compile_time_dimensions_refuse_other_dimensions(tmp_path):
         "    static double mem[4096];\n"
         "    int (*solve)(nhr_solver *, const nhr_problem *, const double *, const nhr_options *,\n"
         "                 nhr_info *) = nhr_solve;\n"
-        "    nhr_dims ok = {3, 2, 1, 4}, nx = {4, 2, 1, 4}, nu = {3, 1, 1, 4};\n"
+        "    nhr_dims ok = {3, 2, 1, 4, 0}, nx = {4, 2, 1, 4, 0}, nu = {3, 1, 1, 4, 0};\n"
         '    printf("%lu %lu %lu %d %d\\n", (unsigned long)nhr_work_size(&ok),\n'
         "           (unsigned long)nhr_work_size(&nx), (unsigned long)nhr_work_size(&nu),\n"
         "           nhr_init(mem, sizeof mem, &ok) != NULL, nhr_init(mem, sizeof mem, &nx) != NULL);\n"

@@ -1,8 +1,10 @@
 /* Unit-test driver for c_runtime/nh_riccati.c: a double integrator, input box, two path
  * constraints (one with an infinite bound); variant 1 replaces the second one by a
- * nonlinear disc constraint (exercises path_hess).  Prints the solution at full precision;
+ * nonlinear disc constraint (exercises path_hess); variant 2 adds two mixed rows of (x_k, u_k),
+ * k = 0..H-1 (the velocity at mid-interval >= -0.2 and u^2 <= 0.2: exercises the mixed rows
+ * at stage 0, their condensation and mixed_hess).  Prints the solution at full precision;
  * tests/test_riccati.py compares it with an independent solution.
- *   usage: riccati_lq <variant 0|1> */
+ *   usage: riccati_lq <variant 0|1|2> */
 #include <math.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -71,6 +73,24 @@ static int lq_path(void *user, int k, const double *x, double *c, double *C)
     return 0;
 }
 
+static int lq_mixed(void *user, int k, const double *x, const double *u, double *g, double *Gx,
+                    double *Gu)
+{
+    (void)user; (void)k;
+    if (g) { g[0] = x[1] + 0.5 * DT * u[0]; g[1] = u[0] * u[0]; }
+    if (Gx) { Gx[0] = 0.0; Gx[1] = 0.0; Gx[2] = 1.0; Gx[3] = 0.0; }
+    if (Gu) { Gu[0] = 0.5 * DT; Gu[1] = 2.0 * u[0]; }
+    return 0;
+}
+
+static int lq_mixed_hess(void *user, int k, const double *x, const double *u, const double *yg,
+                         double *Hm)
+{
+    (void)user; (void)k; (void)x; (void)u;
+    Hm[8] += 2.0 * yg[1];
+    return 0;
+}
+
 static int lq_path_hess(void *user, int k, const double *x, const double *nuc, double *Hxx)
 {
     (void)user; (void)k; (void)x;
@@ -82,7 +102,8 @@ int main(int argc, char **argv)
 {
     static const double lbu[NU] = {-0.5}, ubu[NU] = {0.5};
     double lbc[NC], ubc[NC], x0[NX] = {1.0, 0.0};
-    nhr_dims d = {NX, NU, NC, HOR};
+    static const double lbg[2] = {-0.2, -INFINITY}, ubg[2] = {INFINITY, 0.2};
+    nhr_dims d = {NX, NU, NC, HOR, 0};
     nhr_problem p;
     nhr_options o = {0};
     nhr_info info;
@@ -91,14 +112,16 @@ int main(int argc, char **argv)
     void *mem;
     int k, i, st;
     variant = argc > 1 ? atoi(argv[1]) : 0;
+    d.ng = variant == 2 ? 2 : 0;
     lbc[0] = -0.3; ubc[0] = INFINITY;
     if (variant == 0) { lbc[1] = -0.5; ubc[1] = 0.96; }
     else { lbc[1] = -INFINITY; ubc[1] = 1.1; }
     p.user = NULL; p.dyn = lq_dyn; p.cost = lq_cost; p.hess = lq_hess; p.path = lq_path;
     p.path_hess = lq_path_hess; p.should_stop = lq_stop; p.derivs = NULL;
     p.lbu = lbu; p.ubu = ubu; p.lbc = lbc; p.ubc = ubc;
+    p.mixed = lq_mixed; p.mixed_hess = lq_mixed_hess; p.lbg = lbg; p.ubg = ubg;
     {   /* invalid or absurd dimensions: no workspace */
-        nhr_dims bad = {0, 1, 0, 1}, huge = {4096, 4096, 0, 1000000};
+        nhr_dims bad = {0, 1, 0, 1, 0}, huge = {4096, 4096, 0, 1000000, 0};
         if (nhr_work_size(&bad) != 0 || nhr_work_size(&huge) != 0 || nhr_init(x0, sizeof x0, &bad)) {
             printf("invalid dims accepted\n");
             return 1;
