@@ -128,8 +128,8 @@ def test_spec_errors_are_one_line_exit_2(tmp_path, capsys, field, message):
 
 # ------------------------------------------------------------------------ between the samples
 # The path rows also hold at the RK4 substep states inside every interval (issue 21:
-# mpc.path_between_samples, default true), as rows c(Phi_j(x_k, u_k)) of stage k's state and
-# input.  X_FOLDED: the state the two-trailer loop from bench/roa.py's start 0 (seed 2121,
+# mpc.path_between_samples: true; default false), as rows c(Phi_j(x_k, u_k)) of stage k's
+# state and input.  X_FOLDED: the state the two-trailer loop from bench/roa.py's start 0 (seed 2121,
 # rows at the sampling instants only, riccati, no deadline) reaches at t = 12 s; two
 # intervals later that loop keeps theta1 - theta2 = -1.4 at both samples and reaches -1.535
 # in between (bench/intersample.md).
@@ -158,16 +158,15 @@ def _two(backend: str, between: bool, tmp_path_factory) -> Path:
     key = (backend, between)
     if key not in _BUILT2:
         text = TWO.replace("name: two_trailers", "name: tt_pc") + HITCHES2
-        if not between:
-            assert SAMPLES_ONLY in text
-            text = text.replace(SAMPLES_ONLY, SAMPLES_ONLY[:-1] + ", path_between_samples: false}")
+        assert SAMPLES_ONLY in text
+        text = text.replace(SAMPLES_ONLY, SAMPLES_ONLY[:-1] + f", path_between_samples: {str(between).lower()}}}")
         _BUILT2[key] = _build(text, backend, tmp_path_factory.mktemp(f"tt_{backend}_{between}"))
     return _BUILT2[key]
 
 
 def test_rows_at_the_samples_only_cross_the_hitch_limit_between_them(tmp_path_factory):
-    """The control: with path_between_samples false the rows hold at every sample and the
-    plant's fine path folds past 1.4 inside an interval."""
+    """The control: with path_between_samples false (the default) the rows hold at every
+    sample and the plant's fine path folds past 1.4 inside an interval."""
     out = _two("riccati", False, tmp_path_factory)
     assert "NH_INTER" not in (out / "tt_pc.c").read_text()
     res = _loop(out, X_FOLDED, 1.0)
@@ -198,7 +197,8 @@ def test_intersample_rows_are_the_rows_at_the_rk4_substeps_and_their_derivatives
     """<name>_ipath against an RK4 of x' = G(x) u written here (numpy, G from SymPy), its
     Jacobians and Hessian against central differences."""
     import sympy as sp
-    spec, cost, fs, parameters = _stage(TRAILER + CONSTRAINTS)
+    spec, cost, fs, parameters = _stage(TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: true}")
+                                        + CONSTRAINTS)
     name, nx, nu, m = spec.name, spec.n_x, spec.n_u, spec.mpc.substeps
     assert fs[f"{name}_ipath"].size1_out(0) == 2 * (m - 1)      # hitch1 and wall, 3 substeps
     rng = np.random.default_rng(5)
@@ -237,12 +237,15 @@ def test_intersample_rows_are_the_rows_at_the_rk4_substeps_and_their_derivatives
         np.testing.assert_allclose(hess, fdh, atol=1e-6)
 
 
-def test_no_intersample_rows_without_path_rows_or_when_switched_off():
-    _, _, fs, _ = _stage(TRAILER)
+def test_no_intersample_rows_without_path_rows_or_when_not_asked_for():
+    on = TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: true}")
+    _, _, fs, _ = _stage(on)                       # no path rows: nothing to impose
     assert not any(n.endswith("_ipath") for n in fs)
-    off = TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: false}") + CONSTRAINTS
-    _, _, fs, _ = _stage(off)
-    assert not any(n.endswith("_ipath") for n in fs)
+    for text in (TRAILER + CONSTRAINTS,            # the default: at the samples only
+                 TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: false}") + CONSTRAINTS,
+                 on.replace("substeps: 4,", "substeps: 1,") + CONSTRAINTS):   # no substeps
+        _, _, fs, _ = _stage(text)
+        assert not any(n.endswith("_ipath") for n in fs)
 
 
 def test_path_between_samples_must_be_a_boolean(tmp_path, capsys):
@@ -259,8 +262,9 @@ def test_rate_bounds_and_rows_between_the_samples_together(tmp_path):
     """The rate formulation of the riccati backend (state [x; u_prev]) with the intersample
     rows: the applied inputs keep the rate window, the rows hold along the fine path."""
     rates = "input_rate_bounds: {v: 2, omega: 4}\n"
-    out = _build(TRAILER.replace("name: one_trailer", "name: trailer_rate_pc") + CONSTRAINTS + rates,
-                 "riccati", tmp_path / "rate")
+    text = TRAILER.replace("name: one_trailer", "name: trailer_rate_pc").replace(
+        "substeps: 4}", "substeps: 4, path_between_samples: true}")
+    out = _build(text + CONSTRAINTS + rates, "riccati", tmp_path / "rate")
     text = (out / "trailer_rate_pc.c").read_text()
     assert "#define NH_RATE 1" in text and "#define NH_INTER 1" in text
     res = _loop(out, START_C, 6.0)

@@ -47,7 +47,7 @@ class MpcSpec:
     horizon: int
     substeps: int
     input_delay: float = 0.0       # s; the runtime predicts through it (issue 20)
-    path_between_samples: bool = True  # the path rows also at the substep states (issue 21)
+    path_between_samples: bool = False  # the path rows also at the substep states (issue 21)
 
 
 @dataclass(frozen=True)

@@ -166,10 +166,11 @@ class MpcModel(_Strict):
                          "from it starts to act (0 <= input_delay <= 4 sampling times; 0: none)")
     # issue 21: path rows (state_bounds, path_constraints, the domain's) also between samples
     path_between_samples: StrictBool = Field(
-        True, description="true: the path rows also hold at the RK4 substep states inside "
-                          "every sampling interval (rows c(x(t)) of stage k's x_k and u_k), "
-                          "not only at the sampling instants; false: only at the instants "
-                          "(no effect without path rows)")
+        False, description="true: the path rows (state_bounds, path_constraints, the domain's) "
+                           "also hold at the RK4 substep states inside every sampling "
+                           "interval (rows c(x(t)) of stage k's x_k and u_k), not only at the "
+                           "sampling instants; false (default): only at the instants (no "
+                           "effect without path rows)")
 
 
 class SolverModel(_Strict):

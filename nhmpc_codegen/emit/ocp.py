@@ -287,7 +287,7 @@ def intersample_rows(spec, nc: int) -> int:
     substep states inside an interval (0 without path rows, with one substep, or with
     mpc.path_between_samples false)."""
     m = int(spec.mpc.substeps)
-    on = bool(getattr(spec.mpc, "path_between_samples", True))
+    on = bool(getattr(spec.mpc, "path_between_samples", False))
     return nc * (m - 1) if on and nc > 0 and m > 1 else 0
 
 
