@@ -625,6 +625,31 @@ static void nh_shift_stored(nh_solver *s)
     }
 }
 
+/* One cold solve to the relaxed KKT tolerance max(tol, NH_RELAX_TOL), from the cold guess
+ * (shrunk into the path rows when keep_rows), after the solves to tol failed.  From folded
+ * two-trailer starts with the hitch rows active the cold solve reaches a KKT error of 4e-6
+ * and then, as mu falls further, leaves that plan and fails (bench/findings.md, issue 21);
+ * no iterate usable for the anytime rule remains and every step repeats the failure.  A
+ * plan that met the relaxed tolerance only is reported acceptable; the next solve starts
+ * warm from it with the full tolerance.  Both backends (nhb_set_options re-reads tol). */
+static int nh_run_relaxed(nh_solver *s, double l0, int keep_rows, double *obj)
+{
+    int st;
+    double tol = s->opt.tol;
+    nh_cold_guess(s, 0, l0, keep_rows);
+    if (s->opt.tol < NH_RELAX_TOL) {
+        s->opt.tol = NH_RELAX_TOL;
+        nhb_set_options(s);
+    }
+    st = nhb_run(s, 0, obj);
+    if (s->opt.tol != tol) {
+        s->opt.tol = tol;
+        nhb_set_options(s);
+        if (st == NH_OK) st = NH_ACCEPTABLE;
+    }
+    return st;
+}
+
 static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to)
 {
     size_t n = (size_t)s->n * sizeof(double), m = (size_t)s->ncon * sizeof(double);
@@ -927,6 +952,12 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         iters += s->iters;
         value = obj;
     }
+    if (!had_prev && status == NH_SOLVER_FAILURE && NH_RELAX_TOL > 0.0 && !s->timed_out
+        && !s->opt.zero_initial_guess) {
+        status = nh_run_relaxed(s, l0 / s->m.H, s->m.nc > 0, &obj);
+        iters += s->iters;
+        value = obj;
+    }
 #if NH_WARM_FAIL_COLD
     if (had_prev && status == NH_SOLVER_FAILURE && !s->timed_out && !s->opt.zero_initial_guess) {
         /* a warm solve failed: solve again cold (then, with path rows, from the guess shrunk
@@ -940,6 +971,11 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
                        && !s->timed_out; ++pass) {
             nh_cold_guess(s, 0, l0 / s->m.H, pass);
             status = nhb_run(s, 0, &obj);
+            iters += s->iters;
+            value = obj;
+        }
+        if (status == NH_SOLVER_FAILURE && NH_RELAX_TOL > 0.0 && !s->timed_out) {
+            status = nh_run_relaxed(s, l0 / s->m.H, s->m.nc > 0, &obj);
             iters += s->iters;
             value = obj;
         }

@@ -109,6 +109,10 @@ enum {
 #ifndef NH_STILL_GUESSES
 #define NH_STILL_GUESSES 6     /* cold guess variants the stand-still retry tries (0..N-1) */
 #endif
+#ifndef NH_RELAX_TOL
+#define NH_RELAX_TOL 1e-6      /* a cold solve that failed is run once more to this KKT
+                                * tolerance (0: never; issue 21, bench/findings.md) */
+#endif
 #define NH_MAX_ABS_STATE 1e6
 #define NH_REGULAR_TOL 1e-6
 
