@@ -113,6 +113,15 @@ enum {
 #define NH_RELAX_TOL 1e-6      /* a cold solve that failed is run once more to this KKT
                                 * tolerance (0: never; issue 21, bench/findings.md) */
 #endif
+#ifndef NH_ESCAPE_STEPS
+#define NH_ESCAPE_STEPS 20     /* stand-still escape (tailored cost only; 0: never): when the
+                                * stand-still retry finds nothing better, the next this many
+                                * solves raise the weight of the cost term that standing still
+                                * pays most by NH_ESCAPE_GAIN (issue 21, bench/findings.md) */
+#endif
+#ifndef NH_ESCAPE_GAIN
+#define NH_ESCAPE_GAIN 1e4
+#endif
 #define NH_MAX_ABS_STATE 1e6
 #define NH_REGULAR_TOL 1e-6
 

@@ -48,6 +48,8 @@ typedef struct {
                                * plan applied by the anytime rule */
     int still_retried;        /* the last stand-still retry found nothing better: no further
                                * retry until a solve moves again (nh_solve) */
+    int escape;               /* solves left with the stand-still escape weights (nh_solve) */
+    double *wsave;            /* nx + nu: the weights [q; r] the escape replaced */
     double scale_prev, rho_prev;
     /* per-solve data passed to the callbacks through user_data */
     double *x0;               /* z_hat of the measured state (not a variable) */
@@ -298,6 +300,7 @@ static void nh_carve(nh_solver *s, nh_arena *a)
     NH_TAKE(s->sw, s->n);
     NH_TAKE(s->pw, s->n); NH_TAKE(s->pmg, s->ncon); NH_TAKE(s->pml, s->n); NH_TAKE(s->pmu, s->n);
     NH_TAKE(s->bw, s->n); NH_TAKE(s->bmg, s->ncon); NH_TAKE(s->bml, s->n); NH_TAKE(s->bmu, s->n);
+    NH_TAKE(s->wsave, nx + s->m.nu);
     NH_TAKE(s->xl, s->n); NH_TAKE(s->xu, s->n); NH_TAKE(s->gl, s->ncon); NH_TAKE(s->gu, s->ncon);
     NH_TAKE(s->x0, nx); NH_TAKE(s->xi0, nx); NH_TAKE(s->p, 2 * nx + 1 + s->m.nu); NH_TAKE(s->aux, 2 * nx);
     NH_TAKE(s->fac, 2 * s->nb); NH_TAKE(s->uprep, s->m.nu); NH_TAKE(s->dzdxi, nx * nx);
@@ -475,6 +478,8 @@ static int nh_row_status(nh_solver *s, const double *x, int strict)
  * |det A^T(d)| >= NH_REGULAR_TOL |det A^T(d_0)| and finite (the adapted frame stays a basis);
  * a fixed-setpoint controller accepts only its own d.  The warm start is kept: the stored
  * plan is re-expressed in the privileged coordinates of the new setpoint. */
+static void nh_escape_end(nh_solver *s);
+
 static int nh_set_setpoint(nh_solver *s, const double *d)
 {
     int i, k, nx = s->m.nx, nu = s->m.nu;
@@ -504,6 +509,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     memcpy(s->d, d, (size_t)nx * sizeof(double));
     s->p[nx] = rho;
     s->still_retried = 0;       /* a new setpoint: standing still is judged afresh */
+    nh_escape_end(s);
     nh_update_chart_jac(s);
     return NH_OK;
 }
@@ -648,6 +654,43 @@ static int nh_run_relaxed(nh_solver *s, double l0, int keep_rows, double *obj)
         if (st == NH_OK) st = NH_ACCEPTABLE;
     }
     return st;
+}
+
+/* The stand-still escape (issue 21).  With the tailored cost, standing still can be the
+ * best plan within the horizon far from the setpoint: two trailers 0.65-1.4 m in front of it,
+ * where only x's term (weight 1e-8) is left and every manoeuvre that brings x back first
+ * raises the y and hitch terms by more than the horizon's x term (the cost is homogeneous, so
+ * this holds on a whole ray of states; six cold guesses find nothing better, a horizon of
+ * 2.7x would).  Then the weight of the term that standing still pays most is raised by
+ * NH_ESCAPE_GAIN for the next NH_ESCAPE_STEPS solves (the OCP, its rows and bounds stay as
+ * they are), and restored after them; a new stand-still starts another escape.  The
+ * quadratic cost (degree 2) is left alone: there standing still near the setpoint is the
+ * known property of the cost (Lemma 1) that the tests document. */
+static void nh_escape_end(nh_solver *s)
+{
+    if (s->escape <= 0) return;
+    memcpy(s->weights, s->wsave, (size_t)(s->m.nx + s->m.nu) * sizeof(double));
+    s->escape = 0;
+    s->still_retried = 0;
+}
+
+static void nh_escape_begin(nh_solver *s)
+{
+    int i, j, best = -1, nx = s->m.nx, nu = s->m.nu;
+    double tbest = 0.0, *zero = s->tmp2;
+    memcpy(s->wsave, s->weights, (size_t)(nx + nu) * sizeof(double));
+    memset(zero, 0, (size_t)nu * sizeof(double));
+    for (i = 0; i < nx; ++i) {          /* q_i's term of l(x_0, 0) alone */
+        double t;
+        for (j = 0; j < nx + nu; ++j) s->weights[j] = j == i ? s->wsave[i] : 0.0;
+        t = nh_stage_cost(s, s->x0, zero);
+        if (isfinite(t) && t > tbest) { tbest = t; best = i; }
+    }
+    memcpy(s->weights, s->wsave, (size_t)(nx + nu) * sizeof(double));
+    if (best < 0) return;
+    s->weights[best] *= NH_ESCAPE_GAIN;
+    s->escape = NH_ESCAPE_STEPS + 1;
+    s->still_retried = 0;
 }
 
 static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to)
@@ -923,6 +966,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 #endif
     s->rho = s->p[nx] = rho;
     for (i = 0; i < nx; ++i) s->x0[i] /= nh_powi(rho, s->m.r_deg[i]);  /* z -> z_hat(x_0) */
+#if NH_ESCAPE_STEPS > 0
+    if (s->escape == 1) nh_escape_end(s);     /* NH_ESCAPE_STEPS solves had the weights */
+    else if (s->escape > 1) --s->escape;
+#endif
     memset(zero, 0, (size_t)nu * sizeof(double));
     l0 = nh_stage_cost(s, s->x0, zero) * s->m.H;   /* cost of standing still (1 if tailored) */
     s->scale = l0 > NH_TINY_SCALE ? l0 : NH_TINY_SCALE;
@@ -1012,6 +1059,11 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             if (value < (1.0 - NH_STILL_REL) * jstill) break;
         }
         s->still_retried = still && !(value < (1.0 - NH_STILL_REL) * jstill);
+#if NH_ESCAPE_STEPS > 0
+        if (s->still_retried && s->escape == 0 && s->m.degree > 2.0 && !s->timed_out
+            && status <= NH_ACCEPTABLE)
+            nh_escape_begin(s);     /* from the next solve on (this one stands still) */
+#endif
     }
 
     res->iterations = iters;
@@ -1086,6 +1138,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 static void nh_reset(nh_solver *s)
 {
     s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; s->still_retried = 0;
+    nh_escape_end(s);
 }
 
 /* The first-solve budget: a cold solve from x0 with max_time = budget_s (and a generous
@@ -1126,6 +1179,7 @@ static int nh_set_weights(nh_solver *s, const double *q, const double *r)
         if (!(isfinite(q[i]) && q[i] > 0.0)) return 0;
     for (i = 0; i < nu; ++i)
         if (!(isfinite(r[i]) && r[i] > 0.0)) return 0;
+    s->escape = 0;              /* the user's weights replace the escape's too */
     memcpy(s->weights, q, (size_t)nx * sizeof(double));
     memcpy(s->weights + nx, r, (size_t)nu * sizeof(double));
     s->still_retried = 0;       /* new weights: standing still is judged afresh */
