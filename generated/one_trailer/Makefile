@@ -20,7 +20,7 @@ INCLUDEDIR ?= $(PREFIX)/include
 BINDIR     ?= $(PREFIX)/bin
 SONAME     := lib$(NAME).so.0
 # the runtime sources <name>.c #includes
-RUNTIME    := nhmpc_runtime.c nhmpc_runtime.h backend_riccati.c nh_riccati.c nh_riccati.h
+RUNTIME    := nhmpc_runtime.c nhmpc_runtime.h nh_math.h backend_riccati.c nh_riccati.c nh_riccati.h
 
 BACKEND_CFLAGS =
 BACKEND_LIBS =
@@ -61,7 +61,7 @@ fw/$(NAME).o: $(NAME).c $(NAME).h $(NAME)_funcs.h $(RUNTIME)
 	@mkdir -p fw
 	$(ARM_CC) $(FW_CFLAGS) -DNH_CLOCK=nh_board_clock -c $(NAME).c -o $@
 
-fw/$(NAME)_funcs.o: $(NAME)_funcs.c $(NAME)_funcs.h
+fw/$(NAME)_funcs.o: $(NAME)_funcs.c $(NAME)_funcs.h nh_math.h
 	@mkdir -p fw
 	$(ARM_CC) $(FW_CFLAGS) $(FUNCS_CFLAGS) -c $(NAME)_funcs.c -o $@
 
@@ -80,14 +80,14 @@ $(NAME)_firmware.elf: $(FW_OBJS) $(BOARD_DIR)/mps2_an500.ld
 $(NAME).o: $(NAME).c $(NAME).h $(NAME)_funcs.h $(RUNTIME)
 	$(CC) $(CPPFLAGS) $(BACKEND_CFLAGS) $(CFLAGS) -c $(NAME).c -o $@
 
-$(NAME)_funcs.o: $(NAME)_funcs.c $(NAME)_funcs.h
+$(NAME)_funcs.o: $(NAME)_funcs.c $(NAME)_funcs.h nh_math.h
 	$(CC) $(CPPFLAGS) $(CFLAGS) $(FUNCS_CFLAGS) -c $(NAME)_funcs.c -o $@
 
 pic/$(NAME).o: $(NAME).c $(NAME).h $(NAME)_funcs.h $(RUNTIME)
 	@mkdir -p pic
 	$(CC) $(CPPFLAGS) $(BACKEND_CFLAGS) $(CFLAGS) -fPIC -c $(NAME).c -o $@
 
-pic/$(NAME)_funcs.o: $(NAME)_funcs.c $(NAME)_funcs.h
+pic/$(NAME)_funcs.o: $(NAME)_funcs.c $(NAME)_funcs.h nh_math.h
 	@mkdir -p pic
 	$(CC) $(CPPFLAGS) $(CFLAGS) $(FUNCS_CFLAGS) $(PIC_FUNCS_CFLAGS) -fPIC -c $(NAME)_funcs.c -o $@
 

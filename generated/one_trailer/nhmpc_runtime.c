@@ -12,6 +12,7 @@
 #include <math.h>
 #include <stdlib.h>
 #include <string.h>
+#include "nh_math.h"        /* sin, cos, exp, log, pow: the same bits on every machine */
 #include <stdint.h>
 #ifndef NH_CLOCK
 #include <time.h>

@@ -19,6 +19,7 @@ extern "C" {
 #endif
 
 #include <math.h>
+#include "nh_math.h"
 
 #include "one_trailer_funcs.h"
 

@@ -33,6 +33,7 @@
 #include <math.h>
 #include <stdint.h>
 #include <string.h>
+#include "nh_math.h"        /* log, pow: the same bits on every machine */
 #ifdef NHR_DEBUG
 #include <stdio.h>
 #endif

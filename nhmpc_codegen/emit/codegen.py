@@ -32,7 +32,8 @@ from ._resources import data_dir
 from .ocp import stage_functions
 from .report import path_constraints_json
 
-RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h")
+# nh_math.h: the deterministic sin, cos, exp, log, pow, ... of the runtime and <name>_funcs.c
+RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h", "nh_math.h")
 # the solver adapter each backend adds (nhmpc_runtime.c #includes it)
 BACKEND_FILES = {"ipopt": ("backend_ipopt.c",),
                  "riccati": ("backend_riccati.c", "nh_riccati.c", "nh_riccati.h")}
@@ -223,9 +224,11 @@ def _replace_once(text: str, old: str, new: str, what: str) -> str:
 def _postprocess_funcs(c_text: str, h_text: str, basename: str) -> tuple:
     """Deterministic fixes of CasADi's output (fails loudly if CasADi's text changes):
     the .c includes its own header (prototypes for -Wmissing-prototypes, and the compiler
-    checks the two agree), and exports only the stage functions."""
+    checks the two agree) and nh_math.h (the runtime's deterministic sin, cos, ...: the
+    same bits on the host and the firmware), and exports only the stage functions."""
     c_text = _replace_once(c_text, "#include <math.h>\n",
-                           f'#include <math.h>\n\n#include "{basename}.h"\n', "include")
+                           f'#include <math.h>\n#include "nh_math.h"\n\n#include "{basename}.h"\n',
+                           "include")
     for proto in _CONFIG_QUERIES:
         proto = proto.format(b=basename)
         h_text = _replace_once(h_text, proto + ";\n", "", proto)
