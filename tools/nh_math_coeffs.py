@@ -63,9 +63,10 @@ def constants() -> dict:
         c["NH_LN2"] = split(mp.log(2), 42)                # k * hi exact for |k| < 2^11
         c["NH_1_LN2"] = [float(1 / mp.log(2))]
         f = mp.factorial
-        # sin r = r + r^3 S(r^2), cos r = 1 - r^2/2 + r^4 C(r^2), |r| <= pi/4
-        c["NH_SIN"], _ = fit(series(lambda k: (-1) ** (k + 1) / f(2 * k + 3)), 0, PIO4 ** 2, 7)
-        c["NH_COS"], _ = fit(series(lambda k: (-1) ** k / f(2 * k + 4)), 0, PIO4 ** 2, 7)
+        # sin r = r + r^3 S(r^2), cos r = 1 - r^2/2 + r^4 C(r^2), |r| <= pi/4 (degree 5 in r^2:
+        # 0.13 and 0.006 ulp before the rounding of the coefficients)
+        c["NH_SIN"], _ = fit(series(lambda k: (-1) ** (k + 1) / f(2 * k + 3)), 0, PIO4 ** 2, 6)
+        c["NH_COS"], _ = fit(series(lambda k: (-1) ** k / f(2 * k + 4)), 0, PIO4 ** 2, 6)
         # e^r = 1 + r + r^2 E(r), |r| <= ln2 / 2
         c["NH_EXP"], _ = fit(series(lambda k: 1 / f(k + 2)), -LN2H, LN2H, 11)
         # log(1+f) = f - (f^2/2 - s (f^2/2 + z L(z))), s = f / (2 + f), z = s^2

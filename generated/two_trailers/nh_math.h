@@ -18,7 +18,10 @@
  * -DNH_LIBM keeps the C library's).  Outside the fast paths they call the C library:
  * sin/cos/tan for |x| > 2^20 pi/2 (and inf, nan), pow for x = +-0 or an infinite x or y;
  * all other arguments, nan/inf/+-0/negative ones included, are handled here as C99 says.
- * Everything is static inline: no symbols of its own in any object file. */
+ * Everything is static: no public symbols.  sin and cos, which the CasADi code calls from
+ * hundreds of places, are compiled once per file (noinline under gcc/clang: the same
+ * instructions per call, 25-45 KB less flash on the Cortex-M7; -DNH_MATH_INLINE inlines
+ * them: 1.5 % fewer instructions); the rest is inline. */
 #ifndef NH_MATH_H
 #define NH_MATH_H
 
@@ -42,23 +45,21 @@ static const double NH_LN2[2] = {
 static const double NH_1_LN2[1] = {
     0x1.71547652b82fep+0,   /* 1.4426950408889634 */
 };
-static const double NH_SIN[7] = {
+static const double NH_SIN[6] = {
     -0x1.5555555555555p-3,   /* -0.16666666666666666 */
-    0x1.1111111111110p-7,   /* 0.008333333333333331 */
-    -0x1.a01a01a019938p-13,   /* -0.00019841269841265065 */
-    0x1.71de3a5460952p-19,   /* 2.755731921933913e-06 */
-    -0x1.ae645412c4787p-26,   /* -2.505210623243528e-08 */
-    0x1.61217f0ac7f98p-33,   /* 1.6058531617037152e-10 */
-    -0x1.ab17d3985bccep-41,   /* -7.586697002817504e-13 */
+    0x1.1111111110bb2p-7,   /* 0.008333333333330948 */
+    -0x1.a01a019e83aa2p-13,   /* -0.0001984126983675854 */
+    0x1.71de379689090p-19,   /* 2.7557316102534617e-06 */
+    -0x1.ae600b01a40ccp-26,   /* -2.505113184128889e-08 */
+    0x1.5e0b1995f429ap-33,   /* 1.5918129027234826e-10 */
 };
-static const double NH_COS[7] = {
+static const double NH_COS[6] = {
     0x1.5555555555555p-5,   /* 0.041666666666666664 */
-    -0x1.6c16c16c16c16p-10,   /* -0.0013888888888888887 */
-    0x1.a01a01a019d0ap-16,   /* 2.4801587301584645e-05 */
-    -0x1.27e4fb7712d61p-22,   /* -2.7557319221402803e-07 */
-    0x1.1eed8deb97423p-29,   /* 2.087675579107359e-09 */
-    -0x1.9394ba0c332d9p-37,   /* -1.1470460886526358e-11 */
-    0x1.ab785aa02d659p-45,   /* 4.7458718381668656e-14 */
+    -0x1.6c16c16c16967p-10,   /* -0.0013888888888887398 */
+    0x1.a01a019f4eafap-16,   /* 2.4801587298765665e-05 */
+    -0x1.27e4fa17d9864p-22,   /* -2.7557317271718644e-07 */
+    0x1.1eeb68e8b2372p-29,   /* 2.087614626607931e-09 */
+    -0x1.907da304ce77bp-37,   /* -1.1382632258093615e-11 */
 };
 static const double NH_EXP[11] = {
     0x1.0000000000000p-1,   /* 0.5 */
@@ -93,6 +94,12 @@ static const double NH_SINH[8] = {
     0x1.ae777c36fd5b6p-41,   /* 7.646625361656657e-13 */
     0x1.99f0806c2628dp-49,   /* 2.8445264169895285e-15 */
 };
+
+#if defined(__GNUC__) && !defined(NH_MATH_INLINE)
+#define NHM_OUTLINE static __attribute__((noinline, unused))
+#else
+#define NHM_OUTLINE static inline
+#endif
 
 static inline uint64_t nhm_bits(double x) { uint64_t u; memcpy(&u, &x, sizeof u); return u; }
 static inline double nhm_from_bits(uint64_t u) { double x; memcpy(&x, &u, sizeof x); return x; }
@@ -133,42 +140,62 @@ static inline long nhm_rem_pio2(double x, double *hi, double *lo)
     return k;
 }
 
-/* sin(hi + lo) and cos(hi + lo) for |hi| <= pi/4 (1 + 2^-20), |lo| <= ulp(hi) */
-static inline double nhm_sin_kernel(double hi, double lo)
+/* sin(hi + lo) and cos(hi + lo) for |hi| <= pi/4 (1 + 2^-20), |lo| <= ulp(hi); the _0
+ * versions for lo = 0 (no reduction: |x| <= pi/4) */
+static inline double nhm_sin_poly(double z)
 {
     const double *S = NH_SIN;
-    double z = hi * hi;
-    double p = S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * (S[5] + z * S[6])))));
-    return hi + (hi * z * p + lo);
+    return S[0] + z * (S[1] + z * (S[2] + z * (S[3] + z * (S[4] + z * S[5]))));
 }
 
-static inline double nhm_cos_kernel(double hi, double lo)
+static inline double nhm_cos_poly(double z)
 {
     const double *C = NH_COS;
-    double z = hi * hi, hz = 0.5 * z, w = 1.0 - hz;
-    double p = C[0] + z * (C[1] + z * (C[2] + z * (C[3] + z * (C[4] + z * (C[5] + z * C[6])))));
-    return w + (((1.0 - w) - hz) + (z * z * p - hi * lo));
+    return C[0] + z * (C[1] + z * (C[2] + z * (C[3] + z * (C[4] + z * C[5]))));
 }
 
-/* the quadrant k mod 4 and the reduced argument of x; 0 < |x| <= NHM_TRIG_MAX */
+static inline double nhm_sin_kernel(double hi, double lo)
+{
+    double z = hi * hi;
+    return hi + (hi * z * nhm_sin_poly(z) + lo);
+}
+
+static inline double nhm_sin_kernel_0(double x)
+{
+    double z = x * x;
+    return x + x * z * nhm_sin_poly(z);
+}
+
+/* 1 - z/2 rounded to w, plus its rounding error (1 - w) - z/2 (exact), plus the rest */
+static inline double nhm_cos_kernel(double hi, double lo)
+{
+    double z = hi * hi, hz = 0.5 * z, w = 1.0 - hz;
+    return w + (((1.0 - w) - hz) + (z * z * nhm_cos_poly(z) - hi * lo));
+}
+
+static inline double nhm_cos_kernel_0(double x)
+{
+    double z = x * x, hz = 0.5 * z, w = 1.0 - hz;
+    return w + (((1.0 - w) - hz) + z * z * nhm_cos_poly(z));
+}
+
+#define NHM_PIO4 0x1.921fb54442d18p-1              /* pi/4 rounded */
+
+/* the quadrant k mod 4 and the reduced argument of x; pi/4 < |x| <= NHM_TRIG_MAX */
 static inline unsigned nhm_reduce(double x, double *hi, double *lo)
 {
-    if (fabs(x) <= 0x1.921fb54442d18p-1) {           /* |x| <= pi/4: nothing to reduce */
-        *hi = x;
-        *lo = 0.0;
-        return 0u;
-    }
     return (unsigned)((unsigned long)nhm_rem_pio2(x, hi, lo) & 3ul);
 }
 
-static inline double nh_sin(double x)
+NHM_OUTLINE double nh_sin(double x)
 {
-    double hi, lo;
-    unsigned q;
-    if (fabs(x) < 0x1p-27) return x;                 /* sin x = x (1 - x^2/6): x, +-0 too */
-    if (!(fabs(x) <= NHM_TRIG_MAX)) return sin(x);   /* huge, inf, nan: the C library */
-    q = nhm_reduce(x, &hi, &lo);
-    switch (q) {
+    double hi, lo, ax = fabs(x);
+    if (ax <= NHM_PIO4) {                            /* the common case: no reduction */
+        if (ax < 0x1p-27) return x;                  /* sin x = x (1 - x^2/6): x, +-0 too */
+        return nhm_sin_kernel_0(x);
+    }
+    if (!(ax <= NHM_TRIG_MAX)) return sin(x);        /* huge, inf, nan: the C library */
+    switch (nhm_reduce(x, &hi, &lo)) {
     case 0u: return nhm_sin_kernel(hi, lo);
     case 1u: return nhm_cos_kernel(hi, lo);
     case 2u: return -nhm_sin_kernel(hi, lo);
@@ -176,14 +203,12 @@ static inline double nh_sin(double x)
     }
 }
 
-static inline double nh_cos(double x)
+NHM_OUTLINE double nh_cos(double x)
 {
-    double hi, lo;
-    unsigned q;
-    if (fabs(x) < 0x1p-27) return 1.0;               /* cos x = 1 - x^2/2 rounds to 1 */
-    if (!(fabs(x) <= NHM_TRIG_MAX)) return cos(x);
-    q = nhm_reduce(x, &hi, &lo);
-    switch (q) {
+    double hi, lo, ax = fabs(x);
+    if (ax <= NHM_PIO4) return nhm_cos_kernel_0(x);  /* 1 for |x| < 2^-27 and +-0 too */
+    if (!(ax <= NHM_TRIG_MAX)) return cos(x);
+    switch (nhm_reduce(x, &hi, &lo)) {
     case 0u: return nhm_cos_kernel(hi, lo);
     case 1u: return -nhm_sin_kernel(hi, lo);
     case 2u: return -nhm_cos_kernel(hi, lo);
@@ -193,12 +218,13 @@ static inline double nh_cos(double x)
 
 static inline double nh_tan(double x)
 {
-    double hi, lo;
-    unsigned q;
-    if (fabs(x) < 0x1p-27) return x;                 /* tan x = x (1 + x^2/3) */
-    if (!(fabs(x) <= NHM_TRIG_MAX)) return tan(x);
-    q = nhm_reduce(x, &hi, &lo);
-    if (q & 1u) return -nhm_cos_kernel(hi, lo) / nhm_sin_kernel(hi, lo);
+    double hi, lo, ax = fabs(x);
+    if (ax <= NHM_PIO4) {
+        if (ax < 0x1p-27) return x;                  /* tan x = x (1 + x^2/3) */
+        return nhm_sin_kernel_0(x) / nhm_cos_kernel_0(x);
+    }
+    if (!(ax <= NHM_TRIG_MAX)) return tan(x);
+    if (nhm_reduce(x, &hi, &lo) & 1u) return -nhm_cos_kernel(hi, lo) / nhm_sin_kernel(hi, lo);
     return nhm_sin_kernel(hi, lo) / nhm_cos_kernel(hi, lo);
 }
 
