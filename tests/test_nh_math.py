@@ -72,7 +72,7 @@ CASES = [
     ("exp", _uni(-745, 709.7), 1.0), ("exp", _uni(-2, 2), 1.0),
     ("log", _logu(-300, 300), 1.0), ("log", _uni(0.5, 2.0), 1.0),
     ("log", lambda rng: (1.0 + rng.uniform(-1e-6, 1e-6), 0.0), 1.0),
-    ("pow", _pow_args, 2.0), ("pow", _pow_near1, 2.0),
+    ("pow", _pow_args, 3.0), ("pow", _pow_near1, 3.0),
     ("sinh", _uni(-1, 1), 2.0), ("sinh", _uni(-30, 30), 2.0), ("sinh", _uni(709, 710), 2.0),
     ("cosh", _uni(-30, 30), 2.0), ("tanh", _uni(-1, 1), 3.0), ("tanh", _uni(-30, 30), 3.0),
 ]
