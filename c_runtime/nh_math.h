@@ -19,9 +19,9 @@
  * sin/cos/tan for |x| > 2^20 pi/2 (and inf, nan), pow for x = +-0 or an infinite x or y;
  * all other arguments, nan/inf/+-0/negative ones included, are handled here as C99 says.
  * Everything is static: no public symbols.  sin and cos, which the CasADi code calls from
- * hundreds of places, are compiled once per file (noinline under gcc/clang: the same
- * instructions per call, 25-45 KB less flash on the Cortex-M7; -DNH_MATH_INLINE inlines
- * them: 1.5 % fewer instructions); the rest is inline. */
+ * hundreds of places, are compiled once per file (noinline under gcc/clang: 25-45 KB less
+ * flash on the Cortex-M7 than inlined at every call site, for 1.3-1.8 % more instructions;
+ * -DNH_MATH_INLINE inlines them); the rest is inline. */
 #ifndef NH_MATH_H
 #define NH_MATH_H
 
