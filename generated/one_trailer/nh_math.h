@@ -327,9 +327,10 @@ static inline double nh_pow(double x, double y)
     if (fabs(y) > 1.7976931348623157e308 || x == 0.0 || fabs(x) > 1.7976931348623157e308)
         return pow(x, y);                            /* exact special values (C99 F.9.4.4) */
     if (x > 0.0) return nhm_pow_pos(x, y);
-    if (floor(y) != y) return NAN;                   /* negative x, non-integer y */
-    /* negative x, integer y: odd y keeps the sign (|y| >= 2^53 is even) */
-    if (fabs(y) < 0x1p53 && floor(0.5 * y) != 0.5 * y) return -nhm_pow_pos(-x, y);
+    /* negative x: every |y| >= 2^53 is an even integer; below, (long long) truncates exactly */
+    if (fabs(y) >= 0x1p53) return nhm_pow_pos(-x, y);
+    if ((double)(long long)y != y) return NAN;       /* non-integer y */
+    if ((long long)y % 2 != 0) return -nhm_pow_pos(-x, y);   /* odd y keeps the sign */
     return nhm_pow_pos(-x, y);
 }
 
