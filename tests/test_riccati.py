@@ -202,11 +202,18 @@ CAR_FLAT_STATES = [(0.01, 0.01, 0.02, -0.01), (0.0, 0.05, 0.0, 0.0)]
 
 
 def test_car_u0_matches_ipopt_backend(car):
+    """At (0.2, 0.1, -0.3, 0.2) Ipopt reaches the optimum but may not declare it: with
+    nh_math.h's bits it stops at max_iter/timeout (status 2/3), and so it did with glibc's
+    libm for 4 of 6 starts one or two ulp away (bench/nh_math.md).  A stalled reference counts
+    when it stalled at the Riccati solution's value (to 1e-9); u0 is compared either way."""
     outdir, exe = car
     ref = ipopt_solve(outdir, CAR_STATES)
     for x, (ui, st) in zip(CAR_STATES, ref):
         (r,) = parse_solves(run_driver(exe, "solve", "1e-10", *x, env=TIGHT))
-        assert r["status"] == 0 and st.status <= 1, (r, st.status)
+        assert r["status"] == 0, r
+        assert st.status <= 1 or (st.status in (2, 3) and
+                                  abs(r["obj"] - st.value) <= 1e-9 * abs(st.value)), \
+            (r, st.status, st.value)
         assert np.max(np.abs(r["u0"] - ui)) < 1e-6, (x, r["u0"], ui)
         assert r["kkt"] <= 1e-10
 
