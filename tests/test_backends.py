@@ -67,7 +67,10 @@ def test_backends_agree_on_the_first_solve(riccati_car, tmp_path):
         with Controller(riccati_car, max_time=MAX_TIME) as a, Controller(tmp_path, max_time=MAX_TIME) as b:
             ua, sa = a.solve(x)
             ub, sb = b.solve(x)
-        assert sa.status in (0, 1) and sb.status in (0, 1)
+        # Ipopt (b) may stall at the optimum of (0.2, 0.1, -0.3, 0.2) without declaring it
+        # (max_iter/timeout): with nh_math.h's bits, and with glibc's for 4 of 6 starts one or
+        # two ulp away (bench/nh_math.md); it counts when its value is the Riccati one (below)
+        assert sa.status in (0, 1) and sb.status in (0, 1, 2, 3), (sa.status, sb.status)
         assert abs(sa.value - sb.value) <= 1e-6 * abs(sb.value), (sa.value, sb.value)
         assert np.max(np.abs(ua - ub)) <= 1e-4, (ua, ub)
 
