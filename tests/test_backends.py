@@ -68,8 +68,9 @@ def test_backends_agree_on_the_first_solve(riccati_car, tmp_path):
             ua, sa = a.solve(x)
             ub, sb = b.solve(x)
         # Ipopt (b) may stall at the optimum of (0.2, 0.1, -0.3, 0.2) without declaring it
-        # (max_iter/timeout): with nh_math.h's bits, and with glibc's for 4 of 6 starts one or
-        # two ulp away (bench/nh_math.md); it counts when its value is the Riccati one (below)
+        # (max_iter/timeout): it does so at 4 of 6 starts one or two ulp away, and at this one
+        # when its stage functions use nh_math.h (bench/nh_math.md; the ipopt backend keeps
+        # the C library's); it counts when its value is the Riccati one (below)
         assert sa.status in (0, 1) and sb.status in (0, 1, 2, 3), (sa.status, sb.status)
         assert abs(sa.value - sb.value) <= 1e-6 * abs(sb.value), (sa.value, sb.value)
         assert np.max(np.abs(ua - ub)) <= 1e-4, (ua, ub)

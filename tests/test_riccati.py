@@ -210,9 +210,9 @@ CAR_FLAT_STATES = [(0.01, 0.01, 0.02, -0.01), (0.0, 0.05, 0.0, 0.0)]
 
 
 def test_car_u0_matches_ipopt_backend(car):
-    """At (0.2, 0.1, -0.3, 0.2) Ipopt reaches the optimum but may not declare it: with
-    nh_math.h's bits it stops at max_iter/timeout (status 2/3), and so it did with glibc's
-    libm for 4 of 6 starts one or two ulp away (bench/nh_math.md).  A stalled reference counts
+    """At (0.2, 0.1, -0.3, 0.2) Ipopt reaches the optimum but may not declare it: it stops
+    at max_iter/timeout (status 2/3) for 4 of 6 starts one or two ulp away, and at this one
+    with nh_math.h's functions (bench/nh_math.md; the ipopt backend keeps the C library's).  A stalled reference counts
     when it stalled at the Riccati solution's value (to 1e-9); u0 is compared either way."""
     outdir, exe = car
     ref = ipopt_solve(outdir, CAR_STATES)

@@ -107,7 +107,10 @@ def generate(spec, cost, outdir, funcs=None) -> list:
     elif not all(f.name().startswith(f"{name}_") for f in funcs):
         raise ValueError(f"the prebuilt stage functions are not {name}'s: "
                          f"{', '.join(f.name() for f in funcs)}")
-    _casadi_codegen(funcs, f"{name}_funcs", outdir)
+    # nh_math.h's own sin, cos, ... make the riccati controller compute the same bits on every
+    # machine; Ipopt computes with the C library's and its own BLAS anyway, so the ipopt
+    # backend keeps the C library's functions (NH_LIBM) and with them its earlier closed loops
+    _casadi_codegen(funcs, f"{name}_funcs", outdir, own_math=_own_math(spec))
 
     xdot = next(f for f in funcs if f.name() == f"{name}_xdot")
     # the path rows of ocp.stage_functions: state_bounds' states, path_constraints, then the
@@ -193,7 +196,12 @@ def generate(spec, cost, outdir, funcs=None) -> list:
     return funcs
 
 
-def _casadi_codegen(funcs, basename: str, outdir: Path) -> None:
+def _own_math(spec) -> bool:
+    """True if the controller takes its elementary functions from nh_math.h (riccati)."""
+    return spec.solver.backend == "riccati"
+
+
+def _casadi_codegen(funcs, basename: str, outdir: Path, own_math: bool = True) -> None:
     # static_aux: CasADi's helpers (casadi_sq, ...) become static instead of exported
     # <basename>_sq etc.
     cg = ca.CodeGenerator(f"{basename}.c", {"casadi_int": "int", "casadi_real": "double",
@@ -205,7 +213,7 @@ def _casadi_codegen(funcs, basename: str, outdir: Path) -> None:
         cg.generate(tmp + os.sep)
         c_text = (Path(tmp) / f"{basename}.c").read_text(encoding="utf-8")
         h_text = (Path(tmp) / f"{basename}.h").read_text(encoding="utf-8")
-    c_text, h_text = _postprocess_funcs(c_text, h_text, basename)
+    c_text, h_text = _postprocess_funcs(c_text, h_text, basename, own_math)
     (outdir / f"{basename}.c").write_text(c_text, encoding="utf-8")
     (outdir / f"{basename}.h").write_text(h_text, encoding="utf-8")
 
@@ -223,14 +231,15 @@ def _replace_once(text: str, old: str, new: str, what: str) -> str:
     return text.replace(old, new)
 
 
-def _postprocess_funcs(c_text: str, h_text: str, basename: str) -> tuple:
+def _postprocess_funcs(c_text: str, h_text: str, basename: str, own_math: bool = True) -> tuple:
     """Deterministic fixes of CasADi's output (fails loudly if CasADi's text changes):
     the .c includes its own header (prototypes for -Wmissing-prototypes, and the compiler
-    checks the two agree) and nh_math.h (the runtime's deterministic sin, cos, ...: the
-    same bits on the host and the firmware), and exports only the stage functions."""
+    checks the two agree) and, with ``own_math``, nh_math.h (the runtime's deterministic sin,
+    cos, ...: the same bits on the host and the firmware), and exports only the stage
+    functions."""
+    math_h = '#include "nh_math.h"\n' if own_math else ""
     c_text = _replace_once(c_text, "#include <math.h>\n",
-                           f'#include <math.h>\n#include "nh_math.h"\n\n#include "{basename}.h"\n',
-                           "include")
+                           f'#include <math.h>\n{math_h}\n#include "{basename}.h"\n', "include")
     for proto in _CONFIG_QUERIES:
         proto = proto.format(b=basename)
         h_text = _replace_once(h_text, proto + ";\n", "", proto)
