@@ -179,7 +179,7 @@ def test_firmware_counts_instructions(run):
     for r in f_rows:
         assert abs(float(r[-4]) * 1e6 - int(r[-1])) <= 1000, r
     if run["name"] != "two_trailers":
-        # the two trailers' worst step (57 iterations at t = 1.5 s, 172 M) does not fit: a
+        # the two trailers' worst step (44 iterations at t = 1.5 s, 135 M) does not fit: a
         # draw of the closed loop's sensitivity, not of the build (the glibc host build, x0
         # moved by one ulp, has worst steps of 29 to 63 iterations); bench/firmware.md
         assert max(instr) <= REAL_TIME, (max(instr), instr)
@@ -189,12 +189,12 @@ def test_firmware_counts_instructions(run):
 @needs_arm
 def test_every_step_within_the_issues_instruction_budget(run, request):
     """<= 75 M instructions per step, the first included (the cold first solve is
-    <name>_prepare's, before the loop).  Not met by the two trailers: a solve of 57
-    iterations (~2.9 M per iteration; most of it the derivatives) takes 172 M;
+    <name>_prepare's, before the loop).  Not met by the two trailers: a solve of 44
+    iterations (~3 M per iteration; most of it the derivatives) takes 135 M;
     bench/firmware.md."""
     if run["name"] == "two_trailers":
         request.applymarker(pytest.mark.xfail(
-            strict=True, reason="two trailers: one 57-iteration step takes 172 M instructions "
+            strict=True, reason="two trailers: one 44-iteration step takes 135 M instructions "
                                 "(bench/firmware.md); the budget holds up to ~25 iterations"))
     _, f_rows = read_csv(run["fw"].stdout)
     instr = [int(r[-1]) for r in f_rows]
