@@ -295,7 +295,7 @@ int main(int argc, char **argv)
     static double mem_x[1];
     car_user c;
     nhr_problem p;
-    nhr_dims d = {NX, NU, 0, HOR};
+    nhr_dims d = {NX, NU, 0, HOR, 0};
     nhr_info info;
     nhr_solver *s;
     size_t bytes = nhr_work_size(&d);
