@@ -10,7 +10,6 @@ a central difference of the library's plant step.
 """
 from __future__ import annotations
 
-import os
 import subprocess
 import sys
 from pathlib import Path
@@ -19,11 +18,12 @@ import numpy as np
 import pytest
 import yaml
 
-from nhmpc_codegen.cli import generate_outdir
 from nhmpc_codegen.derive.expressions import SpecError
 from nhmpc_codegen.derive.spec import parse_spec
 from nhmpc_codegen.run.controller import Controller
 from nhmpc_codegen.run.sim import rest_report, simulate
+
+from test_tolerance import build_text
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -47,15 +47,7 @@ _BUILT: dict = {}
 
 def built(tmp_path_factory, text: str) -> Path:
     if text not in _BUILT:
-        root = tmp_path_factory.mktemp("est")
-        (root / "v.yaml").write_text(text)
-        out = root / "out"
-        generate_outdir(root / "v.yaml", out)
-        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-        r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
-        assert r.returncode == 0, r.stdout + r.stderr
-        assert "warning" not in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
-        _BUILT[text] = out
+        _BUILT[text] = build_text(tmp_path_factory.mktemp("est"), text)
     return _BUILT[text]
 
 

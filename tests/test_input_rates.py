@@ -10,7 +10,6 @@ max_time is generous so that machine load cannot change a result.
 from __future__ import annotations
 
 import math
-import os
 import shutil
 import subprocess
 import sys
@@ -20,10 +19,11 @@ import numpy as np
 import pytest
 import yaml
 
-from nhmpc_codegen.cli import generate_outdir
 from nhmpc_codegen.emit import interface
 from nhmpc_codegen.run.controller import Controller
 from nhmpc_codegen.run.sim import input_rates, simulate
+
+from test_tolerance import build_text
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -49,15 +49,7 @@ _BUILT: dict = {}
 def built(tmp_path_factory, rates, backend: str = "riccati") -> Path:
     key = (None if rates is None else tuple(sorted(rates.items())), backend)
     if key not in _BUILT:
-        root = tmp_path_factory.mktemp(f"rate_{backend}")
-        (root / "v.yaml").write_text(spec_text(rates, backend))
-        out = root / "out"
-        generate_outdir(root / "v.yaml", out)
-        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-        r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
-        assert r.returncode == 0, r.stdout + r.stderr
-        assert "warning" not in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
-        _BUILT[key] = out
+        _BUILT[key] = build_text(tmp_path_factory.mktemp(f"rate_{backend}"), spec_text(rates, backend))
     return _BUILT[key]
 
 
@@ -213,13 +205,8 @@ def test_rates_and_path_rows_together(tmp_path_factory):
     if key not in _BUILT:
         data = yaml.safe_load(spec_text(RATES, backend))
         data["path_constraints"] = pc
-        root = tmp_path_factory.mktemp(f"rate_pc_{backend}")
-        (root / "v.yaml").write_text(yaml.safe_dump(data, sort_keys=False))
-        generate_outdir(root / "v.yaml", root / "out")
-        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-        r = subprocess.run(["make", "-j2"], cwd=root / "out", capture_output=True, text=True, env=env)
-        assert r.returncode == 0 and "warning" not in (r.stdout + r.stderr).lower(), r.stderr
-        _BUILT[key] = root / "out"
+        _BUILT[key] = build_text(tmp_path_factory.mktemp(f"rate_pc_{backend}"),
+                                 yaml.safe_dump(data, sort_keys=False))
     with Controller(_BUILT[key], max_time=MAX_TIME) as c:
         res = simulate(c, [0, 0.2, 0, 0], 8.0)
     phi = np.abs(res["x_fine"][:, 3])
