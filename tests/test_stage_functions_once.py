@@ -54,8 +54,13 @@ def test_prebuilt_stage_functions_give_the_same_controller(tmp_path):
     generate(final_spec, final_cost, tmp_path / "fresh")
     reused, fresh = _files(tmp_path / "reused"), _files(tmp_path / "fresh")
     assert reused == fresh
-    # the weights are in the generated defaults (unicycle.c), not in the stage functions
-    assert b"3e-07" in fresh["unicycle.c"] and _files(tmp_path / "trial")["unicycle_funcs.c"] == fresh["unicycle_funcs.c"]
+    # the weights are in the generated defaults (unicycle.c), not in the stage functions; the
+    # trial's (riccati) functions differ from the final's (ipopt) only by taking sin, cos, ...
+    # from nh_math.h (issue 22: the ipopt backend keeps the C library's)
+    trial_funcs = _files(tmp_path / "trial")["unicycle_funcs.c"]
+    assert b'#include "nh_math.h"\n' in trial_funcs and b"nh_math.h" not in fresh["unicycle_funcs.c"]
+    assert b"3e-07" in fresh["unicycle.c"]
+    assert trial_funcs.replace(b'#include "nh_math.h"\n', b"", 1) == fresh["unicycle_funcs.c"]
     other = load_spec(EXAMPLES / "kinematic_car.yaml")
     with pytest.raises(ValueError, match="not kinematic_car's"):
         generate(other, derive(other).cost, tmp_path / "wrong", funcs=funcs)
