@@ -5,9 +5,9 @@ checks of non-holonomic orders and of Lemma 1 are independent re-implementations
 """
 from __future__ import annotations
 
-import itertools
 from pathlib import Path
 
+import mpmath
 import pytest
 import sympy as sp
 import yaml
@@ -86,16 +86,24 @@ def test_kinematic_car_origin_matches_eq_trafo_car_and_eq_approx_car():
     assert [int(e) for e in des.cost.input_exponents] == [12, 12]
 
 
+def value_at(g, subs):
+    """g at the point subs, to 30 digits (mpmath; the trees repeat sin and cos of the same
+    arguments thousands of times, so they are evaluated once each, through sympy.cse)."""
+    names = list(subs)
+    fn = sp.lambdify(names, g, modules="mpmath", cse=True)
+    with mpmath.workdps(30):
+        return complex(fn(*[mpmath.mpmathify(sp.N(subs[n], 40)) for n in names]))
+
+
 def independent_order(f, fields, x, d, max_order):
     """ord_d(f) by brute force over all words of control fields (Sec. 3.2)."""
     subs = dict(zip(x, d))
+    level = [f]                    # X_{i1} ... X_{ik} f for every word of length k
     for k in range(max_order + 2):
-        for word in itertools.product(range(len(fields)), repeat=k):
-            g = f
-            for i in reversed(word):
-                g = sum(sp.diff(g, xi) * Xi for xi, Xi in zip(x, fields[i]))
-            if abs(complex(sp.N(g.subs(subs), 30))) > 1e-20:
-                return k
+        if any(abs(value_at(g, subs)) > 1e-20 for g in level):
+            return k
+        if k <= max_order:
+            level = [sum(sp.diff(g, xi) * Xi for xi, Xi in zip(x, X)) for g in level for X in fields]
     return max_order + 2
 
 

@@ -14,7 +14,7 @@ from nhmpc_codegen.derive.lie_algebra import lie_algebra_at_setpoint
 from nhmpc_codegen.derive.privileged import privileged_coordinates
 from nhmpc_codegen.derive.spec import spec_from_dict
 
-from test_derivation import independent_order
+from test_derivation import independent_order, value_at
 
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 VEHICLES = ("unicycle", "kinematic_car", "one_trailer", "two_trailers")
@@ -79,7 +79,7 @@ def test_runtime_coordinates_match_fixed_derivation_at_20_setpoints(name):
         for _ in range(3):  # compare as functions of x, at random states, to 25 digits
             pt = {xi: sp.Rational(rng.randint(-1000, 1000), 997) for xi in x}
             for a, b in zip(z_rt, z_fixed):
-                assert abs(sp.N((a - b).subs(pt), 30)) < 1e-20, (name, d)
+                assert abs(value_at(a - b, pt)) < 1e-20, (name, d)
         if trial < 3:  # independent check of the non-holonomic orders at that d
             fields = [list(f) for f in fixed.vector_fields]
             orders = [independent_order(sp.expand(z), fields, x, fixed.setpoint, w)
