@@ -69,6 +69,21 @@ static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDa
     return TRUE;
 }
 
+/* One CasADi CCS block (sparsity sp: rows, cols, colind[cols + 1], row[nnz]) into Ipopt's
+ * triplets from entry e on: sign * v at (row0 + row, col0 + col), or only the pattern when
+ * values is NULL.  Returns the next entry. */
+static int nh_scatter_ccs(const int *sp, const double *v, double sign, int row0, int col0,
+                          int e, Index *iRow, Index *jCol, Number *values)
+{
+    int c, p;
+    for (c = 0; c < sp[1]; ++c)
+        for (p = sp[2 + c]; p < sp[3 + c]; ++p, ++e) {
+            if (values) values[e] = sign * v[p];
+            else { iRow[e] = row0 + sp[3 + sp[1] + p]; jCol[e] = col0 + c; }
+        }
+    return e;
+}
+
 /* g_k = x_{k+1} - F(x_k, u_k): blocks -F_x (k >= 1), -F_u, +I; patterns from F_jac's CCS;
  * then the path rows c(x_{k+1}) with path_jac's pattern */
 static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, Index *iRow,
@@ -77,7 +92,7 @@ static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, I
     nh_solver *s = (nh_solver *)ud;
     const int *spx = s->m.F_jac.sparsity_out(0), *spu = s->m.F_jac.sparsity_out(1);
     const int *spc = s->m.path_jac.sparsity_out(0);
-    int nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H, k, c, p, i, e = 0;
+    int nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H, k, i, e = 0;
     double *vx = s->tmp, *vu = s->tmp + nh_nnz(spx);
     (void)n; (void)new_x; (void)m; (void)nele;
     for (k = 0; k < H; ++k) {
@@ -85,16 +100,8 @@ static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, I
             nh_call(s, &s->m.F_jac, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, vx, vu))
             return FALSE;
         if (k > 0)
-            for (c = 0; c < spx[1]; ++c)
-                for (p = spx[2 + c]; p < spx[3 + c]; ++p, ++e) {
-                    if (values) values[e] = -vx[p];
-                    else { iRow[e] = k * nx + spx[3 + spx[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                }
-        for (c = 0; c < spu[1]; ++c)
-            for (p = spu[2 + c]; p < spu[3 + c]; ++p, ++e) {
-                if (values) values[e] = -vu[p];
-                else { iRow[e] = k * nx + spu[3 + spu[1] + p]; jCol[e] = k * s->nb + c; }
-            }
+            e = nh_scatter_ccs(spx, vx, -1.0, k * nx, nh_xoff(s, k), e, iRow, jCol, values);
+        e = nh_scatter_ccs(spu, vu, -1.0, k * nx, k * s->nb, e, iRow, jCol, values);
         for (i = 0; i < nx; ++i, ++e) {
             if (values) values[e] = 1.0;
             else { iRow[e] = k * nx + i; jCol[e] = k * s->nb + nu + i; }
@@ -105,11 +112,8 @@ static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, I
             if (values != NULL &&
                 nh_call(s, &s->m.path_jac, w + nh_xoff(s, k), s->p, NULL, NULL, vx, NULL))
                 return FALSE;
-            for (c = 0; c < spc[1]; ++c)
-                for (p = spc[2 + c]; p < spc[3 + c]; ++p, ++e) {
-                    if (values) values[e] = vx[p];
-                    else { iRow[e] = H * nx + (k - 1) * nc + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                }
+            e = nh_scatter_ccs(spc, vx, 1.0, H * nx + (k - 1) * nc, nh_xoff(s, k), e,
+                               iRow, jCol, values);
         }
 #if NH_RATE
     for (k = 0; k < H; ++k)        /* the rate rows: +1 at u_k, -1 at u_{k-1} */
@@ -135,16 +139,8 @@ static Bool nh_eval_jac_g(Index n, Number *w, Bool new_x, Index m, Index nele, I
                 nh_call(s, &s->m.ipath_jac, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, gx, gu))
                 return FALSE;
             if (k > 0)
-                for (c = 0; c < sgx[1]; ++c)
-                    for (p = sgx[2 + c]; p < sgx[3 + c]; ++p, ++e) {
-                        if (values) values[e] = gx[p];
-                        else { iRow[e] = r0 + sgx[3 + sgx[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
-                    }
-            for (c = 0; c < sgu[1]; ++c)
-                for (p = sgu[2 + c]; p < sgu[3 + c]; ++p, ++e) {
-                    if (values) values[e] = gu[p];
-                    else { iRow[e] = r0 + sgu[3 + sgu[1] + p]; jCol[e] = k * s->nb + c; }
-                }
+                e = nh_scatter_ccs(sgx, gx, 1.0, r0, nh_xoff(s, k), e, iRow, jCol, values);
+            e = nh_scatter_ccs(sgu, gu, 1.0, r0, k * s->nb, e, iRow, jCol, values);
         }
     }
 #endif
