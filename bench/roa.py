@@ -41,28 +41,40 @@ VEHICLES = {
 }
 
 
-def spec_text(path: Path, hitches, backend: str = "riccati") -> str:
-    """The spec with the riccati backend (explicit) and the hitch path constraints."""
+def spec_text(path: Path, hitches, backend: str = "riccati", between: bool = False,
+              hitch: float = HITCH) -> str:
+    """The spec with the riccati backend (explicit) and the hitch path constraints (bounds
+    +-hitch); with ``between`` (and hitch rows) also `mpc: {path_between_samples: true}`."""
     lines = []
     for line in path.read_text().splitlines():
         if line.startswith("solver:") and "backend" not in line:
             line = line.rstrip().rstrip("}") + f", backend: {backend}}}"
+        if between and hitches and line.startswith("mpc: {"):
+            line = line.rstrip().rstrip("}") + ", path_between_samples: true}"
         lines.append(line)
+    if between and hitches and "path_between_samples" not in "\n".join(lines):
+        raise SystemExit(f"--between: no one-line `mpc: {{...}}` in {path}")
     if hitches:
         lines.append("path_constraints:")
-        lines += [f"  {n}: {{expr: {e}, bounds: [-{HITCH}, {HITCH}]}}" for n, e in hitches]
+        lines += [f"  {n}: {{expr: {e}, bounds: [{-hitch!r}, {hitch!r}]}}" for n, e in hitches]
     return "\n".join(lines) + "\n"
 
 
-def build(vehicle: str, root: Path) -> Path:
+def flavour(between: bool = False, hitch: float = HITCH) -> str:
+    """The name suffix of a controller built with non-default rows ("" for the default)."""
+    return ("-between" if between else "") + ("" if hitch == HITCH else f"-h{hitch:g}")
+
+
+def build(vehicle: str, root: Path, between: bool = False, hitch: float = HITCH) -> Path:
     from nhmpc_codegen.cli import generate_outdir
     path, hitches, _ = VEHICLES[vehicle]
-    out = root / vehicle / "controller"
+    fl = flavour(between, hitch) if hitches else ""
+    out = root / vehicle / f"controller{fl}"
     if (out / "controller.json").exists():
         return out
     (root / vehicle).mkdir(parents=True, exist_ok=True)
-    spec = root / vehicle / "spec.yaml"
-    spec.write_text(spec_text(path, hitches))
+    spec = root / vehicle / f"spec{fl}.yaml"
+    spec.write_text(spec_text(path, hitches, between=between, hitch=hitch))
     generate_outdir(spec, out)
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
@@ -126,15 +138,19 @@ def write_starts(path: Path, states, starts) -> None:
 
 
 def run(vehicle: str, root: Path, samples: int, seed: int, max_time: float, workers: int,
-        tag: str = "", cppflags: str = "", spec_extra: str = "", only=None) -> dict:
+        tag: str = "", cppflags: str = "", spec_extra: str = "", only=None,
+        between: bool = False, hitch: float = HITCH) -> dict:
     from nhmpc_codegen.run.controller import read_metadata
-    out = variant(vehicle, root, tag, cppflags, spec_extra) if tag else build(vehicle, root)
-    states = list(read_metadata(out)["states"])
     _, hitches, pairs = VEHICLES[vehicle]
+    if tag and (between or hitch != HITCH):
+        raise SystemExit("--tag measures a copy of the default controller: not with --between/--hitch")
+    out = variant(vehicle, root, tag, cppflags, spec_extra) if tag else \
+        build(vehicle, root, between, hitch)
+    states = list(read_metadata(out)["states"])
     starts = draw(states, pairs, samples, seed)
     if only is not None:
         starts = starts[only]
-    suffix = f"-{tag}" if tag else ""
+    suffix = f"-{tag}" if tag else (flavour(between, hitch) if hitches else "")
     suffix += f"-mt{max_time:g}" if max_time != 0.25 else ""
     suffix += "" if only is None else "-only"
     starts_csv = root / vehicle / f"starts{suffix}.csv"
@@ -160,7 +176,10 @@ def run(vehicle: str, root: Path, samples: int, seed: int, max_time: float, work
             "worst_violation": max(viol) if viol else 0.0,
             "failures": [(idx[int(x["sample"])], x) for x, c in zip(rows, conv) if not c],
             "violators": [idx[int(x["sample"])] for x, v in zip(rows, viol) if v > 0.0],
-            "solve_ms": [float(x["max_solve_ms"]) for x in rows], "states": states}
+            "solve_ms": [float(x["max_solve_ms"]) for x in rows], "states": states,
+            "stalled": sum(int(x["stalled"]) for x in rows),
+            "non_ok_runs": sum(int(x["non_ok"]) > 0 for x in rows),
+            "non_ok_steps": sum(int(x["non_ok"]) for x in rows)}
 
 
 def main(argv=None) -> int:
@@ -176,20 +195,25 @@ def main(argv=None) -> int:
     p.add_argument("--cppflags", default="", help="with --tag: CPPFLAGS of its build")
     p.add_argument("--spec-extra", default="", help="with --tag: YAML lines appended to the spec, or OLD=>NEW edits (;; between)")
     p.add_argument("--only", default=None, help="sample indices of the draw to run (k,k,..)")
+    p.add_argument("--between", action="store_true",
+                   help="impose the hitch rows between the samples too (mpc: {path_between_samples: "
+                        "true}; the RK4 substeps); its own controller OUT/<v>/controller-between")
+    p.add_argument("--hitch", type=float, default=HITCH,
+                   help=f"the hitch rows' bound +-HITCH rad (default {HITCH}, the issue's)")
     a = p.parse_args(argv)
     only = None if a.only is None else [int(k) for k in a.only.split(",")]
     names = a.vehicles.split(",")
     if a.build_only:
         for v in names:
-            print(v, build(v, a.out), flush=True)
+            print(v, build(v, a.out, a.between, a.hitch), flush=True)
         return 0
-    print(f"| vehicle | converged | hitch within +-{HITCH} rad throughout | both | hitch within "
-          f"+-({HITCH} + 1e-4) | both | worst violation (rad) | max solve ms |")
+    print(f"| vehicle | converged | hitch within +-{a.hitch:g} rad throughout | both | hitch within "
+          f"+-({a.hitch:g} + 1e-4) | both | worst violation (rad) | max solve ms |")
     print("|---|---|---|---|---|---|---|---|")
     results = []
     for v in names:
         res = run(v, a.out, a.samples, a.seed, a.max_time, a.workers, a.tag, a.cppflags,
-                  a.spec_extra.replace("\\n", "\n"), only)
+                  a.spec_extra.replace("\\n", "\n"), only, a.between, a.hitch)
         results.append(res)
         hitch = "—" if res["hitch_ok"] is None else f"{res['hitch_ok']}/{res['n']}"
         hitch4 = "—" if res["hitch_ok"] is None else f"{res['hitch_ok_1e4']}/{res['n']}"
@@ -204,6 +228,8 @@ def main(argv=None) -> int:
                   f"stalled {row['stalled']}, non-ok {row['non_ok']}")
         if res["violators"]:
             print(f"{res['vehicle']}: hitch limit broken in samples {res['violators']}")
+        print(f"{res['vehicle']}: {res['stalled']} runs stalled, {res['non_ok_runs']} runs with "
+              f"non-ok steps ({res['non_ok_steps']} steps)")
     return 0
 
 
