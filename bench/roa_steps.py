@@ -42,11 +42,15 @@ class Traced:
 def trace(outdir: Path, x0, max_time: float, over: int) -> dict:
     from nhmpc_codegen.run.controller import Controller
     from nhmpc_codegen.run.sim import simulate
+    from nhmpc_codegen.study.studies import path_violation
     with Controller(outdir, max_time=max_time) as c:
         w0 = np.concatenate(c.weights)
         t = Traced(c)
         res = simulate(t, x0, 60.0)
         setpoint = c.setpoint.copy()
+        pcs = c.meta.get("path_constraints", ())
+        at_samples = path_violation(pcs, c.states, res["x"])
+        fine = path_violation(pcs, c.states, res["x_fine"])
     esc = [not np.array_equal(w, w0) for w in t.log]
     starts = [k for k in range(len(esc)) if esc[k] and (k == 0 or not esc[k - 1])]
     it, ms, status = res["iterations"], res["solve_ms"], res["status"]
@@ -54,6 +58,7 @@ def trace(outdir: Path, x0, max_time: float, over: int) -> dict:
     return {"converged": bool(np.max(np.abs(res["x"][-1] - setpoint)) <= 1e-3),
             "big": [(k, int(it[k]), round(float(ms[k]), 1), int(status[k])) for k in big],
             "escape_starts": starts, "escape_steps": int(sum(esc)),
+            "viol_samples": at_samples, "viol_fine": fine,
             "max_it": int(np.max(it)), "max_ms": float(np.max(ms)),
             "timeouts": int(np.sum(status == 3))}
 
@@ -78,7 +83,8 @@ def main(argv=None) -> int:
     for k in idx:
         r = trace(out, starts[k], a.max_time, a.over)
         allbig += r["big"]
-        print(f"sample {k}: converged {int(r['converged'])}, max it {r['max_it']}, max ms "
+        print(f"sample {k}: converged {int(r['converged'])}, hitch - limit at the samples "
+              f"{r['viol_samples']:.3g}, on the fine path {r['viol_fine']:.3g}, max it {r['max_it']}, max ms "
               f"{r['max_ms']:.1f}, timeouts {r['timeouts']}, escapes from steps "
               f"{r['escape_starts']} ({r['escape_steps']} steps); steps over {a.over} it "
               f"(step, it, ms, status): {r['big']}", flush=True)
