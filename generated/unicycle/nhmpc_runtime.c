@@ -49,6 +49,8 @@ typedef struct {
                                * plan applied by the anytime rule */
     int still_retried;        /* the last stand-still retry found nothing better: no further
                                * retry until a solve moves again (nh_solve) */
+    int still_next;           /* > 0: the deadline cut the last stand-still retry before its
+                               * guess variant still_next: the next one goes on from it */
     int escape;               /* solves left with the stand-still escape weights (nh_solve) */
     double *wsave;            /* nx + nu: the weights [q; r] the escape replaced */
     double scale_prev, rho_prev;
@@ -558,6 +560,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     memcpy(s->d, d, (size_t)nx * sizeof(double));
     s->p[nx] = rho;
     s->still_retried = 0;       /* a new setpoint: standing still is judged afresh */
+    s->still_next = 0;
     nh_escape_end(s);
     nh_update_chart_jac(s);
     return NH_OK;
@@ -732,6 +735,7 @@ static void nh_escape_end(nh_solver *s)
     memcpy(s->weights, s->wsave, (size_t)(s->m.nx + s->m.nu) * sizeof(double));
     s->escape = 0;
     s->still_retried = 0;
+    s->still_next = 0;
 }
 
 static void nh_escape_begin(nh_solver *s)
@@ -751,6 +755,7 @@ static void nh_escape_begin(nh_solver *s)
     s->weights[best] *= NH_ESCAPE_GAIN;
     s->escape = NH_ESCAPE_STEPS + 1;
     s->still_retried = 0;
+    s->still_next = 0;
 }
 
 static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to)
@@ -1103,9 +1108,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     jstill = l0 / s->scale;                      /* standing still, scaled */
     zplan = nh_plan_is_zero(s);
     still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * jstill;
-    if (!still) s->still_retried = 0;
+    if (!still) { s->still_retried = 0; s->still_next = 0; }
     if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (zplan || (still && !s->still_retried))) {
         int v, v0 = zplan ? 1 : 0;   /* cold guess variants: 0 is the first solve's */
+        if (still && s->still_next > v0) v0 = s->still_next;   /* a retry the deadline cut */
         for (v = v0; v < NH_STILL_GUESSES && !s->timed_out; ++v) {
             int st1 = status;
             double v1 = value;
@@ -1121,9 +1127,16 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             }
             if (value < (1.0 - NH_STILL_REL) * jstill) break;
         }
-        s->still_retried = still && !(value < (1.0 - NH_STILL_REL) * jstill);
+        /* The deadline cut it at guess v - 1 with nothing better found: the next solve
+         * that stands still goes on from guess v.  (Before, a cut retry counted as one that
+         * found nothing, and the escape needed an uncut one: at the shipped 0.25 s the
+         * vehicle then stood still for good, bench/roa_acceptance.md.) */
+        s->still_next = (still && s->timed_out && v < NH_STILL_GUESSES
+                         && !(value < (1.0 - NH_STILL_REL) * jstill)) ? v : 0;
+        s->still_retried = still && !(value < (1.0 - NH_STILL_REL) * jstill) && !s->still_next;
 #if NH_ESCAPE_STEPS > 0
-        if (s->still_retried && s->escape == 0 && s->m.degree > 2.0 && !s->timed_out
+        /* every guess tried (over one solve or, cut by the deadline, several): escape */
+        if (s->still_retried && s->escape == 0 && s->m.degree > 2.0
             && status <= NH_ACCEPTABLE)
             nh_escape_begin(s);     /* from the next solve on (this one stands still) */
 #endif
@@ -1201,6 +1214,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 static void nh_reset(nh_solver *s)
 {
     s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; s->still_retried = 0;
+    s->still_next = 0;
     nh_escape_end(s);
 }
 
@@ -1246,6 +1260,7 @@ static int nh_set_weights(nh_solver *s, const double *q, const double *r)
     memcpy(s->weights, q, (size_t)nx * sizeof(double));
     memcpy(s->weights + nx, r, (size_t)nu * sizeof(double));
     s->still_retried = 0;       /* new weights: standing still is judged afresh */
+    s->still_next = 0;
     return 1;
 }
 
