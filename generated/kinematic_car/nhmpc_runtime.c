@@ -531,6 +531,14 @@ static int nh_row_status(nh_solver *s, const double *x, int strict)
  * plan is re-expressed in the privileged coordinates of the new setpoint. */
 static void nh_escape_end(nh_solver *s);
 
+/* Standing still is judged afresh: the stand-still retry may run again from its first guess
+ * (a new setpoint, new weights, a reset, a solve that moves, the escape's start and end). */
+static void nh_still_afresh(nh_solver *s)
+{
+    s->still_retried = 0;
+    s->still_next = 0;
+}
+
 static int nh_set_setpoint(nh_solver *s, const double *d)
 {
     int i, k, nx = s->m.nx, nu = s->m.nu;
@@ -559,8 +567,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     }
     memcpy(s->d, d, (size_t)nx * sizeof(double));
     s->p[nx] = rho;
-    s->still_retried = 0;       /* a new setpoint: standing still is judged afresh */
-    s->still_next = 0;
+    nh_still_afresh(s);         /* a new setpoint */
     nh_escape_end(s);
     nh_update_chart_jac(s);
     return NH_OK;
@@ -734,8 +741,7 @@ static void nh_escape_end(nh_solver *s)
     if (s->escape <= 0) return;
     memcpy(s->weights, s->wsave, (size_t)(s->m.nx + s->m.nu) * sizeof(double));
     s->escape = 0;
-    s->still_retried = 0;
-    s->still_next = 0;
+    nh_still_afresh(s);
 }
 
 static void nh_escape_begin(nh_solver *s)
@@ -754,8 +760,7 @@ static void nh_escape_begin(nh_solver *s)
     if (best < 0) return;
     s->weights[best] *= NH_ESCAPE_GAIN;
     s->escape = NH_ESCAPE_STEPS + 1;
-    s->still_retried = 0;
-    s->still_next = 0;
+    nh_still_afresh(s);
 }
 
 static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to)
@@ -1108,9 +1113,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     jstill = l0 / s->scale;                      /* standing still, scaled */
     zplan = nh_plan_is_zero(s);
     still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * jstill;
-    if (!still) { s->still_retried = 0; s->still_next = 0; }
+    if (!still) nh_still_afresh(s);
     if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (zplan || (still && !s->still_retried))) {
         int v, v0 = zplan ? 1 : 0;   /* cold guess variants: 0 is the first solve's */
+        int found;                   /* a guess found a plan better than standing still */
         if (still && s->still_next > v0) v0 = s->still_next;   /* a retry the deadline cut */
         for (v = v0; v < NH_STILL_GUESSES && !s->timed_out; ++v) {
             int st1 = status;
@@ -1131,9 +1137,9 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
          * that stands still goes on from guess v.  (Before, a cut retry counted as one that
          * found nothing, and the escape needed an uncut one: at the shipped 0.25 s the
          * vehicle then stood still for good, bench/roa_acceptance.md.) */
-        s->still_next = (still && s->timed_out && v < NH_STILL_GUESSES
-                         && !(value < (1.0 - NH_STILL_REL) * jstill)) ? v : 0;
-        s->still_retried = still && !(value < (1.0 - NH_STILL_REL) * jstill) && !s->still_next;
+        found = value < (1.0 - NH_STILL_REL) * jstill;
+        s->still_next = (still && !found && s->timed_out && v < NH_STILL_GUESSES) ? v : 0;
+        s->still_retried = still && !found && !s->still_next;
 #if NH_ESCAPE_STEPS > 0
         /* every guess tried (over one solve or, cut by the deadline, several): escape */
         if (s->still_retried && s->escape == 0 && s->m.degree > 2.0
@@ -1213,8 +1219,8 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 
 static void nh_reset(nh_solver *s)
 {
-    s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; s->still_retried = 0;
-    s->still_next = 0;
+    s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0;
+    nh_still_afresh(s);
     nh_escape_end(s);
 }
 
@@ -1259,8 +1265,7 @@ static int nh_set_weights(nh_solver *s, const double *q, const double *r)
     s->escape = 0;              /* the user's weights replace the escape's too */
     memcpy(s->weights, q, (size_t)nx * sizeof(double));
     memcpy(s->weights + nx, r, (size_t)nu * sizeof(double));
-    s->still_retried = 0;       /* new weights: standing still is judged afresh */
-    s->still_next = 0;
+    nh_still_afresh(s);         /* new weights */
     return 1;
 }
 
