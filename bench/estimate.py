@@ -24,13 +24,13 @@ max_time 10 s so that machine load cannot change a result.
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import tempfile
 from pathlib import Path
 
 import numpy as np
 import yaml
+
+from bench._make import make
 
 ROOT = Path(__file__).resolve().parent.parent
 CAR_TOL = {"x": 0.01, "y": 0.002, "theta": 0.01, "phi": 0.02}
@@ -90,9 +90,7 @@ def build(text: str, root: Path) -> Path:
     spec = root / f"{out.name}.yaml"
     spec.write_text(text)
     generate_outdir(spec, out)
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
-    assert r.returncode == 0, r.stdout + r.stderr
+    make(out, "-j2")
     return out
 
 

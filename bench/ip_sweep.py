@@ -27,13 +27,13 @@ import argparse
 import csv
 import dataclasses
 import io
-import os
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+
+from bench._make import make
 
 ROOT = Path(__file__).resolve().parent.parent
 SEEDS = {"two_trailers": [-0.4, 0.2, 0, 0, 0], "kinematic_car": [0, 0.2, 0, 0],
@@ -56,11 +56,7 @@ def build(name: str, builddir: Path, cflags: str) -> Path:
     for f in (ROOT / "c_runtime").iterdir():     # the working tree's runtime
         if (out / f.name).exists() or f.name in RUNTIME_FILES:
             shutil.copy2(f, out / f.name)
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-s", "-B", f"CFLAGS=-O2 -Wall -Wextra -std=c99 {cflags}",
-                        f"{name}_demo"], cwd=out, capture_output=True, text=True, env=env)
-    if r.returncode:
-        sys.exit(r.stdout + r.stderr)
+    make(out, "-s", "-B", f"CFLAGS=-O2 -Wall -Wextra -std=c99 {cflags}", f"{name}_demo")
     return out / f"{name}_demo"
 
 

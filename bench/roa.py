@@ -17,12 +17,13 @@ from __future__ import annotations
 import argparse
 import csv
 import math
-import os
 import subprocess
 import sys
 from pathlib import Path
 
 import numpy as np
+
+from bench._make import make
 
 ROOT = Path(__file__).resolve().parent.parent
 HITCH = 1.4
@@ -76,10 +77,7 @@ def build(vehicle: str, root: Path, between: bool = False, hitch: float = HITCH)
     spec = root / vehicle / f"spec{fl}.yaml"
     spec.write_text(spec_text(path, hitches, between=between, hitch=hitch))
     generate_outdir(spec, out)
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-j2"], cwd=out, capture_output=True, text=True, env=env)
-    if r.returncode:
-        raise SystemExit(r.stdout + r.stderr)
+    make(out, "-j2")
     return out
 
 
@@ -107,11 +105,7 @@ def variant(vehicle: str, root: Path, tag: str, cppflags: str, spec_extra: str =
     for f in ("nhmpc_runtime.c", "nhmpc_runtime.h", "backend_riccati.c", "nh_riccati.c",
               "nh_riccati.h"):
         shutil.copy(ROOT / "c_runtime" / f, out / f)
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-j2", f"CPPFLAGS={cppflags}"], cwd=out, capture_output=True,
-                       text=True, env=env)
-    if r.returncode:
-        raise SystemExit(r.stdout + r.stderr)
+    make(out, "-j2", f"CPPFLAGS={cppflags}")
     return out
 
 

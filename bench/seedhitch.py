@@ -8,11 +8,12 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import os
 import subprocess
 from pathlib import Path
 
 import numpy as np
+
+from bench._make import make
 
 from nhmpc_codegen.derive.design import derive
 from nhmpc_codegen.derive.spec import parse_spec
@@ -58,9 +59,8 @@ def runtime(d: Path, rev: str):
             ["git", "show", f"{rev}:c_runtime/{f}"], cwd=ROOT, capture_output=True, check=True).stdout
         if (d / f).read_bytes() != src:
             (d / f).write_bytes(src)
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-j2"], cwd=d, capture_output=True, text=True, env=env)
-    assert r.returncode == 0 and "warning" not in (r.stdout + r.stderr).lower(), r.stdout + r.stderr
+    log = make(d, "-j2")
+    assert "warning" not in log.lower(), log
 
 
 def main(argv=None):

@@ -12,10 +12,10 @@ Deterministic: noise from numpy's default_rng(seed); max_time 10 s so load canno
 from __future__ import annotations
 
 import argparse
-import os
-import subprocess
 import tempfile
 from pathlib import Path
+
+from bench._make import make
 
 ROOT = Path(__file__).resolve().parent.parent
 CAR_TOL = {"x": 0.01, "y": 0.002, "theta": 0.01, "phi": 0.02}
@@ -55,10 +55,7 @@ def build(example, tolerance, backend, mode, enter, root: Path) -> Path:
     spec = root / f"{out.name}.yaml"
     spec.write_text(spec_text(example, tolerance, backend))
     generate_outdir(spec, out)
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-j2", f"CPPFLAGS=-DNH_TOL_MODE={mode} -DNH_REST_ENTER={enter}"],
-                       cwd=out, capture_output=True, text=True, env=env)
-    assert r.returncode == 0, r.stdout + r.stderr
+    make(out, "-j2", f"CPPFLAGS=-DNH_TOL_MODE={mode} -DNH_REST_ENTER={enter}")
     return out
 
 

@@ -16,13 +16,12 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
-import os
 import shutil
-import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np
+
+from bench._make import make
 
 ROOT = Path(__file__).resolve().parent.parent
 SCENARIOS = {
@@ -46,11 +45,7 @@ def build(name: str, backend: str, builddir: Path, cflags: str = "") -> Path:
     for f in (ROOT / "c_runtime").iterdir():     # the working tree's runtime
         if (out / f.name).exists() or f.name in RUNTIME_FILES:
             shutil.copy2(f, out / f.name)
-    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    args = ["make", "-s"] + ([f"CFLAGS=-O2 -Wall -Wextra -std=c99 {cflags}"] if cflags else [])
-    r = subprocess.run(args, cwd=out, capture_output=True, text=True, env=env)
-    if r.returncode:
-        sys.exit(r.stdout + r.stderr)
+    make(out, "-s", *([f"CFLAGS=-O2 -Wall -Wextra -std=c99 {cflags}"] if cflags else []))
     return out
 
 
