@@ -133,7 +133,7 @@ def write_starts(path: Path, states, starts) -> None:
 
 def run(vehicle: str, root: Path, samples: int, seed: int, max_time: float, workers: int,
         tag: str = "", cppflags: str = "", spec_extra: str = "", only=None,
-        between: bool = False, hitch: float = HITCH) -> dict:
+        between: bool = False, hitch: float = HITCH, budget=None) -> dict:
     from nhmpc_codegen.run.controller import read_metadata
     _, hitches, pairs = VEHICLES[vehicle]
     if tag and (between or hitch != HITCH):
@@ -146,13 +146,14 @@ def run(vehicle: str, root: Path, samples: int, seed: int, max_time: float, work
         starts = starts[only]
     suffix = f"-{tag}" if tag else (flavour(between, hitch) if hitches else "")
     suffix += f"-mt{max_time:g}" if max_time != 0.25 else ""
+    suffix += "" if budget is None else f"-b{budget:g}"
     suffix += "" if only is None else "-only"
     starts_csv = root / vehicle / f"starts{suffix}.csv"
     write_starts(starts_csv, states, starts)
     study = root / vehicle / f"study{suffix}"
     cmd = [str(Path(sys.executable).parent / "nhmpc-study"), str(out), "--starts", str(starts_csv),
            "--duration", "60", "--max-time", repr(max_time), "--workers", str(workers),
-           "--out", str(study)]
+           "--out", str(study)] + ([] if budget is None else ["--budget", repr(budget)])
     r = subprocess.run(cmd, capture_output=True, text=True)
     if r.returncode:
         raise SystemExit(f"{vehicle}: {' '.join(cmd)}\n{r.stdout}{r.stderr}")
@@ -192,6 +193,9 @@ def main(argv=None) -> int:
     p.add_argument("--between", action="store_true",
                    help="impose the hitch rows between the samples too (mpc: {path_between_samples: "
                         "true}; the RK4 substeps); its own controller OUT/<v>/controller-between")
+    p.add_argument("--budget", type=float, default=None,
+                   help="nhmpc-study --budget: first-solve budget before each loop (default: "
+                        "the study's, 10 s with a deadline; 0: none, as before 2026-12-17 16:50)")
     p.add_argument("--hitch", type=float, default=HITCH,
                    help=f"the hitch rows' bound +-HITCH rad (default {HITCH}, the issue's)")
     a = p.parse_args(argv)
@@ -207,7 +211,7 @@ def main(argv=None) -> int:
     results = []
     for v in names:
         res = run(v, a.out, a.samples, a.seed, a.max_time, a.workers, a.tag, a.cppflags,
-                  a.spec_extra.replace("\\n", "\n"), only, a.between, a.hitch)
+                  a.spec_extra.replace("\\n", "\n"), only, a.between, a.hitch, a.budget)
         results.append(res)
         hitch = "—" if res["hitch_ok"] is None else f"{res['hitch_ok']}/{res['n']}"
         hitch4 = "—" if res["hitch_ok"] is None else f"{res['hitch_ok_1e4']}/{res['n']}"

@@ -139,3 +139,44 @@ def test_bad_box_difference(uni, tmp_path, capsys, box, message):
     assert main_in_process(uni, out, *args, "--duration", 1) == 2
     assert capsys.readouterr() == ("", message)
     assert not out.exists()
+
+
+def test_budget_starts_each_loop_as_nhmpc_sim_does(uni, tmp_path):
+    """With --max-time the study's loops start as nhmpc-sim's and the demo's do: <name>_prepare
+    (a cold first solve within --budget, default 10 s) before the first period; --budget 0 and
+    a study without a deadline start cold in the first period, as before.  The rows equal
+    in-process loops made both ways, bit for bit (a 10 s deadline cuts no solve here)."""
+    x0 = (0.6, 0.25, 1.5)
+    starts = tmp_path / "starts.csv"
+    starts.write_text("x,y,theta\n" + ",".join(map(str, x0)) + "\n")
+    finals = {}
+    for budget in (0.0, 10.0):
+        with Controller(uni, max_time=10.0) as c:
+            if budget:
+                c.prepare(x0, budget)
+            res = simulate(c, x0, 2.0)
+            finals[budget] = [float(v) for v in res["x"][-1] - c.setpoint]
+    assert finals[0.0] != finals[10.0]    # the first solve's start matters: the test can tell
+    for args, expect, line in [((), 10.0, "first solve: 10 s budget before the loop"),
+                               (("--budget", 0), 0.0, "first solve: in the first period")]:
+        out = tmp_path / f"study{len(args)}"
+        r = run(uni, out, "--starts", starts, "--duration", 2, "--max-time", 10, *args)
+        assert r.returncode == 0, r.stdout + r.stderr
+        row = rows_of(out / "results.csv")[0]
+        assert [float(row[f"dev_{s}"]) for s in ("x", "y", "theta")] == finals[expect]
+        assert f"- deadline: 10 s per solve; {line}" in (out / "summary.md").read_text()
+    out = tmp_path / "nodeadline"
+    r = run(uni, out, "--starts", starts, "--duration", 2)
+    assert r.returncode == 0, r.stdout + r.stderr
+    row = rows_of(out / "results.csv")[0]
+    assert [float(row[f"dev_{s}"]) for s in ("x", "y", "theta")] == finals[0.0]
+    assert "- deadline:" not in (out / "summary.md").read_text()
+
+
+@pytest.mark.parametrize("value", ["-1", "nan"])
+def test_bad_budget(uni, tmp_path, capsys, value):
+    out = tmp_path / "never"
+    assert main_in_process(uni, out, "--box", "x=0:1", "--samples", 1, "--duration", 1,
+                           "--budget", value) == 2
+    assert capsys.readouterr() == ("", "error: --budget must be >= 0\n")
+    assert not out.exists()

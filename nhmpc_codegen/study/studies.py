@@ -44,6 +44,7 @@ class StudyConfig:
     starts: tuple | None = None     # --starts: the rows of the file (then box is empty), or None
     starts_file: str = ""           # --starts: the file's name (for the summary)
     path_constraints: tuple = ()    # the controller's path constraints' names (summary)
+    budget: float = 0.0             # first-solve budget (s) before each loop; 0: none
 
 
 def shown_entries(cfg: StudyConfig) -> list:
@@ -118,16 +119,20 @@ def path_violation(constraints, states, xs) -> float:
 
 
 def run_sample(item, package, duration, options, tol, plant_delay=None, plant=None, noise=None,
-               seed=0) -> dict:
+               seed=0, budget=0.0) -> dict:
     """One closed loop on a worker: ``item = (index, x0, weights)`` with weights (q, r) for
     Controller.set_weights or None; a fresh controller per sample (the tuner's trials too).
     ``plant_delay`` and ``plant``: the plant's imperfections of sim.simulate (--delay,
     --plant-param).  With ``noise`` (issue 20) the measurements carry Gaussian noise drawn from
-    default_rng([seed, index]), and the row adds the rest columns (rest_columns)."""
+    default_rng([seed, index]), and the row adds the rest columns (rest_columns).  With
+    ``budget`` > 0 the loop starts as the demo's and nhmpc-sim's do: <name>_prepare, a cold
+    first solve from x0 within ``budget`` s, before the first period."""
     index, x0, weights = item
     with package.controller(**options) as c:
         if weights is not None:
             c.set_weights(*weights)
+        if budget > 0:
+            c.prepare(x0, budget)      # what an embedded loop does before it starts
         res = simulate(c, x0, duration, progress=False, plant_delay=plant_delay, plant=plant,
                        **({} if noise is None else dict(noise=noise, seed=[seed, index])))
         setpoint = c.setpoint.copy()
@@ -175,6 +180,8 @@ def run_study(cfg: StudyConfig, package, engine, plant_delay=None, plant=None) -
         extra = dict(plant_delay=plant_delay, plant=plant)
     if cfg.noise is not None:
         extra.update(noise=cfg.noise, seed=cfg.seed)
+    if cfg.budget > 0:
+        extra.update(budget=cfg.budget)
     return engine.map(run_sample, items, package=package, duration=cfg.duration,
                       options=cfg.options, tol=cfg.tol, **extra)
 
@@ -236,6 +243,10 @@ def summary_markdown(cfg: StudyConfig, rows, engine_description: str, wall_s: fl
              f"- converged (max |final deviation| <= {cfg.tol:g}): {len(conv)} of {n} "
              f"({len(conv) / n:.1%})",
              f"- stalled: {stalls}, failed or stalled: {len(bad)}",
+             *([] if cfg.options.get("max_time", NO_DEADLINE) >= NO_DEADLINE else
+               [f"- deadline: {cfg.options['max_time']:g} s per solve; first solve: "
+                + (f"{cfg.budget:g} s budget before the loop" if cfg.budget > 0 else
+                   "in the first period (no budget)")]),
              *_path_summary(cfg, rows),
              *_rest_summary(cfg, rows),
              f"- engine: {engine_description}", f"- wall time: {wall_s:.1f} s", ""]
@@ -437,6 +448,10 @@ def main(argv=None) -> int:
     p.add_argument("--workers", type=int, default=None, help="LocalCluster workers (default: CPUs)")
     p.add_argument("--max-time", type=float, default=None,
                    help="per-solve deadline in s (default: none, so results are deterministic)")
+    p.add_argument("--budget", type=float, default=None,
+                   help="first-solve budget in s (<name>_prepare before each loop, as nhmpc-sim "
+                        "and the demo do; default: 10 with --max-time, none without: then no "
+                        "deadline cuts the first solve)")
     p.add_argument("--weights", default=None, help="run-time cost weights Q1,..,Qn:R1,..,Rm")
     p.add_argument("--tol", type=float, default=1e-3, help="converged: max |final deviation| <= tol")
     add_imperfection_flags(p)      # issue 20: --delay, --plant-param, --spec, --noise
@@ -474,6 +489,9 @@ def main(argv=None) -> int:
             raise ValueError("--max-time must be > 0")
         if not (math.isfinite(a.tol) and a.tol > 0):
             raise ValueError("--tol must be > 0")
+        if a.budget is not None and not (math.isfinite(a.budget) and a.budget >= 0):
+            raise ValueError("--budget must be >= 0")
+        budget = (10.0 if a.max_time is not None else 0.0) if a.budget is None else a.budget
         if a.seed < 0:
             raise ValueError("--seed must be >= 0")
         weights = None if a.weights is None else _weights(a.weights)
@@ -516,7 +534,8 @@ def main(argv=None) -> int:
                           weights=weights, noise=noise, tolerance=meta.get("tolerance"),
                           starts=starts, starts_file="" if a.starts is None else a.starts,
                           path_constraints=tuple(pc["name"]
-                                                 for pc in meta.get("path_constraints", ())))
+                                                 for pc in meta.get("path_constraints", ())),
+                          budget=budget)
     except (ValueError, SpecError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
