@@ -47,8 +47,15 @@ demo: setup
 	  --csv $(OUT)/kinematic_car.csv --plot $(OUT)/kinematic_car.png
 	@echo "parallel-parking figure: $(OUT)/kinematic_car.png (closed loop as CSV: $(OUT)/kinematic_car.csv)"
 
+# the suite on every core: pytest-xdist, one test file per worker (a file's fixtures are built
+# once); then the tests marked serial (tests/test_load.py: the shipped deadline under a CPU load
+# they make themselves) alone. Both parts always run; the exit code is the first failure's.
+TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
 test: test-deps setup
-	$(PY) -m pytest -q -p no:cacheprovider tests
+	@rc=0; \
+	$(PY) -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile -m "not serial" tests || rc=$$?; \
+	$(PY) -m pytest -q -p no:cacheprovider -m serial tests; r=$$?; \
+	[ $$rc != 0 ] || rc=$$r; exit $$rc
 
 bench: test-deps setup
 	$(PY) -m bench

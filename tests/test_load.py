@@ -18,6 +18,8 @@ from nhmpc_codegen.run.sim import simulate
 
 from test_closed_loop import backend, built  # noqa: F401
 
+pytestmark = pytest.mark.serial   # the deadline under this load only: run alone (Makefile)
+
 DEG = math.pi / 180
 SHIPPED_MAX_TIME = 0.25  # examples/*.yaml solver.max_time (the tests build with 10 s)
 BURN_LIMIT_S = 600      # the burners stop themselves after this, whatever happens
