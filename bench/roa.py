@@ -195,7 +195,8 @@ def main(argv=None) -> int:
                         "true}; the RK4 substeps); its own controller OUT/<v>/controller-between")
     p.add_argument("--budget", type=float, default=None,
                    help="nhmpc-study --budget: first-solve budget before each loop (default: "
-                        "the study's, 10 s with a deadline; 0: none, as before 2026-12-17 16:50)")
+                        "the study's, 10 s with a deadline; 0: none, as in the loaded table of "
+                        "bench/roa_acceptance.md)")
     p.add_argument("--hitch", type=float, default=HITCH,
                    help=f"the hitch rows' bound +-HITCH rad (default {HITCH}, the issue's)")
     a = p.parse_args(argv)

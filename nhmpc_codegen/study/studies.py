@@ -428,8 +428,8 @@ def _weights(text: str) -> tuple:
 
 def main(argv=None) -> int:
     """nhmpc-study OUTDIR (--box NAME=LO:HI[,...] --samples N | --starts FILE.csv) --duration T
-    --seed S --out DIR [--scheduler ADDRESS] [--workers K] [--max-time S] [--weights Q:R]
-    [--tol 1e-3]"""
+    --seed S --out DIR [--scheduler ADDRESS] [--workers K] [--max-time S] [--budget S]
+    [--weights Q:R] [--tol 1e-3]"""
     p = _Parser(prog="nhmpc-study",
                 description="convergence study: closed loops from starts drawn in a box (or "
                             "listed in a CSV file), on Dask")
