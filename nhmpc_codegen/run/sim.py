@@ -39,8 +39,10 @@ def parse_vector(text: str, option: str) -> list:
 
 def simulate(controller: Controller, x0, duration: float, plant_substeps: int | None = None,
              progress: bool = False, plant_delay: float | None = None, plant=None,
-             noise=None, seed: int = 0, kicks=()) -> dict:
+             noise=None, seed: int = 0, kicks=(), budget: float = 0.0) -> dict:
     """Closed loop over ``duration`` seconds: N = round(duration/dt) plant steps, N+1 solves.
+    With ``budget`` > 0 it starts as an embedded loop does: <name>_prepare, a cold first solve
+    from the true x0 within ``budget`` s, before the first period.
 
     Returns arrays t (N+1), x (N+1, nx), u (N+1, nu), value, solve_ms, iterations, status.
     Row k holds the state at t_k and the controller's answer there (row N: final state).
@@ -65,6 +67,8 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
     x = np.asarray(x0, dtype=float).reshape(-1)
     if x.size != nx:
         raise ValueError(f"x0 needs {nx} entries, got {x.size}")
+    if budget > 0:
+        controller.prepare(x, budget)      # what an embedded loop does before it starts
     imperfect = noise is not None or len(kicks) > 0
     keys = ("t", "x", "u", "value", "solve_ms", "iterations", "status")
     if imperfect:
@@ -325,6 +329,12 @@ def plot_run(result: dict, controller: Controller):
 
 
 # ------------------------------------------------- issue 20: plant delay and parameters
+def check_budget(budget) -> None:
+    """--budget (nhmpc-sim, nhmpc-study): a first-solve budget in s, finite and >= 0."""
+    if budget is not None and not (math.isfinite(budget) and budget >= 0):
+        raise ValueError("--budget must be >= 0")
+
+
 def check_delay(delay, dt: float) -> None:
     """--delay: None (the controller's own) or 0 <= delay <= 4 sampling times."""
     from ..derive.spec import MAX_DELAY_STEPS
@@ -435,8 +445,7 @@ def main(argv=None) -> int:
             raise ValueError("--plant-substeps must be >= 1")
         if a.max_time is not None and not a.max_time > 0:
             raise ValueError("--max-time must be > 0")
-        if not (math.isfinite(a.budget) and a.budget >= 0):
-            raise ValueError("--budget must be >= 0")
+        check_budget(a.budget)
         if a.compare is not None and not (Path(a.compare) / "controller.json").is_file():
             raise ValueError(f"--compare: {a.compare}: no controller.json (run the generator first)")
         for opt in ("plot", "animate"):
@@ -459,8 +468,6 @@ def main(argv=None) -> int:
                     c.set_setpoint(d)
                 except ValueError as exc:
                     raise ValueError(f"--setpoint: {exc}") from None
-            if a.budget > 0:
-                c.prepare(x0, a.budget)      # what an embedded loop does before it starts
             if noise is not None and len(noise) not in (1, c.nx):
                 raise ValueError(f"--noise: expected 1 or {c.nx} values ({', '.join(c.states)}), "
                                  f"got {len(noise)}")
@@ -469,7 +476,8 @@ def main(argv=None) -> int:
                     raise ValueError(f"--kick: expected T:{c.nx} values ({', '.join(c.states)}), "
                                      f"got {len(dx)}")
             res = simulate(c, x0, a.duration, a.plant_substeps, progress=True, noise=noise,
-                           seed=a.seed, kicks=kicks, plant_delay=a.delay, plant=plant)
+                           seed=a.seed, kicks=kicks, plant_delay=a.delay, plant=plant,
+                           budget=a.budget)
             if a.csv:
                 write_csv(a.csv, res, c.states, c.inputs)
             print(summary(res, c))
@@ -481,11 +489,9 @@ def main(argv=None) -> int:
             with Controller(a.compare, **overrides) as c2:
                 if c2.nx != len(x0):
                     raise ValueError(f"--compare: {a.compare} has {c2.nx} states, x0 has {len(x0)}")
-                if a.budget > 0:
-                    c2.prepare(x0, a.budget)
                 res2 = simulate(c2, x0, a.duration, a.plant_substeps, progress=True,
                                 plant_delay=a.delay, plant=plant, noise=noise, seed=a.seed,
-                                kicks=kicks)
+                                kicks=kicks, budget=a.budget)
                 print(summary(res2, c2))
                 other = plot_run(res2, c2)
         if a.plot:

@@ -19,7 +19,7 @@ import numpy as np
 
 from ..run.controller import read_metadata
 from ..run.sim import _Parser, parse_vector, simulate, stalled
-from ..run.sim import add_imperfection_flags, check_delay, plant_line
+from ..run.sim import add_imperfection_flags, check_budget, check_delay, plant_line
 from ..run.plant import parse_plant_params, plant_for
 from ..derive.expressions import SpecError
 
@@ -125,15 +125,13 @@ def run_sample(item, package, duration, options, tol, plant_delay=None, plant=No
     ``plant_delay`` and ``plant``: the plant's imperfections of sim.simulate (--delay,
     --plant-param).  With ``noise`` (issue 20) the measurements carry Gaussian noise drawn from
     default_rng([seed, index]), and the row adds the rest columns (rest_columns).  With
-    ``budget`` > 0 the loop starts as the demo's and nhmpc-sim's do: <name>_prepare, a cold
-    first solve from x0 within ``budget`` s, before the first period."""
+    ``budget`` > 0 the loop starts as the demo's and nhmpc-sim's do (sim.simulate's budget)."""
     index, x0, weights = item
     with package.controller(**options) as c:
         if weights is not None:
             c.set_weights(*weights)
-        if budget > 0:
-            c.prepare(x0, budget)      # what an embedded loop does before it starts
         res = simulate(c, x0, duration, progress=False, plant_delay=plant_delay, plant=plant,
+                       budget=budget,
                        **({} if noise is None else dict(noise=noise, seed=[seed, index])))
         setpoint = c.setpoint.copy()
         rest = None if noise is None and c.tolerance is None else rest_columns(res, c)
@@ -489,8 +487,7 @@ def main(argv=None) -> int:
             raise ValueError("--max-time must be > 0")
         if not (math.isfinite(a.tol) and a.tol > 0):
             raise ValueError("--tol must be > 0")
-        if a.budget is not None and not (math.isfinite(a.budget) and a.budget >= 0):
-            raise ValueError("--budget must be >= 0")
+        check_budget(a.budget)
         budget = (10.0 if a.max_time is not None else 0.0) if a.budget is None else a.budget
         if a.seed < 0:
             raise ValueError("--seed must be >= 0")
