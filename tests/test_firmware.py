@@ -233,6 +233,41 @@ def test_the_deadline_keeps_every_step_within_the_budget_on_the_board(run):
             and abs(last["theta2"]) <= 0.002 * deg, last
 
 
+WARM_CAP = "20"   # warm iterations: (75 M - ~2 M of a warm start) / <= 3.3 M per iteration
+
+
+@needs_arm
+def test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits(run):
+    """The deterministic alternative to a deadline: --max-iter 20 caps every warm solve
+    (<name>_prepare's cold solve keeps its own cap), so the board and the host cut the same
+    solves at the same iterate.  Two trailers: the rows stay identical to the host demo's
+    with the same cap, every step stays within the issue's 75 M instructions (the uncut worst
+    step takes 135 M: test_every_step_within_the_issues_instruction_budget), and the loop
+    still meets the paper's end state at 15 s (test_closed_loop's thresholds)."""
+    if run["name"] != "two_trailers":
+        pytest.skip("the two trailers are the vehicle whose uncut steps exceed 75 M")
+    args = ["--max-time", MAX_TIME, "--max-iter", WARM_CAP, CASES["two_trailers"][0], str(STEPS)]
+    host = subprocess.run([str(run["out"] / "two_trailers_demo"), *args], capture_output=True,
+                          text=True, timeout=300)
+    fw = subprocess.run(qemu_cmd(run["elf"], args), capture_output=True, text=True, timeout=900)
+    assert host.returncode == 0 and fw.returncode == 0, (host.stderr, fw.stderr[-2000:])
+    h_head, h_rows = read_csv(host.stdout)
+    head, rows = read_csv(fw.stdout)
+    ms = h_head.index("solve_ms")
+    assert len(rows) == len(h_rows) == STEPS
+    assert [hr[:ms] + hr[ms + 1:] for hr in h_rows] == \
+        [fr[:ms] + fr[ms + 1:len(h_head)] for fr in rows]
+    iters = [int(r[head.index("iterations")]) for r in rows]
+    status = [int(r[head.index("status")]) for r in rows]
+    assert max(iters) == int(WARM_CAP) and 2 in status        # the cap did cut solves
+    instr = [int(r[-1]) for r in rows]
+    assert max(instr) <= STEP_LIMIT, (max(instr), instr)
+    last = dict(zip(head, map(float, rows[-1])))
+    deg = 3.141592653589793 / 180
+    assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
+        and abs(last["theta2"]) <= 0.002 * deg, last
+
+
 @needs_arm
 def test_firmware_memory_fits(run):
     sec = _sections(run["size"])
