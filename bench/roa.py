@@ -43,39 +43,44 @@ VEHICLES = {
 
 
 def spec_text(path: Path, hitches, backend: str = "riccati", between: bool = False,
-              hitch: float = HITCH) -> str:
+              hitch: float = HITCH, margin: float = 0.0) -> str:
     """The spec with the riccati backend (explicit) and the hitch path constraints (bounds
-    +-hitch); with ``between`` (and hitch rows) also `mpc: {path_between_samples: true}`."""
+    +-hitch); with ``between`` (and hitch rows) also `mpc: {path_between_samples: B}`, B
+    true or "midpoint"; with ``margin`` > 0 the rows' `margin` (the plan backs off by it)."""
     lines = []
     for line in path.read_text().splitlines():
         if line.startswith("solver:") and "backend" not in line:
             line = line.rstrip().rstrip("}") + f", backend: {backend}}}"
         if between and hitches and line.startswith("mpc: {"):
-            line = line.rstrip().rstrip("}") + ", path_between_samples: true}"
+            mode = "midpoint" if between == "midpoint" else "true"
+            line = line.rstrip().rstrip("}") + f", path_between_samples: {mode}}}"
         lines.append(line)
     if between and hitches and "path_between_samples" not in "\n".join(lines):
         raise SystemExit(f"--between: no one-line `mpc: {{...}}` in {path}")
     if hitches:
         lines.append("path_constraints:")
-        lines += [f"  {n}: {{expr: {e}, bounds: [{-hitch!r}, {hitch!r}]}}" for n, e in hitches]
+        extra = f", margin: {margin!r}" if margin else ""
+        lines += [f"  {n}: {{expr: {e}, bounds: [{-hitch!r}, {hitch!r}]{extra}}}" for n, e in hitches]
     return "\n".join(lines) + "\n"
 
 
-def flavour(between: bool = False, hitch: float = HITCH) -> str:
+def flavour(between: bool = False, hitch: float = HITCH, margin: float = 0.0) -> str:
     """The name suffix of a controller built with non-default rows ("" for the default)."""
-    return ("-between" if between else "") + ("" if hitch == HITCH else f"-h{hitch:g}")
+    rows = "-midpoint" if between == "midpoint" else "-between" if between else ""
+    return rows + ("" if hitch == HITCH else f"-h{hitch:g}") + (f"-m{margin:g}" if margin else "")
 
 
-def build(vehicle: str, root: Path, between: bool = False, hitch: float = HITCH) -> Path:
+def build(vehicle: str, root: Path, between: bool = False, hitch: float = HITCH,
+          margin: float = 0.0) -> Path:
     from nhmpc_codegen.cli import generate_outdir
     path, hitches, _ = VEHICLES[vehicle]
-    fl = flavour(between, hitch) if hitches else ""
+    fl = flavour(between, hitch, margin) if hitches else ""
     out = root / vehicle / f"controller{fl}"
     if (out / "controller.json").exists():
         return out
     (root / vehicle).mkdir(parents=True, exist_ok=True)
     spec = root / vehicle / f"spec{fl}.yaml"
-    spec.write_text(spec_text(path, hitches, between=between, hitch=hitch))
+    spec.write_text(spec_text(path, hitches, between=between, hitch=hitch, margin=margin))
     generate_outdir(spec, out)
     make(out, "-j2")
     return out
@@ -133,18 +138,19 @@ def write_starts(path: Path, states, starts) -> None:
 
 def run(vehicle: str, root: Path, samples: int, seed: int, max_time: float, workers: int,
         tag: str = "", cppflags: str = "", spec_extra: str = "", only=None,
-        between: bool = False, hitch: float = HITCH, budget=None) -> dict:
+        between: bool = False, hitch: float = HITCH, budget=None, margin: float = 0.0) -> dict:
     from nhmpc_codegen.run.controller import read_metadata
     _, hitches, pairs = VEHICLES[vehicle]
-    if tag and (between or hitch != HITCH):
-        raise SystemExit("--tag measures a copy of the default controller: not with --between/--hitch")
+    if tag and (between or hitch != HITCH or margin):
+        raise SystemExit("--tag measures a copy of the default controller: not with "
+                         "--between/--hitch/--margin")
     out = variant(vehicle, root, tag, cppflags, spec_extra) if tag else \
-        build(vehicle, root, between, hitch)
+        build(vehicle, root, between, hitch, margin)
     states = list(read_metadata(out)["states"])
     starts = draw(states, pairs, samples, seed)
     if only is not None:
         starts = starts[only]
-    suffix = f"-{tag}" if tag else (flavour(between, hitch) if hitches else "")
+    suffix = f"-{tag}" if tag else (flavour(between, hitch, margin) if hitches else "")
     suffix += f"-mt{max_time:g}" if max_time != 0.25 else ""
     suffix += "" if budget is None else f"-b{budget:g}"
     suffix += "" if only is None else "-only"
@@ -190,21 +196,25 @@ def main(argv=None) -> int:
     p.add_argument("--cppflags", default="", help="with --tag: CPPFLAGS of its build")
     p.add_argument("--spec-extra", default="", help="with --tag: YAML lines appended to the spec, or OLD=>NEW edits (;; between)")
     p.add_argument("--only", default=None, help="sample indices of the draw to run (k,k,..)")
-    p.add_argument("--between", action="store_true",
+    p.add_argument("--between", nargs="?", const=True, default=False, choices=[True, "midpoint"],
                    help="impose the hitch rows between the samples too (mpc: {path_between_samples: "
-                        "true}; the RK4 substeps); its own controller OUT/<v>/controller-between")
+                        "true}; the RK4 substeps); its own controller OUT/<v>/controller-between; "
+                        "--between midpoint: at the middle substep only (controller-midpoint)")
     p.add_argument("--budget", type=float, default=None,
                    help="nhmpc-study --budget: first-solve budget before each loop (default: "
                         "the study's, 10 s with a deadline; 0: none, as in the loaded table of "
                         "bench/roa_acceptance.md)")
     p.add_argument("--hitch", type=float, default=HITCH,
                    help=f"the hitch rows' bound +-HITCH rad (default {HITCH}, the issue's)")
+    p.add_argument("--margin", type=float, default=0.0,
+                   help="the hitch rows' margin: the plan keeps it from +-HITCH, the violation is "
+                        "measured against +-HITCH (default 0)")
     a = p.parse_args(argv)
     only = None if a.only is None else [int(k) for k in a.only.split(",")]
     names = a.vehicles.split(",")
     if a.build_only:
         for v in names:
-            print(v, build(v, a.out, a.between, a.hitch), flush=True)
+            print(v, build(v, a.out, a.between, a.hitch, a.margin), flush=True)
         return 0
     print(f"| vehicle | converged | hitch within +-{a.hitch:g} rad throughout | both | hitch within "
           f"+-({a.hitch:g} + 1e-4) | both | worst violation (rad) | max solve ms |")
@@ -212,7 +222,7 @@ def main(argv=None) -> int:
     results = []
     for v in names:
         res = run(v, a.out, a.samples, a.seed, a.max_time, a.workers, a.tag, a.cppflags,
-                  a.spec_extra.replace("\\n", "\n"), only, a.between, a.hitch, a.budget)
+                  a.spec_extra.replace("\\n", "\n"), only, a.between, a.hitch, a.budget, a.margin)
         results.append(res)
         hitch = "—" if res["hitch_ok"] is None else f"{res['hitch_ok']}/{res['n']}"
         hitch4 = "—" if res["hitch_ok"] is None else f"{res['hitch_ok_1e4']}/{res['n']}"

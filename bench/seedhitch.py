@@ -39,12 +39,20 @@ def paper_met(vehicle, xf) -> bool:
     return abs(xf[1]) <= 0.2e-3 and abs(xf[3]) <= 0.03 * deg and abs(xf[4]) <= 0.002 * deg
 
 
-def build(vehicle, backend, rows, out: Path) -> Path:
-    d = out / f"{vehicle}_{backend}_{'rows' if rows else 'free'}"
+def build(vehicle, backend, rows, out: Path, margin: float = 0.0, midpoint: bool = False) -> Path:
+    """The controller; with ``margin`` the hitch rows' margin, with ``midpoint`` also
+    `mpc: {path_between_samples: midpoint}`."""
+    flavour = (f"_m{margin:g}" if margin else "") + ("_midpoint" if midpoint else "")
+    d = out / f"{vehicle}_{backend}_{'rows' if rows else 'free'}{flavour}"
     if not (d / "Makefile").exists():
         text = (ROOT / "examples" / f"{vehicle}.yaml").read_text(encoding="utf-8")
         if rows:
-            text = text.replace(f"name: {vehicle}", f"name: {vehicle}_h") + HITCH[vehicle]
+            hitch = HITCH[vehicle].replace("1.4]}", f"1.4], margin: {margin!r}}}") if margin \
+                else HITCH[vehicle]
+            text = text.replace(f"name: {vehicle}", f"name: {vehicle}_h") + hitch
+            if midpoint:
+                assert "substeps: 4}" in text
+                text = text.replace("substeps: 4}", "substeps: 4, path_between_samples: midpoint}")
         spec = parse_spec(text)
         spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, backend=backend))
         generate(spec, derive(spec).cost, d)
@@ -71,11 +79,15 @@ def main(argv=None):
     ap.add_argument("--only", default="one_trailer:riccati,one_trailer:ipopt,two_trailers:riccati,"
                                        "two_trailers:ipopt")
     ap.add_argument("--factor", type=float, default=1.0, help="duration x factor")
+    ap.add_argument("--margin", type=float, default=0.0, help="the hitch rows' margin")
+    ap.add_argument("--midpoint", action="store_true",
+                    help="the rows also at each interval's middle (path_between_samples: midpoint)")
     a = ap.parse_args(argv)
-    tag = f"{a.rev}_{'rows' if a.rows else 'free'}"
+    tag = f"{a.rev}_{'rows' if a.rows else 'free'}" + (f"_m{a.margin:g}" if a.margin else "") \
+        + ("_midpoint" if a.midpoint else "")
     for item in a.only.split(","):
         vehicle, backend = item.split(":")
-        d = build(vehicle, backend, a.rows, a.out)
+        d = build(vehicle, backend, a.rows, a.out, a.margin, a.midpoint)
         runtime(d, a.rev)
         x0, T = SEED[vehicle]
         with Controller(d, max_time=10.0) as c:

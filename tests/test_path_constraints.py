@@ -10,6 +10,7 @@ runtime's 1e-3 slack) and still park (the issue's "converged": every state withi
 from __future__ import annotations
 
 import dataclasses
+import json
 import os
 import subprocess
 from pathlib import Path
@@ -116,6 +117,14 @@ def test_measured_state_beyond_a_row_gets_status_8(constrained):
     ("{h: {expr: y, bounds: [-1]}}", "error: path_constraints.h.bounds: expected [lower, upper]"),
     ("{h: {expr: y, bound: [-1, 1]}}", "error: path_constraints.h.bound: unknown field"),
     ("{h: {expr: y, bounds: [.inf, 1]}}", "error: path_constraints.h.bounds[0]: must be finite, or -.inf"),
+    ("{h: {expr: y, bounds: [-1, 1], margin: -0.1}}",
+     "error: path_constraints.h.margin: must be a finite number >= 0, got -0.1"),
+    ("{h: {expr: y, bounds: [-1, 1], margin: 1}}",
+     "error: path_constraints.h.margin: 1 leaves no room inside [-1, 1]"),
+    ("{h: {expr: y, bounds: [-0.1, 1], margin: 0.2}}",
+     "error: path_constraints.h: the setpoint gives h = 0, which must lie strictly inside "
+     "[0.1, 0.8] (the bounds less the margin 0.2)"),
+    ("{h: {expr: y, bounds: [-1, 1], margin: q}}", "error: path_constraints.h.margin: unknown symbol 'q'"),
 ])
 def test_spec_errors_are_one_line_exit_2(tmp_path, capsys, field, message):
     spec = tmp_path / "bad.yaml"
@@ -124,6 +133,41 @@ def test_spec_errors_are_one_line_exit_2(tmp_path, capsys, field, message):
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and err[0].startswith(message), err
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------------------------------ margins (back-off)
+# path_constraints.<name>.margin: the OCP plans within [lower + margin, upper - margin]; a
+# measured state is checked against [lower, upper] (status 8 only beyond them).
+MARGIN = 0.1
+
+
+def test_a_margin_backs_the_plan_off_and_the_check_keeps_the_bounds(tmp_path):
+    text = TRAILER.replace("name: one_trailer", "name: trailer_margin") + CONSTRAINTS.replace(
+        "bounds: [-1.4, 1.4]}", f"bounds: [-1.4, 1.4], margin: {MARGIN}}}")
+    out = _build(text, "riccati", tmp_path / "margin")
+    meta = json.loads((out / "controller.json").read_text())
+    hitch = next(pc for pc in meta["path_constraints"] if pc["name"] == "hitch1")
+    assert hitch["bounds"] == [-HITCH, HITCH] and hitch["margin"] == MARGIN
+    # the closed loop from the start where the hitch limit is active: the samples stay within
+    # the planned 1.3 (to the runtime's slack), the trailer parks
+    res = _loop(out, START_C, 40.0)
+    at_samples = float(np.max(np.abs(res["x"][:, 2] - res["x"][:, 3])))
+    assert at_samples <= HITCH - MARGIN + 1e-3 * 2 * (HITCH - MARGIN), at_samples
+    assert at_samples > HITCH - MARGIN - 0.02, at_samples            # and the margin mattered
+    assert float(np.max(np.abs(res["x"][-1]))) <= 1e-3, res["x"][-1]
+    assert np.all(res["status"] != 8)
+    with Controller(out, max_time=10.0) as c:
+        # measured in the margin (1.3 < 1.37 < 1.4): no status 8, it drives the hitch back
+        x = np.array([0.0, 0.1, 0.8, 0.8 - 1.37])
+        u, st = c.solve(x)
+        assert st.status in (0, 1) and np.max(np.abs(u)) > 0, st.status
+        # beyond the bound itself: status 8
+        u, st = c.solve(np.array([0.0, 0.1, 0.8, 0.8 - 1.45]))
+        assert st.status == 8 and np.all(u == 0.0)
+    res = _loop(out, [0.0, 0.1, 0.8, 0.8 - 1.37], 5.0)
+    late = np.abs(res["x"][4:, 2] - res["x"][4:, 3])                  # from the 4th sample on
+    assert float(np.max(late)) <= HITCH - MARGIN + 1e-3 * 2 * (HITCH - MARGIN), late
+    assert np.all(res["status"] != 8)
 
 
 # ------------------------------------------------------------------------ between the samples
@@ -193,31 +237,39 @@ def _stage(text: str):
     return spec, cost, {f.name(): f for f in stage_functions(spec, cost)}, parameters
 
 
+def _substep_rows(spec, cost, fs, p, zh, uh) -> list:
+    """[hitch1, wall] at the RK4 substep states 1..m-1 of the interval from zh with uh: an RK4
+    of x' = G(x) u written here (numpy, G from SymPy)."""
+    import sympy as sp
+    m = spec.mpc.substeps
+    x = np.array(spec.setpoint_float) + np.array(fs[f"{spec.name}_chart_inv"](zh, p)).ravel()
+    u = uh * RHO ** np.array(cost.chart.s)        # p = parameters(d, RHO, cost)
+    G = sp.lambdify([sp.symbols(spec.states)], spec.G, "numpy")
+    f = lambda v: np.asarray(G(v), dtype=float) @ u  # noqa: E731
+    h = spec.mpc.sampling_time / m
+    rows = []
+    for _j in range(m - 1):
+        k1 = f(x); k2 = f(x + h / 2 * k1); k3 = f(x + h / 2 * k2); k4 = f(x + h * k3)  # noqa: E702
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        rows.append([x[2] - x[3], x[1]])
+    return rows
+
+
+RHO = 0.7
+
+
 def test_intersample_rows_are_the_rows_at_the_rk4_substeps_and_their_derivatives():
     """<name>_ipath against an RK4 of x' = G(x) u written here (numpy, G from SymPy), its
     Jacobians and Hessian against central differences."""
-    import sympy as sp
     spec, cost, fs, parameters = _stage(TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: true}")
                                         + CONSTRAINTS)
     name, nx, nu, m = spec.name, spec.n_x, spec.n_u, spec.mpc.substeps
     assert fs[f"{name}_ipath"].size1_out(0) == 2 * (m - 1)      # hitch1 and wall, 3 substeps
     rng = np.random.default_rng(5)
-    d = np.array(spec.setpoint_float)
-    rho = 0.7
-    p = parameters(d, rho, cost)
-    xs = sp.symbols(spec.states)
-    G = sp.lambdify([xs], spec.G, "numpy")
-    h = spec.mpc.sampling_time / m
+    p = parameters(np.array(spec.setpoint_float), RHO, cost)
     for _ in range(3):
         zh, uh = rng.uniform(-0.5, 0.5, nx), rng.uniform(-0.5, 0.5, nu)
-        x = d + np.array(fs[f"{name}_chart_inv"](zh, p)).ravel()
-        u = uh * rho ** np.array(cost.chart.s)
-        f = lambda v: np.asarray(G(v), dtype=float) @ u  # noqa: E731
-        want = []
-        for _j in range(m - 1):
-            k1 = f(x); k2 = f(x + h / 2 * k1); k3 = f(x + h / 2 * k2); k4 = f(x + h * k3)  # noqa: E702
-            x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-            want += [x[2] - x[3], x[1]]
+        want = [r for rows in _substep_rows(spec, cost, fs, p, zh, uh) for r in rows]
         got = np.array(fs[f"{name}_ipath"](zh, uh, p)).ravel()
         np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
         # derivatives: central differences of the function itself
@@ -237,6 +289,28 @@ def test_intersample_rows_are_the_rows_at_the_rk4_substeps_and_their_derivatives
         np.testing.assert_allclose(hess, fdh, atol=1e-6)
 
 
+def test_midpoint_rows_are_the_rows_at_the_middle_substep_only():
+    """path_between_samples: midpoint: one set of rows per interval, at substep m // 2 (the
+    interval's middle for 4 substeps), against the RK4 written here."""
+    spec, cost, fs, parameters = _stage(TRAILER.replace(
+        "substeps: 4}", "substeps: 4, path_between_samples: midpoint}") + CONSTRAINTS)
+    name, nx, nu = spec.name, spec.n_x, spec.n_u
+    assert spec.mpc.path_between_samples == "midpoint"
+    assert fs[f"{name}_ipath"].size1_out(0) == 2                 # hitch1 and wall, once
+    rng = np.random.default_rng(6)
+    p = parameters(np.array(spec.setpoint_float), RHO, cost)
+    for _ in range(3):
+        zh, uh = rng.uniform(-0.5, 0.5, nx), rng.uniform(-0.5, 0.5, nu)
+        want = _substep_rows(spec, cost, fs, p, zh, uh)[1]      # after 2 of the 4 substeps
+        got = np.array(fs[f"{name}_ipath"](zh, uh, p)).ravel()
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12)
+        gx, gu = (np.array(v) for v in fs[f"{name}_ipath_jac"](zh, uh, p))
+        e = 1e-6
+        ipath = lambda a, b: np.array(fs[f"{name}_ipath"](a, b, p)).ravel()  # noqa: E731
+        fdu = np.column_stack([(ipath(zh, uh + e * I) - ipath(zh, uh - e * I)) / (2 * e) for I in np.eye(nu)])
+        np.testing.assert_allclose(gu, fdu, atol=1e-7)
+
+
 def test_no_intersample_rows_without_path_rows_or_when_not_asked_for():
     on = TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: true}")
     _, _, fs, _ = _stage(on)                       # no path rows: nothing to impose
@@ -248,9 +322,10 @@ def test_no_intersample_rows_without_path_rows_or_when_not_asked_for():
         assert not any(n.endswith("_ipath") for n in fs)
 
 
-def test_path_between_samples_must_be_a_boolean(tmp_path, capsys):
+@pytest.mark.parametrize("value", ["1", "middle", "yes please"])
+def test_path_between_samples_must_be_a_boolean_or_midpoint(tmp_path, capsys, value):
     spec = tmp_path / "bad.yaml"
-    spec.write_text(TRAILER.replace("substeps: 4}", "substeps: 4, path_between_samples: 1}")
+    spec.write_text(TRAILER.replace("substeps: 4}", f"substeps: 4, path_between_samples: {value}}}")
                     + CONSTRAINTS, encoding="utf-8")
     code = gen_main([str(spec), "-o", str(tmp_path / "out"), "--derive-only"])
     err = capsys.readouterr().err.strip().splitlines()

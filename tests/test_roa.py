@@ -22,6 +22,9 @@ The two trailers with both hitch rows (issue 21, items 2 and 4):
   trailer parks from all 20, the two trailers from 19 (measured; start 18 does not), and
   every run keeps the hitch limit at every sampling instant (the rows are imposed there;
   between samples the two trailers can swing past it, bench/findings.md).
+- the same twenty two-trailer starts with a margin of 0.25 on both rows (the plan keeps
+  |hitch| <= 1.15 at its samples): 19 park (start 17 does not), and the hitch stays within
+  1.4 along the whole fine path, between the samples too.
 """
 from __future__ import annotations
 
@@ -121,11 +124,16 @@ def yard_starts(nx: int, n: int, seed: int) -> np.ndarray:
     return x
 
 
+def hitch_fine(x_fine) -> float:
+    """The largest |hitch angle| along the plant's fine path (every integration substep)."""
+    return float(np.max(np.abs(np.diff(np.asarray(x_fine)[:, 2:], axis=1))))
+
+
 def _yard_run(args):
     outdir, x0 = args
     with Controller(outdir, max_time=10.0) as c:
         res = simulate(c, x0, 60.0)
-    return float(np.max(np.abs(res["x"][-1]))), hitch_at_samples(res["x"])
+    return float(np.max(np.abs(res["x"][-1]))), hitch_at_samples(res["x"]), hitch_fine(res["x_fine"])
 
 
 # (vehicle, starts that must park): the two trailers park from 19 of the 20; start 18,
@@ -140,6 +148,29 @@ def test_twenty_yard_starts_park_within_the_hitch_limit(vehicle, parked, trailer
     starts = yard_starts(nx, 20, SEED)
     with ProcessPoolExecutor(2) as pool:     # the machine's two cores
         runs = list(pool.map(_yard_run, [(outdir, x0) for x0 in starts]))
-    dev = [d for d, _ in runs]
+    dev = [d for d, _, _ in runs]
     assert sum(d <= 1e-3 for d in dev) >= parked, [(k, d) for k, d in enumerate(dev) if d > 1e-3]
-    assert max(h for _, h in runs) <= HITCH + 1e-4, [h for _, h in runs]
+    assert max(h for _, h, _ in runs) <= HITCH + 1e-4, [h for _, h, _ in runs]
+
+
+# The rows hold at the samples; between two samples the two trailers swing past them (by
+# up to 0.234 rad in bench/roa.py's yard).  A margin of 0.25 on both rows (the plan keeps
+# |hitch| <= 1.15 at its samples, the measured state is checked against 1.4) keeps the fine
+# path within the limit itself (bench/roa_acceptance.md).
+MARGIN = 0.25
+MARGIN_PARKED = 19    # start 17 ends 0.41 m away after 60 s (the margin-free rows: start 18)
+TWO_MARGIN = TWO.replace("name: two_hitch", "name: two_margin").replace(
+    f"bounds: [-{HITCH}, {HITCH}]}}", f"bounds: [-{HITCH}, {HITCH}], margin: {MARGIN}}}")
+
+
+def test_twenty_yard_starts_with_a_margin_keep_the_limit_between_the_samples(tmp_path):
+    assert TWO_MARGIN.count(f"margin: {MARGIN}") == 2
+    outdir = _build(TWO_MARGIN, "riccati", tmp_path / "two_margin")
+    starts = yard_starts(5, 20, SEED)
+    with ProcessPoolExecutor(2) as pool:
+        runs = list(pool.map(_yard_run, [(outdir, x0) for x0 in starts]))
+    dev = [d for d, _, _ in runs]
+    assert sum(d <= 1e-3 for d in dev) >= MARGIN_PARKED, [(k, d) for k, d in enumerate(dev) if d > 1e-3]
+    assert max(h for _, h, _ in runs) <= HITCH - MARGIN + 1e-3 * 2 * (HITCH - MARGIN), \
+        [h for _, h, _ in runs]                            # the plan's bound at the samples
+    assert max(h for _, _, h in runs) <= HITCH, [h for _, _, h in runs]    # the fine path

@@ -138,6 +138,11 @@ NOTES = {
                                "a state.",
     "path_constraints.*.bounds": "lower < upper, at least one finite; a fixed setpoint must "
                                  "satisfy lower < expr(d) < upper.",
+    "path_constraints.*.margin": "A number or an expression in the parameters. The plan keeps "
+                                 "the margin from both bounds at its rows' instants; the plant "
+                                 "may use it between them (a trailer swings between two samples, "
+                                 "bench/roa_acceptance.md). A fixed setpoint must lie strictly "
+                                 "inside the bounds less the margin.",
     "cost": "The stage cost eq:MPC_cost: Σ q_i |z_i|^(d/r_i) + Σ r_j |u_j|^(d/s_j) (tailored) or "
             "the quadratic baseline, which stalls by design (Lemma 1).",
     "cost.state_weights": "One per state. Omitted or `auto` with the tailored cost: tuned by "
@@ -158,7 +163,10 @@ NOTES = {
                        "delay)). 0 (default): no delay, generated files as without the field.",
     "solver": "The defaults of `<name>_default_options`; all but `backend` can be changed at run "
               "time (`<name>_set_options`, `nhmpc-sim --max-time`, the demo's flags).",
-    "solver.max_iter": "Iteration cap per solve (status 2 when hit: anytime rule).",
+    "solver.max_iter": "Iteration cap per solve (status 2 when hit: anytime rule); "
+                       "`<name>_prepare`'s cold first solve uses at least 3000. A cap on the "
+                       "warm solves bounds a step's cost deterministically (the firmware: "
+                       "docs/embedding.md).",
     "solver.tol": "Convergence tolerance of the scaled NLP.",
     "solver.max_time": "Checked once per iteration (status 3 when exceeded: anytime rule).",
     "solver.backend": "`riccati`: the runtime's own interior point (C99 + libm, no malloc after "
@@ -234,6 +242,8 @@ class Doc:
             return "integer"
         if t == "string":
             return "text"
+        if t == "boolean":
+            return "`true` or `false`"
         return "any"
 
     def constraints(self, s: dict, path: str) -> list:

@@ -86,6 +86,7 @@ static void kinematic_car_model_(nh_model *m)
     m->input_weights = kinematic_car_r_; m->input_exponents = kinematic_car_f_;
     m->r_deg = kinematic_car_r_deg_; m->s_deg = kinematic_car_s_deg_; m->degree = 12.0;
     m->nc = 0; m->ndr = 0; m->lbx = kinematic_car_lbx_; m->ubx = kinematic_car_ubx_;
+    m->lbc = kinematic_car_lbx_; m->ubc = kinematic_car_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;

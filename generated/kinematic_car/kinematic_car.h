@@ -59,8 +59,9 @@ extern "C" {
                                                     * SETPOINT of a fixed-setpoint controller */
 #define KINEMATIC_CAR_STATUS_STATE_OUT_OF_BOUNDS 8 /* x violates the spec's state_bounds or
                                                     * path_constraints (by more than 1e-3 of a
-                                                    * row's range): u = 0 (clipped), no solve,
-                                                    * warm start kept */
+                                                    * row's range; a row's own bounds, not those
+                                                    * less its margin): u = 0 (clipped), no
+                                                    * solve, warm start kept */
 #define KINEMATIC_CAR_MAX_ABS_STATE 1e6
 
 /* API errors, returned by kinematic_car_set_options and kinematic_car_set_weights (never by kinematic_car_solve) */

@@ -60,6 +60,9 @@ typedef struct {
                                * then ndr rows that keep plans inside the domain (domain.py) */
     int ndr;
     const double *lbx, *ubx;  /* their bounds (nc; +-1e20 where a side is unbounded) */
+    const double *lbc, *ubc;  /* the bounds a measured state is checked against: lbx, ubx
+                               * widened by the path constraints' margins (the plan keeps a
+                               * back-off, the plant may use it; == lbx, ubx without margins) */
     int nd;                   /* domain margins (domain.py) */
     nh_function F, l, l_grad, F_jac, hess, xdot, regularity;
     nh_function chart, chart_inv, path, path_jac, path_hess, domain, chart_jac;

@@ -509,16 +509,18 @@ static int nh_inter_inside(nh_solver *s, const double *xk, const double *uk, int
 
 /* 0 if x satisfies the path rows, else the status of the first row it violates:
  * NH_STATE_OUT_OF_BOUNDS (state_bounds, path_constraints) or NH_INVALID_INPUT (the domain's
- * rows).  A measured state may exceed a bound by nh_bound_tol: the predicted x_1 meets it to
- * the solver's tolerance, the plant integrates more finely than the prediction.
- * strict: inside the open box (a setpoint). */
+ * rows).  A measured state is checked against the bounds without the margins (lbc, ubc) and
+ * may exceed one by nh_bound_tol: the predicted x_1 meets it to the solver's tolerance, the
+ * plant integrates more finely than the prediction.
+ * strict: inside the open box of the planned bounds lbx, ubx (a setpoint). */
 static int nh_row_status(nh_solver *s, const double *x, int strict)
 {
     int i;
     if (s->m.nc == 0) return 0;
     if (nh_call(s, &s->m.path_x, x, NULL, NULL, NULL, s->tmp2, NULL)) return NH_INVALID_INPUT;
     for (i = 0; i < s->m.nc; ++i) {
-        double v = s->tmp2[i], lo = s->m.lbx[i], hi = s->m.ubx[i], tol = nh_bound_tol(s, i);
+        double v = s->tmp2[i], tol = nh_bound_tol(s, i);
+        double lo = strict ? s->m.lbx[i] : s->m.lbc[i], hi = strict ? s->m.ubx[i] : s->m.ubc[i];
         if (strict ? !(v > lo && v < hi) : !(v >= lo - tol && v <= hi + tol))
             return i >= s->m.nc - s->m.ndr ? NH_INVALID_INPUT : NH_STATE_OUT_OF_BOUNDS;
     }

@@ -86,6 +86,7 @@ static void one_trailer_model_(nh_model *m)
     m->input_weights = one_trailer_r_; m->input_exponents = one_trailer_f_;
     m->r_deg = one_trailer_r_deg_; m->s_deg = one_trailer_s_deg_; m->degree = 12.0;
     m->nc = 0; m->ndr = 0; m->lbx = one_trailer_lbx_; m->ubx = one_trailer_ubx_;
+    m->lbc = one_trailer_lbx_; m->ubc = one_trailer_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;

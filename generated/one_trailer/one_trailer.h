@@ -59,8 +59,9 @@ extern "C" {
                                                   * SETPOINT of a fixed-setpoint controller */
 #define ONE_TRAILER_STATUS_STATE_OUT_OF_BOUNDS 8 /* x violates the spec's state_bounds or
                                                   * path_constraints (by more than 1e-3 of a
-                                                  * row's range): u = 0 (clipped), no solve, warm
-                                                  * start kept */
+                                                  * row's range; a row's own bounds, not those
+                                                  * less its margin): u = 0 (clipped), no solve,
+                                                  * warm start kept */
 #define ONE_TRAILER_MAX_ABS_STATE 1e6
 
 /* API errors, returned by one_trailer_set_options and one_trailer_set_weights (never by one_trailer_solve) */

@@ -86,6 +86,7 @@ static void two_trailers_model_(nh_model *m)
     m->input_weights = two_trailers_r_; m->input_exponents = two_trailers_f_;
     m->r_deg = two_trailers_r_deg_; m->s_deg = two_trailers_s_deg_; m->degree = 12.0;
     m->nc = 0; m->ndr = 0; m->lbx = two_trailers_lbx_; m->ubx = two_trailers_ubx_;
+    m->lbc = two_trailers_lbx_; m->ubc = two_trailers_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;

@@ -59,7 +59,8 @@ extern "C" {
                                                    * SETPOINT of a fixed-setpoint controller */
 #define TWO_TRAILERS_STATUS_STATE_OUT_OF_BOUNDS 8 /* x violates the spec's state_bounds or
                                                    * path_constraints (by more than 1e-3 of a
-                                                   * row's range): u = 0 (clipped), no solve,
+                                                   * row's range; a row's own bounds, not those
+                                                   * less its margin): u = 0 (clipped), no solve,
                                                    * warm start kept */
 #define TWO_TRAILERS_MAX_ABS_STATE 1e6
 

@@ -86,6 +86,7 @@ static void unicycle_model_(nh_model *m)
     m->input_weights = unicycle_r_; m->input_exponents = unicycle_f_;
     m->r_deg = unicycle_r_deg_; m->s_deg = unicycle_s_deg_; m->degree = 4.0;
     m->nc = 0; m->ndr = 0; m->lbx = unicycle_lbx_; m->ubx = unicycle_ubx_;
+    m->lbc = unicycle_lbx_; m->ubc = unicycle_ubx_;
     m->nd = 1;
     m->F = F; m->l = l; m->l_grad = lg; m->F_jac = Fj; m->hess = hs; m->xdot = xd; m->regularity = rg;
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;

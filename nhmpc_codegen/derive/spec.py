@@ -47,7 +47,7 @@ class MpcSpec:
     horizon: int
     substeps: int
     input_delay: float = 0.0       # s; the runtime predicts through it (issue 20)
-    path_between_samples: bool = False  # the path rows also at the substep states (issue 21)
+    path_between_samples: bool | str = False  # True, "midpoint" or False (issue 21, ocp.py)
 
 
 @dataclass(frozen=True)
@@ -77,6 +77,12 @@ class PathConstraint:
     expr: Any                      # sympy expression in the state symbols (parameters substituted)
     lower: float
     upper: float
+    margin: float = 0.0            # the OCP plans within [lower + margin, upper - margin]
+
+    @property
+    def planned(self) -> tuple:
+        """(lower + margin, upper - margin): the bounds the OCP imposes."""
+        return self.lower + self.margin, self.upper - self.margin
 
 
 @dataclass(frozen=True)
@@ -396,12 +402,22 @@ def _path_constraints(raw: Any, symbols: dict, params: dict, x_syms: dict,
             raise SpecError(f"{path}.bounds", f"lower bound {lo:g} must be < upper bound {hi:g}")
         if not (math.isfinite(lo) or math.isfinite(hi)):
             raise SpecError(f"{path}.bounds", "at least one bound must be finite")
+        margin = 0.0
+        if c.margin is not None:
+            margin = float(parse_expression(c.margin, params, f"{path}.margin").evalf())
+            if not (math.isfinite(margin) and margin >= 0):
+                raise SpecError(f"{path}.margin", f"must be a finite number >= 0, got {margin:g}")
+            if not lo + margin < hi - margin:
+                raise SpecError(f"{path}.margin", f"{margin:g} leaves no room inside "
+                                                  f"[{lo:g}, {hi:g}]")
         if not any(isinstance(d, sp.Symbol) for d in setpoint):
             at_d = expr.subs(dict(zip(x_syms.values(), setpoint))).evalf()
-            if not (at_d.is_real and lo < float(at_d) < hi):
+            plo, phi = lo + margin, hi - margin
+            if not (at_d.is_real and plo < float(at_d) < phi):
                 raise SpecError(path, f"the setpoint gives {key} = {sp.sstr(at_d)}, which must lie "
-                                      f"strictly inside [{lo:g}, {hi:g}]")
-        out.append(PathConstraint(name=key, expr=expr, lower=lo, upper=hi))
+                                      f"strictly inside [{plo:g}, {phi:g}]"
+                                      + (f" (the bounds less the margin {margin:g})" if margin else ""))
+        out.append(PathConstraint(name=key, expr=expr, lower=lo, upper=hi, margin=margin))
     return tuple(out)
 
 

@@ -165,11 +165,13 @@ class MpcModel(_Strict):
         0.0, description="seconds between a measurement and the moment the input computed "
                          "from it starts to act (0 <= input_delay <= 4 sampling times; 0: none)")
     # issue 21: path rows (state_bounds, path_constraints, the domain's) also between samples
-    path_between_samples: StrictBool = Field(
+    path_between_samples: Union[StrictBool, Literal["midpoint"]] = Field(
         False, description="true: the path rows (state_bounds, path_constraints, the domain's) "
                            "also hold at the RK4 substep states inside every sampling "
                            "interval (rows c(x(t)) of stage k's x_k and u_k), not only at the "
-                           "sampling instants; false (default): only at the instants (no "
+                           "sampling instants; midpoint: at one of them only, the substep "
+                           "state nearest the middle of the interval (one set of rows instead "
+                           "of substeps - 1); false (default): only at the instants (no "
                            "effect without path rows)")
 
 
@@ -199,6 +201,11 @@ class PathConstraintModel(_Strict):
     expr: Expr = Field(description="a function of the states and parameters")
     bounds: Annotated[List[Bound], Field(min_length=2, max_length=2)] = Field(
         description="[lower, upper]; one side may be .inf / -.inf")
+    margin: Optional[Expr] = Field(
+        None, description="back-off (>= 0, in the expression's units): the OCP plans within "
+                          "[lower + margin, upper - margin] so that what the plant does between "
+                          "the rows' instants stays within [lower, upper]; a measured state is "
+                          "checked against [lower, upper] (default 0)")
 
 
 class DrawingModel(_Strict):

@@ -116,7 +116,11 @@ def generate(spec, cost, outdir, funcs=None) -> list:
     # the path rows of ocp.stage_functions: state_bounds' states, path_constraints, then the
     # domain's rows (g(x) >= lower, domain.py)
     domain_rows = cost.domain.rows
+    # the OCP's bounds (a path constraint's less its margin) and the measured state's check's
     path_bounds = [spec.state_bounds[i] for i in spec.bounded_states] + \
+        [pc.planned for pc in spec.path_constraints] + \
+        [(lo, math.inf) for _, lo in domain_rows]
+    check_bounds = [spec.state_bounds[i] for i in spec.bounded_states] + \
         [(pc.lower, pc.upper) for pc in spec.path_constraints] + \
         [(lo, math.inf) for _, lo in domain_rows]
     runtime_files = list(RUNTIME_FILES) + list(BACKEND_FILES[spec.solver.backend])
@@ -138,6 +142,11 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         nc=len(path_bounds), nc_arr=max(1, len(path_bounds)), ndr=len(domain_rows),
         lbx=[_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in path_bounds] or ["0.0"],
         ubx=[_c(hi) if math.isfinite(hi) else "1e20" for _, hi in path_bounds] or ["0.0"],
+        # the measured state's bounds: the same rows without the margins (None: the same)
+        lbc=None if check_bounds == path_bounds else
+        [_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in check_bounds],
+        ubc=None if check_bounds == path_bounds else
+        [_c(hi) if math.isfinite(hi) else "1e20" for _, hi in check_bounds],
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
         # the path rows between the samples (issue 21): 0 without them (nothing rendered)
         ni=intersample_rows(spec, len(path_bounds)),

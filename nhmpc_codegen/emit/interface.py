@@ -46,8 +46,9 @@ STATUSES = (
                                 "the domain, state_bounds or path_constraints, or != SETPOINT of a "
                                 "fixed-setpoint controller"),
     Code(8, "state_out_of_bounds", "x violates the spec's state_bounds or path_constraints (by "
-                                   "more than 1e-3 of a row's range): u = 0 (clipped), no solve, "
-                                   "warm start kept"),
+                                   "more than 1e-3 of a row's range; a row's own bounds, not "
+                                   "those less its margin): u = 0 (clipped), no solve, warm "
+                                   "start kept"),
 )
 
 # returned by <name>_set_options and <name>_set_weights (the handle is unchanged on an error)

@@ -24,8 +24,9 @@ the C runtime assembles the multiple-shooting NLP from them:
     <name>_path_x(x)             -> c                     (the same rows at an absolute state)
     <name>_path_jac(zh, p), <name>_path_hess(zh, nuc, p)  (dc/dzh, tril Hessian of nuc^T c)
     <name>_ipath(zh, uh, p)      -> g: the path rows at the substep states 1..m-1 of the
-                                  interval from zh with uh (only with path rows, m > 1 and
-                                  mpc.path_between_samples; intersample_rows(spec, nc) of them)
+                                  interval from zh with uh (only the middle one, m // 2, with
+                                  mpc.path_between_samples: midpoint; only with path rows and
+                                  m > 1; intersample_rows(spec, nc) of them)
     <name>_ipath_jac(zh, uh, p), <name>_ipath_hess(zh, uh, nug, p)
                                  (dg/dzh, dg/duh; tril Hessian wrt [zh; uh] of nug^T g)
     <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
@@ -257,7 +258,7 @@ def stage_functions(spec, cost) -> list:
     ni = intersample_rows(spec, nc)
     inter = []
     if ni:
-        g = ca.vertcat(*[r for xj in substates for r in rows(d + xj)])
+        g = ca.vertcat(*[r for j in intersample_substeps(spec) for r in rows(d + substates[j - 1])])
         nug = ca.SX.sym("nug", ni)
         inter = [ca.Function(f"{name}_ipath", [zh, uh, p], [g], ["zh", "uh", "p"], ["g"]),
                  ca.Function(f"{name}_ipath_jac", [zh, uh, p],
@@ -282,13 +283,22 @@ def stage_functions(spec, cost) -> list:
     return funcs
 
 
-def intersample_rows(spec, nc: int) -> int:
-    """Rows per stage of <name>_ipath: the nc path rows at each of the substeps - 1 RK4
-    substep states inside an interval (0 without path rows, with one substep, or with
-    mpc.path_between_samples false)."""
+def intersample_substeps(spec) -> tuple:
+    """The RK4 substeps j (1..m-1) of an interval whose states get the path rows: all of
+    them with mpc.path_between_samples true, the one nearest the middle (j = m // 2) with
+    "midpoint", none with false or with one substep."""
     m = int(spec.mpc.substeps)
-    on = bool(getattr(spec.mpc, "path_between_samples", False))
-    return nc * (m - 1) if on and nc > 0 and m > 1 else 0
+    mode = getattr(spec.mpc, "path_between_samples", False)
+    if m < 2 or not mode:
+        return ()
+    return (m // 2,) if mode == "midpoint" else tuple(range(1, m))
+
+
+def intersample_rows(spec, nc: int) -> int:
+    """Rows per stage of <name>_ipath: the nc path rows at each substep state of
+    intersample_substeps (0 without path rows, with one substep, or with
+    mpc.path_between_samples false)."""
+    return nc * len(intersample_substeps(spec)) if nc > 0 else 0
 
 
 def estimator_step(name: str, x, u, f_cont) -> ca.Function:

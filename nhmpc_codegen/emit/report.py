@@ -64,7 +64,8 @@ def path_constraints_json(spec) -> list:
     expression in the spec's language (parameters substituted), bounds (+-inf as null)."""
     return [{"name": pc.name, "expr": sp.sstr(pc.expr),
              "bounds": [pc.lower if math.isfinite(pc.lower) else None,
-                        pc.upper if math.isfinite(pc.upper) else None]}
+                        pc.upper if math.isfinite(pc.upper) else None],
+             "margin": pc.margin}
             for pc in spec.path_constraints]
 
 
