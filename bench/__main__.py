@@ -27,6 +27,7 @@ import numpy as np
 
 from . import build as B
 from . import closed_loop as CL
+from . import firmware_run as FW
 from . import profile as P
 from .derivation import time_derivations
 
@@ -153,6 +154,18 @@ def main(argv=None) -> int:
                               perf=P.perf_profile(built[name]["outdir"], name, x0, steps))
             log(f"  {name}: {prof[name]['ipopt']['total']}")
     results["profile"] = prof
+
+    # 5. firmware ---------------------------------------------------------------------
+    log("== firmware under qemu-system-arm (issue 22)")
+    why = FW.missing()
+    fw = {"skipped": why} if why else {}
+    for name, x0, dur in ([] if why else scen):
+        fw[name] = FW.measure(name, x0, dur, OUT)
+        log(f"  {name}: max {fw[name]['uncut']['max'] / 1e6:.1f} M, capped "
+            f"{fw[name]['capped']['max'] / 1e6:.1f} M, RAM {fw[name]['ram'] / 1024:.0f} KiB")
+    if why:
+        log(f"  skipped: {why}")
+    results["firmware"] = fw
     results["bench_wall_s"] = time.perf_counter() - t_start
     log(f"== total benchmark wall time {results['bench_wall_s']:.0f} s")
 
@@ -293,6 +306,8 @@ def render(r: dict, argv) -> str:
                      f"{pct('LinearSystemBackSolve')} | {pct('ComputeAcceptableTrialPoint')} | {pct('Function Evaluations')} | "
                      + perf + " |")
         L += [""]
+    if r.get("firmware"):
+        L += FW.render(r["firmware"])
     L += ["## Targets", ""]
     L += _targets(r)
     return "\n".join(L) + "\n"
@@ -323,6 +338,13 @@ def _targets(r) -> list:
     s20, s200 = r["size"][20]["c_bytes"], r["size"][200]["c_bytes"]
     out.append(f"| C size at H = 200 within 10 % of H = 20 | {s200} vs {s20} B ({100 * (s200 / s20 - 1):+.3f} %) | "
                f"{'yes' if abs(s200 / s20 - 1) <= 0.1 else 'no'} |")
+    fw = {n: v for n, v in r.get("firmware", {}).items() if n != "skipped"}
+    if fw:
+        for key, what in (("uncut", "uncut"), ("capped", f"`--max-iter {FW.WARM_CAP}`")):
+            mx = {n: v[key]["max"] for n, v in fw.items()}
+            out.append(f"| firmware: every step ≤ 75 M instructions ({what}) | "
+                       + ", ".join(f"{n} {v / 1e6:.1f} M" for n, v in mx.items())
+                       + f" | {'yes' if max(mx.values()) <= 75e6 else 'no'} |")
     return out
 
 

@@ -17,11 +17,8 @@ The same holds for the host against itself on glibc's non-FMA path
 """
 from __future__ import annotations
 
-import csv
-import io
 import json
 import os
-import re
 import shutil
 import subprocess
 from pathlib import Path
@@ -29,6 +26,8 @@ from pathlib import Path
 import pytest
 
 from nhmpc_codegen.cli import generate_outdir
+from nhmpc_codegen.run.board import (board_report, elf_sections, flash_ram, qemu_command,
+                                     read_csv)
 
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
@@ -61,20 +60,6 @@ def _env():
     return {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
 
 
-def qemu_cmd(elf: Path, args) -> list:
-    """qemu-system-arm on the AN500 with semihosting: argv[0] and the arguments, commas
-    doubled (qemu's option syntax)."""
-    sh = ",".join(["enable=on", "target=native", f"arg={elf.stem}"] +
-                  ["arg=" + a.replace(",", ",,") for a in args])
-    return [QEMU, "-M", "mps2-an500", "-nographic", "-monitor", "none", "-icount", "shift=0",
-            "-kernel", str(elf), "-semihosting-config", sh]
-
-
-def read_csv(text: str):
-    rows = list(csv.reader(io.StringIO(text)))
-    return rows[0], rows[1:]
-
-
 def _args(name: str) -> list:
     return ["--max-time", MAX_TIME, CASES[name][0], str(STEPS)]
 
@@ -103,25 +88,8 @@ def run(host_build):
     build_log = host_build["build_log"] + r.stdout + r.stderr
     args = _args(name)
     elf = out / f"{name}_firmware.elf"
-    fw = subprocess.run(qemu_cmd(elf, args), capture_output=True, text=True, timeout=900)
-    size = subprocess.run(["arm-none-eabi-size", "-A", str(elf)], capture_output=True,
-                          text=True, check=True).stdout
-    return dict(name=name, out=out, elf=elf, build_log=build_log, host=host, fw=fw, size=size)
-
-
-def _sections(size_a: str) -> dict:
-    return {p[0]: int(p[1]) for p in (line.split() for line in size_a.splitlines())
-            if len(p) >= 3 and p[0].startswith(".") and p[1].isdigit()}
-
-
-def _report(stderr: str) -> dict:
-    m = re.search(r"# board mps2_an500: work_bytes (\d+) stack_used (\d+) stack_reserved (\d+) "
-                  r"heap_bytes (\d+) calibration (\d+)/(\d+) instructions", stderr)
-    assert m, stderr
-    keys = ("work", "stack_used", "stack", "heap", "calibration", "calibration_loop")
-    rep = dict(zip(keys, map(int, m.groups())))
-    rep["prepare"] = int(re.search(r"# prepare_instructions (\d+)", stderr).group(1))
-    return rep
+    fw = subprocess.run(qemu_command(elf, args), capture_output=True, text=True, timeout=900)
+    return dict(name=name, out=out, elf=elf, build_log=build_log, host=host, fw=fw)
 
 
 @needs_arm
@@ -135,7 +103,7 @@ def test_firmware_is_a_warning_free_arm_elf_with_exit_codes(run):
         assert "ELF 32-bit" in info and "ARM" in info, info
     # the demo's argument errors reach the host through semihosting: the message on stderr
     # and exit code 2
-    r = subprocess.run(qemu_cmd(run["elf"], ["0,0.1"]), capture_output=True, text=True,
+    r = subprocess.run(qemu_command(run["elf"], ["0,0.1"]), capture_output=True, text=True,
                        timeout=120)
     assert r.returncode == 2, (r.returncode, r.stderr)
     assert "error: expected x0 and steps" in r.stderr, r.stderr
@@ -170,7 +138,7 @@ def test_firmware_runs_the_host_demos_closed_loop(run):
 @needs_arm
 def test_firmware_counts_instructions(run):
     _, f_rows = read_csv(run["fw"].stdout)
-    rep = _report(run["fw"].stderr)
+    rep = board_report(run["fw"].stderr)
     # the 40-instructions-per-tick conversion on a loop of known length (+ the readings)
     assert 0 <= rep["calibration"] - rep["calibration_loop"] <= 80, rep
     instr = [int(r[-1]) for r in f_rows]
@@ -213,7 +181,7 @@ def test_the_deadline_keeps_every_step_within_the_budget_on_the_board(run):
     thresholds on y, theta1, theta2 at 15 s) at the last row, 14.75 s."""
     name = run["name"]
     x0, _, parked = CASES[name]
-    fw = subprocess.run(qemu_cmd(run["elf"], ["--max-time", "0.07", "--budget", "0", x0,
+    fw = subprocess.run(qemu_command(run["elf"], ["--max-time", "0.07", "--budget", "0", x0,
                                               str(STEPS)]),
                         capture_output=True, text=True, timeout=900)
     assert fw.returncode == 0, (fw.returncode, fw.stderr[-2000:])
@@ -249,7 +217,7 @@ def test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits
     args = ["--max-time", MAX_TIME, "--max-iter", WARM_CAP, CASES["two_trailers"][0], str(STEPS)]
     host = subprocess.run([str(run["out"] / "two_trailers_demo"), *args], capture_output=True,
                           text=True, timeout=300)
-    fw = subprocess.run(qemu_cmd(run["elf"], args), capture_output=True, text=True, timeout=900)
+    fw = subprocess.run(qemu_command(run["elf"], args), capture_output=True, text=True, timeout=900)
     assert host.returncode == 0 and fw.returncode == 0, (host.stderr, fw.stderr[-2000:])
     h_head, h_rows = read_csv(host.stdout)
     head, rows = read_csv(fw.stdout)
@@ -270,10 +238,9 @@ def test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits
 
 @needs_arm
 def test_firmware_memory_fits(run):
-    sec = _sections(run["size"])
-    rep = _report(run["fw"].stderr)
-    flash = sum(v for k, v in sec.items() if k in (".text", ".ARM.exidx", ".data"))
-    ram = sec[".data"] + sec[".bss"] + rep["stack"] + rep["work"] + rep["heap"]
+    sec = elf_sections(run["elf"])
+    rep = board_report(run["fw"].stderr)
+    flash, ram = flash_ram(sec, rep)
     assert rep["stack_used"] < rep["stack"], rep                     # the paint survived
     assert rep["work"] > 0 and rep["heap"] > 0
     if run["name"] == "two_trailers":
