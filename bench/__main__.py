@@ -28,12 +28,17 @@ import numpy as np
 from . import build as B
 from . import closed_loop as CL
 from . import firmware_run as FW
+from . import roa as ROA
 from . import profile as P
 from .derivation import time_derivations
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "out" / "bench"
 RESULTS = Path(__file__).resolve().parent / "RESULTS.md"
+
+YARD_VEHICLES = ("car", "unicycle", "one_trailer", "offaxle", "two_trailers")
+YARD_SAMPLES = 40
+YARD_MARGIN = 0.25     # the hitch rows' margin (bench/roa_acceptance.md)
 
 SCENARIOS = (  # name, x0, duration [s]  (dt = 0.25 from the YAML)
     ("kinematic_car", (0.0, 0.2, 0.0, 0.0), 15.0),
@@ -76,6 +81,9 @@ def main(argv=None) -> int:
                     help="with --render: the raw numbers to render (default out/bench/results.json)")
     ap.add_argument("--out", type=Path, default=RESULTS, metavar="MD",
                     help="the generated tables (default bench/RESULTS.md)")
+    ap.add_argument("--no-yard", action="store_true",
+                    help="skip issue 21's yard (40 starts per vehicle at the shipped deadline, "
+                         "about 8 min)")
     a = ap.parse_args(argv)
     if a.render:
         src = a.results or OUT / "results.json"
@@ -166,6 +174,23 @@ def main(argv=None) -> int:
     if why:
         log(f"  skipped: {why}")
     results["firmware"] = fw
+
+    # 6. the yard (issue 21) -------------------------------------------------------------
+    yard = {}
+    if not (a.no_yard or a.quick):
+        log(f"== the yard: {YARD_SAMPLES} starts per vehicle, seed {ROA.SEED}, 60 s, 0.25 s, "
+            f"hitch rows +-{ROA.HITCH} with margin {YARD_MARGIN}")
+        for v in YARD_VEHICLES:
+            t0 = time.perf_counter()
+            res = ROA.run(v, OUT / "roa", YARD_SAMPLES, ROA.SEED, 0.25, 1, margin=YARD_MARGIN)
+            yard[v] = {k: res[k] for k in ("n", "converged", "hitch_ok", "hitch_ok_1e4",
+                                           "worst_violation", "stalled", "non_ok_runs",
+                                           "non_ok_steps")}
+            yard[v]["max_solve_ms"] = max(res["solve_ms"])
+            yard[v]["wall_s"] = time.perf_counter() - t0
+            log(f"  {v}: {res['converged']}/{res['n']} converged, worst violation "
+                f"{res['worst_violation']:.3g}")
+    results["yard"] = yard
     results["bench_wall_s"] = time.perf_counter() - t_start
     log(f"== total benchmark wall time {results['bench_wall_s']:.0f} s")
 
@@ -308,6 +333,29 @@ def render(r: dict, argv) -> str:
         L += [""]
     if r.get("firmware"):
         L += FW.render(r["firmware"])
+    if r.get("yard"):
+        L += ["## 6. From anywhere in the yard (issue 21)", "",
+              f"`python -m bench.roa` as `make bench` runs it: {YARD_SAMPLES} random starts per "
+              f"vehicle (numpy `default_rng({ROA.SEED})`: 1–2 m from the setpoint, any heading, "
+              "each hitch angle within ±π/3), 60 s, the shipped 0.25 s deadline with the "
+              "first-solve budget (`nhmpc-study --budget 10`), riccati, the shipped examples "
+              "(the off-axle tractor with generator-tuned weights) plus a hitch row "
+              f"±{ROA.HITCH} rad on each trailer with `margin: {YARD_MARGIN}`. Converged: "
+              "every state within 1e-3 at 60 s. Hitch: the largest |hitch| − 1.4 along the "
+              "plant's fine path (every integration substep). One study at a time, one "
+              "worker; the deadline makes the rows load-dependent (bench/roa_acceptance.md).",
+              "", "| vehicle | converged | hitch ≤ 1.4 throughout | hitch ≤ 1.4 + 1e-4 | worst violation (rad) | "
+              "stalled runs | runs (steps) not ok | max solve ms | wall s |",
+              "|---|---|---|---|---|---|---|---|---|"]
+        for v, y in r["yard"].items():
+            n = y["n"]
+            h = "—" if y["hitch_ok"] is None else f"{y['hitch_ok']}/{n}"
+            h4 = "—" if y["hitch_ok_1e4"] is None else f"{y['hitch_ok_1e4']}/{n}"
+            worst = "—" if y["hitch_ok"] is None else f"{y['worst_violation']:.3g}"
+            L.append(f"| {v} | {y['converged']}/{n} | {h} | {h4} | {worst} | "
+                     f"{y['stalled']} | {y['non_ok_runs']} ({y['non_ok_steps']}) | "
+                     f"{y['max_solve_ms']:.0f} | {y['wall_s']:.0f} |")
+        L += [""]
     L += ["## Targets", ""]
     L += _targets(r)
     return "\n".join(L) + "\n"
@@ -338,6 +386,17 @@ def _targets(r) -> list:
     s20, s200 = r["size"][20]["c_bytes"], r["size"][200]["c_bytes"]
     out.append(f"| C size at H = 200 within 10 % of H = 20 | {s200} vs {s20} B ({100 * (s200 / s20 - 1):+.3f} %) | "
                f"{'yes' if abs(s200 / s20 - 1) <= 0.1 else 'no'} |")
+    yard = r.get("yard") or {}
+    need = {"car": (40, False), "unicycle": (40, False), "one_trailer": (39, True),
+            "offaxle": (39, True), "two_trailers": (38, True)}     # issue 21's acceptance
+    if yard:
+        ok = all(y["converged"] >= need[v][0] and (not need[v][1] or y["hitch_ok"] == y["n"])
+                 for v, y in yard.items() if v in need)
+        out.append("| the yard: car, unicycle 40/40; one trailer, off-axle ≥ 39/40 and two trailers "
+                   "≥ 38/40 with no run past the hitch limit | "
+                   + ", ".join(f"{v} {y['converged']}/{y['n']}"
+                               + ("" if y["hitch_ok"] is None else f" (hitch {y['hitch_ok']}/{y['n']})")
+                               for v, y in yard.items()) + f" | {'yes' if ok else 'no'} |")
     fw = {n: v for n, v in r.get("firmware", {}).items() if n != "skipped"}
     if fw:
         for key, what in (("uncut", "uncut"), ("capped", f"`--max-iter {FW.WARM_CAP}`")):
