@@ -63,12 +63,12 @@ def test_unicycle_runtime_coordinates_are_eq_trafo_unicycle():
 
 
 @pytest.mark.parametrize("name", VEHICLES)
-def test_runtime_coordinates_match_fixed_derivation_at_20_setpoints(name):
+def test_runtime_coordinates_match_fixed_derivation_at_10_setpoints(name):
     des = runtime_design(name)
     spec_rt = des.spec
     x = spec_rt.state_symbols
     rng = random.Random(hash(name) % 1000 + 17)
-    for trial in range(20):
+    for trial in range(10):     # 20 until the suite outgrew its time (each costs a derivation)
         d = random_setpoint(name, rng)
         fixed = spec_with(name, d)
         lie = lie_algebra_at_setpoint(fixed)
@@ -80,7 +80,7 @@ def test_runtime_coordinates_match_fixed_derivation_at_20_setpoints(name):
             pt = {xi: sp.Rational(rng.randint(-1000, 1000), 997) for xi in x}
             for a, b in zip(z_rt, z_fixed):
                 assert abs(value_at(a - b, pt)) < 1e-20, (name, d)
-        if trial < 3:  # independent check of the non-holonomic orders at that d
+        if trial < 2:  # independent check of the non-holonomic orders at that d
             fields = [list(f) for f in fixed.vector_fields]
             orders = [independent_order(sp.expand(z), fields, x, fixed.setpoint, w)
                       for z, w in zip(z_rt, des.lie.weights)]

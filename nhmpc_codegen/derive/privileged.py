@@ -123,7 +123,7 @@ def privileged_coordinates(spec: VehicleSpec, lie: LieAlgebraAtSetpoint) -> Priv
                                orders=tuple(w), frame_determinant=det, setpoint=tuple(d))
     if spec.runtime_setpoint:
         # z(x; d): verify at two of the generic sample points (exact numbers there; the
-        # test suite checks 20 random setpoints independently)
+        # test suite checks 10 random setpoints independently)
         for pt in sample_points(spec.setpoint_symbols)[:2]:
             at = pc.at(pt)
             verify_privileged(spec, lie, at.z, at.setpoint)
