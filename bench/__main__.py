@@ -335,16 +335,7 @@ def render(r: dict, argv) -> str:
         L += FW.render(r["firmware"])
     if r.get("yard"):
         L += ["## 6. From anywhere in the yard (issue 21)", "",
-              f"`python -m bench.roa` as `make bench` runs it: {YARD_SAMPLES} random starts per "
-              f"vehicle (numpy `default_rng({ROA.SEED})`: 1–2 m from the setpoint, any heading, "
-              "each hitch angle within ±π/3), 60 s, the shipped 0.25 s deadline with the "
-              "first-solve budget (`nhmpc-study --budget 10`), riccati, the shipped examples "
-              "(the off-axle tractor with generator-tuned weights) plus a hitch row "
-              f"±{ROA.HITCH} rad on each trailer with `margin: {YARD_MARGIN}`. Converged: "
-              "every state within 1e-3 at 60 s. Hitch: the largest |hitch| − 1.4 along the "
-              "plant's fine path (every integration substep). One study at a time, one "
-              "worker; the deadline makes the rows load-dependent (bench/roa_acceptance.md).",
-              "", "| vehicle | converged | hitch ≤ 1.4 throughout | hitch ≤ 1.4 + 1e-4 | worst violation (rad) | "
+              f"| vehicle ({YARD_SAMPLES} starts, hitch rows ±{ROA.HITCH} with margin {YARD_MARGIN}) | converged | hitch ≤ 1.4 throughout | hitch ≤ 1.4 + 1e-4 | worst violation (rad) | "
               "stalled runs | runs (steps) not ok | max solve ms | wall s |",
               "|---|---|---|---|---|---|---|---|---|"]
         for v, y in r["yard"].items():

@@ -64,14 +64,8 @@ def render(fw: dict) -> list:
     """The section's lines (fw: name -> measure(), or {"skipped": reason})."""
     L = ["## 5. On the microcontroller: Cortex-M7 firmware under qemu (issue 22)", ""]
     if "skipped" in fw:
-        return L + [f"Not measured: {fw['skipped']}.", ""]
-    L += ["`make -C OUTDIR firmware` of each example (riccati), `qemu-system-arm -M mps2-an500 "
-          "-icount shift=0` (1 ns of the board's clock per instruction), the host demo's loop "
-          "with `--max-time 10` (no deadline cut). ms at 600 MHz: one instruction per cycle. "
-          f"Capped: the same loop with `--max-iter {WARM_CAP}` (bench/firmware.md). Limit "
-          "75 M per step (half the 250 ms sampling time at 600 MHz), goal 15 M; flash ≤ 1 MiB, "
-          "RAM ≤ 512 KiB (goal half of each).", "",
-          "| scenario (steps) | first solve (`prepare`) | median | p95 | max (its iterations) | max at 600 MHz | "
+        return L + ["| firmware | not measured |", "|---|---|", f"| every example | {fw['skipped']} |", ""]
+    L += ["| scenario (steps) | first solve (`prepare`) | median | p95 | max (its iterations) | max at 600 MHz | "
           f"capped: max (iterations) | flash | RAM (work + stack + heap + data/bss) | every step ≤ 75 M: uncut / capped |",
           "|---|---|---|---|---|---|---|---|---|---|"]
     M = lambda v: f"{v / 1e6:.2f} M"  # noqa: E731
