@@ -208,14 +208,15 @@ WARM_CAP = "20"   # warm iterations: (75 M - ~2 M of a warm start) / <= 3.3 M pe
 def test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits(run):
     """The deterministic alternative to a deadline: --max-iter 20 caps every warm solve
     (<name>_prepare's cold solve keeps its own cap), so the board and the host cut the same
-    solves at the same iterate.  Two trailers: the rows stay identical to the host demo's
-    with the same cap, every step stays within the issue's 75 M instructions (the uncut worst
-    step takes 135 M: test_every_step_within_the_issues_instruction_budget), and the loop
-    still meets the paper's end state at 15 s (test_closed_loop's thresholds)."""
-    if run["name"] != "two_trailers":
-        pytest.skip("the two trailers are the vehicle whose uncut steps exceed 75 M")
-    args = ["--max-time", MAX_TIME, "--max-iter", WARM_CAP, CASES["two_trailers"][0], str(STEPS)]
-    host = subprocess.run([str(run["out"] / "two_trailers_demo"), *args], capture_output=True,
+    solves at the same iterate.  The rows stay identical to the host demo's with the same cap
+    and every step stays within the issue's 75 M instructions.  The two trailers (whose uncut
+    worst step takes 135 M: test_every_step_within_the_issues_instruction_budget) still meet
+    the paper's end state at 15 s (test_closed_loop's thresholds), the others park to their
+    case's distance."""
+    name = run["name"]
+    x0, _, parked = CASES[name]
+    args = ["--max-time", MAX_TIME, "--max-iter", WARM_CAP, x0, str(STEPS)]
+    host = subprocess.run([str(run["out"] / f"{name}_demo"), *args], capture_output=True,
                           text=True, timeout=300)
     fw = subprocess.run(qemu_command(run["elf"], args), capture_output=True, text=True, timeout=900)
     assert host.returncode == 0 and fw.returncode == 0, (host.stderr, fw.stderr[-2000:])
@@ -227,13 +228,22 @@ def test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits
         [fr[:ms] + fr[ms + 1:len(h_head)] for fr in rows]
     iters = [int(r[head.index("iterations")]) for r in rows]
     status = [int(r[head.index("status")]) for r in rows]
-    assert max(iters) == int(WARM_CAP) and 2 in status        # the cap did cut solves
+    uncut = [int(r[head.index("iterations")]) for r in read_csv(run["fw"].stdout)[1]]
+    if max(uncut) > int(WARM_CAP):                            # the car and the two trailers
+        assert max(iters) == int(WARM_CAP) and 2 in status    # the cap did cut solves
+    else:                                                     # the unicycle: nothing to cut
+        assert iters == uncut and 2 not in status
     instr = [int(r[-1]) for r in rows]
     assert max(instr) <= STEP_LIMIT, (max(instr), instr)
     last = dict(zip(head, map(float, rows[-1])))
-    deg = 3.141592653589793 / 180
-    assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
-        and abs(last["theta2"]) <= 0.002 * deg, last
+    if name == "two_trailers":
+        deg = 3.141592653589793 / 180
+        assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
+            and abs(last["theta2"]) <= 0.002 * deg, last
+    else:
+        meta = json.loads((run["out"] / "controller.json").read_text())
+        dev = [abs(last[s] - d) for s, d in zip(meta["states"], meta["setpoint"])]
+        assert max(dev) <= parked, (dev, parked)
 
 
 @needs_arm
