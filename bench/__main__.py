@@ -17,6 +17,7 @@ import datetime
 import json
 import os
 import platform
+import shutil
 import subprocess
 import sys
 import time
@@ -180,6 +181,8 @@ def main(argv=None) -> int:
     if not (a.no_yard or a.quick):
         log(f"== the yard: {YARD_SAMPLES} starts per vehicle, seed {ROA.SEED}, 60 s, 0.25 s, "
             f"hitch rows +-{ROA.HITCH} with margin {YARD_MARGIN}")
+        shutil.rmtree(OUT / "roa", ignore_errors=True)   # bench.roa reuses a built controller
+
         for v in YARD_VEHICLES:
             t0 = time.perf_counter()
             res = ROA.run(v, OUT / "roa", YARD_SAMPLES, ROA.SEED, 0.25, 1, margin=YARD_MARGIN)

@@ -37,11 +37,11 @@ def measure(name: str, x0, duration: float, out: Path) -> dict:
     from nhmpc_codegen.cli import generate_outdir
     from nhmpc_codegen.run.board import board_report, elf_sections, flash_ram, read_csv, run_firmware
     out = out / f"{name}_firmware"
-    if not (out / f"{name}_firmware.elf").exists():
-        generate_outdir(ROOT / "examples" / f"{name}.yaml", out)
-        env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-        subprocess.run(["make", "-s", "-j2", "firmware"], cwd=out, check=True, env=env,
-                       capture_output=True)
+    shutil.rmtree(out, ignore_errors=True)         # this tree's generator and runtime, always
+    generate_outdir(ROOT / "examples" / f"{name}.yaml", out)
+    env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
+    subprocess.run(["make", "-s", "-j2", "firmware"], cwd=out, check=True, env=env,
+                   capture_output=True)
     elf = out / f"{name}_firmware.elf"
     steps = int(round(duration / 0.25))
     x = ",".join(repr(float(v)) for v in x0)
