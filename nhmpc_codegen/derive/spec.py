@@ -410,14 +410,15 @@ def _path_constraints(raw: Any, symbols: dict, params: dict, x_syms: dict,
             if not lo + margin < hi - margin:
                 raise SpecError(f"{path}.margin", f"{margin:g} leaves no room inside "
                                                   f"[{lo:g}, {hi:g}]")
+        pc = PathConstraint(name=key, expr=expr, lower=lo, upper=hi, margin=margin)
         if not any(isinstance(d, sp.Symbol) for d in setpoint):
             at_d = expr.subs(dict(zip(x_syms.values(), setpoint))).evalf()
-            plo, phi = lo + margin, hi - margin
+            plo, phi = pc.planned
             if not (at_d.is_real and plo < float(at_d) < phi):
                 raise SpecError(path, f"the setpoint gives {key} = {sp.sstr(at_d)}, which must lie "
                                       f"strictly inside [{plo:g}, {phi:g}]"
                                       + (f" (the bounds less the margin {margin:g})" if margin else ""))
-        out.append(PathConstraint(name=key, expr=expr, lower=lo, upper=hi, margin=margin))
+        out.append(pc)
     return tuple(out)
 
 

@@ -93,6 +93,16 @@ def _delay(spec):
                 f_substeps=max(1, math.ceil(m * f / dt - 1e-9)) if f > 0 else 0)
 
 
+def _c_lower(bounds) -> list:
+    """C literals of the lower bounds of (lower, upper) rows; -1e20: none."""
+    return [_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in bounds]
+
+
+def _c_upper(bounds) -> list:
+    """C literals of the upper bounds of (lower, upper) rows; 1e20: none."""
+    return [_c(hi) if math.isfinite(hi) else "1e20" for _, hi in bounds]
+
+
 def generate(spec, cost, outdir, funcs=None) -> list:
     """Generate the controller for ``spec`` with stage cost ``cost`` into ``outdir``; returns
     the CasADi stage functions it was generated from: ``funcs`` when given (what an earlier
@@ -140,13 +150,10 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
         r_deg=list(cost.chart.r), s_deg=list(cost.chart.s), degree=_c(float(cost.degree)),
         nc=len(path_bounds), nc_arr=max(1, len(path_bounds)), ndr=len(domain_rows),
-        lbx=[_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in path_bounds] or ["0.0"],
-        ubx=[_c(hi) if math.isfinite(hi) else "1e20" for _, hi in path_bounds] or ["0.0"],
+        lbx=_c_lower(path_bounds) or ["0.0"], ubx=_c_upper(path_bounds) or ["0.0"],
         # the measured state's bounds: the same rows without the margins (None: the same)
-        lbc=None if check_bounds == path_bounds else
-        [_c(lo) if math.isfinite(lo) else "-1e20" for lo, _ in check_bounds],
-        ubc=None if check_bounds == path_bounds else
-        [_c(hi) if math.isfinite(hi) else "1e20" for _, hi in check_bounds],
+        lbc=None if check_bounds == path_bounds else _c_lower(check_bounds),
+        ubc=None if check_bounds == path_bounds else _c_upper(check_bounds),
         nd=int(next(f for f in funcs if f.name() == f"{name}_domain").size1_out(0)),
         # the path rows between the samples (issue 21): 0 without them (nothing rendered)
         ni=intersample_rows(spec, len(path_bounds)),

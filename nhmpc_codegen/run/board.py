@@ -12,7 +12,6 @@ from __future__ import annotations
 import csv
 import io
 import re
-import shutil
 import subprocess
 from pathlib import Path
 
@@ -66,11 +65,6 @@ def flash_ram(sections: dict, report: dict) -> tuple:
     ram = sections.get(".data", 0) + sections.get(".bss", 0) + report["stack"] + \
         report["work"] + report["heap"]
     return flash, ram
-
-
-def available() -> bool:
-    """qemu-system-arm and the cross toolchain's size are on PATH."""
-    return shutil.which(QEMU) is not None and shutil.which(SIZE) is not None
 
 
 def run_firmware(elf: Path, args, timeout: float = 900) -> subprocess.CompletedProcess:
