@@ -4,9 +4,13 @@ Runs, in this order, and writes bench/RESULTS.md (raw numbers: out/bench/results
 the tables only: the hand-written analysis is in bench/ANALYSIS.md and bench/findings.md,
 which no bench script writes (bench/README.md lists every file):
   1. derive + generate + `make` per vehicle, generated C size (car at H = 20 and H = 200)
-  2. the four closed-loop scenarios, compiled controller vs CasADi-Python, interleaved
-  3. peak memory of the compiled closed loop (C demo binary; Python + cffi)
-  4. profile of the compiled controller (Ipopt timing statistics, perf by shared object)
+  2. the four closed-loop scenarios, compiled controller (ipopt backend) vs CasADi-Python
+     (the same NLP, algorithm and options), interleaved, and the shipped riccati controller
+     on the same states
+  3. peak memory of the compiled closed loop (C demo binary; Python + cffi), shipped backend
+  4. profile of the compiled controller, ipopt backend (Ipopt timing statistics, perf by
+     shared object)
+  5. the firmware under qemu; 6. the yard (issue 21)
 
 ``python -m bench --quick`` does one repetition and skips the profile (smoke run).
 """
@@ -116,7 +120,10 @@ def main(argv=None) -> int:
     for name, _, _ in scen:
         f = B.pipeline_fresh(name, OUT / name)
         spec = B.bench_spec(name)
-        built[name] = dict(spec=spec, cost=B.derive(spec).cost, outdir=OUT / name)
+        # (a) of the closed loops: the ipopt backend, whose algorithm and options the CasADi
+        # reference mirrors; (r): the shipped controller just built (the examples' backend)
+        ip = B.build(name, OUT / f"{name}_ipopt", backend="ipopt")
+        built[name] = dict(spec=ip["spec"], cost=ip["cost"], outdir=ip["outdir"], shipped=OUT / name)
         pipe[name] = dict(H=spec.mpc.horizon, derive_s=f["derive_s"], derive_med3_s=deriv[name],
                           generate_s=f["generate_s"], import_s=f["import_s"], make_s=f["make_s"],
                           c_bytes=f["c_bytes"])
@@ -131,7 +138,8 @@ def main(argv=None) -> int:
     results["pipeline"], results["size"] = pipe, size
 
     # 2. closed loops ----------------------------------------------------------------
-    log("== closed loops (a) compiled/cffi vs (b) CasADi MX vs (c) CasADi SX (expand)")
+    log("== closed loops (a) compiled/cffi, ipopt backend vs (b) CasADi MX vs (c) CasADi SX "
+        "(expand); (r) the shipped riccati controller on the same states")
     summ = {}
     for name, x0, dur in scen:
         log(f"  {name} x0={x0} {dur} s")
@@ -147,8 +155,8 @@ def main(argv=None) -> int:
     mem = {}
     for name, x0, dur in scen:
         steps = int(round(dur / 0.25))
-        d = B.peak_rss_demo(built[name]["outdir"], name, x0, steps + 1)
-        p = B.peak_rss_python(built[name]["outdir"], x0, steps)
+        d = B.peak_rss_demo(built[name]["shipped"], name, x0, steps + 1)
+        p = B.peak_rss_python(built[name]["shipped"], x0, steps)
         mem[name] = dict(demo_kib=d["maxrss_kib"], py_base_kib=p["base_kib"], py_peak_kib=p["peak_kib"])
         log(f"  {name}: demo {d['maxrss_kib']} KiB; python {p['base_kib']} -> {p['peak_kib']} KiB")
     results["memory"] = mem
@@ -248,7 +256,7 @@ def render(r: dict, argv) -> str:
          "- analysis: bench/ANALYSIS.md (how each table is measured), bench/findings.md; "
          "bench/README.md lists every file", ""]
 
-    L += ["## 1. Compiled controller vs CasADi-Python, same NLP, same closed loop", ""]
+    L += ["## 1. Compiled controller, ipopt backend (a), vs CasADi-Python (b, c), same NLP, same closed loop", ""]
     L += ["| scenario | steps×reps | (a) median / p95 / max [ms] | (a) C solve_ms median | (a) first solve [ms] | (a) max warm [ms] | (a) median it (first) | "
           "(b) MX median / p95 / max [ms] | (b) median it | (b)/(a) ratio of medians | (b)/(a) median of ratios | "
           "(c) SX median / p95 / max [ms] | (c)/(a) ratio of medians | (c)/(a) median of ratios |", "|" + "---|" * 14]
@@ -277,6 +285,18 @@ def render(r: dict, argv) -> str:
                      f"{d['max_rel_dvalue_above_1e10']:.1e} | {d['same_iters']}/{d['total']} | "
                      f"{s['a']['non_ok']} / {d['non_ok']} | "
                      f"{'valid' if ok else 'VOID for the disagreeing steps'} |")
+    shp = [(n, s["r"]) for n, s in r["closed_loop"].items() if "r" in s]
+    if shp:
+        L += ["", "### (r) the shipped controller (riccati backend) on the same states", "",
+              "| scenario | (r) median / p95 / max [ms] | (r) C solve_ms median | (r) first solve [ms] | (r) max warm [ms] | (r) median it (first) | non-ok steps (r) | (a)/(r) ratio of medians | (b)/(r) ratio of medians | (c)/(r) ratio of medians | steps where (r) agrees with (a) (\\|Δu₀\\| ≤ 1e-6) | max \\|Δu₀\\| |",
+              "|" + "---|" * 12]
+        for n, d in shp:
+            L.append(_row([n, f"{_ms(d['median'])} / {_ms(d['p95'])} / {_ms(d['max'])}",
+                           _ms(d["median_c"]), _ms(d["first"]), _ms(d["max_warm"]),
+                           f"{d['iters']:g} ({d['iters_first']:g})", d["non_ok"],
+                           f"{d['ratio_a']:.2f}", f"{d['ratio_b']:.2f}",
+                           f"{d['ratio_c']:.2f}" if "ratio_c" in d else "–",
+                           f"{d['agree']}/{d['total']}", f"{d['max_du']:.1e}"]))
     bc = [(n, s["b_vs_c"]) for n, s in r["closed_loop"].items() if "b_vs_c" in s]
     if bc:
         L += ["", "### (b) vs (c): both Ipopt 3.14, MX vs SX derivatives", "",
@@ -304,14 +324,14 @@ def render(r: dict, argv) -> str:
           _row([20, s20["c_bytes"], "", f"{s20['make_s']:.2f}"]),
           _row([200, s200["c_bytes"], f"{100 * (s200['c_bytes'] / s20['c_bytes'] - 1):+.3f} %",
                 f"{s200['make_s']:.2f}"]), ""]
-    L += ["## 3. Peak memory of the compiled closed loop", "",
+    L += ["## 3. Peak memory of the compiled closed loop (the shipped controller)", "",
           "| scenario | C demo binary max RSS (GNU time %M) | Python + cffi child: VmHWM after imports → after the loop |",
           "|---|---|---|"]
     for name, mm in r["memory"].items():
         L.append(f"| {name} | {mm['demo_kib'] / 1024:.1f} MiB | {mm['py_base_kib'] / 1024:.1f} → {mm['py_peak_kib'] / 1024:.1f} MiB |")
     L += [""]
     if r.get("profile"):
-        L += ["## 4. Profile of the compiled controller (demo binary, whole closed loop)", "",
+        L += ["## 4. Profile of the compiled controller (ipopt backend, demo binary, whole closed loop)", "",
               "| scenario | solves | iterations (first solve) | f / g / H evals | Ipopt total CPU [s] | search direction (KKT factor + solve) | back-solves | line search | NLP function evals | "
               "perf: MUMPS | BLAS/LAPACK | Ipopt | libc+kernel | generated fns + libm |",
               "|" + "---|" * 14]
@@ -360,14 +380,22 @@ def _targets(r) -> list:
     out = ["| target | result | met? |", "|---|---|---|"]
     rb = {n: s["b"]["ratio_of_medians"] for n, s in cl.items()}
     rc = {n: s["c"]["ratio_of_medians"] for n, s in cl.items() if "c" in s}
-    out.append("| median step ≥ 5× faster than CasADi-Python (goal 10×), vs (b) MX | "
+    out.append("| median step ≥ 5× faster than CasADi-Python (goal 10×): (a) ipopt backend vs (b) MX | "
                + ", ".join(f"{n} {v:.1f}×" for n, v in rb.items()) + f" | {'yes' if min(rb.values()) >= 5 else 'no'} |")
     if rc:
-        out.append("| same, vs (c) SX/expand | " + ", ".join(f"{n} {v:.1f}×" for n, v in rc.items())
+        out.append("| same, (a) vs (c) SX/expand | " + ", ".join(f"{n} {v:.1f}×" for n, v in rc.items())
                    + f" | {'yes' if min(rc.values()) >= 5 else 'no'} |")
-    mx = {n: s["a"]["max"] for n, s in cl.items()}
-    mw = {n: s["a"]["max_warm"] for n, s in cl.items()}
-    out.append("| every step ≤ 250 ms (goal ≤ 25 ms) | max incl. first solve: "
+    rr = {n: s["r"] for n, s in cl.items() if "r" in s}
+    for key, what in (("b", "MX"), ("c", "SX/expand")):
+        v = {n: d[f"ratio_{key}"] for n, d in rr.items() if f"ratio_{key}" in d}
+        if v:
+            out.append(f"| same, (r) the shipped riccati controller vs ({key}) {what} (another algorithm) | "
+                       + ", ".join(f"{n} {x:.1f}×" for n, x in v.items())
+                       + f" | {'yes' if min(v.values()) >= 5 else 'no'} |")
+    ship = {n: s.get("r", s["a"]) for n, s in cl.items()}
+    mx = {n: d["max"] for n, d in ship.items()}
+    mw = {n: d["max_warm"] for n, d in ship.items()}
+    out.append("| every step ≤ 250 ms (goal ≤ 25 ms), the shipped controller | max incl. first solve: "
                + ", ".join(f"{n} {_ms(v)} ms" for n, v in mx.items()) + "; max excluding the first (cold) solve: "
                + ", ".join(f"{n} {_ms(v)} ms" for n, v in mw.items())
                + f" | {'yes' if max(mx.values()) <= 0.25 else 'no'} (goal: {'yes' if max(mx.values()) <= 0.025 else 'no'}) |")

@@ -19,10 +19,14 @@ EXAMPLES = ROOT / "examples"
 MAX_TIME = 10.0  # s per solve: generous so that the deadline never truncates a solve
 
 
-def bench_spec(name: str, horizon: int | None = None):
-    """The example spec with the generous deadline compiled in as the default (demo binary)."""
+def bench_spec(name: str, horizon: int | None = None, backend: str | None = None):
+    """The example spec with the generous deadline compiled in as the default (demo binary);
+    backend: the solver backend instead of the example's (None: the example's)."""
     spec = load_spec(EXAMPLES / f"{name}.yaml")
-    spec = dataclasses.replace(spec, solver=dataclasses.replace(spec.solver, max_time=MAX_TIME))
+    solver = dataclasses.replace(spec.solver, max_time=MAX_TIME)
+    if backend is not None:
+        solver = dataclasses.replace(solver, backend=backend)
+    spec = dataclasses.replace(spec, solver=solver)
     if horizon is not None:
         spec = dataclasses.replace(spec, mpc=dataclasses.replace(spec.mpc, horizon=horizon))
     return spec
@@ -32,12 +36,12 @@ def c_bytes(outdir: Path) -> int:
     return sum(p.stat().st_size for p in Path(outdir).iterdir() if p.suffix in (".c", ".h"))
 
 
-def build(name: str, outdir: Path, horizon: int | None = None) -> dict:
+def build(name: str, outdir: Path, horizon: int | None = None, backend: str | None = None) -> dict:
     """derive -> generate -> `make -C outdir` (serial, the documented pipeline), timed."""
     outdir = Path(outdir)
     if outdir.exists():
         subprocess.run(["rm", "-rf", str(outdir)], check=True)
-    spec = bench_spec(name, horizon)
+    spec = bench_spec(name, horizon, backend)
     t0 = time.perf_counter()
     design = derive(spec)
     t1 = time.perf_counter()

@@ -1,17 +1,23 @@
 """Compiled controller (cffi) vs the same NLP in CasADi-Python, interleaved step by step.
 
 One process; at every closed-loop step the measured state x_k is given to
-  (a) the compiled controller  Controller(outdir, max_time=10).solve(x_k)
+  (a) the compiled controller with the ipopt backend  Controller(outdir, max_time=10).solve(x_k)
+      -- the algorithm and options the reference mirrors (bench/casadi_ref.py), so that
+      (a) and (b) solve the same NLP the same way and the ratio is the one of the code
   (b) CasadiReference: the same scaled NLP with CasADi's Ipopt (MX graph, CasADi AD exact
       Hessian; bench/casadi_ref.py)
   (c) the same with nlpsol option expand=True (SX graph)      [optional]
+  (r) the shipped controller (the examples' riccati backend), built["shipped"]  [optional]:
+      another algorithm on the same NLP, which may stop at other points of its flat
+      valleys; timed on the same states and compared with (a)
 and the plant is driven with (a)'s input (the controller library's reference plant,
 RK4 with 10x the controller's substeps, as the C demo).  Times are wall clock
 (time.perf_counter) around each call from Python, i.e. they include cffi marshalling
-for (a) and the Python-side guess/shift logic for (b)/(c).
+for (a), (r) and the Python-side guess/shift logic for (b)/(c).
 """
 from __future__ import annotations
 
+import contextlib
 import statistics
 import time
 
@@ -27,7 +33,9 @@ AGREE_TOL = 1e-6
 
 def run_scenario(built: dict, x0, duration: float, reps: int = 3, expand: bool = True,
                  log=print) -> dict:
+    """built: spec, cost, outdir ((a): the ipopt backend) and optionally shipped ((r))."""
     spec, cost, outdir = built["spec"], built["cost"], built["outdir"]
+    shipped = built.get("shipped")
     t0 = time.perf_counter()
     refs = {"b": CasadiReference(spec, cost, expand=False, max_time=MAX_TIME)}
     if expand:
@@ -43,7 +51,12 @@ def run_scenario(built: dict, x0, duration: float, reps: int = 3, expand: bool =
         for key in refs:
             for k in ("t", "it", "st", "u", "v", "retry"):
                 rec[f"{k}_{key}"] = []
-        with Controller(outdir, max_time=MAX_TIME) as ctrl:
+        if shipped is not None:
+            rec.update({k: [] for k in ("tr", "tr_c", "itr", "str", "ur")})
+        with contextlib.ExitStack() as stack:
+            ctrl = stack.enter_context(Controller(outdir, max_time=MAX_TIME))
+            ship = (None if shipped is None
+                    else stack.enter_context(Controller(shipped, max_time=MAX_TIME)))
             x = np.asarray(x0, float)
             for k in range(steps + 1):
                 t = time.perf_counter()
@@ -54,6 +67,14 @@ def run_scenario(built: dict, x0, duration: float, reps: int = 3, expand: bool =
                 rec["sta"].append(st.status)
                 rec["ua"].append(ua)
                 rec["va"].append(st.value)
+                if ship is not None:
+                    t = time.perf_counter()
+                    ur, sr = ship.solve(x)
+                    rec["tr"].append(time.perf_counter() - t)
+                    rec["tr_c"].append(sr.solve_ms * 1e-3)
+                    rec["itr"].append(sr.iterations)
+                    rec["str"].append(sr.status)
+                    rec["ur"].append(ur)
                 for key, ref in refs.items():
                     t = time.perf_counter()
                     ub, info = ref.solve(x)
@@ -71,7 +92,7 @@ def run_scenario(built: dict, x0, duration: float, reps: int = 3, expand: bool =
         log(f"  rep {rep + 1}/{reps}: (a) median {np.median(rec['ta']) * 1e3:.1f} ms"
             + "".join(f", ({key}) median {np.median(rec[f't_{key}']) * 1e3:.1f} ms" for key in refs))
     return {"runs": runs, "keys": list(refs), "steps": steps + 1, "setup_s": setup_s,
-            "ipopt_ref": "3.14 (CasADi wheel)"}
+            "ipopt_ref": "3.14 (CasADi wheel)", "shipped": shipped is not None}
 
 
 def _p95(v):
@@ -126,6 +147,25 @@ def summarize(res: dict) -> dict:
             first_disagree=min((int(np.flatnonzero(d > AGREE_TOL)[0]) for d in du
                                 if np.any(d > AGREE_TOL)), default=None),
         )
+    if res.get("shipped"):
+        # (r) on the same states: its times, and the ratios of the references' medians to its
+        du = [np.max(np.abs(r["ua"] - r["ur"]), axis=1) for r in runs]
+        out["r"] = dict(median=med([np.median(r["tr"]) for r in runs]),
+                        median_c=med([np.median(r["tr_c"]) for r in runs]),
+                        p95=med([_p95(r["tr"]) for r in runs]),
+                        max=max(float(np.max(r["tr"])) for r in runs),
+                        first=med([float(r["tr"][0]) for r in runs]),
+                        max_warm=max(float(np.max(r["tr"][1:])) for r in runs),
+                        iters=med([float(np.median(r["itr"])) for r in runs]),
+                        iters_first=med([float(r["itr"][0]) for r in runs]),
+                        non_ok=int(sum(int(np.sum(r["str"] > 1)) for r in runs)),
+                        agree=int(sum(int(np.sum(d <= AGREE_TOL)) for d in du)),
+                        total=int(sum(d.size for d in du)),
+                        max_du=max(float(np.max(d)) for d in du),
+                        ratio_a=med([np.median(r["ta"]) / np.median(r["tr"]) for r in runs]))
+        for key in res["keys"]:
+            out["r"][f"ratio_{key}"] = med([np.median(r[f"t_{key}"]) / np.median(r["tr"])
+                                            for r in runs])
     if "b" in res["keys"] and "c" in res["keys"]:
         # the two CasADi variants share Ipopt 3.14: how well do they agree with each other?
         du = [np.max(np.abs(r["u_b"] - r["u_c"]), axis=1) for r in runs]

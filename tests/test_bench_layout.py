@@ -42,7 +42,10 @@ def results() -> dict:
                a=_side(0.0189, median_c=0.0187, first=0.4329, max_warm=0.1888, non_ok=3),
                b=dict(_side(0.0407, ratio_of_medians=2.16, median_of_ratios=2.07), **_agreement(183, 183)),
                c=dict(_side(0.0197, ratio_of_medians=1.02, median_of_ratios=1.09), **_agreement(182, 183, dis)),
-               b_vs_c=dict(agree=180, total=183, max_du=3.9e-6))
+               b_vs_c=dict(agree=180, total=183, max_du=3.9e-6),
+               r=dict(_side(0.0004, median_c=0.0003, first=0.0115, max_warm=0.0059, non_ok=0),
+                      agree=28, total=183, max_du=1.3e-2, ratio_a=47.25, ratio_b=101.75,
+                      ratio_c=49.25))
     uni = dict(steps=61, reps=3,
                a=_side(0.0068, median_c=0.0066, first=0.0411, max_warm=0.0456, non_ok=0),
                b=dict(_side(0.0087, ratio_of_medians=1.19, median_of_ratios=1.32), **_agreement(183, 183)))
@@ -95,6 +98,12 @@ def test_render_writes_only_tables_and_leaves_bench_alone(tmp_path):
     assert "| kinematic_car | 180/183 | 3.9e-06 |" in text                     # (b) vs (c)
     # the disagreeing steps of the first repetition only
     assert "| kinematic_car | (c) | 13 | 13 | 1.4e-06 | 2.312e-06 | 2.313e-06 | 15 / 8 | 1 / 0 |" in text
+    # the shipped controller (r) on the same states; its ratios in the targets, and the step
+    # limit is its steps' (the unicycle, without (r), falls back to (a))
+    assert ("| kinematic_car | 0.4 / 0.8 / 1.2 | 0.3 | 11.5 | 5.9 | 7 (41) | 0 | 47.25 | 101.75 | 49.25 "
+            "| 28/183 | 1.3e-02 |") in text
+    assert "(r) the shipped riccati controller vs (b) MX (another algorithm) | kinematic_car 101.8× | yes |" in text
+    assert "max incl. first solve: kinematic_car 1.2 ms, unicycle 20.4 ms;" in text
     assert "9.9e-06" not in text
     assert "| unicycle | 40 | 0.24 (0.10) | 0.04 | 0.28 | 0.38 | 1.64 | 91433 |" in text
     assert "| 200 | 168364 | +0.001 % | 2.95 |" in text
