@@ -1,4 +1,6 @@
 """Property-based: random and mutated specs only ever load or raise SpecError;
+(derandomized: the same examples every run, so CI is deterministic; explore with
+`pytest tests/test_spec_fuzz.py --hypothesis-seed=N`)
 the CLI only ever succeeds or prints one `error: <path>: ...` line with exit 2."""
 from __future__ import annotations
 
@@ -6,7 +8,7 @@ import copy
 from pathlib import Path
 
 import yaml
-from hypothesis import HealthCheck, given, settings
+from hypothesis import HealthCheck, example, given, settings
 from hypothesis import strategies as st
 
 from nhmpc_codegen.cli import gen_main
@@ -54,8 +56,11 @@ def mutate(data, path, value, delete):
 ALL_PATHS = list(paths(CAR))
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=300, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(st.sampled_from(ALL_PATHS), junk, st.booleans())
+# found by this test: a parameter named "\n" put a newline into the error's field path
+@example(path=("parameters",), value={"\n": None}, delete=False)
+@example(path=("inputs",), value=["v", "tab\there"], delete=False)
 def test_mutated_spec_loads_or_raises_spec_error(path, value, delete):
     data = mutate(CAR, path, value, delete)
     try:
@@ -64,7 +69,7 @@ def test_mutated_spec_loads_or_raises_spec_error(path, value, delete):
         assert exc.path and "\n" not in str(exc)
 
 
-@settings(max_examples=300, deadline=None)
+@settings(max_examples=300, deadline=None, derandomize=True)
 @given(st.lists(st.sampled_from(TOKENS), max_size=15).map("".join))
 def test_random_expression_parses_or_raises_spec_error(text):
     syms = {"x": 1, "theta": 2}
@@ -74,7 +79,7 @@ def test_random_expression_parses_or_raises_spec_error(text):
         assert exc.path == "f"
 
 
-@settings(max_examples=200, deadline=None)
+@settings(max_examples=200, deadline=None, derandomize=True)
 @given(st.text(max_size=200))
 def test_random_yaml_text_loads_or_raises_spec_error(text):
     try:
@@ -83,7 +88,7 @@ def test_random_yaml_text_loads_or_raises_spec_error(text):
         assert "\n" not in str(exc)
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow,
+@settings(max_examples=25, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow,
                                                                  HealthCheck.function_scoped_fixture])
 @given(st.sampled_from(ALL_PATHS), junk, st.booleans())
 def test_cli_on_mutated_spec_succeeds_or_prints_one_error_line(tmp_path_factory, capsys, path, value, delete):

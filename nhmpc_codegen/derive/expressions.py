@@ -16,10 +16,18 @@ from typing import Any, Mapping
 import sympy as sp
 
 
+def one_line(text: str) -> str:
+    """text with every unprintable character (newline, tab, ...) as its escape: the user's
+    key names end up in field paths, and an error stays one line."""
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode("ascii")
+                   for c in text)
+
+
 class SpecError(ValueError):
-    """A problem with the user's vehicle spec, located by a field path."""
+    """A problem with the user's vehicle spec, located by a field path (always one line)."""
 
     def __init__(self, path: str, message: str):
+        path, message = one_line(str(path)), one_line(str(message))
         super().__init__(f"{path}: {message}")
         self.path = path
         self.message = message
