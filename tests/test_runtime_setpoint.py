@@ -3,6 +3,7 @@ from __future__ import annotations
 
 import math
 import random
+import zlib
 from pathlib import Path
 
 import pytest
@@ -67,7 +68,7 @@ def test_runtime_coordinates_match_fixed_derivation_at_10_setpoints(name):
     des = runtime_design(name)
     spec_rt = des.spec
     x = spec_rt.state_symbols
-    rng = random.Random(hash(name) % 1000 + 17)
+    rng = random.Random(zlib.crc32(name.encode()) % 1000 + 17)   # hash() differs per process
     for trial in range(10):     # 20 until the suite outgrew its time (each costs a derivation)
         d = random_setpoint(name, rng)
         fixed = spec_with(name, d)
