@@ -349,3 +349,33 @@ def test_rate_bounds_and_rows_between_the_samples_together(tmp_path):
     assert float(np.min(res["x_fine"][:, 1])) >= WALL - 1e-3 * abs(WALL)
     assert np.all(res["status"] <= 2), res["status"]
     assert res["value"][-1] < 0.5 * res["value"][0], res["value"][[0, -1]]
+
+
+def test_the_figure_draws_a_walls_margin_and_marks_where_the_plan_meets_it():
+    """A wall y >= -0.5 with margin 0.1: the figure draws the wall and, dashed, the line
+    y = -0.4 the OCP plans with; the samples at y = -0.4 are marked active (they are 0.1 from
+    the wall itself, which without the margin would be no activity at all)."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from nhmpc_codegen.run.plots import Run, draw_path_constraints
+
+    y = np.array([0.3, 0.0, -0.3, -0.4, -0.4, -0.2, 0.0])
+    x = np.linspace(-1.0, 0.0, y.size)
+    run = Run(label="wall", states=("x", "y"), inputs=("v",), input_bounds=((-1.0, 1.0),),
+              setpoint=(0.0, 0.0), drawing=None, t=np.arange(y.size) * 0.25,
+              x=np.column_stack([x, y]), u=np.zeros((y.size, 1)), value=np.ones(y.size),
+              solve_ms=np.ones(y.size), iterations=np.ones(y.size),
+              path_constraints=({"name": "wall", "expr": "y", "bounds": [-0.5, None],
+                                 "margin": 0.1},))
+    fig, ax = plt.subplots()
+    draw_path_constraints(ax, run)
+    lines = {ln.get_label(): ln for ln in ax.get_lines()}
+    np.testing.assert_allclose(lines["wall >= -0.5"].get_ydata(), [-0.5, -0.5])
+    dashed = lines["wall planned within -0.4 (margin 0.1)"]
+    np.testing.assert_allclose(dashed.get_ydata(), [-0.4, -0.4])
+    assert dashed.get_linestyle() != "-"
+    np.testing.assert_allclose(lines["constraint active"].get_xdata(), x[[3, 4]])
+    np.testing.assert_allclose(lines["constraint active"].get_ydata(), [-0.4, -0.4])
+    plt.close(fig)

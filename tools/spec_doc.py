@@ -115,8 +115,9 @@ NOTES = {
                         "special case) at x_1..x_H in the scaled coordinates through the exact "
                         "inverse chart, on both backends; a measured state outside (by more than "
                         "1e-3 of the range, or of the finite bound of a one-sided row) gets status "
-                        "8. The figure draws rows affine in the drawn position as walls and marks "
-                        "the samples where a row is active.",
+                        "8. The figure draws rows affine in the drawn position as walls (a margin as "
+                        "a dashed line where the plan stops) and marks the samples where a row is "
+                        "active (at its bound less the margin).",
     "input_rate_bounds": "Keyed by input name, each a finite number > 0 (units per second); an "
                          "input left out is not limited. Between consecutive inputs of every plan "
                          "and between the first one and the input applied last (the previous "

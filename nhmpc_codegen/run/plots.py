@@ -32,7 +32,7 @@ class Run:
     solve_ms: np.ndarray
     iterations: np.ndarray
     x_fine: Optional[np.ndarray] = None   # plant states between samples (smooth path)
-    path_constraints: tuple = ()   # controller.json's path_constraints: {name, expr, bounds}
+    path_constraints: tuple = ()   # controller.json's path_constraints: {name, expr, bounds, margin}
     tolerance: Optional[tuple] = None     # the spec's parking tolerance per state (issue 20)
     rate_bounds: Optional[tuple] = None   # the spec's input rate limits per input, units/s
                                           # (inf: none; None without input_rate_bounds, issue 21)
@@ -124,10 +124,19 @@ def constraint_values(run: Run, xs, exprs=None) -> list:
     return out
 
 
+def planned_bounds(pc: dict) -> tuple:
+    """(lower, upper) the OCP plans within: a path constraint's bounds less its margin
+    (controller.json; -inf / inf for a missing side, which keeps no margin)."""
+    m = float(pc.get("margin") or 0.0)
+    lo, hi = pc["bounds"]
+    return (-np.inf if lo is None else lo + m, np.inf if hi is None else hi - m)
+
+
 def draw_path_constraints(ax, run: Run) -> None:
     """Walls (path constraints affine in the drawn position, e.g. y >= -0.5) as lines with
-    the forbidden side hatched, and the samples where a constraint is active (within 1 % of
-    its bound) as red dots."""
+    the forbidden side hatched, a wall's margin as a dashed line where the plan stops, and
+    the samples where a constraint is active (within 1 % of the bound the OCP plans with,
+    the margin included) as red dots."""
     if not run.path_constraints:
         return
     import sympy as sp
@@ -158,9 +167,18 @@ def draw_path_constraints(ax, run: Run) -> None:
                 ax.fill_betweenx(ys, xs, far, color="grey", alpha=0.15, hatch="//", lw=0)
             ax.plot(xs, ys, color="black", lw=1.2,
                     label=f"{pc['name']} {'>=' if k == 0 else '<='} {bound:g}")
+            m = float(pc.get("margin") or 0.0)
+            if m > 0:     # the same line moved by the margin into the allowed side
+                planned = planned_bounds(pc)[k]
+                if abs(b) >= abs(a):
+                    ys = (planned - c0 - a * xs) / b
+                else:
+                    xs = (planned - c0 - b * ys) / a
+                ax.plot(xs, ys, color="black", lw=0.8, ls=(0, (4, 3)),
+                        label=f"{pc['name']} planned within {planned:g} (margin {m:g})")
     active = np.zeros(len(run.x), dtype=bool)
     for pc, v in constraint_values(run, run.x, exprs):
-        lo, hi = (b if b is not None else s * np.inf for b, s in zip(pc["bounds"], (-1, 1)))
+        lo, hi = planned_bounds(pc)
         size = hi - lo if np.isfinite(hi - lo) else max(1.0, abs(lo if np.isfinite(lo) else hi))
         active |= (v - lo < 0.01 * size) | (hi - v < 0.01 * size)
     if active.any():
