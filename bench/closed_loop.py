@@ -99,20 +99,35 @@ def _p95(v):
     return float(np.percentile(v, 95))
 
 
+def _compiled(runs, key: str) -> dict:
+    """A compiled controller's times and iterations over the runs: key "a" (the records ta,
+    ta_c, ita, sta) or "r" (tr, tr_c, itr, str); medians over runs, max over all of them."""
+    med = statistics.median
+    t, tc, it, st = f"t{key}", f"t{key}_c", f"it{key}", f"st{key}"
+    return dict(median=med([np.median(r[t]) for r in runs]),
+                median_c=med([np.median(r[tc]) for r in runs]),
+                p95=med([_p95(r[t]) for r in runs]),
+                max=max(float(np.max(r[t])) for r in runs),
+                first=med([float(r[t][0]) for r in runs]),
+                max_warm=max(float(np.max(r[t][1:])) for r in runs),
+                iters=med([float(np.median(r[it])) for r in runs]),
+                iters_first=med([float(r[it][0]) for r in runs]),
+                non_ok=int(sum(int(np.sum(r[st] > 1)) for r in runs)))
+
+
+def _agreement(du) -> dict:
+    """Steps whose max |Δu₀| (du: one array per run) is within AGREE_TOL, of how many, and the
+    largest |Δu₀|."""
+    return dict(agree=int(sum(int(np.sum(d <= AGREE_TOL)) for d in du)),
+                total=int(sum(d.size for d in du)), max_du=max(float(np.max(d)) for d in du))
+
+
 def summarize(res: dict) -> dict:
     """Medians over repetitions of per-run statistics; max over all runs for 'max'."""
     runs = res["runs"]
     med = statistics.median
     out = {"steps": res["steps"], "reps": len(runs)}
-    out["a"] = dict(median=med([np.median(r["ta"]) for r in runs]),
-                    median_c=med([np.median(r["ta_c"]) for r in runs]),
-                    p95=med([_p95(r["ta"]) for r in runs]),
-                    max=max(float(np.max(r["ta"])) for r in runs),
-                    first=med([float(r["ta"][0]) for r in runs]),
-                    max_warm=max(float(np.max(r["ta"][1:])) for r in runs),
-                    iters=med([float(np.median(r["ita"])) for r in runs]),
-                    iters_first=med([float(r["ita"][0]) for r in runs]),
-                    non_ok=int(sum(int(np.sum(r["sta"] > 1)) for r in runs)))
+    out["a"] = _compiled(runs, "a")
     for key in res["keys"]:
         t = f"t_{key}"
         du = [np.max(np.abs(r["ua"] - r[f"u_{key}"]), axis=1) for r in runs]
@@ -128,9 +143,7 @@ def summarize(res: dict) -> dict:
             ratio_of_medians=med([np.median(r[t]) / np.median(r["ta"]) for r in runs]),
             median_of_ratios=med([float(np.median(r[t] / r["ta"])) for r in runs]),
             ratio_of_medians_c=med([np.median(r[t]) / np.median(r["ta_c"]) for r in runs]),
-            agree=int(sum(int(np.sum(d <= AGREE_TOL)) for d in du)),
-            total=int(sum(d.size for d in du)),
-            max_du=max(float(np.max(d)) for d in du),
+            **_agreement(du),
             max_rel_dvalue=max(float(np.max(d)) for d in dv),
             same_iters=int(sum(int(np.sum(r["ita"] == r[f"it_{key}"])) for r in runs)),
             disagree=[dict(rep=i, step=int(k), du=float(du[i][k]), value_a=float(r["va"][k]),
@@ -150,26 +163,12 @@ def summarize(res: dict) -> dict:
     if res.get("shipped"):
         # (r) on the same states: its times, and the ratios of the references' medians to its
         du = [np.max(np.abs(r["ua"] - r["ur"]), axis=1) for r in runs]
-        out["r"] = dict(median=med([np.median(r["tr"]) for r in runs]),
-                        median_c=med([np.median(r["tr_c"]) for r in runs]),
-                        p95=med([_p95(r["tr"]) for r in runs]),
-                        max=max(float(np.max(r["tr"])) for r in runs),
-                        first=med([float(r["tr"][0]) for r in runs]),
-                        max_warm=max(float(np.max(r["tr"][1:])) for r in runs),
-                        iters=med([float(np.median(r["itr"])) for r in runs]),
-                        iters_first=med([float(r["itr"][0]) for r in runs]),
-                        non_ok=int(sum(int(np.sum(r["str"] > 1)) for r in runs)),
-                        agree=int(sum(int(np.sum(d <= AGREE_TOL)) for d in du)),
-                        total=int(sum(d.size for d in du)),
-                        max_du=max(float(np.max(d)) for d in du),
+        out["r"] = dict(_compiled(runs, "r"), **_agreement(du),
                         ratio_a=med([np.median(r["ta"]) / np.median(r["tr"]) for r in runs]))
         for key in res["keys"]:
             out["r"][f"ratio_{key}"] = med([np.median(r[f"t_{key}"]) / np.median(r["tr"])
                                             for r in runs])
     if "b" in res["keys"] and "c" in res["keys"]:
         # the two CasADi variants share Ipopt 3.14: how well do they agree with each other?
-        du = [np.max(np.abs(r["u_b"] - r["u_c"]), axis=1) for r in runs]
-        out["b_vs_c"] = dict(agree=int(sum(int(np.sum(d <= AGREE_TOL)) for d in du)),
-                             total=int(sum(d.size for d in du)),
-                             max_du=max(float(np.max(d)) for d in du))
+        out["b_vs_c"] = _agreement([np.max(np.abs(r["u_b"] - r["u_c"]), axis=1) for r in runs])
     return out
