@@ -132,6 +132,18 @@ def planned_bounds(pc: dict) -> tuple:
     return (-np.inf if lo is None else lo + m, np.inf if hi is None else hi - m)
 
 
+def _wall_line(coef, level, box) -> tuple:
+    """(xs, ys): the segment where a x + b y + c0 = level (coef = (a, b, c0)) crosses the
+    drawn box (x0, x1, y0, y1), as y over x where |b| >= |a|, else as x over y."""
+    a, b, c0 = coef
+    x0, x1, y0, y1 = box
+    if abs(b) >= abs(a):
+        xs = np.array([x0, x1])
+        return xs, (level - c0 - a * xs) / b
+    ys = np.array([y0, y1])
+    return (level - c0 - b * ys) / a, ys
+
+
 def draw_path_constraints(ax, run: Run) -> None:
     """Walls (path constraints affine in the drawn position, e.g. y >= -0.5) as lines with
     the forbidden side hatched, a wall's margin as a dashed line where the plan stops, and
@@ -150,32 +162,26 @@ def draw_path_constraints(ax, run: Run) -> None:
     for pc, e, _ in exprs:
         if not e.free_symbols <= {px, py} or sp.Poly(e, px, py).total_degree() != 1:
             continue
-        a, b = float(e.coeff(px)), float(e.coeff(py))
-        c0 = float(e.subs({px: 0, py: 0}))
+        coef = (float(e.coeff(px)), float(e.coeff(py)), float(e.subs({px: 0, py: 0})))
+        a, b, _ = coef
+        margin = float(pc.get("margin") or 0.0)
         for k, bound in enumerate(pc["bounds"]):
             if bound is None:
                 continue
-            if abs(b) >= abs(a):     # y = (bound - c0 - a x) / b
-                xs = np.array([x0, x1])
-                ys = (bound - c0 - a * xs) / b
+            xs, ys = _wall_line(coef, bound, (x0, x1, y0, y1))
+            if abs(b) >= abs(a):
                 far = y0 if (k == 0) == (b > 0) else y1
                 ax.fill_between(xs, ys, far, color="grey", alpha=0.15, hatch="//", lw=0)
             else:
-                ys = np.array([y0, y1])
-                xs = (bound - c0 - b * ys) / a
                 far = x0 if (k == 0) == (a > 0) else x1
                 ax.fill_betweenx(ys, xs, far, color="grey", alpha=0.15, hatch="//", lw=0)
             ax.plot(xs, ys, color="black", lw=1.2,
                     label=f"{pc['name']} {'>=' if k == 0 else '<='} {bound:g}")
-            m = float(pc.get("margin") or 0.0)
-            if m > 0:     # the same line moved by the margin into the allowed side
+            if margin > 0:     # the same line moved by the margin into the allowed side
                 planned = planned_bounds(pc)[k]
-                if abs(b) >= abs(a):
-                    ys = (planned - c0 - a * xs) / b
-                else:
-                    xs = (planned - c0 - b * ys) / a
-                ax.plot(xs, ys, color="black", lw=0.8, ls=(0, (4, 3)),
-                        label=f"{pc['name']} planned within {planned:g} (margin {m:g})")
+                ax.plot(*_wall_line(coef, planned, (x0, x1, y0, y1)), color="black", lw=0.8,
+                        ls=(0, (4, 3)),
+                        label=f"{pc['name']} planned within {planned:g} (margin {margin:g})")
     active = np.zeros(len(run.x), dtype=bool)
     for pc, v in constraint_values(run, run.x, exprs):
         lo, hi = planned_bounds(pc)
