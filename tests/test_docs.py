@@ -140,6 +140,25 @@ def test_relative_links_resolve(doc):
             continue
         file, _, anchor = target.partition("#")
         dest = (path.parent / file).resolve() if file else path
+        assert dest.is_relative_to(ROOT), f"{doc}: {target} points outside the repository"
         assert dest.exists(), f"{doc}: broken link {target}"
         if anchor and dest.suffix == ".md":
             assert anchor in _anchors(dest), f"{doc}: no heading for {target}"
+
+
+def test_no_tracked_file_refers_to_the_shared_folder_outside_the_repository():
+    """The repository stands alone (issue 37): a clone has no "shared" folder beside it (where
+    the paper's source once lay), so no tracked file may point there; the README cites the
+    paper instead."""
+    if not (ROOT / ".git").exists():
+        pytest.skip("not a git checkout")
+    files = subprocess.run(["git", "ls-files", "-z"], cwd=ROOT, capture_output=True, check=True
+                           ).stdout.decode().split("\0")
+    assert len(files) > 100 and "README.md" in files        # the listing was read
+    outside = "../" + "shared"                               # not the string itself: this file
+    hits = [f for f in files if f and (ROOT / f).is_file()
+            and outside.encode() in (ROOT / f).read_bytes()]
+    assert not hits, f"tracked files referring to {outside}: {hits}"
+    readme = " ".join((ROOT / "README.md").read_text(encoding="utf-8").split())
+    assert "Rosenfelder, Ebel, Krauspenhaar and Eberhard" in readme
+    assert "Model Predictive Control of Non-Holonomic Vehicles: Beyond Differential-Drive" in readme
