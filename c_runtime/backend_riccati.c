@@ -9,14 +9,14 @@
 /* cold solves: monotone barrier (nhr_options.mu_strategy 1).  Mehrotra's oracle (0) needs
  * fewer iterations but lands the one-trailer cold solve in a worse local optimum (value
  * 6.08e-4 vs 6.06e-4) whose closed loop stalls at x = 0.86 m; monotone and LOQO (2) find the
- * better one, monotone with fewer iterations (bench/findings.md) */
+ * better one, monotone with fewer iterations (bench/backends/README.md) */
 #ifndef NHB_MU_STRATEGY
 #define NHB_MU_STRATEGY 1
 #endif
 
 /* trial points by a closed-loop rollout through the dynamics (nhr_options.rollout): 2 every
  * solve, 1 warm solves only, 0 never (the linear multiple-shooting step of Ipopt).
- * Measured (bench/findings.md, "Rollout line search"): the warm steps at manoeuvre switches
+ * Measured (bench/warm_steps/README.md, "Rollout line search"): the warm steps at manoeuvre switches
  * stop needing 30-190 iterations, cold solves take 39-43 instead of 97-117 */
 #ifndef NHB_ROLLOUT
 #define NHB_ROLLOUT 2
@@ -473,7 +473,7 @@ static void nhb_options(const nh_solver *s, int warm, nhr_options *o)
      * iterate within acceptable_tol: on the flat costs the KKT error of a nearly optimal
      * plan bounces around 1e-5 for tens of iterations while the value changes by 1e-5
      * relative, and five in a row made 28 % of the two-trailer warm steps need > 30
-     * iterations (1.5 % with one; same closed loops, bench/findings.md) */
+     * iterations (1.5 % with one; same closed loops, bench/warm_steps/README.md) */
     o->acceptable_progress = warm ? 0.0 : 0.1;
     o->acceptable_iter = warm ? 1 : 5;
     o->print_level = s->opt.print_level;

@@ -1,7 +1,7 @@
 /* nh_riccati: stage-wise primal-dual interior point with a Riccati recursion (C99, libm only).
  * See nh_riccati.h for the problem, the sign conventions and the iterate layout.
  *
- * Algorithm (bench/findings.md, "Riccati interior point"):
+ * Algorithm (bench/backends/README.md, "Riccati interior point"):
  *  - Newton step of the primal-dual barrier KKT system; bound duals and path slacks are
  *    eliminated stage by stage (u: Sigma_u = zl/(u-lbu) + zu/(ubu-u) on R_k; path: C^T
  *    Sigma_s C on Q_k), the remaining LQ problem in (dx, du, lam+) is solved by a dense
@@ -50,7 +50,7 @@
 #ifndef NHR_REG_SCALED
 /* inertia correction on diagonal entry h_ii: delta * (1 + NHR_REG_SCALED |h_ii|).  1: the
  * correction follows each variable's own curvature (on the |z|^12 costs the diagonal spans
- * many decades), 0: Ipopt's delta*I.  From 30 starts (bench/findings.md) 1 has 25 % fewer
+ * many decades), 0: Ipopt's delta*I.  From 30 starts (bench/warm_steps/README.md) 1 has 25 % fewer
  * warm steps over 30 iterations at the same total */
 #define NHR_REG_SCALED 1.0
 #endif
@@ -62,13 +62,13 @@
 #endif
 #ifndef NHR_FUSED_START
 /* 1: a warm start takes its first and second derivatives from p->derivs in one evaluation
- * per stage (bit for bit the values of dyn/cost/hess; bench/firmware.md), 0: separately */
+ * per stage (bit for bit the values of dyn/cost/hess; bench/firmware/README.md), 0: separately */
 #define NHR_FUSED_START 1
 #endif
 /* the state and input dimensions as compile-time constants, where the includer knows them
  * (the generated <name>.c defines NHR_CONST_NX and NHR_CONST_NU): the Riccati recursion's
  * loops then have constant trip counts (same operations in the same order, the same bits;
- * bench/firmware.md: -18 % instructions in nhr_backward).  A solver of other dimensions is
+ * bench/firmware/README.md: -18 % instructions in nhr_backward).  A solver of other dimensions is
  * refused (nhr_dims_ok) */
 #if defined(NHR_CONST_NX) && defined(NHR_CONST_NU)
 #define NHR_BW_NX(d) NHR_CONST_NX

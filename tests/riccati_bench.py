@@ -1,4 +1,4 @@
-"""Measurements for bench/findings.md, section "Riccati interior point" (not a test):
+"""Measurements for bench/backends/README.md, section "Riccati interior point" (not a test):
 
     .venv/bin/python tests/riccati_bench.py [OUTDIR]
 

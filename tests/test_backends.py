@@ -69,7 +69,7 @@ def test_backends_agree_on_the_first_solve(riccati_car, tmp_path):
             ub, sb = b.solve(x)
         # Ipopt (b) may stall at the optimum of (0.2, 0.1, -0.3, 0.2) without declaring it
         # (max_iter/timeout): it does so at 4 of 6 starts one or two ulp away, and at this one
-        # when its stage functions use nh_math.h (bench/nh_math.md; the ipopt backend keeps
+        # when its stage functions use nh_math.h (bench/nh_math/README.md; the ipopt backend keeps
         # the C library's); it counts when its value is the Riccati one (below)
         assert sa.status in (0, 1) and sb.status in (0, 1, 2, 3), (sa.status, sb.status)
         assert abs(sa.value - sb.value) <= 1e-6 * abs(sb.value), (sa.value, sb.value)

@@ -191,10 +191,10 @@ def test_invalid_state_and_bounds(built):
 # ------------------------------------------------------------------------ warm steps (issue 10)
 # (name, x0, duration, steps allowed above 30, max iterations): the issue's bound everywhere.
 # Measured with the scaled inertia correction (NHR_REG_SCALED): max 21 / 30 / 29 iterations;
-# with Ipopt's delta*I one trailer had 1 step of 35 and two trailers 3 of 34-47 (bench/findings.md)
+# with Ipopt's delta*I one trailer had 1 step of 35 and two trailers 3 of 34-47 (bench/warm_steps/README.md)
 # Two trailers since nh_math.h (the same bits everywhere, other bits than glibc's): 2 steps of
 # 35 and 36.  One trajectory decides it: with glibc, x0 moved by 1-3 ulp, the demo's 30 s have
-# 1-3 steps above 30 (up to 88 iterations), with nh_math 1-5 (up to 58) (bench/nh_math.md);
+# 1-3 steps above 30 (up to 88 iterations), with nh_math 1-5 (up to 58) (bench/nh_math/README.md);
 # the rate from many starts (test_riccati_warm_steps_from_many_starts) is the measure.
 SEED_2X = [("kinematic_car", [0, 0.2, 0, 0], 30.0, 0, 30), ("one_trailer", [0, 0.3, 0, 0], 40.0, 0, 30),
            ("two_trailers", [-0.4, 0.2, 0, 0, 0], 30.0, 2, 40)]

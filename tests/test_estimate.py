@@ -169,7 +169,7 @@ def test_estimate_with_an_input_delay_predicts_through_the_inputs_that_acted(tmp
 
 @pytest.mark.parametrize("backend", ["riccati", "ipopt"])
 def test_filter_parks_the_unicycle_where_noise_equals_the_box(tmp_path_factory, backend):
-    """sigma = 5e-3 = the unicycle's box (bench/estimate.md): with `noise:` it comes to rest
+    """sigma = 5e-3 = the unicycle's box (bench/estimate/README.md): with `noise:` it comes to rest
     within the box and stays; the same controller without `noise:` (riccati) never rests."""
     sigma = 5e-3
     out = built(tmp_path_factory, spec_text({"x": sigma, "y": sigma, "theta": sigma},

@@ -11,7 +11,7 @@ elementary functions: the runtime and the CasADi stage functions no longer call 
 library's sin/cos/exp/log/pow, whose last bits differ between newlib and glibc (and between
 glibc's FMA and non-FMA code paths on x86).  Before, the closed loop amplified those last-bit
 differences (the solves stop at the acceptable level, so a solve could take one iteration more
-or less) and the rows parted after 12.25 s (car) and 0.75 s (two trailers); bench/firmware.md.
+or less) and the rows parted after 12.25 s (car) and 0.75 s (two trailers); bench/firmware/README.md.
 The same holds for the host against itself on glibc's non-FMA path
 (test_host_demo_is_the_same_on_glibcs_fma_and_non_fma_paths).
 """
@@ -149,7 +149,7 @@ def test_firmware_counts_instructions(run):
     if run["name"] != "two_trailers":
         # the two trailers' worst step (44 iterations at t = 1.5 s, 135 M) does not fit: a
         # draw of the closed loop's sensitivity, not of the build (the glibc host build, x0
-        # moved by one ulp, has worst steps of 29 to 63 iterations); bench/firmware.md
+        # moved by one ulp, has worst steps of 29 to 63 iterations); bench/firmware/README.md
         assert max(instr) <= REAL_TIME, (max(instr), instr)
     assert 0 < rep["prepare"], rep
 
@@ -159,11 +159,11 @@ def test_every_step_within_the_issues_instruction_budget(run, request):
     """<= 75 M instructions per step, the first included (the cold first solve is
     <name>_prepare's, before the loop).  Not met by the two trailers: a solve of 44
     iterations (~3 M per iteration; most of it the derivatives) takes 135 M;
-    bench/firmware.md."""
+    bench/firmware/README.md."""
     if run["name"] == "two_trailers":
         request.applymarker(pytest.mark.xfail(
             strict=True, reason="two trailers: one 44-iteration step takes 135 M instructions "
-                                "(bench/firmware.md); the budget holds up to ~25 iterations"))
+                                "(bench/firmware/README.md); the budget holds up to ~25 iterations"))
     _, f_rows = read_csv(run["fw"].stdout)
     instr = [int(r[-1]) for r in f_rows]
     assert max(instr) <= STEP_LIMIT, (max(instr), instr)

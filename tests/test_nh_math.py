@@ -2,7 +2,7 @@
 + - * / and sqrt), against mpmath: compiled with the real gcc into a small C driver
 (tests/c/nh_math_driver.c) that reads raw doubles and writes f(x).  Checked: accuracy in ulp
 on the ranges the controllers evaluate (a few thousand points each here; 10^5 each with
-``python tests/test_nh_math.py``, bench/nh_math.md), C99's special values (+-0, inf, nan,
+``python tests/test_nh_math.py``, bench/nh_math/README.md), C99's special values (+-0, inf, nan,
 negative and zero logarithms), that the header's constants are what tools/nh_math_coeffs.py
 computes, and that the bits do not depend on the optimisation level or the machine (x86-64
 against AArch64 under qemu-aarch64, where it is installed)."""
@@ -209,7 +209,7 @@ def test_same_bits_on_aarch64(driver, tmp_path):
     assert _bits_of_all(exe, runner=("qemu-aarch64",)) == _bits_of_all(driver)
 
 
-if __name__ == "__main__":      # the 10^5-point measurement of bench/nh_math.md
+if __name__ == "__main__":      # the 10^5-point measurement of bench/nh_math/README.md
     import tempfile
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 100000
     with tempfile.TemporaryDirectory() as tmp:

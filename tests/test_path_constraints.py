@@ -173,10 +173,10 @@ def test_a_margin_backs_the_plan_off_and_the_check_keeps_the_bounds(tmp_path):
 # ------------------------------------------------------------------------ between the samples
 # The path rows also hold at the RK4 substep states inside every interval (issue 21:
 # mpc.path_between_samples: true; default false), as rows c(Phi_j(x_k, u_k)) of stage k's
-# state and input.  X_FOLDED: the state the two-trailer loop from bench/roa.py's start 0 (seed 2121,
+# state and input.  X_FOLDED: the state the two-trailer loop from bench/roa/run.py's start 0 (seed 2121,
 # rows at the sampling instants only, riccati, no deadline) reaches at t = 12 s; two
 # intervals later that loop keeps theta1 - theta2 = -1.4 at both samples and reaches -1.535
-# in between (bench/intersample.md).
+# in between (bench/intersample/README.md).
 TWO = (ROOT / "examples" / "two_trailers.yaml").read_text(encoding="utf-8")
 HITCHES2 = ("path_constraints: {hitch1: {expr: theta - theta1, bounds: [-1.4, 1.4]},\n"
             "                   hitch2: {expr: theta1 - theta2, bounds: [-1.4, 1.4]}}\n")

@@ -205,14 +205,14 @@ TIGHT = {**os.environ, "NHR_ACC": "-1"}
 # or the cost is not yet flat): u0 must agree with the Ipopt backend to 1e-6
 CAR_STATES = [(0.0, 0.2, 0.0, 0.0), (0.2, 0.1, -0.3, 0.2)]
 # near the setpoint the cost is ~|z|^12-flat: a KKT tolerance of 1e-10 does not pin u0 to
-# 1e-6 (bench/findings.md); there the Riccati solution must be at least as good as Ipopt's
+# 1e-6 (bench/backends/README.md); there the Riccati solution must be at least as good as Ipopt's
 CAR_FLAT_STATES = [(0.01, 0.01, 0.02, -0.01), (0.0, 0.05, 0.0, 0.0)]
 
 
 def test_car_u0_matches_ipopt_backend(car):
     """At (0.2, 0.1, -0.3, 0.2) Ipopt reaches the optimum but may not declare it: it stops
     at max_iter/timeout (status 2/3) for 4 of 6 starts one or two ulp away, and at this one
-    with nh_math.h's functions (bench/nh_math.md; the ipopt backend keeps the C library's).  A stalled reference counts
+    with nh_math.h's functions (bench/nh_math/README.md; the ipopt backend keeps the C library's).  A stalled reference counts
     when it stalled at the Riccati solution's value (to 1e-9); u0 is compared either way."""
     outdir, exe = car
     ref = ipopt_solve(outdir, CAR_STATES)
@@ -351,7 +351,7 @@ def test_fused_warm_start_gives_the_same_closed_loop(tmp_path, name, x0, steps):
     stage_hess, and the Riccati recursion runs with the dimensions as compile-time constants
     (NHR_CONST_NX/NU from the generated <name>.c): against a build with neither, the
     generated demo's closed loop is the same bit for bit (solve_ms apart), warm steps with
-    and without iterations included (bench/firmware.md)."""
+    and without iterations included (bench/firmware/README.md)."""
     from nhmpc_codegen.cli import generate_outdir
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
     generate_outdir(EXAMPLES / f"{name}.yaml", tmp_path / "fused")

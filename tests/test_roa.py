@@ -1,5 +1,5 @@
 """Parking from the yard with a hitch limit (issue 21, item 2): the two ways the one-trailer
-closed loop used to stall with |theta - theta1| <= 1.4 imposed (bench/findings.md), each from
+closed loop used to stall with |theta - theta1| <= 1.4 imposed (bench/roa/README.md), each from
 a start where it did.  Real generated controller (riccati), real closed loops, no deadline.
 
 - WARM_FAILS: the warm solves failed at the hitch limit and kept failing from the fallback
@@ -17,11 +17,11 @@ The two trailers with both hitch rows (issue 21, items 2 and 4):
 - STALLS: from this start the loop stood still 0.65 m in front of the setpoint (standing
   still is the best plan the horizon sees there: only x's term, weight 1e-8, is left); the
   stand-still escape (NH_ESCAPE_STEPS) raises that term's weight for 20 solves and it parks.
-- twenty random yard starts per trailer vehicle (seed 2122, drawn as bench/roa.py draws:
+- twenty random yard starts per trailer vehicle (seed 2122, drawn as bench/roa/run.py draws:
   1-2 m away, any heading, hitch angles within +-pi/3), 60 s each, no deadline: the one
   trailer parks from all 20, the two trailers from 19 (measured; start 18 does not), and
   every run keeps the hitch limit at every sampling instant (the rows are imposed there;
-  between samples the two trailers can swing past it, bench/findings.md).
+  between samples the two trailers can swing past it, bench/roa/README.md).
 - the same twenty two-trailer starts with a margin of 0.25 on both rows (the plan keeps
   |hitch| <= 1.15 at its samples): 19 park (start 17 does not), and the hitch stays within
   1.4 along the whole fine path, between the samples too.
@@ -70,16 +70,16 @@ TWO = (ROOT / "examples" / "two_trailers.yaml").read_text(encoding="utf-8").repl
     "name: two_trailers", "name: two_hitch") + \
     f"path_constraints: {{hitch1: {{expr: theta - theta1, bounds: [-{HITCH}, {HITCH}]}}, " \
     f"hitch2: {{expr: theta1 - theta2, bounds: [-{HITCH}, {HITCH}]}}}}\n"
-# bench/roa.py sample 14 of seed 2121 (written as repr'd by its starts.csv)
+# bench/roa/run.py sample 14 of seed 2121 (written as repr'd by its starts.csv)
 NEVER_MOVED = (1.5497751841790688, 0.09651162183942986, -1.2202202946243075,
                -0.6021588465060438, -0.3065198366656352)
-# bench/roa.py sample 12 of seed 2121: without the escape the loop creeps from 4 s on (value
+# bench/roa/run.py sample 12 of seed 2121: without the escape the loop creeps from 4 s on (value
 # flat at 1.82e-9, 3 iterations a step) and stands still from about 40 s at
 # (0.648, -0.007, -0.054, -0.072, 0.078) until 60 s (a fresh controller's cold solve from that
 # state moves: the stand-still is reached warm)
 STALLS = (-1.302672808758211, 1.2461417777948611, 0.4306173390497876, 0.10938029953237027,
           -0.2594659775270658)
-SEED = 2122                                             # not bench/roa.py's 2121
+SEED = 2122                                             # not bench/roa/run.py's 2121
 
 
 @pytest.fixture(scope="module")
@@ -112,7 +112,7 @@ def test_two_trailers_escape_the_stand_still(two):
 
 
 def yard_starts(nx: int, n: int, seed: int) -> np.ndarray:
-    """bench/roa.py's draw: 1-2 m from the setpoint in any direction, any heading, each hitch
+    """bench/roa/run.py's draw: 1-2 m from the setpoint in any direction, any heading, each hitch
     angle U(-pi/3, pi/3) (states x, y, theta, theta1, ...)."""
     rng = np.random.default_rng(seed)
     x = np.zeros((n, nx))
@@ -137,7 +137,7 @@ def _yard_run(args):
 
 
 # (vehicle, starts that must park): the two trailers park from 19 of the 20; start 18,
-# (0.79, 1.48, 1.51, 1.40, 2.03), ends 2.6 away after 60 s (bench/findings.md)
+# (0.79, 1.48, 1.51, 1.40, 2.03), ends 2.6 away after 60 s (bench/roa/README.md)
 YARD = [("one_trailer", 20), ("two_trailers", 19)]
 
 
@@ -154,9 +154,9 @@ def test_twenty_yard_starts_park_within_the_hitch_limit(vehicle, parked, trailer
 
 
 # The rows hold at the samples; between two samples the two trailers swing past them (by
-# up to 0.234 rad in bench/roa.py's yard).  A margin of 0.25 on both rows (the plan keeps
+# up to 0.234 rad in bench/roa/run.py's yard).  A margin of 0.25 on both rows (the plan keeps
 # |hitch| <= 1.15 at its samples, the measured state is checked against 1.4) keeps the fine
-# path within the limit itself (bench/roa_acceptance.md).
+# path within the limit itself (bench/roa/acceptance.md).
 MARGIN = 0.25
 MARGIN_PARKED = 19    # start 17 ends 0.41 m away after 60 s (the margin-free rows: start 18)
 TWO_MARGIN = TWO.replace("name: two_hitch", "name: two_margin").replace(

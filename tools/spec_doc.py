@@ -142,7 +142,7 @@ NOTES = {
     "path_constraints.*.margin": "A number or an expression in the parameters. The plan keeps "
                                  "the margin from both bounds at its rows' instants; the plant "
                                  "may use it between them (a trailer swings between two samples, "
-                                 "bench/roa_acceptance.md). A fixed setpoint must lie strictly "
+                                 "bench/roa/acceptance.md). A fixed setpoint must lie strictly "
                                  "inside the bounds less the margin.",
     "cost": "The stage cost eq:MPC_cost: Σ q_i |z_i|^(d/r_i) + Σ r_j |u_j|^(d/s_j) (tailored) or "
             "the quadratic baseline, which stalls by design (Lemma 1).",

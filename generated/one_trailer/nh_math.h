@@ -12,7 +12,7 @@
  * Vehicle-independent and hand-written; the constants below are printed by
  * tools/nh_math_coeffs.py (mpmath at 200 bits: the splits of pi/2 and ln 2, Chebyshev
  * approximations of the reduced functions, rounded to the nearest double).  Accuracy
- * (tests/test_nh_math.py, bench/nh_math.md): a few ulp at most; not correctly rounded.
+ * (tests/test_nh_math.py, bench/nh_math/README.md): a few ulp at most; not correctly rounded.
  *
  * After this header, sin cos tan sinh cosh tanh exp log pow name these functions (macros;
  * -DNH_LIBM keeps the C library's).  Outside the fast paths they call the C library:

@@ -108,7 +108,7 @@ enum {
 #define NH_DOMAIN_TOL 1e-9     /* smallest admissible domain margin (domain.py DOMAIN_TOL) */
 #define NH_RES_TOL 1e-3        /* rounding of x and of one interval's increments seen in z_hat
                                 * above this: x equals d to floating-point resolution (u = 0,
-                                * ok); measured in bench/findings.md */
+                                * ok); measured in bench/backends/README.md */
 #define NH_RES_INCR 1.6e4      /* weight of the increments' rounding: the dynamics must be
                                 * consistent to ~1e-6 (16 roundings in the RK4 stages) for the
                                 * solver, the state itself only to ~1e-3 */
@@ -117,7 +117,7 @@ enum {
 #ifndef NH_STILL_REL
 #define NH_STILL_REL 1e-3      /* a converged plan whose value is within this fraction of
                                 * standing still's is a stand-still KKT point: solved again from
-                                * the cold guesses 0 and 1, the better kept (bench/findings.md) */
+                                * the cold guesses 0 and 1, the better kept (bench/warm_steps/README.md) */
 #endif
 #ifndef NH_WARM_FAIL_COLD
 #define NH_WARM_FAIL_COLD 1    /* a failed warm solve is solved again cold (issue 21) */
@@ -127,13 +127,13 @@ enum {
 #endif
 #ifndef NH_RELAX_TOL
 #define NH_RELAX_TOL 1e-6      /* a cold solve that failed is run once more to this KKT
-                                * tolerance (0: never; issue 21, bench/findings.md) */
+                                * tolerance (0: never; issue 21, bench/roa/README.md) */
 #endif
 #ifndef NH_ESCAPE_STEPS
 #define NH_ESCAPE_STEPS 20     /* stand-still escape (tailored cost only; 0: never): when the
                                 * stand-still retry finds nothing better, the next this many
                                 * solves raise the weight of the cost term that standing still
-                                * pays most by NH_ESCAPE_GAIN (issue 21, bench/findings.md) */
+                                * pays most by NH_ESCAPE_GAIN (issue 21, bench/roa/README.md) */
 #endif
 #ifndef NH_ESCAPE_GAIN
 #define NH_ESCAPE_GAIN 1e4

@@ -48,7 +48,7 @@
  * correction beyond 1e40, or no progress after restorations).  The iterate is left at the
  * last accepted point in every case.
  *
- * Compile-time knobs (defaults measured in bench/findings.md, "Riccati interior point"):
+ * Compile-time knobs (defaults measured in bench/backends/README.md, "Riccati interior point"):
  * NHR_SHORT_TRIGGER (10), NHR_NREFS (4), NHR_KMINUS_INV (3.0), NHR_PIVOT_MIN (0.0),
  * NHR_ROLLOUT_AMIN (0.1).
  */

@@ -367,14 +367,14 @@ static size_t nh_work_size(const nh_model *model)
  *     (the warm start was dropped on entering rest).
  * A state with tol_i = 0 (left out of `tolerance:`) is "as precise as possible": the box
  * holds it only at xi_i = 0 exactly, and any deviation of it ends a rest.
- * NH_TOL_MODE (bench/tolerance.md): how the box reaches into the OCP: 0 rest and hysteresis
+ * NH_TOL_MODE (bench/tolerance/README.md): how the box reaches into the OCP: 0 rest and hysteresis
  * only; 1 also the scale rho never below the box's homogeneous norm (no effect measured: the
  * tailored OCP is dilation invariant, rho only scales its variables); 2 also the deviation
  * measured from the box: each |xi_i| is shrunk by NH_TOL_SHRINK tol_i before the OCP (a dead
  * zone: the OCP steers to the nearest point of the half box, and noise smaller than half the
  * box asks for no manoeuvre at all); 3 (kept) the same dead zone, but only near the box,
  * every |xi_i| <= NH_TOL_NEAR tol_i (farther out the OCP is the one without a tolerance:
- * mode 2 sent ipopt's one trailer into its x = 0.86 m stall, bench/tolerance.md). */
+ * mode 2 sent ipopt's one trailer into its x = 0.86 m stall, bench/tolerance/README.md). */
 #ifndef NH_REST_EXIT
 #define NH_REST_EXIT 2.0
 #endif
@@ -592,7 +592,7 @@ static double nh_stage_cost(nh_solver *s, const double *x, const double *u)
  * keeps every path row (at most NH_GUESS_HALVINGS times; standing still keeps them, x0
  * does): a guess far outside a row (the rear-axle car's steering angle driven past +-pi/2)
  * is a start neither backend recovers from, while from other starts the full guess outside
- * a row is the better one (the one trailer against a wall, bench/findings.md). */
+ * a row is the better one (the one trailer against a wall, bench/roa/README.md). */
 #define NH_GUESS_HALVINGS 12
 static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
 {
@@ -706,7 +706,7 @@ static void nh_shift_stored(nh_solver *s)
 /* One cold solve to the relaxed KKT tolerance max(tol, NH_RELAX_TOL), from the cold guess
  * (shrunk into the path rows when keep_rows), after the solves to tol failed.  From folded
  * two-trailer starts with the hitch rows active the cold solve reaches a KKT error of 4e-6
- * and then, as mu falls further, leaves that plan and fails (bench/findings.md, issue 21);
+ * and then, as mu falls further, leaves that plan and fails (bench/roa/README.md, issue 21);
  * no iterate usable for the anytime rule remains and every step repeats the failure.  A
  * plan that met the relaxed tolerance only is reported acceptable; the next solve starts
  * warm from it with the full tolerance.  Both backends (nhb_set_options re-reads tol). */
@@ -1086,7 +1086,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
          * into them).  Without this a failure at a path row's bound repeats: the anytime rule
          * keeps the shifted plan as the next warm start, from which the solver fails again
          * (at 0 iterations), and the loop creeps along the fallback plans and stalls with the
-         * trailer at the hitch limit (issue 21, bench/findings.md).  gw keeps the shifted
+         * trailer at the hitch limit (issue 21, bench/roa/README.md).  gw keeps the shifted
          * plan for the anytime rule. */
         int pass;
         for (pass = 0; pass < (s->m.nc > 0 ? 2 : 1) && status == NH_SOLVER_FAILURE
@@ -1109,7 +1109,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
      * the deadline has passed).  The same for a converged plan that is not exactly zero
      * but worth no more than standing still (value >= (1 - NH_STILL_REL) l0/scale): a warm
      * start can settle there, far from the setpoint, while a cold start parks (two
-     * trailers from folded trailer angles, bench/findings.md); once such a retry finds
+     * trailers from folded trailer angles, bench/warm_steps/README.md); once such a retry finds
      * nothing better (Lemma 1: the quadratic cost stands still near the setpoint), the
      * next ones wait until a solve moves again. */
     jstill = l0 / s->scale;                      /* standing still, scaled */
@@ -1138,7 +1138,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         /* The deadline cut it at guess v - 1 with nothing better found: the next solve
          * that stands still goes on from guess v.  (Before, a cut retry counted as one that
          * found nothing, and the escape needed an uncut one: at the shipped 0.25 s the
-         * vehicle then stood still for good, bench/roa_acceptance.md.) */
+         * vehicle then stood still for good, bench/roa/acceptance.md.) */
         found = value < (1.0 - NH_STILL_REL) * jstill;
         s->still_next = (still && !found && s->timed_out && v < NH_STILL_GUESSES) ? v : 0;
         s->still_retried = still && !found && !s->still_next;

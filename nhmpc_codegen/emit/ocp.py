@@ -210,7 +210,7 @@ def stage_functions(spec, cost) -> list:
                      ["zh", "uh", "lam", "sigma", "p"], ["hess"])
     # the same derivatives in one function: the Riccati backend needs all of them at every
     # iterate, and one evaluation shares the sines, cosines and RK4 stages (CSE) that the
-    # three separate ones recompute (bench/findings.md, "Fused stage derivatives")
+    # three separate ones recompute (bench/warm_steps/README.md, "Fused stage derivatives")
     Dv = ca.Function(f"{name}_stage_derivs", [zh, uh, lam, sigma, p],
                      [ca.jacobian(zh_next, zh), ca.jacobian(zh_next, uh), grad, hess],
                      ["zh", "uh", "lam", "sigma", "p"], ["F_zh", "F_uh", "grad", "hess"],

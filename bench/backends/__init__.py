@@ -1,0 +1,1 @@
+"""The scaled OCP and the riccati backend against the ipopt backend (README.md)."""

@@ -1,0 +1,1 @@
+"""The state estimate under measurement noise (README.md)."""

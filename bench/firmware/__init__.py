@@ -1,0 +1,1 @@
+"""The controller as Cortex-M7 firmware under qemu (README.md)."""

@@ -1,0 +1,1 @@
+"""The region of attraction from a practical yard (README.md, acceptance.md)."""

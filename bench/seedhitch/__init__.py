@@ -1,0 +1,1 @@
+"""The paper's seed scenarios with hitch rows (README.md)."""

@@ -1,0 +1,1 @@
+"""The kinematic car's convergence study on the Dask engine (README.md)."""

@@ -1,0 +1,1 @@
+"""Parking tolerance under measurement noise (README.md)."""

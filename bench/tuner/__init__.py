@@ -1,0 +1,1 @@
+"""The weight tuner: time per vehicle and its budget (README.md)."""

@@ -1,0 +1,1 @@
+"""The long warm steps at manoeuvre switches and their remedies (README.md)."""
