@@ -8,7 +8,7 @@ from pathlib import Path
 
 from .derive.expressions import SpecError
 from .derive.spec import load_spec
-from .emit.outdir import write_outdir
+from .emit.outdir import SPEC_FILE, write_outdir
 
 EXIT_SPEC_ERROR = 2
 EXIT_INTERNAL = 3
@@ -21,13 +21,15 @@ def _fail(message: str, code: int) -> int:
 
 def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
                     tune_budget: float = 120.0, retune: bool = False, log=None) -> None:
-    """Derivation (and code generation) of one vehicle into ``outdir``; raises SpecError.
+    """Derivation (and code generation) of one vehicle into ``outdir``, with the spec file as
+    given (SPEC_FILE, for nhmpc-sim --plant-param); raises SpecError.
     Weights the spec omits are tuned first (study/tuning.py, at most ``tune_budget`` s, cached;
     ``retune``: a new search even if the cache holds one)."""
     from .derive.design import derive, with_tuned_weights
     from .emit.report import design_json, report_markdown
 
     spec = load_spec(spec_path)
+    spec_text = Path(spec_path).read_bytes()     # kept in OUTDIR as given (SPEC_FILE)
     design = derive(spec)
     # the stage functions, built once: the weights enter them only as run-time parameters
     # (p = [d; rho; q; r]), so the tuner's trial controller and the final one share them
@@ -56,6 +58,7 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
     spec = design.spec
 
     def write(tmp: Path) -> None:
+        (tmp / SPEC_FILE).write_bytes(spec_text)
         (tmp / "design.json").write_text(design_json(design), encoding="utf-8")
         (tmp / "report.md").write_text(report_markdown(design), encoding="utf-8")
         if not derive_only:

@@ -7,6 +7,10 @@ import shutil
 import tempfile
 from pathlib import Path
 
+# the vehicle YAML an OUTDIR was generated from, as given (nhmpc-gen writes it; nhmpc-sim and
+# nhmpc-study build a --plant-param plant from it); tuned weights are in design.json, not here
+SPEC_FILE = "spec.yaml"
+
 
 def write_outdir(outdir: Path, write) -> None:
     """Run ``write(tmpdir)`` and move the result to ``outdir`` only if it succeeds

@@ -137,21 +137,38 @@ def _spec_with(spec_text: str, overrides: dict, label: str):
         raise ValueError(f"--plant-param: the plant's spec is invalid: {exc}") from None
 
 
-def plant_for(controller, spec_path, overrides: dict) -> ParamPlant:
+def plant_spec(outdir, spec_path) -> tuple:
+    """(path, label) of the spec a --plant-param plant is built from: ``--spec`` if given, else
+    the OUTDIR's own copy (emit.outdir.SPEC_FILE, written by nhmpc-gen).  An OUTDIR from an
+    nhmpc-gen before that has none: one line naming --spec."""
+    from pathlib import Path
+    from ..emit.outdir import SPEC_FILE
+    if spec_path is not None:
+        return Path(spec_path), "--spec"
+    path = Path(outdir) / SPEC_FILE
+    if not path.is_file():
+        raise ValueError(f"--plant-param needs --spec SPEC.yaml, the spec {outdir} was generated "
+                         f"from ({outdir} has no {SPEC_FILE}: an older nhmpc-gen generated it)")
+    return path, str(path)
+
+
+def plant_for(controller, spec_path, overrides: dict, label: str = "--spec") -> ParamPlant:
     """The plant for ``controller`` with ``overrides``, from the spec it was generated from
-    (checked: same name, states, inputs and G(x) with the spec's own parameters)."""
+    (checked: same name, states, inputs and G(x) with the spec's own parameters); ``label``
+    names the spec's source in errors (plant_spec)."""
     from pathlib import Path
     from ..derive.spec import parse_spec
     path = Path(spec_path)
     try:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
-        raise ValueError(f"--spec: cannot read {path}: {exc.strerror or exc}") from None
+        raise ValueError(f"{label}: cannot read {path}: {exc.strerror or exc}") from None
     base = parse_spec(text)
     meta = controller.meta
     G = [[str(base.G[i, j]) for j in range(base.n_u)] for i in range(base.n_x)]
     if (base.name != controller.name or tuple(base.states) != tuple(controller.states)
             or tuple(base.inputs) != tuple(controller.inputs) or ("G" in meta and G != meta["G"])):
-        raise ValueError(f"--spec: {path} is not the spec {controller.outdir} was generated from "
+        where = f"{label}: {path}" if label != str(path) else str(path)
+        raise ValueError(f"{where} is not the spec {controller.outdir} was generated from "
                          f"(name, states, inputs or G(x) differ)")
     return ParamPlant(text, overrides)

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from .controller import Controller
-from .plant import parse_plant_params, plant_for
+from .plant import parse_plant_params, plant_for, plant_spec
 from ..derive.expressions import SpecError, parse_expression
 
 
@@ -382,9 +382,11 @@ def add_imperfection_flags(p) -> None:
                    help="the plant applies each input SECONDS late (default: the controller's "
                         "mpc.input_delay, 0 without one; 0 <= SECONDS <= 4 sampling times)")
     p.add_argument("--plant-param", default=None, metavar="NAME=VALUE[,..]",
-                   help="plant parameters other than the controller's (needs --spec)")
+                   help="plant parameters other than the controller's (the plant is built from "
+                        "OUTDIR/spec.yaml, or from --spec)")
     p.add_argument("--spec", default=None, metavar="SPEC.yaml",
-                   help="the spec OUTDIR was generated from (for --plant-param)")
+                   help="the spec OUTDIR was generated from, for --plant-param (default: "
+                        "OUTDIR/spec.yaml, which nhmpc-gen writes)")
     p.add_argument("--noise", default=None, metavar="SIGMA[,SIGMA..]",
                    help="measurement noise: Gaussian sigma added to the state fed to the "
                         "controller (one value for every state, or one per state; nhmpc-study "
@@ -455,14 +457,14 @@ def main(argv=None) -> int:
         noise, kicks = _imperfections(a)
         overrides = {} if a.max_time is None else {"max_time": a.max_time}
         plant_params = None if a.plant_param is None else parse_plant_params(a.plant_param)
-        if plant_params is not None and a.spec is None:
-            raise ValueError("--plant-param needs --spec SPEC.yaml, the spec OUTDIR was generated "
-                             "from (controller.json keeps G(x) with the parameters substituted)")
+        if plant_params is not None:
+            spec_path, spec_label = plant_spec(outdir, a.spec)
         with Controller(outdir, **overrides) as c:
             if len(x0) != c.nx:
                 raise ValueError(f"--x0: expected {c.nx} values ({', '.join(c.states)}), got {len(x0)}")
             check_delay(a.delay, c.dt)
-            plant = None if plant_params is None else plant_for(c, a.spec, plant_params)
+            plant = None if plant_params is None else plant_for(c, spec_path, plant_params,
+                                                                spec_label)
             if d is not None:
                 try:
                     c.set_setpoint(d)

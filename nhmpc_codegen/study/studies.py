@@ -20,7 +20,7 @@ import numpy as np
 from ..run.controller import read_metadata
 from ..run.sim import _Parser, parse_vector, simulate, stalled
 from ..run.sim import add_imperfection_flags, check_budget, check_delay, plant_line
-from ..run.plant import parse_plant_params, plant_for
+from ..run.plant import parse_plant_params, plant_for, plant_spec
 from ..derive.expressions import SpecError
 
 NO_DEADLINE = 1e9   # max_time (s) when --max-time is not given: never reached, so deterministic
@@ -505,14 +505,13 @@ def main(argv=None) -> int:
         package = ControllerPackage.from_outdir(outdir)
         options = {"max_time": NO_DEADLINE if a.max_time is None else a.max_time}
         plant_params = None if a.plant_param is None else parse_plant_params(a.plant_param)
-        if plant_params is not None and a.spec is None:
-            raise ValueError("--plant-param needs --spec SPEC.yaml, the spec OUTDIR was generated "
-                             "from (controller.json keeps G(x) with the parameters substituted)")
+        if plant_params is not None:
+            spec_path, spec_label = plant_spec(outdir, a.spec)
         plant = None
         with package.controller(**options) as probe:   # fail here, not on every worker
             check_delay(a.delay, probe.dt)
             if plant_params is not None:
-                plant = plant_for(probe, a.spec, plant_params)
+                plant = plant_for(probe, spec_path, plant_params, spec_label)
             plant_note = ""
             if a.delay is not None or probe.input_delay > 0 or plant is not None:
                 plant_note = plant_line(probe, a.delay, plant_params)

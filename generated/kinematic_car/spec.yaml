@@ -1,0 +1,22 @@
+name: kinematic_car
+description: Front-wheel driven kinematic car (paper eq:kinematic_car), parallel parking
+states: [x, y, theta, phi]
+inputs: [v, omega]
+parameters: {l: 0.2}
+vector_fields:
+  v:     [cos(theta)*cos(phi), sin(theta)*cos(phi), sin(phi)/l, 0]
+  omega: [0, 0, 0, 1]
+setpoint: [0, 0, 0, 0]
+input_bounds: {v: [-1, 1], omega: [-1, 1]}
+cost:
+  type: tailored
+  state_weights: [1.0e-6, 1, 1, 1]
+  input_weights: [1.0e-9, 1.0e-9]
+  degree: minimal
+mpc: {sampling_time: 0.25, horizon: 60, substeps: 4}
+solver: {max_iter: 500, tol: 1.0e-10, max_time: 0.25}
+drawing:
+  position: [x, y]
+  heading: theta
+  body: {length: 0.3, width: 0.15}
+  steering: {angle: phi, wheelbase: l}
