@@ -20,11 +20,13 @@ def _fail(message: str, code: int) -> int:
 
 
 def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
-                    tune_budget: float = 120.0, retune: bool = False, log=None) -> None:
+                    tune_budget: float = 120.0, retune: bool = False, log=None,
+                    on_progress=None) -> None:
     """Derivation (and code generation) of one vehicle into ``outdir``, with the spec file as
     given (SPEC_FILE, for nhmpc-sim --plant-param); raises SpecError.
     Weights the spec omits are tuned first (study/tuning.py, at most ``tune_budget`` s, cached;
-    ``retune``: a new search even if the cache holds one)."""
+    ``retune``: a new search even if the cache holds one; ``on_progress``: the tuner's
+    progress callback, study.tuning.Progress)."""
     from .derive.design import derive, with_tuned_weights
     from .emit.report import design_json, report_markdown
 
@@ -43,7 +45,8 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
         if log:
             log(f"cost weights omitted: tuning them (at most {tune_budget:g} s; cached by spec hash"
                 + ("; --retune: a new search" if retune else "") + ")")
-        tuning = tune_weights(spec, design.cost, budget=tune_budget, retune=retune, funcs=funcs)
+        tuning = tune_weights(spec, design.cost, budget=tune_budget, retune=retune, funcs=funcs,
+                              on_progress=on_progress)
         design = with_tuned_weights(design, tuning)
         if log:
             fmt = lambda v: ", ".join(f"{x:.3g}" for x in v)  # noqa: E731
@@ -66,6 +69,36 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
             generate(spec, design.cost, tmp, funcs=funcs)
 
     write_outdir(outdir, write)
+
+
+def progress_text(p) -> str:
+    """The tuner's progress line for a study.tuning.Progress ``p``."""
+    where = {"build": "building the trial controller",
+             "search": f"generation {p.done} of {p.total}",
+             "validation": f"validated {p.done} of {p.total} candidates",
+             "wider": f"wider search, {p.done} candidate{'s' if p.done != 1 else ''}"}[p.stage]
+    best = "" if p.best is None else f", best contraction {p.best:.3f} per step"
+    return f"tuning weights: {where}{best}, {p.seconds_left:.0f} s left"
+
+
+class _ProgressLine:
+    """nhmpc-gen's progress line for the tuner on a terminal (stderr, cleared when done), like
+    nhmpc-sim's: ``callback`` is None when stderr is not a terminal, so nothing is printed."""
+
+    def __init__(self):
+        self._bar = None
+        self.callback = self._show if sys.stderr.isatty() else None
+
+    def _show(self, p) -> None:
+        if self._bar is None:
+            from tqdm import tqdm
+            self._bar = tqdm(total=None, bar_format="{desc}", leave=False, file=sys.stderr)
+        self._bar.set_description_str(progress_text(p))
+
+    def close(self) -> None:
+        if self._bar is not None:
+            self._bar.close()
+            self._bar = None
 
 
 def _unvalidated(tuning, spec) -> str:
@@ -108,10 +141,18 @@ def gen_main(argv=None) -> int:
         parser.error("the spec file and -o/--outdir are required (or --schema)")
     if not (math.isfinite(args.tune_budget) and args.tune_budget >= 0):
         return _fail("--tune-budget must be a number of seconds >= 0", EXIT_SPEC_ERROR)
+    line = _ProgressLine()
+
+    def log(message):
+        line.close()        # the tuner's line goes before its result is printed
+        print(message, flush=True)
     try:
-        generate_outdir(args.spec, args.outdir, derive_only=args.derive_only,
-                        tune_budget=args.tune_budget, retune=args.retune,
-                        log=lambda m: print(m, flush=True))
+        try:
+            generate_outdir(args.spec, args.outdir, derive_only=args.derive_only,
+                            tune_budget=args.tune_budget, retune=args.retune, log=log,
+                            on_progress=line.callback)
+        finally:
+            line.close()    # before any error line
     except SpecError as exc:
         return _fail(str(exc), EXIT_SPEC_ERROR)
     except KeyboardInterrupt:

@@ -125,6 +125,21 @@ class Tuning:
         return cls(**d)
 
 
+@dataclass(frozen=True)
+class Progress:
+    """Where tune_weights is, for its ``on_progress`` callback (nhmpc-gen's progress line on a
+    terminal): ``stage`` "build" (the trial controller), "search" (``done`` of ``total``
+    generations, the prior's trial as generation 0), "validation" (``done`` of ``total``
+    candidates) or "wider" (``done`` candidates of the wider search, ``total`` None);
+    ``best``: the worst per-step contraction of the best candidate so far (None before the first
+    trial); ``seconds_left``: of the budget."""
+    stage: str
+    done: int
+    total: int | None
+    best: float | None
+    seconds_left: float
+
+
 # ----------------------------------------------------------------------------- sphere
 def homogeneous_norm(z, r) -> float:
     """rho = max_i |z_i|^(1/r_i) (the runtime's scale, nhmpc_runtime.h)."""
@@ -208,6 +223,9 @@ class Budget:
 
     def elapsed(self) -> float:
         return self._clock() - self.t0
+
+    def left(self) -> float:
+        return max(self.seconds - self.elapsed(), 0.0)
 
     def record(self, kind: str, steps: int, started: float) -> None:
         """A map of ``steps`` steps of ``kind`` that began at ``started`` (now()) has ended."""
@@ -294,23 +312,23 @@ def trials(package, chart: Chart, starts, weights, engine, *, dt: float, budget:
 
 
 def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed: int,
-           budget: Budget, progress: bool, max_iter: int | None = None,
-           validation_steps: int = 0):
+           budget: Budget, max_iter: int | None = None, validation_steps: int = 0,
+           on_progress=None):
     """Differential evolution over the problem's log-weights, GENERATIONS generations after
     the prior's trial.  Before each generation the budget must allow its trials plus one
     validation (``validation_steps`` closed-loop steps, kept for tune_weights), else the
-    search stops there (budget.cut).  Returns (samples, the candidates to validate
-    [(objective, theta, contractions)]: the VALIDATE_BEST best and the prior, evaluations)."""
+    search stops there (budget.cut).  ``on_progress(Progress)`` after the prior's trial and
+    each generation.  Returns (samples, the candidates to validate [(objective, theta,
+    contractions)]: the VALIDATE_BEST best and the prior, evaluations)."""
     samples = sphere_samples(chart.r, seed)
     starts = [chart.state(z, TRIAL_SCALE) for z in samples]
     seen: dict = {}
-    bar = None
     generation = [0]
-    if progress:
-        import sys
-        from tqdm import tqdm
-        bar = tqdm(total=GENERATIONS + 1, desc="tuning weights", unit="generation", leave=False,
-                   disable=not sys.stderr.isatty())
+
+    def report():
+        if on_progress is not None:
+            on_progress(Progress("search", generation[0], GENERATIONS + 1,
+                                 min(max(v[1]) for v in seen.values()), budget.left()))
 
     def evaluate_all(thetas, check=True, warm_up=False):
         todo = [tuple(float(v) for v in th) for th in thetas]
@@ -330,15 +348,12 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
     def workers(_func, population):
         out = evaluate_all(list(population))
         generation[0] += 1
+        report()
         return out
-
-    def callback(*_args, **_kw):
-        if bar is not None:
-            bar.update(1)
-        return False
 
     prior = tuple(float(v) for v in problem.start())
     evaluate_all([prior], check=False, warm_up=True)       # the first trial always runs
+    report()
     # the first generation (POPSIZE members per dimension, the prior among them) checked here
     # too, before SciPy's optimizer and its quasi-random init are imported and set up
     first = (POPSIZE * len(problem.bounds) - 1) * len(starts) * TRIAL_STEPS
@@ -351,11 +366,9 @@ def search(package, chart: Chart, problem: _Problem, engine, *, dt: float, seed:
             differential_evolution(lambda th: evaluate_all([th])[0], problem.bounds, seed=seed,
                                    popsize=POPSIZE, maxiter=GENERATIONS, x0=problem.start(),
                                    init="halton", polish=False, tol=0.0, atol=0.0,
-                                   updating="deferred", workers=workers, callback=callback)
+                                   updating="deferred", workers=workers)
         except _Cut:
             pass
-    if bar is not None:
-        bar.close()
     ranked = sorted(((v[0], th, v[1]) for th, v in seen.items()), key=lambda e: (e[0], e[1]))
     # the validated ones: the best by contraction, and the prior (the search must not lose it)
     chosen = ranked[:VALIDATE_BEST]
@@ -584,14 +597,16 @@ def _wider(best, problem: _Problem, starts, per_start: int, run, score, count, b
 
 def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=None,
                  progress: bool = True, use_cache: bool = True, retune: bool = False,
-                 funcs=None, clock=time.monotonic) -> Tuning:
+                 funcs=None, clock=time.monotonic, on_progress=None) -> Tuning:
     """Weights for the spec's omitted ones (spec.cost.tune_state / tune_input) for the
     tailored ``cost`` of design.derive; see the module docstring.  ``funcs``: the stage
     functions ocp.stage_functions(spec, cost) if the caller has built them already (the
     weights are run-time parameters of them, so the same functions serve the trials and the
     final controller: cli.generate_outdir builds them once).  ``budget``: seconds for all of
     it, kept (Budget); ``retune``: search even if the cache holds a result (and store the
-    new one); ``use_cache`` False: neither read nor write the cache."""
+    new one); ``use_cache`` False: neither read nor write the cache.  ``progress``: the
+    engine's task bars on a terminal; ``on_progress(Progress)``: called as the tuner goes (the
+    trial build, each generation, each validation; never for a cached result)."""
     clock_budget = Budget(budget, clock)
     path = cache_dir() / f"tune-{spec_hash(spec, seed)}.json"
     if use_cache and not retune:
@@ -602,7 +617,15 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
     problem = _Problem(spec.cost, cost.chart.r)
     own = engine is None
     engines = [] if own else [engine]
+    count = {"validations": 0, "wider": 0}
+    best = None     # (score, theta, weights, objective, contractions, validation, ok)
+
+    def report(stage, done, total):
+        if on_progress is not None:
+            on_progress(Progress(stage, done, total, None if best is None else float(max(best[4])),
+                                 clock_budget.left()))
     try:
+        report("build", 0, 1)
         with tempfile.TemporaryDirectory(prefix="nhmpc-tune-") as tmp:
             # the engine's workers start while make compiles the trial controller
             funcs = _build_trial_controller(
@@ -615,22 +638,22 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
         val_steps = len(starts) * int(math.ceil(VALIDATION_TIME / float(spec.mpc.sampling_time) - 1e-9))
         samples, sphere, ranked, evals = search(package, chart, problem, eng,
                                                 dt=float(spec.mpc.sampling_time), seed=seed,
-                                                budget=clock_budget, progress=progress,
-                                                max_iter=TRIAL_MAX_ITER, validation_steps=val_steps)
+                                                budget=clock_budget, max_iter=TRIAL_MAX_ITER,
+                                                validation_steps=val_steps, on_progress=on_progress)
         per_start = val_steps // max(len(starts), 1)
-        count = {"validations": 0, "wider": 0}
 
         def run(w, subset):
             count["validations"] += 1
             started = clock_budget.now()
             val = validate(package, spec, w, eng, max_iter=TRIAL_MAX_ITER, starts=subset)
             clock_budget.record("validation", len(subset) * per_start, started)
+            if count["wider"]:
+                report("wider", count["wider"], None)
             return val
 
         def score(val, obj):     # fewest failed loops, then the smallest worst deviation
             return (sum(dev > VALIDATION_TOL for _, dev, _ in val), max(dev for _, dev, _ in val), obj)
 
-        best = None     # (score, theta, weights, objective, contractions, validation, ok)
         for k, (obj, th, cs) in enumerate(ranked):
             if not clock_budget.allows("validation", val_steps):
                 clock_budget.cut("before validating any candidate" if k == 0 else
@@ -641,6 +664,7 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
             ok = all(dev <= VALIDATION_TOL for _, dev, _ in val)
             if best is None or score(val, obj) < best[0]:
                 best = (score(val, obj), th, w, obj, cs, val, ok)
+            report("validation", k + 1, len(ranked))
             if ok:
                 break
         if best is not None and not best[-1]:
