@@ -25,6 +25,18 @@ from nhmpc_codegen.run.plant import ParamPlant
 from nhmpc_codegen.run.sim import simulate
 from test_closed_loop import DEG, EXAMPLES, MAX_TIME, build, design_cost, make_spec
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_input_delay_spec_errors',
+    'test_input_delay_accepted_up_to_four_samples',
+    'test_input_delay_error_through_the_cli',
+    'test_zero_delay_generates_exactly_todays_files',
+    'test_prediction_through_the_committed_inputs',
+    'test_delayed_plant_semantics',
+    'test_one_sample_delay_compensated[kinematic_car-riccati]',
+    'test_param_plant_is_the_model_when_unchanged',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 CAR = yaml.safe_load((EXAMPLES / "kinematic_car.yaml").read_text())
@@ -70,11 +82,12 @@ def test_input_delay_error_through_the_cli(tmp_path):
 def test_zero_delay_generates_exactly_todays_files(tmp_path):
     """input_delay: 0 written out is the same controller as no input_delay: generated/."""
     from nhmpc_codegen.cli import generate_outdir
-    from test_generated import source_files
+    from test_generated import controller_files
     spec = tmp_path / "kinematic_car.yaml"
     spec.write_text(car_text(input_delay=0.0))
     generate_outdir(spec, tmp_path / "out")
-    fresh, old = source_files(tmp_path / "out"), source_files(ROOT / "generated" / "kinematic_car")
+    fresh = controller_files(tmp_path / "out")
+    old = controller_files(ROOT / "generated" / "kinematic_car")
     assert fresh == old
 
 

@@ -21,6 +21,14 @@ def source_files(d: Path) -> dict:
     return out
 
 
+def controller_files(d: Path) -> dict:
+    """source_files without OUTDIR/spec.yaml, the input kept as given: two specs that differ
+    only in how they say the same thing generate the same controller."""
+    out = source_files(d)
+    out.pop("spec.yaml", None)
+    return out
+
+
 @pytest.mark.parametrize("name", ["unicycle", "kinematic_car", "one_trailer", "two_trailers"])
 def test_generated_is_up_to_date(tmp_path, name):
     committed = ROOT / "generated" / name
