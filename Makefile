@@ -1,9 +1,11 @@
 # nhmpc-codegen -- the two commands a new user needs:
 #   make demo   set up .venv and park the kinematic car: needs only a C compiler, make and
 #               python3 with venv (the default riccati backend is C99 + libm); no root
-#   make test   set up and run the test suite: also installs Debian's Ipopt 3.11 (the ipopt
-#               backend, the suite's reference), pkg-config and build-essential with apt-get
-#               (root or sudo) when missing
+#   make test   set up and run the fast tier of the test suite (minutes; before each commit):
+#               also installs Debian's Ipopt 3.11 (the ipopt backend, the suite's reference),
+#               pkg-config and build-essential with apt-get (root or sudo) when missing
+# and beside them
+#   make check  the whole acceptance suite (what CI runs, .ci/run), same set-up
 VENV    ?= .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
@@ -11,7 +13,7 @@ OUT     ?= out
 PYTHON3 ?= python3
 SUDO     = $(shell [ "$$(id -u)" = 0 ] || echo sudo)
 
-.PHONY: setup prereqs test-deps demo test bench generated docs clean
+.PHONY: setup prereqs test-deps demo test check bench generated docs clean
 
 # what the demo needs (tools/demo-prereqs.sh names a missing one in one line, never sudo;
 # no $(MAKE) on this line: make -n would run it)
@@ -48,13 +50,21 @@ demo: setup
 	@echo "parallel-parking figure: $(OUT)/kinematic_car.png (closed loop as CSV: $(OUT)/kinematic_car.csv)"
 
 # the suite on every core: pytest-xdist, one test file per worker (a file's fixtures are built
-# once); then the tests marked serial (tests/test_load.py: the shipped deadline under a CPU load
-# they make themselves) alone. Both parts always run; the exit code is the first failure's.
+# once). Two tiers (tests/conftest.py: a module's FAST list names its tests in the fast tier,
+# every other test is marked `acceptance`):
+#   make test   the fast tier, -m "not acceptance": every module exercised, in minutes
+#   make check  everything: the acceptance suite; then the tests marked serial
+#               (tests/test_load.py: the shipped deadline under a CPU load they make
+#               themselves) alone. Both parts always run; the exit code is the first failure's.
 TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
+PYTEST       := $(PY) -m pytest -q -p no:cacheprovider
 test: test-deps setup
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m "not acceptance and not serial" tests
+
+check: test-deps setup
 	@rc=0; \
-	$(PY) -m pytest -q -p no:cacheprovider -n $(TEST_WORKERS) --dist loadfile -m "not serial" tests || rc=$$?; \
-	$(PY) -m pytest -q -p no:cacheprovider -m serial tests; r=$$?; \
+	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m "not serial" tests || rc=$$?; \
+	$(PYTEST) -m serial tests; r=$$?; \
 	[ $$rc != 0 ] || rc=$$r; exit $$rc
 
 bench: test-deps setup

@@ -12,6 +12,14 @@ from nhmpc_codegen.run.controller import Controller
 
 from test_closed_loop import MAX_TIME, backend, built, design_cost, make_spec  # noqa: F401
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_cut_solve_never_worse_than_shifted_plan[riccati-2]',
+    'test_cut_solve_never_worse_than_shifted_plan[ipopt-2]',
+    'test_capped_closed_loop_still_parks[riccati-2]',
+    'test_prepare_gives_a_warm_first_step[riccati]',
+)
+
 X0 = np.array([0.0, 0.2, 0.0, 0.0])
 KICK = np.array([0.0, 0.05, 0.0, 0.0])
 

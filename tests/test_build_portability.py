@@ -30,6 +30,18 @@ from nhmpc_codegen.run.controller import Controller
 
 from test_reliability import ipopt_link_flags
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_make_variables_honoured',
+    'test_pkg_config_variable',
+    'test_toolchain_dirs_from_ipopt_pc_do_not_reach_the_link',
+    'test_make_install',
+    'test_exported_symbols_and_prototypes',
+    'test_riccati_makefile_needs_no_pkg_config',
+    'test_demo_options_reach_the_controller',
+    'test_demo_bad_options',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 NAME = "unicycle"
 X0 = "0,0,0"

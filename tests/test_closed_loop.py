@@ -23,6 +23,14 @@ from nhmpc_codegen.derive.design import derive
 from nhmpc_codegen.run.sim import simulate
 from nhmpc_codegen.derive.spec import CostSpec, load_spec
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_car_parallel_parking',
+    'test_quadratic_car_stalls[riccati]',
+    'test_quadratic_car_zero_guess_never_moves[riccati]',
+    'test_invalid_state_and_bounds',
+)
+
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 MAX_TIME = 10.0  # s per solve: generous, results must not depend on machine load
 DEG = math.pi / 180
@@ -48,13 +56,13 @@ def make_spec(name: str, cost_type: str = "tailored", backend: str = "ipopt", **
     return spec
 
 
-def build(spec, cost, outdir: Path) -> str:
-    """generate + make; returns make's combined output."""
+def build(spec, cost, outdir: Path, *make_args: str) -> str:
+    """generate + make (with ``make_args``, e.g. CFLAGS=...); returns make's combined output."""
     generate(spec, cost, outdir)
     # a clean environment for make: under `make test` the parent's MAKEFLAGS would make
     # this make warn "jobserver unavailable", which is not our build's warning
     env = {k: v for k, v in os.environ.items() if k not in ("MAKEFLAGS", "MFLAGS", "MAKELEVEL")}
-    r = subprocess.run(["make", "-j2"], cwd=outdir, capture_output=True, text=True, env=env)
+    r = subprocess.run(["make", "-j2", *make_args], cwd=outdir, capture_output=True, text=True, env=env)
     assert r.returncode == 0, r.stdout + r.stderr
     return r.stdout + r.stderr
 

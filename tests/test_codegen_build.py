@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from nhmpc_codegen.emit.codegen import generate
 from nhmpc_codegen.run.controller import Controller
@@ -22,9 +23,11 @@ def _c_size(outdir: Path) -> int:
     return sum(p.stat().st_size for p in outdir.iterdir() if p.suffix in (".c", ".h"))
 
 
-def test_build_warning_free_and_prefixed(tmp_path):
-    spec = make_spec("kinematic_car")
-    log = build(spec, design_cost(spec), tmp_path)
+@pytest.mark.parametrize("backend", ["riccati", "ipopt"])
+def test_build_warning_free_and_prefixed(tmp_path, backend):
+    """The generated Makefile's own flags plus -Werror: any warning fails the build."""
+    spec = make_spec("kinematic_car", backend=backend)
+    log = build(spec, design_cost(spec), tmp_path, "CFLAGS=-O2 -Wall -Wextra -Werror -std=c99")
     assert "warning:" not in log.lower(), log   # gcc/make diagnostics (not paths)
     for f in ("libkinematic_car.a", "libkinematic_car.so", "kinematic_car_demo"):
         assert (tmp_path / f).exists()

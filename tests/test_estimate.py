@@ -25,6 +25,14 @@ from nhmpc_codegen.run.sim import rest_report, simulate
 
 from test_tolerance import build_text
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_noise_spec_errors',
+    'test_noise_spec_values_and_exact_states',
+    'test_noise_error_through_the_cli_exits_2_with_one_line',
+    'test_estimate_matches_an_independent_ekf_and_the_gate_restarts_it',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 UNI_TOL = {"x": 0.005, "y": 0.005, "theta": 0.01}

@@ -29,6 +29,19 @@ from nhmpc_codegen.cli import generate_outdir
 from nhmpc_codegen.run.board import (board_report, elf_sections, flash_ram, qemu_command,
                                      read_csv)
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_firmware_is_a_warning_free_arm_elf_with_exit_codes[unicycle]',
+    'test_firmware_runs_the_host_demos_closed_loop[unicycle]',
+    'test_firmware_counts_instructions[unicycle]',
+    'test_every_step_within_the_issues_instruction_budget[unicycle]',
+    'test_the_deadline_keeps_every_step_within_the_budget_on_the_board[unicycle]',
+    'test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits[unicycle]',
+    'test_firmware_memory_fits[unicycle]',
+    'test_host_demo_is_the_same_on_glibcs_fma_and_non_fma_paths[unicycle]',
+    'test_ipopt_outdir_refuses_firmware',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 QEMU = shutil.which("qemu-system-arm")

@@ -14,6 +14,11 @@ import pytest
 from nhmpc_codegen.run.controller import Controller
 from nhmpc_codegen.run.sim import stall_advice
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_quadratic_stall_names_lemma_1_and_a_witness',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 CAR = (ROOT / "examples" / "kinematic_car.yaml").read_text(encoding="utf-8")

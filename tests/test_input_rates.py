@@ -25,6 +25,18 @@ from nhmpc_codegen.run.sim import input_rates, simulate
 
 from test_tolerance import build_text
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_rate_spec_errors_name_the_field',
+    'test_rate_spec_errors_exit_2_with_one_line',
+    'test_rate_semantics_in_the_spec',
+    'test_car_with_rate_limits_parks_within_them[riccati]',
+    'test_plans_keep_the_rate_from_the_last_input[riccati]',
+    'test_cut_solves_and_refused_states_keep_the_rate[riccati]',
+    'test_demo_keeps_the_rate[riccati]',
+    'test_figure_marks_the_rate_limit',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 MAX_TIME = 10.0

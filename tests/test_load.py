@@ -18,6 +18,9 @@ from nhmpc_codegen.run.sim import simulate
 
 from test_closed_loop import backend, built  # noqa: F401
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = ()
+
 pytestmark = pytest.mark.serial   # the deadline under this load only: run alone (Makefile)
 
 DEG = math.pi / 180

@@ -25,6 +25,18 @@ from nhmpc_codegen.emit.codegen import generate
 from nhmpc_codegen.run.controller import Controller
 from nhmpc_codegen.run.sim import simulate
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_hitch_limit_holds_and_the_trailer_parks[riccati]',
+    'test_measured_state_beyond_a_row_gets_status_8[riccati]',
+    'test_wall_holds_and_the_trailer_parks',
+    'test_spec_errors_are_one_line_exit_2',
+    'test_intersample_rows_are_the_rows_at_the_rk4_substeps_and_their_derivatives',
+    'test_midpoint_rows_are_the_rows_at_the_middle_substep_only',
+    'test_path_between_samples_must_be_a_boolean_or_midpoint',
+    'test_the_figure_draws_a_walls_margin_and_marks_where_the_plan_meets_it',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 TRAILER = (ROOT / "examples" / "one_trailer.yaml").read_text(encoding="utf-8")
 CONSTRAINTS = ("path_constraints: {hitch1: {expr: theta - theta1, bounds: [-1.4, 1.4]},\n"

@@ -12,6 +12,11 @@ from nhmpc_codegen.run.sim import plot_run
 
 from test_closed_loop import built, run  # noqa: F401  (session fixture and cached closed loops)
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_figure_of_each_example[unicycle]',
+)
+
 
 @pytest.fixture(scope="session")
 def backend():

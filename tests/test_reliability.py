@@ -25,6 +25,21 @@ from nhmpc_codegen.run.controller import Controller
 
 from test_closed_loop import MAX_TIME, backend, build, built, design_cost, make_spec  # noqa: F401
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_invalid_state_safe_and_warm_start_kept[riccati]',
+    'test_demo_rejects_bad_x0',
+    'test_max_iter_fallback_after_good_solve[riccati]',
+    'test_fallback_without_previous_plan_is_zero',
+    'test_deadline_1ms[riccati-kinematic_car-x00]',
+    'test_deadline_after_warm_start[riccati]',
+    'test_inputs_always_within_bounds[riccati]',
+    'test_interleaved_instances_bitwise[riccati]',
+    'test_two_vehicles_in_one_executable[riccati]',
+    'test_valgrind_driver[riccati]',
+    'test_cli_regeneration_byte_identical',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 SUPP = Path(__file__).resolve().parent / "valgrind.supp"
 CAR_X0 = [0, 0.2, 0, 0]

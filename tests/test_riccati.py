@@ -10,6 +10,17 @@ import casadi as ca
 import numpy as np
 import pytest
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_lq_ocp_matches_casadi',
+    'test_stage_blocks_finite_differences',
+    'test_warm_start_shifted_plan',
+    'test_deterministic',
+    'test_valgrind_clean',
+    'test_core_compiles_pedantic_and_needs_only_libm',
+    'test_compile_time_dimensions_refuse_other_dimensions',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 RUNTIME = ROOT / "c_runtime"
 CDIR = Path(__file__).resolve().parent / "c"

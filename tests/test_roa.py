@@ -40,6 +40,11 @@ from test_path_constraints import _build
 from nhmpc_codegen.run.controller import Controller
 from nhmpc_codegen.run.sim import simulate
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_parks_within_the_hitch_limit[warm_fails]',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 HITCH = 1.4
 TRAILER = (ROOT / "examples" / "one_trailer.yaml").read_text(encoding="utf-8").replace(

@@ -17,6 +17,15 @@ from nhmpc_codegen.derive.spec import spec_from_dict
 
 from test_derivation import independent_order, value_at
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_unicycle_runtime_coordinates_are_eq_trafo_unicycle',
+    'test_runtime_coordinates_match_fixed_derivation_at_10_setpoints[unicycle]',
+    'test_regular_region_is_reported',
+    'test_car_reaches_three_setpoints_including_steered_one',
+    'test_invalid_setpoints_are_refused',
+)
+
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 VEHICLES = ("unicycle", "kinematic_car", "one_trailer", "two_trailers")
 

@@ -30,6 +30,16 @@ from nhmpc_codegen.derive.spec import load_spec
 from test_closed_loop import MAX_TIME, backend, build, built, make_spec, design_cost  # noqa: F401
 from test_runtime_setpoint import runtime_controllers, spec_with  # noqa: F401
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_chart_inverse_and_z_dynamics',
+    'test_fused_stage_derivatives',
+    'test_chart_inverse_is_exact_symbolically',
+    'test_dilation_invariance_on_brockett_integrator',
+    'test_state_out_of_bounds_status',
+    'test_fixed_setpoint_outside_domain_exits_2',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 FIXTURES = Path(__file__).resolve().parent / "fixtures"
 DEG = math.pi / 180

@@ -19,6 +19,13 @@ import pytest
 
 from test_closed_loop import build, design_cost, make_spec
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_local_cluster_study',
+    "test_cli_errors[args0-'psi' is not a state]",
+    'test_controller_package_and_task_errors',
+)
+
 BIN = Path(sys.executable).parent
 STUDY = [str(BIN / "nhmpc-study")]
 BOX = "y=-0.3:0.3,theta=-0.5:0.5"

@@ -16,6 +16,13 @@ from test_path_constraints import _build
 from nhmpc_codegen.run.controller import Controller
 from nhmpc_codegen.run.sim import simulate
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_bad_starts_file',
+    'test_bad_box_difference',
+    'test_bad_budget',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 STUDY = [str(Path(sys.executable).parent / "nhmpc-study")]
 WALL = 0.2            # y >= 0.2; the unicycle's setpoint has y = 0.3

@@ -24,6 +24,16 @@ from nhmpc_codegen.run.controller import Controller
 from nhmpc_codegen.run.sim import main as sim_main
 from nhmpc_codegen.run.sim import rest_report, simulate
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_tolerance_spec_errors_name_the_field',
+    'test_tolerance_spec_errors_exit_2_with_one_line',
+    'test_rest_entry_and_exit_rule[riccati]',
+    'test_parks_under_noise[riccati-car_1e-3]',
+    'test_sim_cli_bad_flags_exit_2',
+    'test_every_real_robot_field_at_once',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 MAX_TIME = 10.0

@@ -23,6 +23,13 @@ import yaml
 from nhmpc_codegen.run.controller import Controller
 from nhmpc_codegen.run.sim import simulate
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_explicit_weights_win_and_budget_zero_keeps_the_prior',
+    'test_budget_projects_each_step_from_the_measured_seconds_per_step',
+    'test_a_tiny_budget_stops_after_the_first_trial_says_so_and_is_cached',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 UNTUNED = ROOT / "tests" / "fixtures" / "untuned"
 BIN = Path(sys.executable).parent

@@ -24,6 +24,12 @@ from nhmpc_codegen.cli import progress_text
 from nhmpc_codegen.study.tuning import GENERATIONS, Progress
 from test_tuning import _env, without_weights
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = (
+    'test_progress_text',
+    'test_nhmpc_gen_shows_the_line_on_a_terminal_only',
+)
+
 ROOT = Path(__file__).resolve().parent.parent
 BIN = Path(sys.executable).parent
 

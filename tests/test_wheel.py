@@ -14,6 +14,9 @@ import textwrap
 import zipfile
 from pathlib import Path
 
+# the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
+FAST = ()
+
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ("templates/vehicle.h.j2", "templates/vehicle.c.j2", "templates/demo.c.j2",
         "templates/Makefile.j2", "c_runtime/nhmpc_runtime.c", "c_runtime/nhmpc_runtime.h")
