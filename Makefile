@@ -21,13 +21,14 @@ prereqs:
 	@CC="$(CC)" PYTHON3="$(PYTHON3)" tools/demo-prereqs.sh
 
 # what the test suite (and the ipopt backend, and make bench) needs on top: Debian's Ipopt 3.11
-# (pkg-config ipopt), pkg-config, a C toolchain and python3-venv, installed when missing.
-# Checked on every run, so `make test` after `make demo` still installs Ipopt.
+# (pkg-config ipopt), pkg-config, a C toolchain, ccache and python3-venv, installed when
+# missing. Checked on every run, so `make test` after `make demo` still installs Ipopt.
 test-deps:
-	@if ! pkg-config --exists ipopt 2>/dev/null || ! command -v gcc >/dev/null || ! command -v pkg-config >/dev/null; then \
-	  echo "installing Debian packages: coinor-libipopt-dev pkg-config build-essential"; \
+	@if ! pkg-config --exists ipopt 2>/dev/null || ! command -v gcc >/dev/null || ! command -v pkg-config >/dev/null \
+	    || ! command -v ccache >/dev/null; then \
+	  echo "installing Debian packages: coinor-libipopt-dev pkg-config build-essential ccache"; \
 	  $(SUDO) apt-get update -qq && \
-	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq coinor-libipopt-dev pkg-config build-essential; \
+	  DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq coinor-libipopt-dev pkg-config build-essential ccache; \
 	fi
 	@$(PYTHON3) -m venv --help >/dev/null 2>&1 && $(PYTHON3) -c "import ensurepip" 2>/dev/null || \
 	  (DEBIAN_FRONTEND=noninteractive $(SUDO) apt-get install -y -qq python3-venv)
@@ -56,13 +57,18 @@ demo: setup
 #   make check  everything: the acceptance suite; then the tests marked serial
 #               (tests/test_load.py: the shipped deadline under a CPU load they make
 #               themselves) alone. Both parts always run; the exit code is the first failure's.
+# The suite compiles generated C some hundred times, many of them the same sources (one
+# example for several tests, in several workers): Debian's ccache, when installed, replays
+# gcc's own output for a source, flags and compiler it has compiled before (NOCCACHE=1: off).
 TEST_WORKERS ?= $(shell nproc 2>/dev/null || echo 1)
+CCACHE_ON     = $(if $(NOCCACHE),,[ -d /usr/lib/ccache ] && export PATH="/usr/lib/ccache:$$PATH" \
+                  CCACHE_MAXSIZE="$${CCACHE_MAXSIZE:-2G}";)
 PYTEST       := $(PY) -m pytest -q -p no:cacheprovider
 test: test-deps setup
-	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m "not acceptance and not serial" tests
+	$(CCACHE_ON) $(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m "not acceptance and not serial" tests
 
 check: test-deps setup
-	@rc=0; \
+	@$(CCACHE_ON) rc=0; \
 	$(PYTEST) -n $(TEST_WORKERS) --dist loadfile -m "not serial" tests || rc=$$?; \
 	$(PYTEST) -m serial tests; r=$$?; \
 	[ $$rc != 0 ] || rc=$$r; exit $$rc

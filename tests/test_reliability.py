@@ -30,13 +30,10 @@ FAST = (
     'test_invalid_state_safe_and_warm_start_kept[riccati]',
     'test_demo_rejects_bad_x0',
     'test_max_iter_fallback_after_good_solve[riccati]',
-    'test_fallback_without_previous_plan_is_zero',
+    'test_fallback_without_previous_plan_is_zero[riccati]',
     'test_deadline_1ms[riccati-kinematic_car-x00]',
-    'test_deadline_after_warm_start[riccati]',
     'test_inputs_always_within_bounds[riccati]',
     'test_interleaved_instances_bitwise[riccati]',
-    'test_two_vehicles_in_one_executable[riccati]',
-    'test_valgrind_driver[riccati]',
     'test_cli_regeneration_byte_identical',
 )
 

@@ -13,7 +13,7 @@ import pytest
 # the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
 FAST = (
     'test_lq_ocp_matches_casadi',
-    'test_stage_blocks_finite_differences',
+    'test_stage_blocks_finite_differences[car]',
     'test_warm_start_shifted_plan',
     'test_deterministic',
     'test_valgrind_clean',

@@ -46,17 +46,24 @@ MUST_BE_FAST = (
 )
 
 
-def collect(marker: str) -> set[str]:
-    r = subprocess.run([sys.executable, "-m", "pytest", "--collect-only", "-q",
-                        "-p", "no:cacheprovider", "-m", marker, "tests"],
-                       cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert r.returncode == 0, r.stdout + r.stderr
-    return {ln for ln in r.stdout.splitlines() if "::" in ln}
+def collect(*markers: str) -> list[set[str]]:
+    """The node ids each ``-m marker`` selects (the collections run side by side)."""
+    procs = [subprocess.Popen([sys.executable, "-m", "pytest", "--collect-only", "-q",
+                               "-p", "no:cacheprovider", "-m", m, "tests"], cwd=ROOT,
+                              stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+             for m in markers]
+    out = []
+    for p in procs:
+        text, _ = p.communicate(timeout=300)
+        assert p.returncode == 0, text
+        out.append({ln for ln in text.splitlines() if "::" in ln})
+    return out
 
 
 @pytest.fixture(scope="module")
 def tiers() -> tuple[set[str], set[str]]:
-    return collect("not acceptance"), collect("acceptance")
+    fast, acceptance = collect("not acceptance", "acceptance")
+    return fast, acceptance
 
 
 def test_the_fast_tier_holds_what_the_issue_asks(tiers):
