@@ -69,7 +69,7 @@ static Bool nh_eval_g(Index n, Number *w, Bool new_x, Index m, Number *g, UserDa
     return TRUE;
 }
 
-/* One CasADi CCS block (sparsity sp: rows, cols, colind[cols + 1], row[nnz]) into Ipopt's
+/* One CasADi pattern's block (nh_sp_colind, nh_sp_row) into Ipopt's
  * triplets from entry e on: sign * v at (row0 + row, col0 + col), or only the pattern when
  * values is NULL.  Returns the next entry. */
 static int nh_scatter_ccs(const int *sp, const double *v, double sign, int row0, int col0,
@@ -77,9 +77,9 @@ static int nh_scatter_ccs(const int *sp, const double *v, double sign, int row0,
 {
     int c, p;
     for (c = 0; c < sp[1]; ++c)
-        for (p = sp[2 + c]; p < sp[3 + c]; ++p, ++e) {
+        for (p = nh_sp_colind(sp, c); p < nh_sp_colind(sp, c + 1); ++p, ++e) {
             if (values) values[e] = sign * v[p];
-            else { iRow[e] = row0 + sp[3 + sp[1] + p]; jCol[e] = col0 + c; }
+            else { iRow[e] = row0 + nh_sp_row(sp, p); jCol[e] = col0 + c; }
         }
     return e;
 }
@@ -166,10 +166,10 @@ static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m
                     s->tmp, NULL))
             return FALSE;
         for (c = (k == 0 ? nx : 0); c < ncol; ++c)
-            for (p = sp[2 + c]; p < sp[3 + c]; ++p, ++e) {
+            for (p = nh_sp_colind(sp, c); p < nh_sp_colind(sp, c + 1); ++p, ++e) {
                 if (values) values[e] = s->tmp[p];
                 else {
-                    int r = sp[3 + ncol + p];
+                    int r = nh_sp_row(sp, p);
                     iRow[e] = r < nx ? nh_xoff(s, k) + r : k * s->nb + (r - nx);
                     jCol[e] = c < nx ? nh_xoff(s, k) + c : k * s->nb + (c - nx);
                 }
@@ -182,9 +182,9 @@ static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m
                         s->p, NULL, s->tmp, NULL))
                 return FALSE;
             for (c = 0; c < spc[1]; ++c)
-                for (p = spc[2 + c]; p < spc[3 + c]; ++p, ++e) {
+                for (p = nh_sp_colind(spc, c); p < nh_sp_colind(spc, c + 1); ++p, ++e) {
                     if (values) values[e] = s->tmp[p];
-                    else { iRow[e] = nh_xoff(s, k) + spc[3 + spc[1] + p]; jCol[e] = nh_xoff(s, k) + c; }
+                    else { iRow[e] = nh_xoff(s, k) + nh_sp_row(spc, p); jCol[e] = nh_xoff(s, k) + c; }
                 }
         }
 #if NH_INTER
@@ -196,10 +196,10 @@ static Bool nh_eval_h(Index n, Number *w, Bool new_x, Number obj_factor, Index m
                         lambda + nh_ioff(s) + k * s->m.ni, s->p, s->tmp, NULL))
                 return FALSE;
             for (c = (k == 0 ? nx : 0); c < sg[1]; ++c)
-                for (p = sg[2 + c]; p < sg[3 + c]; ++p, ++e) {
+                for (p = nh_sp_colind(sg, c); p < nh_sp_colind(sg, c + 1); ++p, ++e) {
                     if (values) values[e] = s->tmp[p];
                     else {
-                        int r = sg[3 + sg[1] + p];
+                        int r = nh_sp_row(sg, p);
                         iRow[e] = r < nx ? nh_xoff(s, k) + r : k * s->nb + (r - nx);
                         jCol[e] = c < nx ? nh_xoff(s, k) + c : k * s->nb + (c - nx);
                     }

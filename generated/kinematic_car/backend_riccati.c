@@ -39,14 +39,14 @@ typedef struct {
 #endif
 } nhb_riccati;
 
-/* CasADi CCS (nrow, ncol, colind[ncol+1], row[nnz]) -> dense column-major; lower -> full */
+/* a CasADi pattern's values (nh_sp_colind, nh_sp_row) -> dense column-major; lower -> full */
 static void nhb_densify(const int *sp, const double *v, double *out, int sym_lower, int add)
 {
     int nr = sp[0], ncol = sp[1], c, p;
     if (!add) memset(out, 0, (size_t)(nr * ncol) * sizeof(double));
     for (c = 0; c < ncol; ++c)
-        for (p = sp[2 + c]; p < sp[3 + c]; ++p) {
-            int r = sp[3 + ncol + p];
+        for (p = nh_sp_colind(sp, c); p < nh_sp_colind(sp, c + 1); ++p) {
+            int r = nh_sp_row(sp, p);
             out[r + nr * c] += v[p];
             if (sym_lower && r != c) out[c + nr * r] += v[p];
         }

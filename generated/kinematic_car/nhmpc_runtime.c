@@ -127,9 +127,30 @@ static int nh_call(nh_solver *s, const nh_function *f, const double *a0, const d
     return f->eval(s->arg, s->res, s->iw, s->cw, 0);
 }
 
-static int nh_nnz(const int *sp)  /* CasADi CCS: nrow, ncol, colind[ncol+1], row[nnz] */
+/* A CasADi sparsity pattern, as its generated code writes it: compressed column storage
+ * {nrow, ncol, colind[ncol+1], row[nnz]} (colind[0] = 0), or, for a dense pattern, only
+ * {nrow, ncol, 1} (CasADi's Sparsity::compress).  Every reading of a pattern goes through
+ * these three: a dense Jacobian is common (a run-time setpoint's path row depends on every
+ * coordinate through sin/cos of d, the one trailer's hitch row), and reading {1, 4, 1} as
+ * CCS took colind and row from whatever followed it in memory. */
+static int nh_sp_dense(const int *sp)
 {
-    return sp[2 + sp[1]];
+    return sp[2] == 1;
+}
+
+static int nh_nnz(const int *sp)
+{
+    return nh_sp_dense(sp) ? sp[0] * sp[1] : sp[2 + sp[1]];
+}
+
+static int nh_sp_colind(const int *sp, int c)   /* colind[c], 0 <= c <= ncol */
+{
+    return nh_sp_dense(sp) ? c * sp[0] : sp[2 + c];
+}
+
+static int nh_sp_row(const int *sp, int p)      /* row[p], 0 <= p < nnz */
+{
+    return nh_sp_dense(sp) ? p % sp[0] : sp[3 + sp[1] + p];
 }
 
 /* x_k: k = 0 is the measured state (not a variable), else in block k-1 */
@@ -276,7 +297,7 @@ static void nh_dims(nh_solver *s)
         const int *sph = s->m.hess.sparsity_out(0);
         const int *spc = s->m.path_jac.sparsity_out(0), *spch = s->m.path_hess.sparsity_out(0);
         int nh = nh_nnz(sph), nh0 = 0, c, ntmp;
-        for (c = nx; c < sph[1]; ++c) nh0 += sph[3 + c] - sph[2 + c];
+        for (c = nx; c < sph[1]; ++c) nh0 += nh_sp_colind(sph, c + 1) - nh_sp_colind(sph, c);
         s->nnz_jac = H * (nh_nnz(spu) + nx) + (H - 1) * nh_nnz(spx) + (nc > 0 ? H * nh_nnz(spc) : 0);
         s->nnz_hess = (H - 1) * nh + nh0 + (nc > 0 ? H * nh_nnz(spch) : 0);
         ntmp = nh_nnz(spx) + nh_nnz(spu);
@@ -310,7 +331,7 @@ static void nh_dims(nh_solver *s)
         const int *sgh = s->m.ipath_hess.sparsity_out(0);
         int c, nh0 = 0;
         nh_fit_work(s, &s->m.ipath); nh_fit_work(s, &s->m.ipath_jac); nh_fit_work(s, &s->m.ipath_hess);
-        for (c = nx; c < sgh[1]; ++c) nh0 += sgh[3 + c] - sgh[2 + c];
+        for (c = nx; c < sgh[1]; ++c) nh0 += nh_sp_colind(sgh, c + 1) - nh_sp_colind(sgh, c);
         s->ncon += H * s->m.ni;
         s->nnz_jac += H * nh_nnz(sgu) + (H - 1) * nh_nnz(sgx);
         s->nnz_hess += (H - 1) * nh_nnz(sgh) + nh0;

@@ -53,11 +53,12 @@ static int call(car_user *c, int (*f)(const double **, double **, int *, double 
 /* CasADi CCS (nrow, ncol, colind[ncol+1], row[nnz]) -> dense col-major */
 static void densify(const int *sp, const double *v, double *out, int sym_lower)
 {
-    int nr = sp[0], ncol = sp[1], c, p;
+    /* CasADi's CCS {nrow, ncol, colind[ncol+1], row[nnz]}, or {nrow, ncol, 1} when dense */
+    int nr = sp[0], ncol = sp[1], dense = sp[2] == 1, c, p;
     memset(out, 0, (size_t)(nr * ncol) * sizeof(double));
     for (c = 0; c < ncol; ++c)
-        for (p = sp[2 + c]; p < sp[3 + c]; ++p) {
-            int r = sp[3 + ncol + p];
+        for (p = dense ? c * nr : sp[2 + c]; p < (dense ? (c + 1) * nr : sp[3 + c]); ++p) {
+            int r = dense ? p % nr : sp[3 + ncol + p];
             out[r + nr * c] = v[p];
             if (sym_lower) out[c + nr * r] = v[p];
         }
