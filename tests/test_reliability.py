@@ -42,7 +42,7 @@ SUPP = Path(__file__).resolve().parent / "valgrind.supp"
 CAR_X0 = [0, 0.2, 0, 0]
 PUSH = np.array([0.0, 0.02, 0.0, 0.0])      # 2 cm sideways, after the first solve
 TRAILERS_X0 = [-0.4, 0.2, 0, 0, 0]
-INVALID = (math.nan, math.inf, -math.inf, 1e6 * (1 + 1e-12), -2e6)
+INVALID = (math.nan, math.inf, -math.inf, 1e12 * (1 + 1e-12), -2e12)
 STATUS_OK, STATUS_ACCEPTABLE, STATUS_MAX_ITER, STATUS_TIMEOUT = 0, 1, 2, 3
 STATUS_INVALID = 5
 # steps of the valgrind demo run (issue: 200; ~1 s per step under memcheck, see the test)
@@ -212,7 +212,7 @@ def driver(built, tmp_path_factory) -> Path:
 
 # ------------------------------------------------------------------------ invalid states
 def test_invalid_state_safe_and_warm_start_kept(built):
-    """NaN/Inf/|x| > 1e6 in any entry: status invalid_input, u = 0 (inside the bounds),
+    """NaN/Inf/|x| > 1e12 in any entry (a double's spacing there is over 1e-4): status invalid_input, u = 0 (inside the bounds),
     Ipopt not called; afterwards the controller continues exactly (bitwise) as an
     instance that never saw the garbage."""
     out = built("kinematic_car")
@@ -235,19 +235,36 @@ def test_invalid_state_safe_and_warm_start_kept(built):
         same_result(r1, ref.solve(x1))
         x2 = c.plant_step(x1, r1[0])
         same_result(c.solve(x2), ref.solve(x2))
-        # |x_i| = 1e6 exactly is still a state (no rejection at the limit)
+        # |x_i| = 1e12 exactly is still a state (no rejection at the limit), and so is a
+        # state 2e6 m out (the old limit, 1e6, refused it): a site's own frame is no error
         c.set_options(max_iter=2)
-        assert c.solve([1e6, 0, 0, -1e6])[1].status != STATUS_INVALID
+        assert c.solve([1e12, 0, 0, -1e12])[1].status != STATUS_INVALID
+        assert c.solve([2e6, -1000000.5, 0, 0])[1].status != STATUS_INVALID
+        assert c.solve([2e12, 0, 0, 0])[1].status == STATUS_INVALID
 
 
-@pytest.mark.parametrize("arg", ["nan,0,0", "0,inf,0", "0,0,-inf", "1e400,0,0", "2e6,0,0",
-                                 "0,-1000000.5,0"])
-def test_demo_rejects_bad_x0(built, arg):
+@pytest.mark.parametrize("arg,why", [("nan,0,0", "not a finite number"),
+                                     ("0,inf,0", "not a finite number"),
+                                     ("0,0,-inf", "not a finite number"),
+                                     ("1e400,0,0", "not a finite number"),
+                                     ("2e12,0,0", "exceeds 1e+12"),
+                                     ("0,-1000000000000.5,0", "exceeds 1e+12"),
+                                     ("0,0,3e15", "exceeds 1e+12")])
+def test_demo_rejects_bad_x0(built, arg, why):
+    """Non-finite entries and magnitudes beyond 1e12 (a double's spacing there is over 1e-4)
+    are refused in one line naming the entry and why; 2e6 (refused before) is a state."""
     r = subprocess.run(["./unicycle_demo", arg, "3"], cwd=built("unicycle"), capture_output=True,
                        text=True, timeout=60)
     assert r.returncode == 2, (r.returncode, r.stderr)
-    assert r.stderr.startswith("error: x0_") and "finite" in r.stderr, r.stderr
+    assert r.stderr.startswith("error: x0_") and why in r.stderr, r.stderr
     assert len(r.stderr.splitlines()) == 1 and r.stdout == ""
+
+
+def test_demo_accepts_a_site_frame_x0(built):
+    r = subprocess.run(["./unicycle_demo", "2e6,-1000000.5,0", "1"], cwd=built("unicycle"),
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.splitlines()[1].split(",")[1:3] == ["2000000", "-1000000.5"], r.stdout
 
 
 # ------------------------------------------------------------------------ fallback

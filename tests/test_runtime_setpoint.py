@@ -161,9 +161,12 @@ def test_car_reaches_three_setpoints_including_steered_one(runtime_controllers):
 def test_invalid_setpoints_are_refused(runtime_controllers, tmp_path):
     from nhmpc_codegen.run.controller import Controller
     with Controller(runtime_controllers["kinematic_car"]) as c:
-        for bad in ([math.nan, 0, 0, 0], [0, math.inf, 0, 0], [2e6, 0, 0, 0]):
-            with pytest.raises(ValueError, match="rejected"):
+        for bad, why in (([math.nan, 0, 0, 0], "d_1 = nan is not finite"),
+                         ([0, math.inf, 0, 0], "d_2 = inf is not finite"),
+                         ([2e12, 0, 0, 0], r"\|d_1\| = 2e\+12 exceeds 1e\+12")):
+            with pytest.raises(ValueError, match="rejected: " + why):
                 c.set_setpoint(bad)
+        c.set_setpoint([1e9, -3e9, 0.3, 0.1])          # a site's own frame: accepted
         c.set_setpoint([0.1, 0.2, 0.3, 0.1])
         u, st = c.solve([0.1, 0.2, 0.3, 0.1])
         assert st.setpoint.tolist() == [0.1, 0.2, 0.3, 0.1]

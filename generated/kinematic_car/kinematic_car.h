@@ -49,8 +49,9 @@ extern "C" {
 #define KINEMATIC_CAR_STATUS_TIMEOUT 3             /* max_time exceeded (checked once per
                                                     * iteration): anytime rule */
 #define KINEMATIC_CAR_STATUS_SOLVER_FAILURE 4      /* any other solver failure: anytime rule */
-#define KINEMATIC_CAR_STATUS_INVALID_INPUT 5       /* NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL
-                                                    * h/x/u), or x outside the vehicle's domain
+#define KINEMATIC_CAR_STATUS_INVALID_INPUT 5       /* NaN/Inf, |x_i| or |x_i - d_i| >
+                                                    * MAX_ABS_STATE (1e12) in x (or NULL h/x/u),
+                                                    * or x outside the vehicle's domain
                                                     * (design.json "domain"): u = 0 (clipped), no
                                                     * solve, warm start kept */
 #define KINEMATIC_CAR_STATUS_INVALID_SETPOINT 7    /* kinematic_car_set_setpoint: d not finite,
@@ -62,7 +63,9 @@ extern "C" {
                                                     * row's range; a row's own bounds, not those
                                                     * less its margin): u = 0 (clipped), no
                                                     * solve, warm start kept */
-#define KINEMATIC_CAR_MAX_ABS_STATE 1e6
+/* |x_i|, |d_i| and |x_i - d_i| above this are refused (status 5, 7): a double there resolves
+ * only 1.2e-4, a tenth of the 1e-3 a vehicle parks to; a site's own frame below it is fine */
+#define KINEMATIC_CAR_MAX_ABS_STATE 1e12
 
 /* API errors, returned by kinematic_car_set_options and kinematic_car_set_weights (never by kinematic_car_solve) */
 #define KINEMATIC_CAR_ERROR_NONE 0            /* success */

@@ -95,7 +95,7 @@ enum {
     NH_MAX_ITER = 2,        /* iteration cap hit: fallback input applied */
     NH_TIMEOUT = 3,         /* max_time exceeded: fallback input applied */
     NH_SOLVER_FAILURE = 4,  /* any other Ipopt failure: fallback input applied */
-    NH_INVALID_INPUT = 5,   /* NaN/Inf/|x| > 1e6, outside the domain or its margin (the domain's
+    NH_INVALID_INPUT = 5,   /* NaN/Inf/|x|, |x - d| > 1e12, outside the domain or its margin (the domain's
                              * path rows): u = 0 (clipped), no solve */
     /* 6 is not used (was "no memory": create returns NULL instead) */
     NH_INVALID_SETPOINT = 7,/* set_setpoint: d not finite, not regular, outside the domain or bounds */
@@ -138,7 +138,11 @@ enum {
 #ifndef NH_ESCAPE_GAIN
 #define NH_ESCAPE_GAIN 1e4
 #endif
-#define NH_MAX_ABS_STATE 1e6
+/* |x_i|, |d_i| and |x_i - d_i| above this are refused (statuses 5, 7): a double there
+ * resolves only 1.2e-4 (its ulp at 1e12), a tenth of the 1e-3 a vehicle parks to; below it
+ * any site's own frame (UTM northing 5e6 m, 1e10 m) is a state: the NLP only ever sees the
+ * deviation x - d, taken first in double precision (issue 34, item 5) */
+#define NH_MAX_ABS_STATE 1e12
 #define NH_REGULAR_TOL 1e-6
 
 #endif

@@ -1027,7 +1027,8 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     res->kkt = NAN;
     res->iterations = 0;
     for (i = 0; i < nx; ++i)
-        if (x == NULL || !isfinite(x[i]) || fabs(x[i]) > NH_MAX_ABS_STATE) {
+        if (x == NULL || !(fabs(x[i]) <= NH_MAX_ABS_STATE)
+            || !(fabs(x[i] - s->d[i]) <= NH_MAX_ABS_STATE)) {   /* NaN fails both */
             nh_zero_result(s, u, res, NH_INVALID_INPUT);
             return res->status;
         }

@@ -120,8 +120,14 @@ int main(int argc, char **argv)
             fprintf(stderr, "error: expected %d comma-separated numbers\n", ONE_TRAILER_NX);
             return 2;
         }
-        if (!(x[i] >= -ONE_TRAILER_MAX_ABS_STATE && x[i] <= ONE_TRAILER_MAX_ABS_STATE)) {
-            fprintf(stderr, "error: x0_%d: %.*s is not a finite number within +-%g\n", i + 1,
+        if (!isfinite(x[i])) {
+            fprintf(stderr, "error: x0_%d: %.*s is not a finite number\n", i + 1,
+                    (int)(end - p), p);
+            return 2;
+        }
+        if (!(fabs(x[i]) <= ONE_TRAILER_MAX_ABS_STATE)) {
+            fprintf(stderr, "error: x0_%d: |%.*s| exceeds %g, where a double's spacing is "
+                    "over 1e-4 (a tenth of the 1e-3 a vehicle parks to)\n", i + 1,
                     (int)(end - p), p, ONE_TRAILER_MAX_ABS_STATE);
             return 2;
         }

@@ -39,7 +39,7 @@ STATUSES = (
     Code(2, "max_iter", "max_iter hit: anytime rule"),
     Code(3, "timeout", "max_time exceeded (checked once per iteration): anytime rule"),
     Code(4, "solver_failure", "any other solver failure: anytime rule"),
-    Code(5, "invalid_input", "NaN/Inf/|x_i| > MAX_ABS_STATE in x (or NULL h/x/u), or x outside "
+    Code(5, "invalid_input", "NaN/Inf, |x_i| or |x_i - d_i| > MAX_ABS_STATE (1e12) in x (or NULL h/x/u), or x outside "
                              "the vehicle's domain (design.json \"domain\"): u = 0 (clipped), "
                              "no solve, warm start kept"),
     Code(7, "invalid_setpoint", "{name}_set_setpoint: d not finite, not a regular point, outside "

@@ -23,6 +23,10 @@ class NotBuiltError(OSError):
     """OUTDIR was generated but lib<name>.so has not been built (run make -C OUTDIR)."""
 
 
+# <name>_MAX_ABS_STATE (templates/vehicle.h.j2, NH_MAX_ABS_STATE): |x_i|, |d_i| and |x_i - d_i|
+# above it are refused; below it any site's own frame is a state (the NLP sees only x - d)
+MAX_ABS_STATE = 1e12
+
 def _plain(v) -> str:
     """A vector as plain numbers: [0.5, 0.3, 0.785...] (repr of floats, not np.float64(...))."""
     return "[" + ", ".join(repr(float(x)) for x in np.asarray(v, dtype=float).reshape(-1)) + "]"
@@ -213,13 +217,23 @@ class Controller:
 
     def set_setpoint(self, d):
         """Steer to a new setpoint d (``setpoint: runtime`` controllers; no rebuild).
-        Raises ValueError if d is not finite or not a regular point (unchanged then)."""
+        Raises ValueError, one line naming what is wrong, if d is not finite, beyond
+        MAX_ABS_STATE, not a regular point or outside the rows (unchanged then)."""
         self._live()
         d = self._vector(d, self.nx, "setpoint values")
+        for i, v in enumerate(d):
+            if not np.isfinite(v):
+                raise ValueError(f"setpoint {_plain(d)} rejected: d_{i + 1} = {v} is not finite")
+            if abs(v) > MAX_ABS_STATE:
+                raise ValueError(f"setpoint {_plain(d)} rejected: |d_{i + 1}| = {abs(v):g} exceeds "
+                                 f"{MAX_ABS_STATE:g}, where a double's spacing is over 1e-4 (a "
+                                 "tenth of the 1e-3 a vehicle parks to)")
         if getattr(self._lib, f"{self.name}_set_setpoint")(self._h, self._doubles(d)) != 0:
             kind = "a regular point" if self.meta.get("runtime_setpoint") else \
                 f"this controller's fixed setpoint {_plain(self.setpoint)}"
-            raise ValueError(f"setpoint {_plain(d)} rejected: must be finite and {kind}")
+            where = " inside the domain, state_bounds and path_constraints" \
+                if self.meta.get("runtime_setpoint") else ""
+            raise ValueError(f"setpoint {_plain(d)} rejected: must be {kind}{where}")
         self.setpoint = d.copy()
 
     @property
