@@ -363,7 +363,7 @@ def test_inputs_always_within_bounds(built):
                     c.reset()
                 u, st = c.solve(x)
                 assert_in_bounds(c, u)
-                assert (st.status == STATUS_INVALID) == (not np.all(np.abs(x) <= 1e6))
+                assert (st.status == STATUS_INVALID) == (not np.all(np.abs(x) <= 1e12))
                 # statuses 2..4: the anytime rule applies the cut iterate or the fallback
                 assert st.fallback + st.anytime == (1 if STATUS_MAX_ITER <= st.status <= 4 else 0)
 
