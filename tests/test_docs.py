@@ -111,7 +111,7 @@ def test_readme_is_a_front_door():
     for page in PAGES:
         assert (DOCS / page).is_file(), page
         assert f"](docs/{page})" in readme, f"README does not link docs/{page}"
-    assert "make demo" in readme and "make test" in readme
+    assert "make demo" in readme and "make test" in readme and "make check" in readme
     assert "suite-duration" in readme
 
 

@@ -84,16 +84,22 @@ def test_make_n_demo_shows_no_apt_get_and_no_sudo(clean_copy, env, user):
     assert _trapped(env) == ""
 
 
-def test_make_n_test_still_installs_ipopt(clean_copy, env):
-    """`make test`'s set-up is unchanged: Ipopt, pkg-config, build-essential via apt-get, with
-    sudo when not root; and it comes before the venv."""
-    r = _make(["-n", "test"], clean_copy, env)
+@pytest.mark.parametrize("target", ["test", "check"])
+def test_make_n_test_still_installs_ipopt(clean_copy, env, target):
+    """`make test`'s and `make check`'s set-up is unchanged: Ipopt, pkg-config, build-essential
+    (and ccache) via apt-get, with sudo when not root; and it comes before the venv.  The fast
+    tier leaves the acceptance and serial tests out; make check runs the serial ones alone."""
+    r = _make(["-n", target], clean_copy, env)
     out = r.stdout
+    if target == "test":
+        assert '-m "not acceptance and not serial" tests' in out, out
+    else:
+        assert '-m "not serial" tests' in out and "-m serial tests" in out, out
     assert "apt-get install -y -qq coinor-libipopt-dev pkg-config build-essential" in out, out
     assert "pkg-config --exists ipopt" in out
     if os.getuid() != 0:
         assert "sudo apt-get" in out, out
-    as_user = _make(["-n", "test", "SUDO=sudo"], clean_copy, env).stdout
+    as_user = _make(["-n", target, "SUDO=sudo"], clean_copy, env).stdout
     assert "sudo apt-get install -y -qq coinor-libipopt-dev" in as_user, as_user
     assert out.index("coinor-libipopt-dev") < out.index("python3 -m venv .venv")
     assert out.index("python3 -m venv .venv") < out.index("pytest")
