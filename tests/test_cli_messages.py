@@ -70,8 +70,9 @@ def test_bad_setpoint_expressions(unicycle_rt, arg, expected):
 
 def test_rejected_setpoint_prints_plain_numbers(unicycle_rt):
     built, _ = unicycle_rt
-    line = one_error_line(sim(built, "--x0", "0,0,0", "--setpoint", "2e6,0,pi/2"))
-    assert "setpoint [2000000.0, 0.0, 1.5707963267948966] rejected" in line, line
+    line = one_error_line(sim(built, "--x0", "0,0,0", "--setpoint", "3e15,0,pi/2"))
+    assert "setpoint [3000000000000000.0, 0.0, 1.5707963267948966] rejected" in line, line
+    assert "|d_1| = 3e+15 exceeds 1e+12" in line, line        # and why
     assert "np.float64" not in line
 
 

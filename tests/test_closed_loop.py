@@ -185,7 +185,7 @@ def test_quadratic_two_trailers_far_worse(built):
 # ------------------------------------------------------------------------ robustness
 def test_invalid_state_and_bounds(built):
     with Controller(built("unicycle"), max_time=MAX_TIME) as c:
-        for bad in ([math.nan, 0, 0], [0, math.inf, 0], [2e6, 0, 0]):
+        for bad in ([math.nan, 0, 0], [0, math.inf, 0], [2e12, 0, 0]):   # |x| > 1e12: refused
             u, st = c.solve(bad)
             assert st.status_name == "invalid_input"
             assert np.all(u >= c.bounds[:, 0]) and np.all(u <= c.bounds[:, 1])
