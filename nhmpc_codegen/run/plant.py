@@ -1,6 +1,7 @@
 """The plant's imperfections that nhmpc-sim and nhmpc-study put into the loop (issue 20): an
 input delay (the plant applies each input late) and plant parameters other than the
-controller's (the same vehicle, built from its spec with some parameters changed).
+controller's (the same vehicle, built from its spec with some parameters changed); and
+(issue 36) velocities that follow the commands with a first-order lag (PlantLag).
 
 Input delay D = n dt + f (0 <= f < dt): the input computed from the state at t_k acts over
 [t_k + D, t_{k+1} + D); inputs before the first one are 0.  So the plant's interval
@@ -87,13 +88,27 @@ class ParamPlant:
     def __init__(self, spec_text: str, overrides: dict, label: str = "--spec"):
         self.spec_text, self.overrides, self.label = spec_text, dict(overrides), label
         self.spec = _spec_with(spec_text, self.overrides, label)
-        self._step = None
+        self._step = self._lag = None
 
     def __getstate__(self):
         return {"spec_text": self.spec_text, "overrides": self.overrides, "label": self.label}
 
     def __setstate__(self, state):
         self.__init__(state["spec_text"], state["overrides"], state["label"])
+
+    def _xdot(self):
+        """(x, u, f) with f(xx, uu) = G(xx) uu as CasADi SX (for the lagging plant)."""
+        import casadi as ca
+        from ..emit.ocp import to_casadi
+        spec = self.spec
+        x = ca.SX.sym("x", spec.n_x)
+        u = ca.SX.sym("u", spec.n_u)
+        syms = {s: x[i] for i, s in enumerate(spec.states)}
+        G = spec.G
+        xdot = ca.vertcat(*[sum((to_casadi(G[i, j], syms) * u[j] for j in range(spec.n_u)),
+                                ca.SX(0)) for i in range(spec.n_x)])
+        f = lambda xx, uu: ca.substitute(xdot, ca.vertcat(x, u), ca.vertcat(xx, uu))  # noqa: E731
+        return x, u, f
 
     def _build(self):
         import casadi as ca
@@ -113,10 +128,30 @@ class ParamPlant:
         k4 = f(x + h * k3)
         return ca.Function("plant_step", [x, u, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
+    def _build_lag(self):
+        """One RK4 step of x' = G(x) w(t) with w given at the step's start, middle and end
+        (PlantLag: the velocities of a lagging drive)."""
+        import casadi as ca
+        x, w0, f = self._xdot()
+        wm = ca.SX.sym("w_half", w0.numel())
+        w1 = ca.SX.sym("w_end", w0.numel())
+        h = ca.SX.sym("h")
+        k1 = f(x, w0)
+        k2 = f(x + h / 2 * k1, wm)
+        k3 = f(x + h / 2 * k2, wm)
+        k4 = f(x + h * k3, w1)
+        return ca.Function("plant_lag_step", [x, w0, wm, w1, h],
+                           [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+
     def __call__(self, x, u, h):
         if self._step is None:
             self._step = self._build()
         return np.asarray(self._step(x, u, h), dtype=float).reshape(-1)
+
+    def lag_step(self, x, w, w_half, w_end, h):
+        if self._lag is None:
+            self._lag = self._build_lag()
+        return np.asarray(self._lag(x, w, w_half, w_end, h), dtype=float).reshape(-1)
 
 
 def _spec_with(spec_text: str, overrides: dict, label: str):
@@ -137,17 +172,17 @@ def _spec_with(spec_text: str, overrides: dict, label: str):
         raise ValueError(f"--plant-param: the plant's spec is invalid: {exc}") from None
 
 
-def plant_spec(outdir, spec_path) -> tuple:
-    """(path, label) of the spec a --plant-param plant is built from: ``--spec`` if given, else
-    the OUTDIR's own copy (emit.outdir.SPEC_FILE, written by nhmpc-gen).  An OUTDIR from an
-    nhmpc-gen before that has none: one line naming --spec."""
+def plant_spec(outdir, spec_path, flag: str = "--plant-param") -> tuple:
+    """(path, label) of the spec a --plant-param (or ``flag``) plant is built from: ``--spec``
+    if given, else the OUTDIR's own copy (emit.outdir.SPEC_FILE, written by nhmpc-gen).  An
+    OUTDIR from an nhmpc-gen before that has none: one line naming --spec."""
     from pathlib import Path
     from ..emit.outdir import SPEC_FILE
     if spec_path is not None:
         return Path(spec_path), "--spec"
     path = Path(outdir) / SPEC_FILE
     if not path.is_file():
-        raise ValueError(f"--plant-param needs --spec SPEC.yaml, the spec {outdir} was generated "
+        raise ValueError(f"{flag} needs --spec SPEC.yaml, the spec {outdir} was generated "
                          f"from ({outdir} has no {SPEC_FILE}: an older nhmpc-gen generated it)")
     return path, str(path)
 
@@ -172,3 +207,97 @@ def plant_for(controller, spec_path, overrides: dict, label: str = "--spec") -> 
         raise ValueError(f"{where} is not the spec {controller.outdir} was generated from "
                          f"(name, states, inputs or G(x) differ)")
     return ParamPlant(text, overrides)
+
+
+# ------------------------------------------------- issue 36: a plant whose velocities lag
+def parse_plant_lag(text: str, inputs, name: str = "the vehicle") -> dict:
+    """``--plant-lag NAME=SECONDS[,NAME=SECONDS..]`` -> {input: tau} (values as in --x0);
+    ValueError, one line naming --plant-lag and the entry, for a malformed entry, an input
+    ``inputs`` lacks, one given twice, a tau negative or not finite."""
+    from ..derive.expressions import parse_expression
+    out = {}
+    for k, part in enumerate(text.split(",")):
+        entry = part.strip()
+        key, eq, value = part.partition("=")
+        key = key.strip()
+        if not eq or not key or not value.strip():
+            raise ValueError(f"--plant-lag[{k}]: expected INPUT=SECONDS, got {entry!r}")
+        if key not in inputs:
+            raise ValueError(f"--plant-lag {entry!r}: {key!r} is not an input of {name} "
+                             f"(inputs: {', '.join(inputs)})")
+        if key in out:
+            raise ValueError(f"--plant-lag {entry!r}: input {key!r} given twice")
+        try:
+            tau = float(parse_expression(value, {}, f"--plant-lag.{key}"))
+        except TypeError:
+            raise ValueError(f"--plant-lag {entry!r}: {value.strip()!r} is not a number") from None
+        except SpecError as exc:
+            raise ValueError(f"--plant-lag {entry!r}: {exc.message}") from None
+        if not math.isfinite(tau):
+            raise ValueError(f"--plant-lag {entry!r}: the lag must be finite")
+        if tau < 0:
+            raise ValueError(f"--plant-lag {entry!r}: the lag must be >= 0 seconds, got {tau:g}")
+        out[key] = tau
+    return out
+
+
+class PlantLag:
+    """The plant's velocities w follow the commanded inputs u with a first-order lag per
+    input: x' = G(x) w, w' = (u - w)/tau (tau = 0: w = u, no lag), w(0) = ``w0`` (0 by
+    default; an input without lag ignores it and starts from the 0 every input is before the
+    first one).  ``taus``: one tau per input, in the controller's order.  ``model``: a
+    ParamPlant of the vehicle (its G(x), with any --plant-param parameters), needed when a
+    tau is > 0.
+
+    Between two samples the command is piecewise constant (one piece, or two with a
+    fractional --delay), so w has the exact solution w(t + s) = u + (w(t) - u) e^(-s/tau);
+    x is integrated over the plant's own substeps by RK4 on x' = G(x) w(t), w taken at each
+    stage's time (t, t + h/2, t + h).  With every tau = 0 the plant is the one without a
+    lag, step for step the same arithmetic (sim.simulate does not call this class then)."""
+
+    def __init__(self, taus, model=None, w0=None):
+        self.taus = np.asarray(taus, dtype=float).reshape(-1)
+        if not np.all(np.isfinite(self.taus)) or np.any(self.taus < 0):
+            raise ValueError(f"plant lag: every tau must be finite and >= 0, got {self.taus}")
+        self.model = model
+        self.w0 = np.zeros(self.taus.size) if w0 is None else \
+            np.asarray(w0, dtype=float).reshape(-1).copy()
+        if self.w0.size != self.taus.size:
+            raise ValueError(f"plant lag: w0 needs {self.taus.size} entries, got {self.w0.size}")
+        if self.active and model is None:
+            raise ValueError("plant lag: a tau > 0 needs the vehicle's model (a ParamPlant)")
+
+    @property
+    def active(self) -> bool:
+        """Some input lags (tau > 0)."""
+        return bool(np.any(self.taus > 0))
+
+    def start(self) -> np.ndarray:
+        """w(0): w0 for the lagging inputs, 0 for the others."""
+        return np.where(self.taus > 0, self.w0, 0.0)
+
+    def velocity(self, w, u, s) -> np.ndarray:
+        """w after s seconds of the command u held from w (exact)."""
+        lag = self.taus > 0
+        decay = np.exp(-s / np.where(lag, self.taus, 1.0))
+        return np.where(lag, u + (w - u) * decay, u)
+
+    def substep(self, x, w, u, h) -> tuple:
+        """(x, w) after h seconds of the command u held: one RK4 step of x' = G(x) w(t)."""
+        u = np.asarray(u, dtype=float)
+        w_half, w_end = self.velocity(w, u, h / 2), self.velocity(w, u, h)
+        return self.model.lag_step(x, w, w_half, w_end, h), w_end
+
+    def interval(self, x, w, pieces, fine=None) -> tuple:
+        """(x, w) after one sampling interval: ``pieces`` = [(u, seconds, substeps), ...] as
+        DelayLine.pieces() gives them (or [(u, dt, sub)] without a delay); every substep's x is
+        appended to ``fine`` if given."""
+        for u, span, m in pieces:
+            for _ in range(m):
+                x, w = self.substep(x, w, u, span / m)
+                if fine is not None:
+                    fine.append(x)
+        return x, w
+
+    def describe(self, inputs) -> str:
+        return ", ".join(f"{n} tau = {t:g} s" for n, t in zip(inputs, self.taus))

@@ -39,7 +39,7 @@ def parse_vector(text: str, option: str) -> list:
 
 def simulate(controller: Controller, x0, duration: float, plant_substeps: int | None = None,
              progress: bool = False, plant_delay: float | None = None, plant=None,
-             noise=None, seed: int = 0, kicks=(), budget: float = 0.0) -> dict:
+             noise=None, seed: int = 0, kicks=(), budget: float = 0.0, plant_lag=None) -> dict:
     """Closed loop over ``duration`` seconds: N = round(duration/dt) plant steps, N+1 solves.
     With ``budget`` > 0 it starts as an embedded loop does: <name>_prepare, a cold first solve
     from the true x0 within ``budget`` s, before the first period.
@@ -58,6 +58,11 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
     plant integrates the true x.  ``kicks``: ((T, dx), ...) jumps x += dx of the true state
     at the sample nearest T.  Then also x_meas (the measurements) and at_rest are returned,
     and x_hat (the controller's filtered state) for a controller generated with `noise:`.
+    ``plant_lag`` (issue 36): a plant.PlantLag, the plant's velocities w following the
+    commands with a first-order lag per input (after ``plant_delay``); its model is the
+    vehicle, so ``plant`` must then be None or that same model.  Then also w, the plant's
+    velocities at each sample (row k: w(t_k); an input without lag: the command applied
+    just before t_k, 0 in row 0).  Every tau = 0: the loop is exactly the one without it.
     """
     dt = controller.dt
     steps = int(round(duration / dt))
@@ -85,6 +90,14 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
                 raise ValueError(f"kick at t = {T:g}: needs {nx} entries, got {dx.size}")
             k = int(round(T / dt))
             jumps[k] = jumps.get(k, 0.0) + dx
+    lag, w = plant_lag, None
+    if lag is not None:
+        if lag.taus.size != controller.nu:
+            raise ValueError(f"plant lag: needs {controller.nu} taus, got {lag.taus.size}")
+        if lag.active and plant is not None and plant is not lag.model:
+            raise ValueError("plant lag: its model is the plant; pass plant=None or the same model")
+        keys += ("w",)
+        w = lag.start()
     out = {k: [] for k in keys}
     fine, segments = [x.copy()], []
     delay = getattr(controller, "input_delay", 0.0) if plant_delay is None else float(plant_delay)
@@ -115,9 +128,16 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
             out["at_rest"].append(st.at_rest)
             if "x_hat" in out:
                 out["x_hat"].append(st.x_hat)
+        if lag is not None:
+            out["w"].append(w.copy())
         if k < steps:
             n0 = len(fine) - 1
-            if line is None and plant is None:
+            if lag is not None and lag.active:     # a lagging drive (plant.PlantLag)
+                if line is not None:
+                    line.push(u)
+                x, w = lag.interval(x, w, line.pieces() if line is not None else [(u, dt, sub)],
+                                    fine)
+            elif line is None and plant is None:
                 # sub single RK4 steps of h = dt/sub: the same arithmetic as one call with
                 # substeps = sub, but every substep's state is kept for drawing
                 for _ in range(sub):
@@ -130,6 +150,8 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
                     for _ in range(m):
                         x = step(x, uu, span / m)
                         fine.append(x)
+            if lag is not None and not lag.active:   # every tau = 0: w is the last command
+                w = np.array(line.pieces()[-1][0] if line is not None else u, dtype=float)
             if imperfect:
                 segments.append(path_length(controller, fine[n0:]))
     res = {k: np.array(v) for k, v in out.items()}
@@ -209,9 +231,11 @@ def write_csv(path, result: dict, states, inputs) -> None:
         w = csv.writer(fh)
         meas = "x_meas" in result    # noise/kicks: the measured state and the rest flag too
         est = "x_hat" in result      # a controller with `noise:`: its filtered state too
+        lag = "w" in result          # --plant-lag: the plant's actual velocities too
         w.writerow(["t", *states, *inputs, "value", "solve_ms", "iterations", "status"]
                    + ([f"{s}_measured" for s in states] + ["at_rest"] if meas else [])
-                   + ([f"{s}_estimated" for s in states] if est else []))
+                   + ([f"{s}_estimated" for s in states] if est else [])
+                   + ([f"w_{n}" for n in inputs] if lag else []))
         for k in range(len(result["t"])):
             w.writerow([repr(float(result["t"][k])), *(repr(float(v)) for v in result["x"][k]),
                         *(repr(float(v)) for v in result["u"][k]), repr(float(result["value"][k])),
@@ -219,7 +243,8 @@ def write_csv(path, result: dict, states, inputs) -> None:
                         int(result["status"][k])]
                        + ([repr(float(v)) for v in result["x_meas"][k]]
                           + [int(result["at_rest"][k])] if meas else [])
-                       + ([repr(float(v)) for v in result["x_hat"][k]] if est else []))
+                       + ([repr(float(v)) for v in result["x_hat"][k]] if est else [])
+                       + ([repr(float(v)) for v in result["w"][k]] if lag else []))
 
 
 def summary(result: dict, controller: Controller) -> str:
@@ -345,14 +370,33 @@ def check_delay(delay, dt: float) -> None:
                          f"sampling times = {MAX_DELAY_STEPS * dt:g}], got {delay:g}")
 
 
-def plant_line(controller: Controller, delay, params) -> str:
-    """The summary's line on the plant's imperfections."""
+def plant_line(controller: Controller, delay, params, lag=None) -> str:
+    """The summary's line on the plant's imperfections (``lag``: a plant.PlantLag)."""
     d = controller.input_delay if delay is None else delay
     text = (f"plant: inputs applied {d:g} s late (the controller predicts through "
             f"{controller.input_delay:g} s)")
     if params:
         text += "; parameters " + ", ".join(f"{k} = {v:g}" for k, v in params.items())
+    if lag is not None:
+        text += ("; velocities lag the commands (first order): "
+                 + lag.describe(controller.inputs))
     return text
+
+
+def plant_lag_for(controller: Controller, text, outdir, spec_path, plant=None):
+    """--plant-lag's PlantLag for ``controller`` (None without the flag): the taus by input
+    name (left out: 0), the model ``plant`` (a --plant-param ParamPlant) or else the vehicle
+    of OUTDIR/spec.yaml (or --spec) when a tau is > 0."""
+    from .plant import PlantLag, parse_plant_lag
+    if text is None:
+        return None
+    given = parse_plant_lag(text, controller.inputs, controller.name)
+    taus = [given.get(n, 0.0) for n in controller.inputs]
+    model = plant
+    if model is None and any(t > 0 for t in taus):
+        path, label = plant_spec(outdir, spec_path, "--plant-lag")
+        model = plant_for(controller, path, {}, label)
+    return PlantLag(taus, model if any(t > 0 for t in taus) else None)
 
 
 def _imperfections(a) -> tuple:
@@ -384,9 +428,13 @@ def add_imperfection_flags(p) -> None:
     p.add_argument("--plant-param", default=None, metavar="NAME=VALUE[,..]",
                    help="plant parameters other than the controller's (the plant is built from "
                         "OUTDIR/spec.yaml, or from --spec)")
+    p.add_argument("--plant-lag", default=None, metavar="INPUT=SECONDS[,..]",
+                   help="the plant's velocities follow the commanded inputs with a first-order "
+                        "lag tau per input, w' = (u - w)/tau, w(0) = 0 (an input left out, or "
+                        "tau = 0: no lag); the CSV gains w_INPUT columns")
     p.add_argument("--spec", default=None, metavar="SPEC.yaml",
-                   help="the spec OUTDIR was generated from, for --plant-param (default: "
-                        "OUTDIR/spec.yaml, which nhmpc-gen writes)")
+                   help="the spec OUTDIR was generated from, for --plant-param and --plant-lag "
+                        "(default: OUTDIR/spec.yaml, which nhmpc-gen writes)")
     p.add_argument("--noise", default=None, metavar="SIGMA[,SIGMA..]",
                    help="measurement noise: Gaussian sigma added to the state fed to the "
                         "controller (one value for every state, or one per state; nhmpc-study "
@@ -465,6 +513,7 @@ def main(argv=None) -> int:
             check_delay(a.delay, c.dt)
             plant = None if plant_params is None else plant_for(c, spec_path, plant_params,
                                                                 spec_label)
+            lag = plant_lag_for(c, a.plant_lag, outdir, a.spec, plant)
             if d is not None:
                 try:
                     c.set_setpoint(d)
@@ -478,13 +527,14 @@ def main(argv=None) -> int:
                     raise ValueError(f"--kick: expected T:{c.nx} values ({', '.join(c.states)}), "
                                      f"got {len(dx)}")
             res = simulate(c, x0, a.duration, a.plant_substeps, progress=True, noise=noise,
-                           seed=a.seed, kicks=kicks, plant_delay=a.delay, plant=plant,
-                           budget=a.budget)
+                           seed=a.seed, kicks=kicks, plant_delay=a.delay,
+                           plant=None if lag is not None and lag.active else plant,
+                           budget=a.budget, plant_lag=lag)
             if a.csv:
                 write_csv(a.csv, res, c.states, c.inputs)
             print(summary(res, c))
-            if a.delay is not None or c.input_delay > 0 or plant is not None:
-                print(plant_line(c, a.delay, plant_params))
+            if a.delay is not None or c.input_delay > 0 or plant is not None or lag is not None:
+                print(plant_line(c, a.delay, plant_params, lag))
             run = plot_run(res, c)
         other = None
         if a.compare is not None:
@@ -492,8 +542,10 @@ def main(argv=None) -> int:
                 if c2.nx != len(x0):
                     raise ValueError(f"--compare: {a.compare} has {c2.nx} states, x0 has {len(x0)}")
                 res2 = simulate(c2, x0, a.duration, a.plant_substeps, progress=True,
-                                plant_delay=a.delay, plant=plant, noise=noise, seed=a.seed,
-                                kicks=kicks, budget=a.budget)
+                                plant_delay=a.delay,
+                                plant=None if lag is not None and lag.active else plant,
+                                noise=noise, seed=a.seed, kicks=kicks, budget=a.budget,
+                                plant_lag=lag)
                 print(summary(res2, c2))
                 other = plot_run(res2, c2)
         if a.plot:

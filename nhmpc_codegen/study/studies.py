@@ -19,7 +19,7 @@ import numpy as np
 
 from ..run.controller import read_metadata
 from ..run.sim import _Parser, parse_vector, simulate, stalled
-from ..run.sim import add_imperfection_flags, check_budget, check_delay, plant_line
+from ..run.sim import add_imperfection_flags, check_budget, check_delay, plant_lag_for, plant_line
 from ..run.plant import parse_plant_params, plant_for, plant_spec
 from ..derive.expressions import SpecError
 
@@ -119,12 +119,13 @@ def path_violation(constraints, states, xs) -> float:
 
 
 def run_sample(item, package, duration, options, tol, plant_delay=None, plant=None, noise=None,
-               seed=0, budget=0.0) -> dict:
+               seed=0, budget=0.0, plant_lag=None) -> dict:
     """One closed loop on a worker: ``item = (index, x0, weights)`` with weights (q, r) for
     Controller.set_weights or None; a fresh controller per sample (the tuner's trials too).
     ``plant_delay`` and ``plant``: the plant's imperfections of sim.simulate (--delay,
-    --plant-param).  With ``noise`` (issue 20) the measurements carry Gaussian noise drawn from
-    default_rng([seed, index]), and the row adds the rest columns (rest_columns).  With
+    --plant-param), and ``plant_lag`` (--plant-lag, issue 36).  With ``noise`` (issue 20) the
+    measurements carry Gaussian noise drawn from default_rng([seed, index]), and the row adds
+    the rest columns (rest_columns).  With
     ``budget`` > 0 the loop starts as the demo's and nhmpc-sim's do (sim.simulate's budget)."""
     index, x0, weights = item
     with package.controller(**options) as c:
@@ -132,7 +133,8 @@ def run_sample(item, package, duration, options, tol, plant_delay=None, plant=No
             c.set_weights(*weights)
         res = simulate(c, x0, duration, progress=False, plant_delay=plant_delay, plant=plant,
                        budget=budget,
-                       **({} if noise is None else dict(noise=noise, seed=[seed, index])))
+                       **({} if noise is None else dict(noise=noise, seed=[seed, index])),
+                       **({} if plant_lag is None else dict(plant_lag=plant_lag)))
         setpoint = c.setpoint.copy()
         rest = None if noise is None and c.tolerance is None else rest_columns(res, c)
         # the true state at every plant substep (the path the vehicle drove)
@@ -170,12 +172,15 @@ def rest_columns(res, c) -> dict:
             "at_rest_within_tolerance": bool(at_rest and ratio <= 2.0)}
 
 
-def run_study(cfg: StudyConfig, package, engine, plant_delay=None, plant=None) -> list:
+def run_study(cfg: StudyConfig, package, engine, plant_delay=None, plant=None,
+              plant_lag=None) -> list:
     starts = draw_starts(cfg)
     items = [(i, tuple(float(v) for v in starts[i]), cfg.weights) for i in range(cfg.samples)]
     extra = {}
     if plant_delay is not None or plant is not None:   # issue 20 (none: the call as before)
         extra = dict(plant_delay=plant_delay, plant=plant)
+    if plant_lag is not None:                          # issue 36: --plant-lag
+        extra.update(plant_lag=plant_lag)
     if cfg.noise is not None:
         extra.update(noise=cfg.noise, seed=cfg.seed)
     if cfg.budget > 0:
@@ -452,7 +457,7 @@ def main(argv=None) -> int:
                         "deadline cuts the first solve)")
     p.add_argument("--weights", default=None, help="run-time cost weights Q1,..,Qn:R1,..,Rm")
     p.add_argument("--tol", type=float, default=1e-3, help="converged: max |final deviation| <= tol")
-    add_imperfection_flags(p)      # issue 20: --delay, --plant-param, --spec, --noise
+    add_imperfection_flags(p)      # issues 20, 36: --delay, --plant-param, --plant-lag, --noise
     try:
         a = p.parse_args(argv)
         from .engine import ControllerPackage
@@ -512,9 +517,13 @@ def main(argv=None) -> int:
             check_delay(a.delay, probe.dt)
             if plant_params is not None:
                 plant = plant_for(probe, spec_path, plant_params, spec_label)
+            lag = plant_lag_for(probe, a.plant_lag, outdir, a.spec, plant)
+            if lag is not None and lag.active:
+                plant = None              # the lag's model is the plant (with the parameters)
             plant_note = ""
-            if a.delay is not None or probe.input_delay > 0 or plant is not None:
-                plant_note = plant_line(probe, a.delay, plant_params)
+            if (a.delay is not None or probe.input_delay > 0 or plant is not None
+                    or lag is not None):
+                plant_note = plant_line(probe, a.delay, plant_params, lag)
             if weights is not None:
                 if not hasattr(probe, "set_weights"):
                     raise ValueError(WEIGHTS_MISSING)
@@ -546,7 +555,8 @@ def main(argv=None) -> int:
         return 2
     try:
         with engine:
-            rows = run_study(cfg, package, engine, plant_delay=a.delay, plant=plant)
+            rows = run_study(cfg, package, engine, plant_delay=a.delay, plant=plant,
+                             plant_lag=lag)
             description = engine.description
     except TaskError as exc:
         print(f"error: sample {exc.index} failed on a worker: {exc}", file=sys.stderr)
