@@ -1,0 +1,1 @@
+"""The shipped kinematic controllers on a plant whose velocities lag (README.md)."""
