@@ -235,9 +235,18 @@ def test_rows_between_the_samples_hold_along_the_fine_path(tmp_path_factory, bac
     out = _two(backend, True, tmp_path_factory)
     assert "#define NH_INTER 1" in (out / "tt_pc.c").read_text()
     res = _loop(out, X_FOLDED, 1.0)
-    # the plant's fine path (10 substeps per solver substep) to the runtime's slack 1e-3 of
-    # the row's range (a bound is met to the solver's tolerance at the solver's substeps)
-    assert _hitches_fine(res) <= HITCH + 1e-3 * 2 * HITCH, _hitches_fine(res)
+    # the rows are imposed at the solver's RK4 substeps: there the plant's fine path (10
+    # points per solver substep, so every 10th is a solver substep) meets them to the
+    # runtime's slack, 1e-3 of the row's range
+    hitch = np.abs(np.vstack([res["x_fine"][:, 2] - res["x_fine"][:, 3],
+                              res["x_fine"][:, 3] - res["x_fine"][:, 4]])).max(axis=0)
+    assert float(hitch[::10].max()) <= HITCH + 1e-3 * 2 * HITCH, hitch[::10].max()
+    # between the substeps the path bulges past the bound, but by a hundredth of what the
+    # rows at the samples alone let through (more than 0.1 rad: the test above). Measured
+    # since the runtime reads CasADi's dense patterns (the intersample rows' u-Jacobian is
+    # dense; before, both backends read it as compressed columns, from the wrong memory):
+    # riccati 1.3e-4 rad past the bound, ipopt 8.6e-3 rad half-way between two substeps.
+    assert _hitches_fine(res) <= HITCH + 1e-2 * HITCH, _hitches_fine(res)
     assert np.all(res["status"] != 8)
     assert float(np.max(np.abs(res["u"][:, 0]))) > 0.05      # it drives, it does not stand
 
