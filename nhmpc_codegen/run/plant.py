@@ -59,15 +59,24 @@ class DelayLine:
         return [(self.hist[self.n], self.dt, self.sub)]
 
 
-def parse_plant_params(text: str) -> dict:
-    """``--plant-param NAME=VALUE[,NAME=VALUE..]`` -> {name: value} (values as in --x0)."""
-    from ..derive.expressions import parse_expression
-    out = {}
+def _assignments(text: str, flag: str, shape: str) -> list:
+    """``flag``'s ``NAME=VALUE[,NAME=VALUE..]`` -> [(entry, name, value text), ...]; ValueError
+    naming the entry by its index where it is not of ``shape`` (e.g. "NAME=VALUE")."""
+    out = []
     for k, part in enumerate(text.split(",")):
         name, eq, value = part.partition("=")
         name = name.strip()
         if not eq or not name or not value.strip():
-            raise ValueError(f"--plant-param[{k}]: expected NAME=VALUE, got {part.strip()!r}")
+            raise ValueError(f"{flag}[{k}]: expected {shape}, got {part.strip()!r}")
+        out.append((part.strip(), name, value))
+    return out
+
+
+def parse_plant_params(text: str) -> dict:
+    """``--plant-param NAME=VALUE[,NAME=VALUE..]`` -> {name: value} (values as in --x0)."""
+    from ..derive.expressions import parse_expression
+    out = {}
+    for _, name, value in _assignments(text, "--plant-param", "NAME=VALUE"):
         if name in out:
             raise ValueError(f"--plant-param: parameter {name!r} given twice")
         path = f"--plant-param.{name}"
@@ -97,7 +106,7 @@ class ParamPlant:
         self.__init__(state["spec_text"], state["overrides"], state["label"])
 
     def _xdot(self):
-        """(x, u, f) with f(xx, uu) = G(xx) uu as CasADi SX (for the lagging plant)."""
+        """(x, u, f) with f(xx, uu) = G(xx) uu as CasADi SX (both plants' RK4 stages)."""
         import casadi as ca
         from ..emit.ocp import to_casadi
         spec = self.spec
@@ -112,20 +121,12 @@ class ParamPlant:
 
     def _build(self):
         import casadi as ca
-        from ..emit.ocp import to_casadi
-        spec = self.spec
-        x = ca.SX.sym("x", spec.n_x)
-        u = ca.SX.sym("u", spec.n_u)
+        x, u, f = self._xdot()
         h = ca.SX.sym("h")
-        syms = {s: x[i] for i, s in enumerate(spec.states)}
-        G = spec.G
-        f = lambda xx: ca.substitute(  # noqa: E731
-            ca.vertcat(*[sum((to_casadi(G[i, j], syms) * u[j] for j in range(spec.n_u)), ca.SX(0))
-                         for i in range(spec.n_x)]), x, xx)
-        k1 = f(x)
-        k2 = f(x + h / 2 * k1)
-        k3 = f(x + h / 2 * k2)
-        k4 = f(x + h * k3)
+        k1 = f(x, u)
+        k2 = f(x + h / 2 * k1, u)
+        k3 = f(x + h / 2 * k2, u)
+        k4 = f(x + h * k3, u)
         return ca.Function("plant_step", [x, u, h], [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
 
     def _build_lag(self):
@@ -216,12 +217,7 @@ def parse_plant_lag(text: str, inputs, name: str = "the vehicle") -> dict:
     ``inputs`` lacks, one given twice, a tau negative or not finite."""
     from ..derive.expressions import parse_expression
     out = {}
-    for k, part in enumerate(text.split(",")):
-        entry = part.strip()
-        key, eq, value = part.partition("=")
-        key = key.strip()
-        if not eq or not key or not value.strip():
-            raise ValueError(f"--plant-lag[{k}]: expected INPUT=SECONDS, got {entry!r}")
+    for entry, key, value in _assignments(text, "--plant-lag", "INPUT=SECONDS"):
         if key not in inputs:
             raise ValueError(f"--plant-lag {entry!r}: {key!r} is not an input of {name} "
                              f"(inputs: {', '.join(inputs)})")

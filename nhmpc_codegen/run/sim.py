@@ -527,9 +527,8 @@ def main(argv=None) -> int:
                     raise ValueError(f"--kick: expected T:{c.nx} values ({', '.join(c.states)}), "
                                      f"got {len(dx)}")
             res = simulate(c, x0, a.duration, a.plant_substeps, progress=True, noise=noise,
-                           seed=a.seed, kicks=kicks, plant_delay=a.delay,
-                           plant=None if lag is not None and lag.active else plant,
-                           budget=a.budget, plant_lag=lag)
+                           seed=a.seed, kicks=kicks, plant_delay=a.delay, plant=plant,
+                           budget=a.budget, plant_lag=lag)   # a lag's model is this plant
             if a.csv:
                 write_csv(a.csv, res, c.states, c.inputs)
             print(summary(res, c))
@@ -542,9 +541,7 @@ def main(argv=None) -> int:
                 if c2.nx != len(x0):
                     raise ValueError(f"--compare: {a.compare} has {c2.nx} states, x0 has {len(x0)}")
                 res2 = simulate(c2, x0, a.duration, a.plant_substeps, progress=True,
-                                plant_delay=a.delay,
-                                plant=None if lag is not None and lag.active else plant,
-                                noise=noise, seed=a.seed, kicks=kicks, budget=a.budget,
+                                plant_delay=a.delay, plant=plant, noise=noise, seed=a.seed, kicks=kicks, budget=a.budget,
                                 plant_lag=lag)
                 print(summary(res2, c2))
                 other = plot_run(res2, c2)
