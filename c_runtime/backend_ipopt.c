@@ -216,9 +216,10 @@ static Bool nh_intermediate(Index alg_mod, Index iter, Number obj, Number inf_pr
                             Number alpha_pr, Index ls, UserDataPtr ud)
 {
     nh_solver *s = (nh_solver *)ud;
-    (void)alg_mod; (void)obj; (void)mu; (void)d_norm; (void)reg;
+    (void)alg_mod; (void)obj; (void)d_norm; (void)reg;
     (void)alpha_du; (void)alpha_pr; (void)ls;
     s->iters = iter;
+    s->mu_last = mu;
     s->kkt = inf_pr > inf_du ? inf_pr : inf_du;   /* Ipopt's primal and dual infeasibility */
     if (nh_now() - s->t_start > s->opt.max_time) {
         s->timed_out = 1;
@@ -277,7 +278,8 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
 {
     enum ApplicationReturnStatus st;
     AddIpoptStrOption((IpoptProblem)s->be, "warm_start_init_point", warm ? "yes" : "no");
-    AddIpoptNumOption((IpoptProblem)s->be, "mu_init", warm ? 1e-6 : 0.1);
+    AddIpoptNumOption((IpoptProblem)s->be, "mu_init", warm ? s->warm_mu : 0.1);
+    AddIpoptIntOption((IpoptProblem)s->be, "max_iter", s->run_cap);   /* the step's budget left */
     /* cold solves far from the optimum: adaptive mu needs far fewer iterations (two
      * trailers 203 -> 77, bench/RESULTS.md); warm solves stay monotone from a small mu */
     AddIpoptStrOption((IpoptProblem)s->be, "mu_strategy", warm ? "monotone" : "adaptive");

@@ -20,6 +20,14 @@
 
 #include "nhmpc_runtime.h"
 
+/* What a step's budget left unfinished (nh_solver.task; "The per-step budget" above
+ * nh_solve): the main solve, one of its recoveries, or stand-still guess v (STILL + v) */
+enum { NH_TASK_NONE = 0, NH_TASK_MAIN, NH_TASK_COLD, NH_TASK_COLD_ROWS, NH_TASK_RELAX,
+       NH_TASK_STILL };
+#ifndef NH_WARM_MU
+#define NH_WARM_MU 1e-6       /* a warm solve's first barrier parameter (both backends) */
+#endif
+
 typedef struct {
     nh_model m;
     nh_options opt;
@@ -49,8 +57,18 @@ typedef struct {
                                * plan applied by the anytime rule */
     int still_retried;        /* the last stand-still retry found nothing better: no further
                                * retry until a solve moves again (nh_solve) */
-    int still_next;           /* > 0: the deadline cut the last stand-still retry before its
-                               * guess variant still_next: the next one goes on from it */
+    /* the per-step budget (nh_options.max_iter; "The per-step budget" above nh_solve) */
+    int left;                 /* units left in this step */
+    int runs;                 /* backend runs in this step */
+    int run_cap;              /* iterations the coming backend run may take */
+    int cut;                  /* this step's budget or deadline cut a sub-solve */
+    double warm_mu;           /* the barrier parameter a warm run starts from */
+    double mu_last;           /* the backend's barrier parameter at its last iterate */
+    int task;                 /* NH_TASK_*: the sub-solve the last step left unfinished, its
+                               * iterate in uw.. (scale u_rho, u_scale, barrier u_mu) */
+    double *uw, *umg, *uml, *umu;
+    double u_rho, u_scale, u_mu;
+    int u_fresh;              /* the task was cut before its first iteration: it starts over */
     int escape;               /* solves left with the stand-still escape weights (nh_solve) */
     double *wsave;            /* nx + nu: the weights [q; r] the escape replaced */
     double scale_prev, rho_prev;
@@ -354,6 +372,7 @@ static void nh_carve(nh_solver *s, nh_arena *a)
     NH_TAKE(s->sw, s->n);
     NH_TAKE(s->pw, s->n); NH_TAKE(s->pmg, s->ncon); NH_TAKE(s->pml, s->n); NH_TAKE(s->pmu, s->n);
     NH_TAKE(s->bw, s->n); NH_TAKE(s->bmg, s->ncon); NH_TAKE(s->bml, s->n); NH_TAKE(s->bmu, s->n);
+    NH_TAKE(s->uw, s->n); NH_TAKE(s->umg, s->ncon); NH_TAKE(s->uml, s->n); NH_TAKE(s->umu, s->n);
     NH_TAKE(s->wsave, nx + s->m.nu);
     NH_TAKE(s->xl, s->n); NH_TAKE(s->xu, s->n); NH_TAKE(s->gl, s->ncon); NH_TAKE(s->gu, s->ncon);
     NH_TAKE(s->x0, nx); NH_TAKE(s->xi0, nx); NH_TAKE(s->p, 2 * nx + 1 + s->m.nu); NH_TAKE(s->aux, 2 * nx);
@@ -444,6 +463,7 @@ static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, voi
     memcpy(s->d, s->m.setpoint, (size_t)nx * sizeof(double));
     s->rho = s->p[nx] = 1.0;
     s->rho_prev = 1.0;
+    s->warm_mu = NH_WARM_MU;
     s->weights = s->p + nx + 1;
     memcpy(s->weights, s->m.state_weights, (size_t)nx * sizeof(double));
     memcpy(s->weights + nx, s->m.input_weights, (size_t)s->m.nu * sizeof(double));
@@ -559,7 +579,7 @@ static void nh_escape_end(nh_solver *s);
 static void nh_still_afresh(nh_solver *s)
 {
     s->still_retried = 0;
-    s->still_next = 0;
+    if (s->task >= NH_TASK_STILL) s->task = NH_TASK_NONE;   /* a retry left unfinished */
 }
 
 static int nh_set_setpoint(nh_solver *s, const double *d)
@@ -591,6 +611,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     memcpy(s->d, d, (size_t)nx * sizeof(double));
     s->p[nx] = rho;
     nh_still_afresh(s);         /* a new setpoint */
+    s->task = NH_TASK_NONE;     /* an unfinished sub-solve was for the old one */
     nh_escape_end(s);
     nh_update_chart_jac(s);
     return NH_OK;
@@ -660,10 +681,12 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
  * the state then stays put).  The stored plan is in the scale rho_prev: primal variables
  * are re-dilated, z_hat_i *= (rho_prev/rho)^r_i, u_hat_j *= (rho_prev/rho)^s_j, and the
  * multipliers follow from the unscaled ones (lambda_i = lambda_hat_i scale rho^(degree-r_i)). */
-static void nh_shift_guess(nh_solver *s, int shift)
+static void nh_shift_iterate(nh_solver *s, const double *pw, const double *pmg, const double *pml,
+                             const double *pmu, double rho_src, double scale_src, double *gw,
+                             double *gmg, double *gml, double *gmu, double *sw, int shift)
 {
     int k, i, nb = s->nb, nu = s->m.nu, nx = s->m.nx, nc = s->m.nc, H = s->m.H;
-    double q = s->rho_prev / s->rho, sr = s->scale_prev / s->scale, lc;
+    double q = rho_src / s->rho, sr = scale_src / s->scale, lc;
     /* per entry of a block [u_k, x_{k+1}]: f = primal factor, l = multiplier factor */
     double *f = s->fac, *l = s->fac + nb, *fz = f + nu, *lz = l + nu;
     for (i = 0; i < nb; ++i) {
@@ -676,29 +699,38 @@ static void nh_shift_guess(nh_solver *s, int shift)
         int src = k + shift < H ? k + shift : H - 1;
         for (i = 0; i < nb; ++i) {     /* the states have no bounds: their duals stay 0 */
             double li = i < nu ? l[i] : 0.0;
-            s->sw[k * nb + i] = s->pw[src * nb + i];
-            s->gw[k * nb + i] = s->pw[src * nb + i] * f[i];
-            s->gml[k * nb + i] = s->pml[src * nb + i] * li;
-            s->gmu[k * nb + i] = s->pmu[src * nb + i] * li;
+            if (sw) sw[k * nb + i] = pw[src * nb + i];
+            gw[k * nb + i] = pw[src * nb + i] * f[i];
+            gml[k * nb + i] = pml[src * nb + i] * li;
+            gmu[k * nb + i] = pmu[src * nb + i] * li;
         }
-        for (i = 0; i < nx; ++i) s->gmg[k * nx + i] = s->pmg[src * nx + i] * lz[i];
-        for (i = 0; i < nc; ++i) s->gmg[H * nx + k * nc + i] = s->pmg[H * nx + src * nc + i] * lc;
+        for (i = 0; i < nx; ++i) gmg[k * nx + i] = pmg[src * nx + i] * lz[i];
+        for (i = 0; i < nc; ++i) gmg[H * nx + k * nc + i] = pmg[H * nx + src * nc + i] * lc;
 #if NH_RATE
         for (i = 0; i < s->nq; ++i)   /* per u_hat_j row: the factor of u_j's bound duals */
-            s->gmg[H * (nx + nc) + k * s->nq + i] = s->pmg[H * (nx + nc) + src * s->nq + i] * l[i % nu];
+            gmg[H * (nx + nc) + k * s->nq + i] = pmg[H * (nx + nc) + src * s->nq + i] * l[i % nu];
 #endif
 #if NH_INTER
         for (i = 0; i < s->m.ni; ++i)  /* undilated rows, as the path rows' */
-            s->gmg[nh_ioff(s) + k * s->m.ni + i] = s->pmg[nh_ioff(s) + src * s->m.ni + i] * lc;
+            gmg[nh_ioff(s) + k * s->m.ni + i] = pmg[nh_ioff(s) + src * s->m.ni + i] * lc;
 #endif
     }
     if (shift)
-        for (i = 0; i < nu; ++i)
-            s->gw[(H - 1) * nb + i] = s->sw[(H - 1) * nb + i] = nh_clip(0.0, s->xl[i], s->xu[i]);
+        for (i = 0; i < nu; ++i) {
+            gw[(H - 1) * nb + i] = nh_clip(0.0, s->xl[i], s->xu[i]);
+            if (sw) sw[(H - 1) * nb + i] = gw[(H - 1) * nb + i];
+        }
     for (i = 0; i < nx && shift; ++i) {  /* x_H = F(x_{H-1}, 0) = x_{H-1} */
-        s->gw[(H - 1) * nb + nu + i] = H > 1 ? s->gw[(H - 2) * nb + nu + i] : s->x0[i];
-        s->sw[(H - 1) * nb + nu + i] = H > 1 ? s->sw[(H - 2) * nb + nu + i] : s->x0[i] / fz[i];
+        gw[(H - 1) * nb + nu + i] = H > 1 ? gw[(H - 2) * nb + nu + i] : s->x0[i];
+        if (sw) sw[(H - 1) * nb + nu + i] = H > 1 ? sw[(H - 2) * nb + nu + i] : s->x0[i] / fz[i];
     }
+}
+
+/* the stored plan, shifted: the warm start guess gw.. and the exact fallback plan sw */
+static void nh_shift_guess(nh_solver *s, int shift)
+{
+    nh_shift_iterate(s, s->pw, s->pmg, s->pml, s->pmu, s->rho_prev, s->scale_prev,
+                     s->gw, s->gmg, s->gml, s->gmu, s->sw, shift);
 }
 
 /* the stored plan and multipliers shifted by one interval in place, in their own scale
@@ -724,23 +756,89 @@ static void nh_shift_stored(nh_solver *s)
     }
 }
 
-/* One cold solve to the relaxed KKT tolerance max(tol, NH_RELAX_TOL), from the cold guess
- * (shrunk into the path rows when keep_rows), after the solves to tol failed.  From folded
+/* ---------------------------------------------------------------------- the per-step budget
+ * Every sub-solve of one nh_solve (the main solve, its recoveries, the stand-still guesses)
+ * draws from one budget of nh_options.max_iter units: one per iteration, and one for the
+ * start of every sub-solve after the first (it evaluates the stage derivatives once, about
+ * an iteration's work).  A step's work is then bounded by the budget, whatever the solve
+ * meets (bench/firmware/README.md, issue 35).  A sub-solve the budget (or the deadline)
+ * cuts is not lost: its iterate, scale and barrier parameter are kept (nh_keep_unfinished)
+ * and the next step continues it warm (nh_resume), as a real-time iteration does, while
+ * the anytime rule decides what is applied meanwhile; a recovery or a stand-still retry so
+ * spreads over steps, and goes on where it stopped. */
+
+static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to);
+
+/* one backend run within what is left of the step's budget */
+static int nh_run(nh_solver *s, int warm, double *obj, int *iters)
+{
+    int st;
+    if (s->runs++ > 0) --s->left;            /* a later sub-solve's start */
+    if (s->left < 0) {                       /* nothing left to start it with */
+        s->left = 0;
+        s->cut = 1;
+        s->iters = 0;
+        *obj = INFINITY;
+        return NH_MAX_ITER;
+    }
+    s->run_cap = s->left;
+    st = nhb_run(s, warm, obj);
+    s->warm_mu = NH_WARM_MU;
+    s->left -= s->iters;
+    *iters += s->iters;
+    if (st == NH_MAX_ITER || st == NH_TIMEOUT) s->cut = 1;
+    return st;
+}
+
+/* the unfinished sub-solve's iterate, for the next step (nothing if it is not finite, or
+ * if the main solve was cut before its first iteration: its iterate is the shifted plan,
+ * which the next step shifts again from the stored one, bit for bit as a fallback does) */
+static void nh_keep_unfinished(nh_solver *s, int task)
+{
+    int i;
+    if (task == NH_TASK_MAIN && s->iters == 0) return;
+    s->task = task;
+    s->u_fresh = s->iters == 0;
+    if (s->u_fresh) return;
+    for (i = 0; i < s->n; ++i)
+        if (!isfinite(s->w[i])) { s->task = NH_TASK_NONE; return; }
+    nh_copy_iterate(s, s->uw, s->umg, s->uml, s->umu, 1);
+    s->u_rho = s->rho;
+    s->u_scale = s->scale;
+    s->u_mu = s->mu_last;
+}
+
+/* the iterate the last step left unfinished, shifted and re-dilated into this step's scale,
+ * as the start of a warm run from its own barrier parameter */
+static void nh_resume(nh_solver *s)
+{
+    nh_shift_iterate(s, s->uw, s->umg, s->uml, s->umu, s->u_rho, s->u_scale,
+                     s->w, s->mg, s->ml, s->mu, NULL, !s->unshifted);
+    s->warm_mu = s->u_mu > 0.0 ? s->u_mu : NH_WARM_MU;
+}
+
+/* One sub-solve of the main solve's chain (nh_solve): start 0 from the phase's own guess,
+ * 1 from the iterate in w (the shifted plan for NH_TASK_MAIN, the first solve's cold guess
+ * for NH_TASK_COLD), 2 continuing the last step's unfinished one.  NH_TASK_COLD_ROWS: the
+ * cold guess shrunk into the path rows.  NH_TASK_RELAX: one cold solve to the relaxed KKT
+ * tolerance max(tol, NH_RELAX_TOL), after the solves to tol failed.  From folded
  * two-trailer starts with the hitch rows active the cold solve reaches a KKT error of 4e-6
  * and then, as mu falls further, leaves that plan and fails (bench/roa/README.md, issue 21);
  * no iterate usable for the anytime rule remains and every step repeats the failure.  A
  * plan that met the relaxed tolerance only is reported acceptable; the next solve starts
  * warm from it with the full tolerance.  Both backends (nhb_set_options re-reads tol). */
-static int nh_run_relaxed(nh_solver *s, double l0, int keep_rows, double *obj)
+static int nh_run_phase(nh_solver *s, int phase, int start, double l0, double *obj, int *iters)
 {
     int st;
     double tol = s->opt.tol;
-    nh_cold_guess(s, 0, l0, keep_rows);
-    if (s->opt.tol < NH_RELAX_TOL) {
+    if (start == 2) nh_resume(s);
+    else if (start == 0)
+        nh_cold_guess(s, 0, l0, phase == NH_TASK_COLD_ROWS || (phase == NH_TASK_RELAX && s->m.nc > 0));
+    if (phase == NH_TASK_RELAX && s->opt.tol < NH_RELAX_TOL) {
         s->opt.tol = NH_RELAX_TOL;
         nhb_set_options(s);
     }
-    st = nhb_run(s, 0, obj);
+    st = nh_run(s, start == 2 || phase == NH_TASK_MAIN, obj, iters);
     if (s->opt.tol != tol) {
         s->opt.tol = tol;
         nhb_set_options(s);
@@ -1017,6 +1115,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 #endif
 {
     int i, st, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
+    int cont, phase;
     double obj = 0.0, value, l0, rho, jstill, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
@@ -1077,6 +1176,12 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     }
 
     had_prev = s->have_prev;
+    cont = had_prev ? s->task : NH_TASK_NONE;   /* what the last step left unfinished */
+    s->task = NH_TASK_NONE;
+    s->left = s->opt.max_iter;
+    s->runs = 0;
+    s->cut = 0;
+    iters = 0;
     if (had_prev) {
         nh_shift_guess(s, !s->unshifted);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 0);
@@ -1084,47 +1189,27 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_cold_guess(s, 0, l0 / s->m.H, 0);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
     }
-    status = nhb_run(s, s->have_prev, &obj);
-    iters = s->iters;
+    /* The first solve and its recoveries: a warm solve that failed is solved again cold
+     * (NH_WARM_FAIL_COLD: without it a failure at a path row's bound repeats, the anytime
+     * rule keeps the shifted plan, from which the solver fails again at 0 iterations, and the
+     * loop creeps along the fallback plans and stalls with the trailer at the hitch limit;
+     * issue 21, bench/roa/README.md), with path rows then from the guess shrunk into them,
+     * then once more to the relaxed tolerance (nh_run_phase).  gw keeps the shifted plan
+     * for the anytime rule.  A sub-solve the budget cuts is continued by the next step. */
+    phase = cont >= NH_TASK_MAIN && cont <= NH_TASK_RELAX ? cont
+          : had_prev ? NH_TASK_MAIN : NH_TASK_COLD;
+    status = nh_run_phase(s, phase, cont != phase ? 1 : s->u_fresh ? 0 : 2, l0 / s->m.H, &obj, &iters);
     value = obj;
-    if (!had_prev && status == NH_SOLVER_FAILURE && s->m.nc > 0 && !s->timed_out
-        && !s->opt.zero_initial_guess) {
-        /* a cold solve failed, with path rows: again from the guess shrunk into them */
-        nh_cold_guess(s, 0, l0 / s->m.H, 1);
-        nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
-        status = nhb_run(s, 0, &obj);
-        iters += s->iters;
+    while (status == NH_SOLVER_FAILURE && !s->cut && !s->opt.zero_initial_guess) {
+        phase = phase == NH_TASK_MAIN ? (NH_WARM_FAIL_COLD ? NH_TASK_COLD : NH_TASK_NONE)
+              : phase == NH_TASK_COLD ? (s->m.nc > 0 ? NH_TASK_COLD_ROWS : NH_TASK_RELAX)
+              : phase == NH_TASK_COLD_ROWS ? NH_TASK_RELAX : NH_TASK_NONE;
+        if (phase == NH_TASK_RELAX && !(NH_RELAX_TOL > 0.0)) phase = NH_TASK_NONE;
+        if (phase == NH_TASK_NONE) break;
+        status = nh_run_phase(s, phase, 0, l0 / s->m.H, &obj, &iters);
         value = obj;
     }
-    if (!had_prev && status == NH_SOLVER_FAILURE && NH_RELAX_TOL > 0.0 && !s->timed_out
-        && !s->opt.zero_initial_guess) {
-        status = nh_run_relaxed(s, l0 / s->m.H, s->m.nc > 0, &obj);
-        iters += s->iters;
-        value = obj;
-    }
-#if NH_WARM_FAIL_COLD
-    if (had_prev && status == NH_SOLVER_FAILURE && !s->timed_out && !s->opt.zero_initial_guess) {
-        /* a warm solve failed: solve again cold (then, with path rows, from the guess shrunk
-         * into them).  Without this a failure at a path row's bound repeats: the anytime rule
-         * keeps the shifted plan as the next warm start, from which the solver fails again
-         * (at 0 iterations), and the loop creeps along the fallback plans and stalls with the
-         * trailer at the hitch limit (issue 21, bench/roa/README.md).  gw keeps the shifted
-         * plan for the anytime rule. */
-        int pass;
-        for (pass = 0; pass < (s->m.nc > 0 ? 2 : 1) && status == NH_SOLVER_FAILURE
-                       && !s->timed_out; ++pass) {
-            nh_cold_guess(s, 0, l0 / s->m.H, pass);
-            status = nhb_run(s, 0, &obj);
-            iters += s->iters;
-            value = obj;
-        }
-        if (status == NH_SOLVER_FAILURE && NH_RELAX_TOL > 0.0 && !s->timed_out) {
-            status = nh_run_relaxed(s, l0 / s->m.H, s->m.nc > 0, &obj);
-            iters += s->iters;
-            value = obj;
-        }
-    }
-#endif
+    if (s->cut && status > NH_ACCEPTABLE) nh_keep_unfinished(s, phase);
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
      * a perturbed non-zero start and keep the better of the two (not after a timeout:
@@ -1138,18 +1223,22 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     zplan = nh_plan_is_zero(s);
     still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * jstill;
     if (!still) nh_still_afresh(s);
-    if (!s->opt.zero_initial_guess && status != NH_TIMEOUT && (zplan || (still && !s->still_retried))) {
+    if (!s->opt.zero_initial_guess && !s->cut && (zplan || (still && !s->still_retried))) {
         int v, v0 = zplan ? 1 : 0;   /* cold guess variants: 0 is the first solve's */
-        int found;                   /* a guess found a plan better than standing still */
-        if (still && s->still_next > v0) v0 = s->still_next;   /* a retry the deadline cut */
-        for (v = v0; v < NH_STILL_GUESSES && !s->timed_out; ++v) {
+        int found, resume = 0;       /* found: a guess found a plan better than standing still */
+        if (still && cont >= NH_TASK_STILL && cont - NH_TASK_STILL >= v0) {
+            v0 = cont - NH_TASK_STILL;   /* the guess the budget cut: go on with it */
+            resume = !s->u_fresh;
+        }
+        for (v = v0; v < NH_STILL_GUESSES && !s->cut; ++v) {
             int st1 = status;
             double v1 = value;
             nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 1);
-            nh_cold_guess(s, v, l0 / s->m.H, 0);
-            status = nhb_run(s, 0, &obj);
-            iters += s->iters;
+            if (resume && v == v0) nh_resume(s);
+            else nh_cold_guess(s, v, l0 / s->m.H, 0);
+            status = nh_run(s, resume && v == v0, &obj, &iters);
             value = obj;
+            if (s->cut && status > NH_ACCEPTABLE) nh_keep_unfinished(s, NH_TASK_STILL + v);
             if (!(status <= NH_ACCEPTABLE && (st1 > NH_ACCEPTABLE || value < v1))) {
                 nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 0);
                 status = st1;
@@ -1157,15 +1246,16 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             }
             if (value < (1.0 - NH_STILL_REL) * jstill) break;
         }
-        /* The deadline cut it at guess v - 1 with nothing better found: the next solve
-         * that stands still goes on from guess v.  (Before, a cut retry counted as one that
-         * found nothing, and the escape needed an uncut one: at the shipped 0.25 s the
-         * vehicle then stood still for good, bench/roa/acceptance.md.) */
+        /* A guess the budget cut with nothing better found goes on in the next solve that
+         * stands still.  (Before the per-step budget, a retry the deadline cut went on from
+         * the guess after it; before that, a cut retry counted as one that found nothing, and
+         * the escape needed an uncut one: at the shipped 0.25 s the vehicle then stood still
+         * for good, bench/roa/acceptance.md.) */
         found = value < (1.0 - NH_STILL_REL) * jstill;
-        s->still_next = (still && !found && s->timed_out && v < NH_STILL_GUESSES) ? v : 0;
-        s->still_retried = still && !found && !s->still_next;
+        if (found && s->task >= NH_TASK_STILL) s->task = NH_TASK_NONE;
+        s->still_retried = still && !found && s->task < NH_TASK_STILL;
 #if NH_ESCAPE_STEPS > 0
-        /* every guess tried (over one solve or, cut by the deadline, several): escape */
+        /* every guess tried (over one solve or, cut by the budget, several): escape */
         if (s->still_retried && s->escape == 0 && s->m.degree > 2.0
             && status <= NH_ACCEPTABLE)
             nh_escape_begin(s);     /* from the next solve on (this one stands still) */
@@ -1243,7 +1333,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 
 static void nh_reset(nh_solver *s)
 {
-    s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0;
+    s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; s->task = NH_TASK_NONE;
     nh_still_afresh(s);
     nh_escape_end(s);
 }

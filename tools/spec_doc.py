@@ -164,10 +164,15 @@ NOTES = {
                        "delay)). 0 (default): no delay, generated files as without the field.",
     "solver": "The defaults of `<name>_default_options`; all but `backend` can be changed at run "
               "time (`<name>_set_options`, `nhmpc-sim --max-time`, the demo's flags).",
-    "solver.max_iter": "Iteration cap per solve (status 2 when hit: anytime rule); "
-                       "`<name>_prepare`'s cold first solve uses at least 3000. A cap on the "
-                       "warm solves bounds a step's cost deterministically (the firmware: "
-                       "docs/embedding.md).",
+    "solver.max_iter": "The per-step budget: the iterations of every sub-solve of one step "
+                       "together (the main solve, its recoveries after a failure, the "
+                       "stand-still guesses; each sub-solve after the first also costs one). "
+                       "When it is spent (status 2): anytime rule, and the next step continues "
+                       "the unfinished sub-solve from its iterate. `<name>_prepare`'s cold "
+                       "first solve uses at least 3000. It bounds a step's cost "
+                       "deterministically, the same on the host and the board; the shipped "
+                       "examples' budgets keep every step within 15 M instructions on the "
+                       "Cortex-M7 (docs/embedding.md, bench/firmware/README.md).",
     "solver.tol": "Convergence tolerance of the scaled NLP.",
     "solver.max_time": "Checked once per iteration (status 3 when exceeded: anytime rule).",
     "solver.backend": "`riccati`: the runtime's own interior point (C99 + libm, no malloc after "

@@ -38,14 +38,18 @@ extern "C" {
  * path_constraints (to 1e-3 of a row's range, or of its finite bound for a one-sided row).
  * The cheaper of A and B is applied: stats.anytime = 1 for A,
  * stats.fallback = 1 for B (B's first input is the previous plan's second, bit for bit).
- * The applied plan is the next solve's warm start and previous plan; without a previous
- * plan, A (when it counts) is the warm start even if standing still was applied: the work
- * done before a deadline carries over to the next step, and the applied cost never exceeds
- * the shifted previous plan's.  stats.plan_* and stats.value report the applied plan.
+ * The applied plan is the next solve's previous plan; without a previous plan, A (when it
+ * counts) is so even if standing still was applied.  A solve cut by max_iter (the step's
+ * budget) or max_time is not thrown away: the next solve continues it from its iterate
+ * (warm, from its own barrier parameter), whatever was applied, so the work of a step
+ * carries over to the next, and the applied cost never exceeds the shifted previous
+ * plan's.  stats.plan_* and stats.value report the applied plan.
  * Statuses 5 and 8 keep the warm start. */
 #define TWO_TRAILERS_STATUS_OK 0                  /* converged to tol */
 #define TWO_TRAILERS_STATUS_ACCEPTABLE 1          /* converged to the acceptable level */
-#define TWO_TRAILERS_STATUS_MAX_ITER 2            /* max_iter hit: anytime rule */
+#define TWO_TRAILERS_STATUS_MAX_ITER 2            /* the step's budget of max_iter iterations
+                                                   * spent: anytime rule; the next step continues
+                                                   * the unfinished solve */
 #define TWO_TRAILERS_STATUS_TIMEOUT 3             /* max_time exceeded (checked once per
                                                    * iteration): anytime rule */
 #define TWO_TRAILERS_STATUS_SOLVER_FAILURE 4      /* any other solver failure: anytime rule */
@@ -74,7 +78,9 @@ extern "C" {
 #define TWO_TRAILERS_ERROR_INVALID_WEIGHTS 3 /* q or r NULL, or a weight not finite or <= 0 */
 
 typedef struct {
-    int max_iter;           /* Ipopt iteration cap per solve */
+    int max_iter;           /* per-step budget: iterations of all sub-solves of one solve
+                             * together (and one per sub-solve after the first); what is left
+                             * unfinished is continued by the next solve */
     double tol;             /* Ipopt tol (objective normalized by l(x0,0)*H*dt) */
     double max_time;        /* wall-clock deadline per solve, seconds */
     int print_level;        /* Ipopt print level (0 = silent) */

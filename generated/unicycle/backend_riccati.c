@@ -461,9 +461,9 @@ static void nhb_set_options(nh_solver *s) { (void)s; }       /* read per solve *
 static void nhb_options(const nh_solver *s, int warm, nhr_options *o)
 {
     memset(o, 0, sizeof *o);
-    o->max_iter = s->opt.max_iter;
+    o->max_iter = s->run_cap;            /* what is left of the step's budget */
     o->tol = s->opt.tol;
-    o->mu_init = warm ? 1e-6 : 0.1;     /* as the Ipopt adapter (backend_ipopt.c) */
+    o->mu_init = warm ? s->warm_mu : 0.1;   /* as the Ipopt adapter (backend_ipopt.c) */
     o->warm = warm;
     o->mu_strategy = NHB_MU_STRATEGY;
     o->rollout = NHB_ROLLOUT == 2 || (NHB_ROLLOUT == 1 && warm);
@@ -548,6 +548,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     st = nhr_solve(ws, &pr, b->x0a, &o, &info);
     s->iters = info.iterations;
     s->kkt = info.kkt;
+    s->mu_last = info.mu;
     *obj = info.obj;
     for (k = 0; k < H; ++k) {
         double *uk = s->w + k * nb;
@@ -610,6 +611,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     st = nhr_solve(ws, &pr, s->x0, &o, &info);
     s->iters = info.iterations;
     s->kkt = info.kkt;          /* nh_riccati's scaled KKT error */
+    s->mu_last = info.mu;
     *obj = info.obj;
     for (k = 0; k < H; ++k) {
         memcpy(s->w + k * nb, u + k * nu, (size_t)nu * sizeof(double));

@@ -176,7 +176,7 @@ class MpcModel(_Strict):
 
 
 class SolverModel(_Strict):
-    max_iter: Annotated[int, Field(strict=True, ge=1, le=100000)] = 500
+    max_iter: Annotated[int, Field(strict=True, ge=1, le=100000)] = 500   # the per-step budget
     tol: Positive = 1.0e-10
     max_time: Positive = Field(0.25, description="wall-clock deadline per solve, seconds")
     backend: Literal["ipopt", "riccati"] = "riccati"

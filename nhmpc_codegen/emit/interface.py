@@ -36,7 +36,8 @@ class Field(NamedTuple):
 STATUSES = (
     Code(0, "ok", "converged to tol"),
     Code(1, "acceptable", "converged to the acceptable level"),
-    Code(2, "max_iter", "max_iter hit: anytime rule"),
+    Code(2, "max_iter", "the step's budget of max_iter iterations spent: anytime rule; the next "
+                         "step continues the unfinished solve"),
     Code(3, "timeout", "max_time exceeded (checked once per iteration): anytime rule"),
     Code(4, "solver_failure", "any other solver failure: anytime rule"),
     Code(5, "invalid_input", "NaN/Inf, |x_i| or |x_i - d_i| > MAX_ABS_STATE (1e12) in x (or NULL h/x/u), or x outside "
@@ -60,7 +61,9 @@ ERRORS = (
 )
 
 OPTIONS = (
-    Field("int", "max_iter", "Ipopt iteration cap per solve"),
+    Field("int", "max_iter", "per-step budget: iterations of all sub-solves of one solve together "
+                              "(and one per sub-solve after the first); what is left unfinished "
+                              "is continued by the next solve"),
     Field("double", "tol", "Ipopt tol (objective normalized by l(x0,0)*H*dt)"),
     Field("double", "max_time", "wall-clock deadline per solve, seconds"),
     Field("int", "print_level", "Ipopt print level (0 = silent)"),
