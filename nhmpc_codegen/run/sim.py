@@ -257,10 +257,16 @@ def summary(result: dict, controller: Controller) -> str:
              f"({n - 1} plant steps)",
              "final deviation from the setpoint:"]
     lines += [f"  {s:>10s} {d: .3e}" for s, d in zip(controller.states, dev)]
-    bad = {int(c): int(np.sum(status == c)) for c in np.unique(status) if c > 1}
+    # status 2: the step's budget (max_iter) was spent and the next step goes on with the
+    # unfinished solve (the anytime rule applied meanwhile): normal work, not a failure
+    bad = {int(c): int(np.sum(status == c)) for c in np.unique(status) if c > 2}
     names = controller.status_names
+    cut = int(np.sum(status == 2))
     lines.append(f"solve ms: median {np.median(ms):.1f}, max {np.max(ms):.1f}; "
-                 f"iterations: median {np.median(it):g}; non-ok solves: {sum(bad.values())}"
+                 f"iterations: median {np.median(it):g}, max {np.max(it):g}"
+                 + (f", {cut} steps spent the budget of {controller.options['max_iter']} "
+                    "(continued)" if cut else "")
+                 + f"; non-ok solves: {sum(bad.values())}"
                  + (" (" + ", ".join(f"{k} {names.get(c, c)}" for c, k in sorted(bad.items())) + ")"
                     if bad else ""))
     if controller.tolerance is not None or "x_meas" in result:
