@@ -20,3 +20,7 @@ drawing:
   heading: theta
   body: {length: 0.3, width: 0.15}
   steering: {angle: phi, wheelbase: l}
+footprint:                 # the outline for clearance (host side): a 4.7 m x 1.9 m passenger
+  # car with a 2.8 m wheelbase scaled to l = 0.2 (1/14), about the rear axle P
+  body: [[-0.065, -0.07], [0.27, -0.07], [0.27, 0.07], [-0.065, 0.07]]
+  margin: 0.01

@@ -20,3 +20,9 @@ drawing:
   heading: theta
   body: {length: 0.2, width: 0.12}
   trailers: [{heading: theta1, length: l1}, {heading: theta2, length: l2}]
+footprint:                 # the drawn outlines, for clearance (host side)
+  body: [[-0.04, -0.06], [0.16, -0.06], [0.16, 0.06], [-0.04, 0.06]]
+  trailers:
+    - [[-0.04, -0.06], [0.06, -0.06], [0.06, 0.06], [-0.04, 0.06]]
+    - [[-0.04, -0.06], [0.06, -0.06], [0.06, 0.06], [-0.04, 0.06]]
+  margin: 0.01

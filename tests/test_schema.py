@@ -18,7 +18,8 @@ from test_spec_errors import CASES, car_with
 EXAMPLES = Path(__file__).resolve().parent.parent / "examples"
 # the bad-spec fixtures of test_spec_errors.py whose problem is the structure (the others
 # need the derivation or the other fields: unknown symbols, lengths, bounds order, ...)
-STRUCTURAL = ("sampling_time", "missing", "unknown_field", "c_keyword", "weights")
+STRUCTURAL = ("sampling_time", "missing", "unknown_field", "c_keyword", "weights",
+              "footprint_vertices", "footprint_margin")
 MORE_STRUCTURAL = {
     "horizon_text": car_with(mpc={"horizon": "60"}),
     "cost_type": car_with(cost={"type": "cubic"}),

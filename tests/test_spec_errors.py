@@ -58,6 +58,26 @@ CASES = {
     "c_keyword": (car_with(name="double"), "error: name: 'double' is a C keyword"),
     "weights": (car_with(cost={"state_weights": [1, 0, 1, 1]}), "error: cost.state_weights[1]: must be > 0"),
     "setpoint_len": (car_with(setpoint=[0, 0]), "error: setpoint: expected 4 entries"),
+    # the footprint (issue 34): a simple polygon of >= 3 finite vertices, placed by drawing
+    "footprint_vertices": (car_with(footprint__body=[[0, 0], [0.2, 0]]),
+                           "error: footprint.body: expected at least 3 vertices [x, y], got 2"),
+    "footprint_crossing": (car_with(footprint__body=[[0, 0], [0.2, 0.1], [0.2, 0], [0, 0.1]]),
+                           "error: footprint.body: not a simple polygon: self-intersection at "
+                           "(0.1, 0.05)"),
+    "footprint_infinite": (car_with(footprint__body=[[0, 0], [0.2, 0], [float("inf"), 0.1]]),
+                           "error: footprint.body[2][0]: must be finite, got inf"),
+    "footprint_vertex": (car_with(footprint__body=[[0, 0], [0.2, 0], [0.1]]),
+                         "error: footprint.body[2]: expected a vertex [x, y]"),
+    "footprint_margin": (car_with(footprint__margin=-0.01),
+                         "error: footprint.margin: must be >= 0, got -0.01"),
+    "footprint_trailers": (car_with(footprint__trailers=[[[0, 0], [0.1, 0], [0.1, 0.1]]]),
+                           "error: footprint.trailers: expected 0 outlines (one per "
+                           "drawing.trailers entry), got 1"),
+    "footprint_no_drawing": (car_with(drawing=None),
+                             "error: footprint: needs drawing (the outlines are placed about "
+                             "drawing.position along drawing.heading)"),
+    "footprint_no_heading": (car_with(drawing={"position": ["x", "y"]}),
+                             "error: footprint: needs drawing.heading"),
 }
 
 

@@ -62,6 +62,10 @@ drawing:                             # optional, only for nhmpc-sim --plot/--ani
   body: {length: 0.3, width: 0.15}
   steering: {angle: phi, wheelbase: l}         # steered front axle
   # trailers: [{heading: theta1, length: l1}]  # each hitched behind the previous axle
+footprint:                           # optional outline for clearance (nhmpc-sim --scene); needs drawing
+  body: [[-0.065, -0.07], [0.27, -0.07], [0.27, 0.07], [-0.065, 0.07]]   # about P, x along heading
+  # trailers: [[[-0.04, -0.075], [0.06, -0.075], [0.06, 0.075], [-0.04, 0.075]]]  # about each axle
+  margin: 0.01                       # metres kept clear
 ```
 
 `setpoint: runtime` instead of a list makes the setpoint a run-time input (see
@@ -187,6 +191,11 @@ NOTES = {
     "drawing.trailers[].length": "Hitch to axle, > 0, a number or a parameter.",
     "drawing.steering": "A steered front axle.",
     "drawing.trailers": "Each hitched behind the previous axle.",
+    "footprint": "See [docs/parking.md](parking.md): scenes, clearance, what is not yet done.",
+    "footprint.body": "At least 3 finite vertices, a simple polygon (convex or not; a crossing "
+                      "boundary is refused, checked with shapely).",
+    "footprint.trailers": "Exactly one per `drawing.trailers` entry; its origin is where "
+                          "`drawing.trailers` puts that trailer's axle.",
 }
 
 _REF = "#/$defs/"

@@ -20,3 +20,7 @@ drawing:
   heading: theta
   body: {length: 0.2, width: 0.15}
   trailers: [{heading: theta1, length: l1}]
+footprint:                 # the drawn outlines, for clearance (host side)
+  body: [[-0.04, -0.075], [0.16, -0.075], [0.16, 0.075], [-0.04, 0.075]]
+  trailers: [[[-0.04, -0.075], [0.06, -0.075], [0.06, 0.075], [-0.04, 0.075]]]
+  margin: 0.01

@@ -15,3 +15,4 @@ cost:
 mpc: {sampling_time: 0.25, horizon: 40, substeps: 4}
 solver: {max_iter: 500, tol: 1.0e-10, max_time: 0.25}
 drawing: {position: [x, y], heading: theta, body: {length: 0.2, width: 0.15}}
+footprint: {body: [[-0.04, -0.075], [0.16, -0.075], [0.16, 0.075], [-0.04, 0.075]], margin: 0.01}   # the drawn outline (host side)

@@ -70,6 +70,16 @@ class DrawingSpec:
 
 
 @dataclass(frozen=True)
+class FootprintSpec:
+    """The vehicle's outline (issue 34): polygons in the body's frame about the reference
+    point P (x along drawing.heading, y to its left) and in each trailer's frame about its
+    axle, and the clearance margin; host-side data (run/footprint.py), not in the C."""
+    body: tuple                    # ((x, y), ...) floats, a simple polygon
+    trailers: tuple                # per drawing.trailers entry: ((x, y), ...)
+    margin: float = 0.0            # metres >= 0: the outlines grown by it keep off obstacles
+
+
+@dataclass(frozen=True)
 class PathConstraint:
     """lower <= expr(x) <= upper on the predicted states x_1..x_H (eq:mpc_optprob_specific's
     path constraints); one of the bounds may be infinite."""
@@ -108,6 +118,7 @@ class VehicleSpec:
                                    # possible), or None without a `tolerance:` field
     noise: Any = None              # measurement noise sigma per state (floats, 0.0 = measured
                                    # exactly), or None without a `noise:` field (no filter)
+    footprint: Any = None          # FootprintSpec or None (host side: clearance, figures)
 
     @property
     def bounded_states(self) -> tuple:
@@ -306,6 +317,7 @@ def vehicle_from_document(doc) -> VehicleSpec:
     solver = SolverSpec(max_iter=solver.max_iter, tol=float(solver.tol),
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))
+    footprint = _footprint(doc.footprint, drawing)
     tolerance = _tolerance(doc.tolerance, states, dict(params))
     noise = _tolerance(doc.noise, states, dict(params), field="noise",
                        missing="measured exactly")
@@ -314,7 +326,7 @@ def vehicle_from_document(doc) -> VehicleSpec:
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
                        state_bounds=state_bounds, path_constraints=path_constraints,
-                       tolerance=tolerance, noise=noise,
+                       tolerance=tolerance, noise=noise, footprint=footprint,
                        input_rate_bounds=_input_rate_bounds(doc.input_rate_bounds, inputs))
 
 
@@ -481,6 +493,29 @@ def _drawing(raw, states: tuple, params: dict):
         raise SpecError("drawing.heading", "required when steering or trailers are drawn")
     return DrawingSpec(position=pos, heading=heading, body_length=bl, body_width=bw,
                        steering=steering, trailers=tuple(tr))
+
+
+def _footprint(raw, drawing):
+    """raw: a spec_model.FootprintModel (each polygon simple and finite) or None.  It is
+    placed as the drawing places the vehicle, so it needs drawing with a heading, and one
+    trailer outline per drawn trailer."""
+    if raw is None:
+        return None
+    if drawing is None:
+        raise SpecError("footprint", "needs drawing (the outlines are placed about "
+                                     "drawing.position along drawing.heading)")
+    if drawing.heading is None:
+        raise SpecError("footprint", "needs drawing.heading (the body's outline turns with it)")
+    trailers = raw.trailers or []
+    if len(trailers) != len(drawing.trailers):
+        raise SpecError("footprint.trailers", f"expected {len(drawing.trailers)} outline"
+                        f"{'s' if len(drawing.trailers) != 1 else ''} (one per drawing.trailers "
+                        f"entry), got {len(trailers)}")
+
+    def poly(vs):
+        return tuple((float(x), float(y)) for x, y in vs)
+    return FootprintSpec(body=poly(raw.body), trailers=tuple(poly(t) for t in trailers),
+                         margin=float(raw.margin))
 
 
 def _cost(raw, n_x: int, n_u: int) -> CostSpec:

@@ -216,6 +216,51 @@ class DrawingModel(_Strict):
     trailers: Optional[List[TrailerModel]] = None
 
 
+def _polygon(value: Any) -> Any:
+    """A footprint polygon (issue 34): >= 3 vertices [x, y] of finite numbers, a simple
+    polygon (its boundary does not cross itself; shapely's validity).  SpecError paths are
+    relative to the polygon ("", "[i]", "[i][j]")."""
+    from .footprint_check import check_simple_polygon
+    if not isinstance(value, list):
+        raise SpecError("", f"expected a list of [x, y] vertices, got {_typename(value)}")
+    if len(value) < 3:
+        raise SpecError("", f"expected at least 3 vertices [x, y], got {len(value)}")
+    for i, v in enumerate(value):
+        if not isinstance(v, list) or len(v) != 2:
+            raise SpecError(f"[{i}]", f"expected a vertex [x, y], got {_typename(v)}"
+                                      + ("" if not isinstance(v, list) else
+                                         f" of {len(v)} entries"))
+        for j, c in enumerate(v):
+            _float(c, f"[{i}][{j}]")
+    problem = check_simple_polygon([(float(a), float(b)) for a, b in value])
+    if problem:
+        raise SpecError("", problem)
+    return value
+
+
+_POLYGON_SCHEMA = {"type": "array", "minItems": 3,
+                   "items": {"type": "array", "minItems": 2, "maxItems": 2,
+                             "items": {"type": "number"}},
+                   "description": "a simple polygon: >= 3 vertices [x, y] in metres, its "
+                                  "boundary not crossing itself"}
+Polygon = Annotated[List[List[Union[StrictInt, StrictFloat]]], BeforeValidator(_polygon),
+                    WithJsonSchema(_POLYGON_SCHEMA)]
+
+
+class FootprintModel(_Strict):
+    """The vehicle's body as polygons (issue 34): host-side data for clearance, scenes and
+    the figure; the generated C does not use it (yet)."""
+    body: Polygon = Field(description="the body's outline in its own frame: x forward along "
+                                      "drawing.heading, y to the left, about the reference "
+                                      "point drawing.position (metres)")
+    trailers: Optional[List[Polygon]] = Field(
+        None, description="one outline per drawing.trailers entry, in that trailer's frame "
+                          "about its axle (x forward along its heading)")
+    margin: Annotated[float, Field(strict=True, ge=0, allow_inf_nan=False)] = Field(
+        0.0, description="clearance to keep (metres, >= 0): the outlines grown by it are the "
+                         "ones that must stay off obstacles")
+
+
 Names = Annotated[List[StrictStr], Field(min_length=1), BeforeValidator(_names),
                   WithJsonSchema({"type": "array", "minItems": 1, "uniqueItems": True,
                                   "items": _IDENTIFIER_SCHEMA})]
@@ -251,6 +296,11 @@ class SpecDocument(_Strict):
     mpc: Optional[MpcModel] = None
     solver: Optional[SolverModel] = None
     drawing: Optional[DrawingModel] = None
+    # the vehicle's body (issue 34): placed as drawing places the vehicle
+    footprint: Optional[FootprintModel] = Field(
+        None, description="optional outlines of the body and trailers (needs drawing with a "
+                          "heading): clearance to obstacles in nhmpc-sim --scene and the "
+                          "figure; not used by the generated controller")
     # parking tolerance (issue 20): per state, in state units; a missing state: as precise
     # as possible
     tolerance: Optional[Dict[StrictStr, Expr]] = Field(

@@ -208,6 +208,10 @@ def generate(spec, cost, outdir, funcs=None) -> list:
                                      for r in spec.input_rate_bounds]
     if _estimate(spec, funcs) is not None:   # the same for `noise:`
         meta["noise"] = list(spec.noise)
+    if spec.footprint is not None:   # issue 34: host-side outlines (run/footprint.py)
+        meta["footprint"] = {"body": [list(v) for v in spec.footprint.body],
+                             "trailers": [[list(v) for v in t] for t in spec.footprint.trailers],
+                             "margin": spec.footprint.margin}
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
 
