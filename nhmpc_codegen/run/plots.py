@@ -13,6 +13,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 from matplotlib.patches import Polygon  # noqa: E402
 
+from .footprint import frames  # noqa: E402
+
 COLORS = ("#2c7bb6", "#fdae61")  # the paper's colorPlot and colorPlot2
 
 
@@ -50,11 +52,11 @@ def draw_vehicle(ax, run: Run, state, alpha: float, color: str) -> None:
     idx = {n: i for i, n in enumerate(run.states)}
     if dr is None:
         return
-    px, py = state[idx[dr["position"][0]]], state[idx[dr["position"][1]]]
+    fr = frames(dr, run.states, state)[0]     # body, trailers: the footprint's placement
+    px, py, th = fr[0]
     if dr.get("heading") is None:
         ax.plot(px, py, "o", color=color, alpha=alpha)
         return
-    th = state[idx[dr["heading"]]]
     L, W = dr["body_length"], dr["body_width"]
     wheel = dict(facecolor="black", edgecolor="black", alpha=alpha)
     body = dict(facecolor="#e6e6e6", edgecolor="black", alpha=alpha, lw=0.8)
@@ -73,9 +75,7 @@ def draw_vehicle(ax, run: Run, state, alpha: float, color: str) -> None:
     ax.annotate("", xy=(px + 0.5 * L * np.cos(th), py + 0.5 * L * np.sin(th)), xytext=(px, py),
                 arrowprops=dict(arrowstyle="-|>", color=color, alpha=alpha, lw=1.5))
     hx, hy = px, py
-    for name, length in dr.get("trailers", ()):
-        ti = state[idx[name]]
-        ax_, ay_ = hx - length * np.cos(ti), hy - length * np.sin(ti)
+    for ax_, ay_, ti in fr[1:]:
         ax.plot([hx, ax_], [hy, ay_], color="black", lw=0.6, alpha=alpha)
         ax.add_patch(Polygon(_rect(ax_, ay_, ti, -0.2 * L, 0.3 * L, W / 2), **body))
         for side in (-1, 1):
