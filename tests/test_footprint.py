@@ -142,3 +142,44 @@ def test_obstacles_refused_with_the_entry_named(obstacles, message):
 def test_obstacles_accepted_as_arrays():
     out = check_obstacles([_square(0, 0).tolist(), [[0, 0], [2, 0], [2, 2], [1, 0.5], [0, 2]]])
     assert [o.shape for o in out] == [(4, 2), (5, 2)]
+
+
+def test_figure_draws_the_footprint_and_the_obstacles():
+    """A hand-made run standing at P = (2, 0), heading 0, with the unit-square footprint and
+    margin 0.1, and two obstacles: the path panel holds the obstacles as filled polygons with
+    their vertices, the square [2, 3] x [0, 1] as an outline and the same grown by 0.1
+    (dotted, 0.1 outside it), and the first overlap's outline in red."""
+    import matplotlib.pyplot as plt
+    from matplotlib.colors import to_rgba
+    from matplotlib.patches import Polygon as Patch
+
+    from nhmpc_codegen.run.plots import Run, figure
+    fp = _fp(UNIT, margin=0.1)
+    obstacles = (_square(5, 0), np.array([[2.5, 0.5], [4, 0.5], [4, 2], [2.5, 2]]))
+    x = np.array([[2.0, 0, 0, 0]] * 3)
+    run = Run(label="hand", states=CAR_STATES, inputs=("v", "omega"), input_bounds=((-1, 1),) * 2,
+              setpoint=(0, 0, 0, 0), drawing={"position": ["x", "y"], "heading": "theta",
+                                              "body_length": 0.3, "body_width": 0.15,
+                                              "steering": ["phi", 0.2], "trailers": []},
+              t=np.arange(3) * 0.25, x=x, u=np.zeros((3, 2)), value=np.ones(3),
+              solve_ms=np.ones(3), iterations=np.ones(3), footprint=fp, obstacles=obstacles,
+              first_overlap=x[0])
+    fig = figure(run)
+    ax = fig.axes[0]
+    patches = [p for p in ax.patches if isinstance(p, Patch)]
+    filled = [p for p in patches if p.get_fill() and p.get_facecolor()[:3] == to_rgba("#636363")[:3]]
+    assert len(filled) == 2
+    np.testing.assert_allclose(filled[0].get_xy()[:4], obstacles[0])
+    outlines = [p for p in patches if not p.get_fill() and p.get_linestyle() == "solid"
+                and p.get_edgecolor()[:3] != (1.0, 0.0, 0.0)]
+    assert outlines, "no footprint outline"
+    xy = outlines[0].get_xy()
+    assert (xy[:, 0].min(), xy[:, 0].max(), xy[:, 1].min(), xy[:, 1].max()) == \
+        pytest.approx((2, 3, 0, 1), abs=1e-12)
+    grown = [p for p in patches if not p.get_fill() and p.get_linestyle() == ":"]
+    gxy = grown[0].get_xy()
+    assert (gxy[:, 0].min(), gxy[:, 0].max(), gxy[:, 1].min(), gxy[:, 1].max()) == \
+        pytest.approx((1.9, 3.1, -0.1, 1.1), abs=1e-9)
+    red = [p for p in patches if not p.get_fill() and p.get_edgecolor()[:3] == (1.0, 0.0, 0.0)]
+    assert len(red) == 1
+    plt.close(fig)

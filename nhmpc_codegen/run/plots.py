@@ -38,6 +38,9 @@ class Run:
     tolerance: Optional[tuple] = None     # the spec's parking tolerance per state (issue 20)
     rate_bounds: Optional[tuple] = None   # the spec's input rate limits per input, units/s
                                           # (inf: none; None without input_rate_bounds, issue 21)
+    footprint: Optional[object] = None    # a footprint.Footprint (spec `footprint:`), or None
+    obstacles: tuple = ()                 # polygon obstacles of a scene, (k, 2) arrays (issue 34)
+    first_overlap: Optional[np.ndarray] = None   # the state where the footprint first overlaps
 
 
 def _rect(cx, cy, heading, x0, x1, half_w):
@@ -74,6 +77,8 @@ def draw_vehicle(ax, run: Run, state, alpha: float, color: str) -> None:
             ax.add_patch(Polygon(_rect(cx, cy, th + phi, -0.1 * L, 0.1 * L, 0.06 * W), **wheel))
     ax.annotate("", xy=(px + 0.5 * L * np.cos(th), py + 0.5 * L * np.sin(th)), xytext=(px, py),
                 arrowprops=dict(arrowstyle="-|>", color=color, alpha=alpha, lw=1.5))
+    if run.footprint is not None:
+        draw_footprint(ax, run, state, alpha, color)
     hx, hy = px, py
     for ax_, ay_, ti in fr[1:]:
         ax.plot([hx, ax_], [hy, ay_], color="black", lw=0.6, alpha=alpha)
@@ -82,6 +87,36 @@ def draw_vehicle(ax, run: Run, state, alpha: float, color: str) -> None:
             cx, cy = ax_ - side * 0.45 * W * np.sin(ti), ay_ + side * 0.45 * W * np.cos(ti)
             ax.add_patch(Polygon(_rect(cx, cy, ti, -0.1 * L, 0.1 * L, 0.06 * W), **wheel))
         hx, hy = ax_, ay_
+
+
+def draw_footprint(ax, run: Run, state, alpha: float, color: str) -> None:
+    """The footprint's outlines at ``state`` (solid) and, with a margin, grown by it
+    (dotted): what nhmpc-sim --scene measures the clearance of."""
+    from .footprint import polygons
+    for poly in polygons(run.footprint, run.states, state):
+        ax.add_patch(Polygon(np.asarray(poly.exterior.coords), fill=False, edgecolor=color,
+                             lw=1.2, alpha=alpha))
+    if run.footprint.margin > 0:
+        for poly in polygons(run.footprint, run.states, state, inflated=True):
+            ax.add_patch(Polygon(np.asarray(poly.exterior.coords), fill=False, edgecolor=color,
+                                 lw=0.6, ls=":", alpha=alpha))
+
+
+def draw_obstacles(ax, run: Run) -> list:
+    """A scene's obstacles as dark grey polygons, and where the footprint first overlaps
+    one (a red outline of the vehicle there); returns the patches."""
+    patches = []
+    for i, ob in enumerate(run.obstacles):
+        patches.append(ax.add_patch(Polygon(np.asarray(ob), facecolor="#636363",
+                                            edgecolor="black", lw=0.8, alpha=0.85,
+                                            label="obstacles" if i == 0 else None)))
+    if run.first_overlap is not None and run.footprint is not None:
+        from .footprint import polygons
+        for j, poly in enumerate(polygons(run.footprint, run.states, run.first_overlap)):
+            patches.append(ax.add_patch(Polygon(np.asarray(poly.exterior.coords), fill=False,
+                                                edgecolor="red", lw=1.8,
+                                                label="first overlap" if j == 0 else None)))
+    return patches
 
 
 def snapshot_states(run: Run, count: int = 6) -> list:
@@ -245,6 +280,7 @@ def figure(run: Run, compare: Optional[Run] = None):
     ax_path.plot(run.setpoint[idx[dr["position"][0]]], run.setpoint[idx[dr["position"][1]]],
                  "x", color="red", ms=10, mew=2, label="setpoint")
     draw_path_constraints(ax_path, run)
+    draw_obstacles(ax_path, run)
     if run.tolerance is not None:
         draw_tolerance_box(ax_path, run, idx[dr["position"][0]], idx[dr["position"][1]])
     ax_path.set_aspect("equal", adjustable="datalim")
@@ -292,16 +328,20 @@ def save_animation(run: Run, path, fps: int = 8) -> str:
     fig, ax = plt.subplots(figsize=(6, 6))
     px, py = path_xy(run)
     pad = 0.3
-    ax.set_xlim(px.min() - pad, px.max() + pad)
-    ax.set_ylim(py.min() - pad, py.max() + pad)
+    xs = np.concatenate([px] + [np.asarray(o)[:, 0] for o in run.obstacles])
+    ys = np.concatenate([py] + [np.asarray(o)[:, 1] for o in run.obstacles])
+    ax.set_xlim(xs.min() - pad, xs.max() + pad)
+    ax.set_ylim(ys.min() - pad, ys.max() + pad)
     ax.set_aspect("equal")
     ax.grid(True, lw=0.3)
     (line,) = ax.plot([], [], color=COLORS[0])
     sx, sy = path_xy(run, run.x)
+    still = set(map(id, draw_obstacles(ax, run)))     # drawn once, kept in every frame
 
     def update(k):
         for artist in list(ax.patches) + list(ax.texts) + list(ax.lines)[1:]:
-            artist.remove()
+            if id(artist) not in still:
+                artist.remove()
         line.set_data(sx[:k + 1], sy[:k + 1])
         draw_vehicle(ax, run, run.x[k], alpha=0.8, color=COLORS[0])
         ax.set_title(f"{run.label}: t = {run.t[k]:.2f} s")

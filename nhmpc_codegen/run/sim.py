@@ -338,8 +338,10 @@ def stall_advice(controller: Controller) -> str:
             "and nhmpc-gen tunes them)")
 
 
-def plot_run(result: dict, controller: Controller):
-    """The closed loop as a :class:`nhmpc_codegen.plots.Run` (drawing from controller.json)."""
+def plot_run(result: dict, controller: Controller, obstacles=(), first_overlap=None):
+    """The closed loop as a :class:`nhmpc_codegen.plots.Run` (drawing and footprint from
+    controller.json; a scene's ``obstacles`` and the state of the ``first_overlap``)."""
+    from .footprint import Footprint
     from .plots import Run
     meta = controller.meta
     return Run(label=f"{controller.name} ({meta.get('cost_type', 'tailored')})",
@@ -350,7 +352,9 @@ def plot_run(result: dict, controller: Controller):
                x_fine=result.get("x_fine"), path_constraints=tuple(meta.get("path_constraints", ())),
                tolerance=None if controller.tolerance is None else tuple(controller.tolerance),
                rate_bounds=None if getattr(controller, "rate_bounds", None) is None
-               else tuple(controller.rate_bounds))
+               else tuple(controller.rate_bounds),
+               footprint=Footprint.from_meta(meta), obstacles=tuple(obstacles),
+               first_overlap=first_overlap)
 
 
 # ------------------------------------------------- issue 20: plant delay and parameters
