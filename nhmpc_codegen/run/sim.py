@@ -455,10 +455,15 @@ def main(argv=None) -> int:
     [--plot fig.png] [--compare OTHER_OUTDIR] [--animate movie.gif]"""
     p = _Parser(prog="nhmpc-sim", description="closed-loop simulation of a generated controller")
     p.add_argument("outdir")
-    p.add_argument("--x0", required=True,
+    p.add_argument("--x0", default=None,
                    help="comma-separated initial state; entries may be expressions as in the "
-                        "YAML, e.g. 0,0.2,pi/8,0")
-    p.add_argument("--duration", type=float, default=15.0)
+                        "YAML, e.g. 0,0.2,pi/8,0 (required unless --scene)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="seconds (default 15, or the scene's duration with --scene)")
+    p.add_argument("--scene", default=None, metavar="FILE.yaml",
+                   help="a scene: start, goal and polygon obstacles (docs/parking.md); runs "
+                        "from start to goal and reports the footprint's clearance and "
+                        "collisions at every plant substep")
     p.add_argument("--csv", default=None)
     p.add_argument("--plant-substeps", type=int, default=None)
     p.add_argument("--max-time", type=float, default=None, help="per-solve deadline in s")
@@ -491,8 +496,25 @@ def main(argv=None) -> int:
         outdir = Path(a.outdir)
         if not (outdir / "controller.json").is_file():
             raise ValueError(f"{outdir}: no controller.json (run the generator first)")
-        x0 = parse_vector(a.x0, "--x0")
+        if a.scene is not None:
+            for opt, val in (("--x0", a.x0), ("--setpoint", a.setpoint), ("--compare", a.compare)):
+                if val is not None:
+                    raise ValueError(f"{opt}: not with --scene (the scene gives the start and "
+                                     f"the goal)")
+        elif a.x0 is None:
+            raise ValueError("--x0: required (or --scene FILE.yaml)")
+        x0 = None if a.x0 is None else parse_vector(a.x0, "--x0")
         d = None if a.setpoint is None else parse_vector(a.setpoint, "--setpoint")
+        scene = None
+        if a.scene is not None:
+            from .controller import read_metadata
+            from .scene import check_scene, load_scene
+            meta = read_metadata(outdir)
+            scene = load_scene(a.scene, tuple(meta["states"]))
+            fp = check_scene(meta, scene, outdir)
+            x0 = list(scene.start)
+        if a.duration is None:
+            a.duration = 15.0 if scene is None else scene.duration
         if not (math.isfinite(a.duration) and a.duration > 0):
             raise ValueError("--duration must be > 0")
         if a.plant_substeps is not None and a.plant_substeps < 1:
@@ -515,6 +537,9 @@ def main(argv=None) -> int:
             if len(x0) != c.nx:
                 raise ValueError(f"--x0: expected {c.nx} values ({', '.join(c.states)}), got {len(x0)}")
             check_delay(a.delay, c.dt)
+            if scene is not None:
+                from .scene import set_goal
+                set_goal(c, scene)
             plant = None if plant_params is None else plant_for(c, spec_path, plant_params,
                                                                 spec_label)
             lag = plant_lag_for(c, a.plant_lag, outdir, a.spec, plant)
@@ -538,7 +563,15 @@ def main(argv=None) -> int:
             print(summary(res, c))
             if a.delay is not None or c.input_delay > 0 or plant is not None or lag is not None:
                 print(plant_line(c, a.delay, plant_params, lag))
-            run = plot_run(res, c)
+            first = None
+            if scene is not None:
+                from .scene import report, report_lines
+                rep = report(res, c, scene, fp)
+                print(f"scene {scene.name}: {len(scene.obstacles)} obstacles")
+                print("\n".join(report_lines(rep, len(res["x_fine"]))))
+                first = rep.first_overlap_state
+            run = plot_run(res, c, () if scene is None else scene.obstacles,
+                           None if first is None else np.asarray(first))
         other = None
         if a.compare is not None:
             with Controller(a.compare, **overrides) as c2:

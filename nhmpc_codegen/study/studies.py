@@ -429,6 +429,33 @@ def _weights(text: str) -> tuple:
     return (tuple(parse_vector(q, "--weights.Q")), tuple(parse_vector(r, "--weights.R")))
 
 
+def _scenes(a, outdir: Path, meta: dict) -> int:
+    """--scenes DIR (study/scenes.py): the flags that apply checked here, ValueError else."""
+    for flag, val in (("--box", a.box), ("--starts", a.starts), ("--samples", a.samples),
+                      ("--weights", a.weights), ("--noise", a.noise), ("--delay", a.delay),
+                      ("--plant-param", a.plant_param), ("--plant-lag", a.plant_lag)):
+        if val is not None:
+            raise ValueError(f"{flag}: not with --scenes")
+    if a.duration is not None and not (math.isfinite(a.duration) and a.duration > 0):
+        raise ValueError("--duration must be > 0")
+    if a.workers is not None and a.workers < 1:
+        raise ValueError("--workers must be >= 1")
+    if a.scheduler is not None and a.workers is not None:
+        raise ValueError("--workers applies to the LocalCluster only, not with --scheduler")
+    if a.max_time is not None and not (math.isfinite(a.max_time) and a.max_time > 0):
+        raise ValueError("--max-time must be > 0")
+    check_budget(a.budget)
+    budget = (10.0 if a.max_time is not None else 0.0) if a.budget is None else a.budget
+    out = Path(a.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {out} exists and is not a directory")
+    from .scenes import main_scenes
+    options = {"max_time": NO_DEADLINE if a.max_time is None else a.max_time}
+    deadline = ("no deadline per solve (deterministic)" if a.max_time is None
+                else f"deadline {a.max_time:g} s per solve, first-solve budget {budget:g} s")
+    return main_scenes(a, outdir, meta, options, budget, deadline)
+
+
 def main(argv=None) -> int:
     """nhmpc-study OUTDIR (--box NAME=LO:HI[,...] --samples N | --starts FILE.csv) --duration T
     --seed S --out DIR [--scheduler ADDRESS] [--workers K] [--max-time S] [--budget S]
@@ -443,7 +470,13 @@ def main(argv=None) -> int:
     p.add_argument("--starts", default=None, help="CSV file: a header of state names, one start "
                    "per row (instead of --box and --samples)")
     p.add_argument("--samples", type=int, default=None, help="starts drawn in the --box")
-    p.add_argument("--duration", type=float, required=True, help="closed-loop seconds per sample")
+    p.add_argument("--scenes", default=None, metavar="DIR",
+                   help="a folder of scene files (start, goal, obstacles; docs/parking.md): "
+                        "one closed loop each, results.csv with parked, time to park, minimum "
+                        "clearance and overlap per scene (instead of --box / --starts)")
+    p.add_argument("--duration", type=float, default=None,
+                   help="closed-loop seconds per sample (required; with --scenes: instead of "
+                        "each scene's own)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--out", required=True, help="directory for results.csv, summary.md, map.png")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address (tcp://host:8786); "
@@ -466,6 +499,8 @@ def main(argv=None) -> int:
             raise ValueError(f"{outdir}: no controller.json (run the generator first)")
         meta = read_metadata(outdir)
         states = tuple(meta["states"])
+        if a.scenes is not None:
+            return _scenes(a, outdir, meta)
         if (a.box is None) == (a.starts is None):
             raise ValueError("give either --box (with --samples) or --starts FILE.csv")
         starts = None
@@ -482,6 +517,8 @@ def main(argv=None) -> int:
             if a.samples < 1:
                 raise ValueError(f"--samples must be >= 1, got {a.samples}")
             samples = a.samples
+        if a.duration is None:
+            raise ValueError("--duration: required (closed-loop seconds per sample)")
         if not (math.isfinite(a.duration) and a.duration > 0):
             raise ValueError("--duration must be > 0")
         if a.workers is not None and a.workers < 1:
