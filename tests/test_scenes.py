@@ -28,6 +28,7 @@ FAST = (
     "test_bad_scene_files_give_one_line_and_exit_2",
     "test_scene_flags_and_a_controller_without_footprint",
     "test_scenes_study_refuses_a_bad_file_before_starting",
+    "test_tpcap_cases_convert_to_the_shipped_scenes",
 )
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "examples" / "scenes" / "parallel_parking.yaml"
@@ -229,3 +230,28 @@ def test_scenes_study_refuses_a_bad_file_before_starting(tmp_path):
     assert r.stderr.strip() == (f"error: {folder / 'b.yaml'}: duration: must be a number of "
                                 f"seconds > 0, got 0")
     assert not out.exists()
+
+
+def test_tpcap_cases_convert_to_the_shipped_scenes(tmp_path):
+    """bench/tpcap/convert.py: Case1.csv's first numbers (the file itself: -16.0199004975124,
+    -13.5074626865672, 0.200398553825878, then 3 obstacles of 4 vertices) scaled by 0.2/2.8;
+    a goal heading -3 from a start heading 3 becomes -3 + 2 pi (the same pose); the scene
+    files in bench/tpcap/scenes are the converter's output, byte for byte."""
+    sys.path.insert(0, str(ROOT))          # bench/ is the checkout's, not installed
+    from bench.tpcap.convert import main, read_case, to_scene
+    case = read_case(ROOT / "bench" / "tpcap" / "cases" / "Case1.csv")
+    assert case["start"] == pytest.approx((-16.0199004975124, -13.5074626865672,
+                                           0.200398553825878), abs=0)
+    assert [o.shape for o in case["obstacles"]] == [(4, 2)] * 3
+    scene = to_scene(case)
+    assert scene["start"][:2] == pytest.approx([-16.0199004975124 / 14, -13.5074626865672 / 14],
+                                               rel=1e-11)
+    assert scene["start"][3] == scene["goal"][3] == 0.0
+    turned = to_scene({"start": (0, 0, 3.0), "goal": (1, 0, -3.0), "obstacles": case["obstacles"]})
+    assert turned["goal"][2] == pytest.approx(2 * math.pi - 3.0, abs=1e-11)
+    assert main(["--out", str(tmp_path)]) == 0
+    shipped = ROOT / "bench" / "tpcap" / "scenes"
+    names = sorted(p.name for p in shipped.glob("*.yaml"))
+    assert len(names) == 20 and names == sorted(p.name for p in tmp_path.glob("*.yaml"))
+    for n in names:
+        assert (tmp_path / n).read_bytes() == (shipped / n).read_bytes(), n
