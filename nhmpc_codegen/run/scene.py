@@ -171,7 +171,7 @@ def set_goal(controller, scene: Scene) -> None:
 class SceneReport:
     """What a scene's closed loop did (clearance at every plant substep)."""
     name: str
-    parked: bool                    # max |x - goal| <= PARK_TOL from time_to_park to the end
+    parked: bool                    # max |x - goal| <= tol from time_to_park to the end
     time_to_park: Optional[float]
     final_dev: float                # max |x_N - goal|
     min_clearance: float            # m, body and trailers without the margin (0 = overlap)
@@ -184,6 +184,7 @@ class SceneReport:
     median_solve_ms: float
     max_solve_ms: float
     first_overlap_state: Optional[tuple] = None
+    tol: float = PARK_TOL
 
     @property
     def overlap(self) -> bool:
@@ -194,10 +195,11 @@ class SceneReport:
         return self.min_clearance >= self.margin
 
 
-def report(result: dict, controller, scene: Scene, fp: Footprint) -> SceneReport:
+def report(result: dict, controller, scene: Scene, fp: Footprint,
+           tol: float = PARK_TOL) -> SceneReport:
     """Clearance and collisions along the fine path (every plant substep; its times spread
     evenly over the run, which is exact for the plant's uniform substeps), parking at the
-    samples."""
+    samples (max |x - goal| <= ``tol``)."""
     t = np.asarray(result["t"], float)
     x = np.asarray(result["x"], float)
     fine = np.asarray(result["x_fine"], float)
@@ -206,7 +208,7 @@ def report(result: dict, controller, scene: Scene, fp: Footprint) -> SceneReport
     k = int(np.argmin(c.distance))
     hits = np.flatnonzero(c.overlap)
     err = np.max(np.abs(x - np.asarray(controller.setpoint)), axis=1)
-    within = err <= PARK_TOL
+    within = err <= tol
     parked = bool(within[-1])
     t_park = None
     if parked:
@@ -221,7 +223,7 @@ def report(result: dict, controller, scene: Scene, fp: Footprint) -> SceneReport
         overlap_fraction=float(len(hits) / len(fine)),
         non_ok=int(np.sum(np.asarray(result["status"]) > 1)),
         median_solve_ms=float(np.median(ms)), max_solve_ms=float(np.max(ms)),
-        first_overlap_state=tuple(map(float, fine[hits[0]])) if len(hits) else None)
+        first_overlap_state=tuple(map(float, fine[hits[0]])) if len(hits) else None, tol=tol)
 
 
 def _part(i: int) -> str:
@@ -239,7 +241,7 @@ def report_lines(r: SceneReport, n_substeps: int) -> list:
     else:
         lines.append("collisions: none (no overlap at any plant substep)")
     lines.append(f"parked: {'yes' if r.parked else 'no'}"
-                 + (f", within {PARK_TOL:g} of the goal from t = {r.time_to_park:g} s"
+                 + (f", within {r.tol:g} of the goal from t = {r.time_to_park:g} s"
                     if r.parked else f" (max |x - goal| = {r.final_dev:.3g} at the end)"))
     if r.overlap:
         lines.append("note: the controller does not see the obstacles (issue 34: no obstacle "

@@ -32,7 +32,7 @@ def load_scenes(folder, meta: dict, outdir, duration=None) -> list:
     return out
 
 
-def run_scene(item, package, options, budget=0.0) -> dict:
+def run_scene(item, package, options, budget=0.0, tol=PARK_TOL) -> dict:
     """One scene's closed loop on a worker: ``item = (index, scene)``; the row of results.csv
     (and the SceneReport's fields for the summary)."""
     index, scene = item
@@ -40,7 +40,7 @@ def run_scene(item, package, options, budget=0.0) -> dict:
         fp = check_scene(c.meta, scene, c.outdir)
         set_goal(c, scene)
         res = simulate(c, scene.start, scene.duration, progress=False, budget=budget)
-        r = report(res, c, scene, fp)
+        r = report(res, c, scene, fp, tol)
     return {"index": index, "scene": r.name, "parked": r.parked, "time_to_park": r.time_to_park,
             "min_clearance": r.min_clearance, "overlap": r.overlap,
             "first_overlap_t": r.first_overlap_t, "overlap_fraction": r.overlap_fraction,
@@ -49,9 +49,9 @@ def run_scene(item, package, options, budget=0.0) -> dict:
             "median_solve_ms": r.median_solve_ms, "max_solve_ms": r.max_solve_ms}
 
 
-def run_scenes(scenes, package, engine, options, budget=0.0) -> list:
+def run_scenes(scenes, package, engine, options, budget=0.0, tol=PARK_TOL) -> list:
     return engine.map(run_scene, list(enumerate(scenes)), package=package, options=options,
-                      budget=budget)
+                      budget=budget, tol=tol)
 
 
 def _cell(v):
@@ -71,14 +71,14 @@ def write_results(path, rows) -> None:
 
 
 def summary_markdown(rows, name: str, folder, engine_description: str, wall_s: float,
-                     deadline: str) -> str:
+                     deadline: str, tol: float = PARK_TOL) -> str:
     n = len(rows)
     parked = sum(r["parked"] for r in rows)
     hit = sum(r["overlap"] for r in rows)
     clean = sum(r["parked"] and not r["overlap"] for r in rows)
     lines = [f"# Scenes: {name}", "",
              f"- scenes: {n} from {folder}",
-             f"- parked (max |x - goal| <= {PARK_TOL:g} from some time to the end): {parked} of {n}",
+             f"- parked (max |x - goal| <= {tol:g} from some time to the end): {parked} of {n}",
              f"- footprint overlapped an obstacle (at some plant substep): {hit} of {n}",
              f"- parked without any overlap: {clean} of {n}",
              f"- {deadline}",
@@ -123,13 +123,13 @@ def main_scenes(a, outdir: Path, meta: dict, options: dict, budget: float,
         return 2
     try:
         with engine:
-            rows = run_scenes(scenes, package, engine, options, budget)
+            rows = run_scenes(scenes, package, engine, options, budget, a.tol)
             description = engine.description
     except TaskError as exc:
         print(f"error: scene {exc.index} failed on a worker: {exc}", file=sys.stderr)
         return 3
     wall = time.perf_counter() - t0
-    text = summary_markdown(rows, package.name, a.scenes, description, wall, deadline)
+    text = summary_markdown(rows, package.name, a.scenes, description, wall, deadline, a.tol)
 
     def write(tmp: Path) -> None:
         write_results(tmp / "results.csv", rows)

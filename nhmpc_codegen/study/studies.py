@@ -444,6 +444,8 @@ def _scenes(a, outdir: Path, meta: dict) -> int:
         raise ValueError("--workers applies to the LocalCluster only, not with --scheduler")
     if a.max_time is not None and not (math.isfinite(a.max_time) and a.max_time > 0):
         raise ValueError("--max-time must be > 0")
+    if not (math.isfinite(a.tol) and a.tol > 0):
+        raise ValueError("--tol must be > 0")
     check_budget(a.budget)
     budget = (10.0 if a.max_time is not None else 0.0) if a.budget is None else a.budget
     out = Path(a.out)
