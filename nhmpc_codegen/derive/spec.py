@@ -86,6 +86,17 @@ class PathConstraint:
 
 
 @dataclass(frozen=True)
+class ActuatorSpec:
+    """One input's drive (issue 36): ``kind`` 'lag' (w' = (u - w)/lag, the input is the
+    command u) or 'acceleration' (w' = a, the input a within ``bounds``; the spec's
+    input_bounds of the input then bound the velocity w)."""
+    input: str
+    kind: str                      # 'lag' | 'acceleration'
+    lag: float = 0.0               # seconds > 0 for 'lag'
+    bounds: tuple = ()             # (lower, upper) of the acceleration for 'acceleration'
+
+
+@dataclass(frozen=True)
 class VehicleSpec:
     """The driftless vehicle x' = G(x) u of eq:system, validated."""
     name: str
@@ -108,6 +119,20 @@ class VehicleSpec:
                                    # possible), or None without a `tolerance:` field
     noise: Any = None              # measurement noise sigma per state (floats, 0.0 = measured
                                    # exactly), or None without a `noise:` field (no filter)
+    actuators: tuple = ()          # ActuatorSpec per actuated input, in the order of inputs
+                                   # (issue 36), or () without an `actuators:` field
+    drift: tuple = ()              # f0(x) of x' = f0(x) + G(x) u per state, () = driftless:
+                                   # only derive/actuators.py's extended system has one
+
+    @property
+    def velocity_states(self) -> tuple:
+        """The controller's velocity states w_<input> of the actuated inputs (issue 36)."""
+        return tuple(velocity_name(a.input) for a in self.actuators)
+
+    @property
+    def controller_states(self) -> tuple:
+        """The controller's state: the states, then the actuated inputs' velocities."""
+        return self.states + self.velocity_states
 
     @property
     def bounded_states(self) -> tuple:
@@ -211,8 +236,18 @@ def _context(data: dict) -> dict:
     fields) and the semantic pass that builds the VehicleSpec."""
     def names(v):
         return tuple(v) if isinstance(v, list) and all(isinstance(n, str) for n in v) else None
-    return {"states": names(data.get("states")), "inputs": names(data.get("inputs")),
+    states, inputs = names(data.get("states")), names(data.get("inputs"))
+    acts = data.get("actuators")
+    controller_states = states
+    if states is not None and inputs is not None and isinstance(acts, dict):
+        controller_states = states + tuple(velocity_name(u) for u in inputs if u in acts)
+    return {"states": states, "inputs": inputs, "controller_states": controller_states,
             "semantics": vehicle_from_document}
+
+
+def velocity_name(u: str) -> str:
+    """The controller's state that holds input u's actual velocity (issue 36)."""
+    return f"w_{u}"
 
 
 def vehicle_from_document(doc) -> VehicleSpec:
@@ -299,7 +334,9 @@ def vehicle_from_document(doc) -> VehicleSpec:
     path_constraints = _path_constraints(doc.path_constraints, symbols, dict(params), x_syms,
                                          setpoint)
 
-    cost = _cost(doc.cost or CostModel(), len(states), len(inputs))
+    actuators = _actuators(doc.actuators, inputs, dict(params), bounds)
+    cost = _cost(doc.cost or CostModel(), len(states) + len(actuators), len(inputs))
+    _check_actuator_combinations(doc, actuators, cost)
     mpc, solver = doc.mpc or MpcModel(), doc.solver or SolverModel()
     mpc = MpcSpec(sampling_time=float(mpc.sampling_time), horizon=mpc.horizon, substeps=mpc.substeps,
                   input_delay=_input_delay(mpc), path_between_samples=mpc.path_between_samples)
@@ -314,8 +351,63 @@ def vehicle_from_document(doc) -> VehicleSpec:
                        parameters=params, vector_fields=fields, setpoint=setpoint,
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
                        state_bounds=state_bounds, path_constraints=path_constraints,
-                       tolerance=tolerance, noise=noise,
+                       tolerance=tolerance, noise=noise, actuators=actuators,
                        input_rate_bounds=_input_rate_bounds(doc.input_rate_bounds, inputs))
+
+
+# what the extended system of `actuators:` does not handle yet (issue 36): refused by name
+_NOT_WITH_ACTUATORS = (("setpoint", "a run-time setpoint"), ("tolerance", "a parking tolerance"),
+                       ("noise", "the state estimator"), ("mpc.input_delay", "an input delay"))
+
+
+def _actuators(raw: Any, inputs: tuple, params: dict, input_bounds: tuple) -> tuple:
+    """``actuators:`` (issue 36) as ActuatorSpec per actuated input, in the order of inputs
+    (keys checked by the model: inputs; each entry exactly one of a lag > 0 or acceleration
+    bounds); () without the field."""
+    if not raw:
+        return ()
+    out = []
+    for j, u in enumerate(inputs):
+        a = raw.get(u)
+        if a is None:
+            continue
+        if a.lag is not None:
+            out.append(ActuatorSpec(input=u, kind="lag", lag=float(a.lag)))
+            continue
+        path = f"actuators.{u}.acceleration"
+        lo = float(parse_expression(a.acceleration[0], params, f"{path}[0]").evalf())
+        hi = float(parse_expression(a.acceleration[1], params, f"{path}[1]").evalf())
+        for k, v in ((0, lo), (1, hi)):
+            if not math.isfinite(v):
+                raise SpecError(f"{path}[{k}]", "must be finite")
+        if not lo < hi:
+            raise SpecError(path, f"lower bound {lo:g} must be < upper bound {hi:g}")
+        if not lo < 0 < hi:
+            raise SpecError(path, "bounds must contain 0 strictly inside (the vehicle must be "
+                                  "able to brake and to speed up)")
+        vlo, vhi = input_bounds[j]
+        if not vlo < 0 < vhi:
+            raise SpecError(f"input_bounds.{u}", "with an acceleration input these bound the "
+                                                 "velocity w_" + u + ", and must contain 0 "
+                                                 "strictly inside")
+        out.append(ActuatorSpec(input=u, kind="acceleration", bounds=(lo, hi)))
+    return tuple(out)
+
+
+def _check_actuator_combinations(doc, actuators: tuple, cost) -> None:
+    """The fields the extended system of `actuators:` does not support yet: one line each."""
+    if not actuators:
+        return
+    given = {"setpoint": doc.setpoint == "runtime", "tolerance": doc.tolerance is not None,
+             "noise": doc.noise is not None,
+             "mpc.input_delay": doc.mpc is not None and float(doc.mpc.input_delay) > 0}
+    for field, what in _NOT_WITH_ACTUATORS:
+        if given[field]:
+            raise SpecError(field, f"{what} is not supported with actuators yet (issue 36)")
+    if cost.type == "tailored" and cost.auto_weights:
+        raise SpecError("cost.state_weights" if cost.tune_state else "cost.input_weights",
+                        "required with actuators: the weight tuner does not handle them yet "
+                        "(give one weight per state and velocity w_<input>, and per input)")
 
 
 def _input_rate_bounds(raw: Any, inputs: tuple) -> tuple:

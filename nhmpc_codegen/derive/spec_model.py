@@ -130,7 +130,7 @@ class _Strict(BaseModel):
 
 def _weights_check(value: Any, info: ValidationInfo) -> Any:
     """spec.py's order: a list, of the right length, then each weight (by the model)."""
-    key = "states" if info.field_name == "state_weights" else "inputs"
+    key = "controller_states" if info.field_name == "state_weights" else "inputs"
     names = (info.context or {}).get(key)
     if value is None or value == "auto" or names is None:
         return value
@@ -216,6 +216,24 @@ class DrawingModel(_Strict):
     trailers: Optional[List[TrailerModel]] = None
 
 
+class ActuatorModel(_Strict):
+    """One input's drive (issue 36): a first-order velocity loop or an acceleration input."""
+    lag: Optional[Positive] = Field(
+        None, description="seconds > 0: the velocity w follows the command u with "
+                          "w' = (u - w)/lag (the controller's input is the command u)")
+    acceleration: Optional[Pair] = Field(
+        None, description="[lower, upper] (contains 0): the input is the acceleration "
+                          "a = w' within these bounds; input_bounds of this input then "
+                          "bound its velocity w")
+
+    @model_validator(mode="after")
+    def _one_kind(self):
+        if (self.lag is None) == (self.acceleration is None):
+            raise SpecError("", "give exactly one of lag or acceleration" if self.lag is None
+                            else "give lag or acceleration, not both")
+        return self
+
+
 Names = Annotated[List[StrictStr], Field(min_length=1), BeforeValidator(_names),
                   WithJsonSchema({"type": "array", "minItems": 1, "uniqueItems": True,
                                   "items": _IDENTIFIER_SCHEMA})]
@@ -247,6 +265,13 @@ class SpecDocument(_Strict):
         None, description="optional max |u_k - u_{k-1}| / dt per input (units per second): "
                           "between consecutive inputs of every plan, and between the first one "
                           "and the input applied last")
+    # issue 36: the drive's dynamics per input; the controller's state is then the states
+    # followed by the velocities w_<input> of the inputs listed here (in the order of inputs)
+    actuators: Optional[Dict[StrictStr, ActuatorModel]] = Field(
+        None, description="optional, per input: {lag: SECONDS} (the velocity follows the "
+                          "command with a first-order lag) or {acceleration: [lower, upper]} "
+                          "(the input is the acceleration); the controller's state gains "
+                          "w_<input>, the actual velocity, after the states")
     cost: Optional[CostModel] = None
     mpc: Optional[MpcModel] = None
     solver: Optional[SolverModel] = None
@@ -327,7 +352,7 @@ class SpecDocument(_Strict):
                                        f"got {len(col)}{_comma_split_hint(col)}")
         return value
 
-    @field_validator("input_rate_bounds", mode="before")
+    @field_validator("input_rate_bounds", "actuators", mode="before")
     @classmethod
     def _input_keys(cls, value, info: ValidationInfo):
         """Keyed by input name (input_rate_bounds: each input optional)."""
