@@ -30,6 +30,15 @@ class Design:
     witnesses: QuadraticWitnesses
     domain: Domain                 # where G(x) is finite (domain.py)
     tuning: object = None          # tune.Tuning when nhmpc-gen chose the weights
+    actuated: object = None        # actuators.ActuatedSystem for a spec with `actuators:`
+                                   # (then lie .. witnesses are the kinematic vehicle's, and
+                                   # tailored / cost those of the extended system)
+
+    @property
+    def controller_spec(self) -> VehicleSpec:
+        """The system the OCP and the C code are generated from: the spec, or for a spec
+        with `actuators:` its extended system (states x then w, with drift)."""
+        return self.spec if self.actuated is None else self.actuated.spec
 
 
 def weights_source(design: Design) -> str:
@@ -51,6 +60,8 @@ def with_tuned_weights(design: Design, tuning) -> Design:
 
 
 def derive(spec: VehicleSpec) -> Design:
+    if spec.actuators:
+        return _derive_actuated(spec)
     domain = vehicle_domain(spec)
     check_setpoint_in_domain(spec, domain)
     sym = detect_planar_symmetry(spec) if spec.runtime_setpoint else None
@@ -75,3 +86,29 @@ def derive(spec: VehicleSpec) -> Design:
         quadratic_cost(spec, chart=chart, regularity=pc.frame_determinant, domain=domain)
     return Design(spec=spec, lie=lie, privileged=pc, nilpotent=na, tailored=tailored, cost=cost,
                   witnesses=quadratic_witnesses(spec), domain=domain)
+
+
+def _derive_actuated(spec: VehicleSpec) -> Design:
+    """issue 36: Sec. 3's derivation for the kinematic vehicle (velocities as inputs), then
+    the extended system's weights, homogeneous approximation and tailored cost
+    (actuators.py); the chart is (z(x), w).  Run-time setpoints are refused by the spec."""
+    from .actuators import actuated_system, check_cost_homogeneity, extended_chart, kinematic_spec
+    kin = kinematic_spec(spec)
+    domain = vehicle_domain(kin)
+    check_setpoint_in_domain(kin, domain)
+    lie = lie_algebra_at_setpoint(kin)
+    pc = privileged_coordinates(kin, lie)
+    na = nilpotent_approximation(kin, lie, pc)
+    witnesses = quadratic_witnesses(kin)
+    act = actuated_system(spec, pc, na, witnesses)
+    nw = len(spec.actuators)
+    chart = extended_chart(dilation_chart(pc, na, ()), act.r[spec.n_x:])
+    coords = tuple(pc.z) + tuple(act.z_symbols[spec.n_x:])
+    tailored = tailored_cost(act.spec, coords, act.r, act.s, regularity=pc.frame_determinant,
+                             chart=chart, domain=domain)
+    check_cost_homogeneity(tailored, act.z_symbols, act.u_symbols, act.r, act.s)
+    cost = tailored if spec.cost.type == "tailored" else \
+        quadratic_cost(act.spec, chart=chart, regularity=pc.frame_determinant, domain=domain)
+    assert len(chart.r) == spec.n_x + nw
+    return Design(spec=spec, lie=lie, privileged=pc, nilpotent=na, tailored=tailored, cost=cost,
+                  witnesses=witnesses, domain=domain, actuated=act)

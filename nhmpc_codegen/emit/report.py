@@ -45,6 +45,23 @@ def design_dict(design: Design) -> dict:
         "quadratic_witnesses": [list(w) for w in design.witnesses.states],
         "domain": list(design.domain.conditions),
     }
+    if design.actuated is not None:   # issue 36: only then (design.json is as it was without)
+        a = design.actuated
+        out["quadratic_witnesses"] = [list(x) for x in a.witnesses.states]
+        out["actuators"] = {
+            "controller_states": list(design.controller_spec.states),
+            "kinds": {x.input: ({"lag": x.lag} if x.kind == "lag" else
+                                {"acceleration": list(x.bounds)}) for x in spec.actuators},
+            "homogeneity": {"r": list(a.r), "s": list(a.s), "tau": a.tau},
+            "homogeneous_approximation": {
+                "variables": [v.name for v in a.z_symbols],
+                "drift": [sp.sstr(e) for e in a.drift],
+                "inputs": {u: [sp.sstr(e) for e in c] for u, c in zip(spec.inputs, a.input_fields)}},
+            "extended_system": {"drift": [sp.sstr(e) for e in design.controller_spec.drift],
+                                "G": [[sp.sstr(design.controller_spec.G[i, j])
+                                       for j in range(spec.n_u)]
+                                      for i in range(len(design.controller_spec.states))]},
+        }
     if design.tuning is not None:   # machine-dependent fields (seconds, cached) stay out
         t = design.tuning.as_dict()
         out["tuning"] = {k: v for k, v in t.items() if k not in ("seconds", "cached")}
@@ -122,8 +139,35 @@ def report_context(design: Design) -> dict:
             states=", ".join(spec.states), time=f"{design.tuning.validation_time:g}",
             tol=f"{design.tuning.validation_tol:g}"),
         witnesses=[(f"{rho:g}", ", ".join(f"{c:.6g}" for c in x0), f"{res:.1e}")
-                   for rho, x0, res in zip(w.radii, w.states, w.residuals)],
+                   for rho, x0, res in zip(w.radii, (design.actuated.witnesses.states
+                                                     if design.actuated else w.states),
+                                           w.residuals)],
+        actuated=_actuated_context(design),
     )
+
+
+def _actuated_context(design: Design):
+    """report.md's section on the extended system of `actuators:` (None without them)."""
+    a = design.actuated
+    if a is None:
+        return None
+    kinds = []
+    tex = lambda n: sp.latex(sp.Symbol(n))  # noqa: E731
+    for act in design.spec.actuators:
+        if act.kind == "lag":
+            kinds.append(f"${tex(act.input)}$: first-order velocity lag, $\\dot w_{{{act.input}}} = "
+                         f"(u_{{{act.input}}} - w_{{{act.input}}}) / {act.lag:g}$ "
+                         f"(the input is the command)")
+        else:
+            lo, hi = act.bounds
+            kinds.append(f"${tex(act.input)}$: acceleration input, $\\dot w_{{{act.input}}} = "
+                         f"a_{{{act.input}}} \\in [{lo:g}, {hi:g}]$")
+    direct = [u for u in design.spec.inputs if u not in {x.input for x in design.spec.actuators}]
+    kinds += [f"${tex(u)}$: a velocity input (no actuator entry)" for u in direct]
+    cols = sp.Matrix([list(c) for c in a.input_fields]).T
+    return dict(kinds=kinds, state=_vec(sp.symbols(design.controller_spec.states, real=True)),
+                u=_vec(a.u_symbols), r=str(a.r), s=str(a.s), tau=a.tau, drift=_vec(a.drift),
+                inputs=sp.latex(cols))
 
 
 def report_markdown(design: Design) -> str:
