@@ -38,7 +38,8 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
     funcs = None
     if not derive_only:
         from .emit.ocp import stage_functions
-        funcs = stage_functions(spec, design.cost)
+        # the extended system for a spec with `actuators:` (issue 36), else the spec itself
+        funcs = stage_functions(design.controller_spec, design.cost)
     if spec.cost.auto_weights and spec.cost.type == "tailored" and not derive_only \
             and tune_budget > 0:
         from .study.tuning import tune_weights
@@ -66,7 +67,7 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
         (tmp / "report.md").write_text(report_markdown(design), encoding="utf-8")
         if not derive_only:
             from .emit.codegen import generate
-            generate(spec, design.cost, tmp, funcs=funcs)
+            generate(design.controller_spec, design.cost, tmp, funcs=funcs)
 
     write_outdir(outdir, write)
 

@@ -199,6 +199,8 @@ def generate(spec, cost, outdir, funcs=None) -> list:
                                            rate=bool(spec.input_rate_bounds),
                                            estimate=_estimate(spec, funcs) is not None),
     )
+    if getattr(spec, "drift", ()):   # issue 36: the extended system of `actuators:` (only then)
+        meta["drift"] = [str(e) for e in spec.drift]
     if _delay(spec) is not None:   # only then: without a delay controller.json is as it was
         meta["input_delay"] = float(spec.mpc.input_delay)
     if spec.tolerance is not None:   # only then: controller.json stays as it was without it

@@ -29,7 +29,8 @@ the C runtime assembles the multiple-shooting NLP from them:
                                   m > 1; intersample_rows(spec, nc) of them)
     <name>_ipath_jac(zh, uh, p), <name>_ipath_hess(zh, uh, nug, p)
                                  (dg/dzh, dg/duh; tril Hessian wrt [zh; uh] of nug^T g)
-    <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo)
+    <name>_xdot(x, u)            -> G(x) u                (for the plant of the demo; with
+                                  `actuators:` the extended system f0(x) + G u, issue 36)
     <name>_regularity(d)         -> det A^T(d)            (run-time setpoints: valid if != 0)
     <name>_domain(x)             -> margins, > 0 where G is finite (domain.py)
     <name>_est_step(x, u, h)     -> x_next, dx_next/dx    (one RK4 step and its Jacobian, dense:
@@ -133,6 +134,9 @@ def stage_functions(spec, cost) -> list:
     G = spec.G
     xdot = ca.vertcat(*[sum((to_casadi(G[i, j], xs) * u[j] for j in range(nu)), ca.SX(0))
                         for i in range(nx)])
+    drift = getattr(spec, "drift", ())
+    if drift:   # issue 36: the extended system of `actuators:` (derive/actuators.py), f0(x) + G u
+        xdot = ca.vertcat(*[to_casadi(f0, xs) for f0 in drift]) + xdot
     f_cont = ca.Function(f"{name}_xdot", [x, u], [xdot], ["x", "u"], ["xdot"])
 
     # Per-solve parameter p = [d; rho; q; r]: the setpoint d, the scale rho of the dilation

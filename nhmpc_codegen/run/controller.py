@@ -64,7 +64,10 @@ def read_metadata(outdir) -> dict:
     design = outdir / "design.json"
     if design.exists():
         d = json.loads(design.read_text(encoding="utf-8"))
-        for key in ("name", "states", "inputs", "setpoint"):
+        # with `actuators:` (issue 36) design.json's states are the vehicle's, the
+        # controller's (x, then the velocities w) are controller.json's
+        keys = ("name", "inputs") if "actuators" in d else ("name", "states", "inputs", "setpoint")
+        for key in keys:
             if key in d:
                 meta[key] = d[key]
     return meta

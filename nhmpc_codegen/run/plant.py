@@ -94,16 +94,21 @@ class ParamPlant:
     """The vehicle of ``spec_text`` with the parameters ``overrides`` changed: one RK4 step
     ``plant(x, u, h)`` on its x' = G(x) u (CasADi, built on first use; picklable for Dask)."""
 
-    def __init__(self, spec_text: str, overrides: dict, label: str = "--spec"):
+    def __init__(self, spec_text: str, overrides: dict, label: str = "--spec", lags=None):
+        from ..derive.actuators import controller_spec
         self.spec_text, self.overrides, self.label = spec_text, dict(overrides), label
-        self.spec = _spec_with(spec_text, self.overrides, label)
+        self.lags = dict(lags or {})
+        # a spec with `actuators:` (issue 36): the plant is its extended system (x, w), with
+        # the lags ``lags`` (input: seconds) instead of the spec's where given
+        self.spec = controller_spec(_spec_with(spec_text, self.overrides, label, self.lags))
         self._step = self._lag = None
 
     def __getstate__(self):
-        return {"spec_text": self.spec_text, "overrides": self.overrides, "label": self.label}
+        return {"spec_text": self.spec_text, "overrides": self.overrides, "label": self.label,
+                "lags": self.lags}
 
     def __setstate__(self, state):
-        self.__init__(state["spec_text"], state["overrides"], state["label"])
+        self.__init__(state["spec_text"], state["overrides"], state["label"], state.get("lags"))
 
     def _xdot(self):
         """(x, u, f) with f(xx, uu) = G(xx) uu as CasADi SX (both plants' RK4 stages)."""
@@ -116,6 +121,8 @@ class ParamPlant:
         G = spec.G
         xdot = ca.vertcat(*[sum((to_casadi(G[i, j], syms) * u[j] for j in range(spec.n_u)),
                                 ca.SX(0)) for i in range(spec.n_x)])
+        if spec.drift:      # the extended system of `actuators:` (issue 36): f0(x) + G u
+            xdot = ca.vertcat(*[to_casadi(e, syms) for e in spec.drift]) + xdot
         f = lambda xx, uu: ca.substitute(xdot, ca.vertcat(x, u), ca.vertcat(xx, uu))  # noqa: E731
         return x, u, f
 
@@ -155,10 +162,17 @@ class ParamPlant:
         return np.asarray(self._lag(x, w, w_half, w_end, h), dtype=float).reshape(-1)
 
 
-def _spec_with(spec_text: str, overrides: dict, label: str):
+def _spec_with(spec_text: str, overrides: dict, label: str, lags=None):
     import yaml
     from ..derive.spec import parse_spec, spec_from_dict
     base = parse_spec(spec_text)          # the spec as written (SpecError if invalid)
+    if lags:                              # issue 36: the lags of the spec's actuators replaced
+        data = yaml.safe_load(spec_text)
+        for u, tau in lags.items():
+            data["actuators"][u] = {"lag": float(tau)}
+        spec_text = yaml.safe_dump(data)
+        if not overrides:
+            return spec_from_dict(data)
     params = dict(base.parameters)
     for name in overrides:
         if name not in params:
@@ -199,7 +213,8 @@ def plant_for(controller, spec_path, overrides: dict, label: str = "--spec") -> 
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise ValueError(f"{label}: cannot read {path}: {exc.strerror or exc}") from None
-    base = parse_spec(text)
+    from ..derive.actuators import controller_spec
+    base = controller_spec(parse_spec(text))   # with `actuators:` its extended system (x, w)
     meta = controller.meta
     G = [[str(base.G[i, j]) for j in range(base.n_u)] for i in range(base.n_x)]
     if (base.name != controller.name or tuple(base.states) != tuple(controller.states)
@@ -297,3 +312,44 @@ class PlantLag:
 
     def describe(self, inputs) -> str:
         return ", ".join(f"{n} tau = {t:g} s" for n, t in zip(inputs, self.taus))
+
+
+class ModelLag:
+    """--plant-lag for a controller generated with `actuators:` (issue 36): its plant is its
+    own extended model x' = G(x) w, w' = (u - w)/tau with the lags ``taus`` (by input) in
+    place of the spec's, ``plant`` a ParamPlant of it (sim.simulate steps it by RK4 on
+    (x, w) like any other plant model).  ``model_taus``: the spec's lags, for the summary."""
+
+    def __init__(self, plant: ParamPlant, taus: dict, model_taus: dict):
+        self.plant, self.taus, self.model_taus = plant, dict(taus), dict(model_taus)
+
+    def describe(self, inputs) -> str:
+        return ", ".join(f"{n} tau = {self.taus[n]:g} s (the controller's model: "
+                         f"{self.model_taus[n]:g} s)" for n in inputs if n in self.taus)
+
+
+def model_lag_for(controller, text: str, spec_path, label: str, overrides: dict) -> ModelLag:
+    """ModelLag of --plant-lag ``text`` for a controller with actuators, from the spec it was
+    generated from; ValueError (one line naming --plant-lag) for an input without a lag in the
+    spec (an acceleration input or a direct one) or a tau that is not > 0."""
+    from pathlib import Path
+    from ..derive.spec import parse_spec
+    path = Path(spec_path)
+    try:
+        text_spec = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ValueError(f"{label}: cannot read {path}: {exc.strerror or exc}") from None
+    base = parse_spec(text_spec)
+    model = {a.input: a.lag for a in base.actuators if a.kind == "lag"}
+    given = parse_plant_lag(text, controller.inputs, controller.name)
+    for u, tau in given.items():
+        if u not in model:
+            raise ValueError(f"--plant-lag {u}={tau:g}: {u!r} has no lag in the controller's "
+                             f"actuators (lags: {', '.join(model) or 'none'}); its plant is "
+                             f"the controller's own model")
+        if not tau > 0:
+            raise ValueError(f"--plant-lag {u}={tau:g}: the controller models {u}'s lag, the "
+                             f"plant's must be > 0 seconds")
+    plant_for(controller, path, {}, label)      # the same vehicle (name, states, G)
+    return ModelLag(ParamPlant(text_spec, overrides, label, lags=given),
+                    {u: given.get(u, t) for u, t in model.items()}, model)

@@ -90,6 +90,9 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
                 raise ValueError(f"kick at t = {T:g}: needs {nx} entries, got {dx.size}")
             k = int(round(T / dt))
             jumps[k] = jumps.get(k, 0.0) + dx
+    from .plant import ModelLag
+    if isinstance(plant_lag, ModelLag):    # a controller with actuators: its own extended model
+        plant, plant_lag = plant_lag.plant, None
     lag, w = plant_lag, None
     if lag is not None:
         if lag.taus.size != controller.nu:
@@ -387,9 +390,13 @@ def plant_lag_for(controller: Controller, text, outdir, spec_path, plant=None):
     """--plant-lag's PlantLag for ``controller`` (None without the flag): the taus by input
     name (left out: 0), the model ``plant`` (a --plant-param ParamPlant) or else the vehicle
     of OUTDIR/spec.yaml (or --spec) when a tau is > 0."""
-    from .plant import PlantLag, parse_plant_lag
+    from .plant import PlantLag, model_lag_for, parse_plant_lag
     if text is None:
         return None
+    if "drift" in controller.meta:   # issue 36: a controller with actuators, its own model's lag
+        path, label = plant_spec(outdir, spec_path, "--plant-lag")
+        return model_lag_for(controller, text, path, label,
+                             plant.overrides if plant is not None else {})
     given = parse_plant_lag(text, controller.inputs, controller.name)
     taus = [given.get(n, 0.0) for n in controller.inputs]
     model = plant
