@@ -110,3 +110,9 @@ def test_nhmpc_gen_exits_2_with_one_line_and_writes_nothing(tmp_path):
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == ["error: actuators.v.lag: must be > 0, got 0"]
     assert "Traceback" not in proc.stderr and not out.exists()
+
+
+def test_state_weights_of_the_wrong_type_count_the_velocities():
+    with pytest.raises(SpecError) as exc:
+        spec_from_dict(car({"v": {"lag": 0.1}}, state_weights={"x": 1}))
+    assert str(exc.value) == "cost.state_weights: expected 'auto' or a list of 5 numbers, got a mapping"

@@ -156,20 +156,15 @@ def actuated_system(spec: VehicleSpec, pc: PrivilegedCoordinates, na: NilpotentA
     f0 = f_z + f_w
     variables = zs + ws
     check_extended_homogeneity(f0, variables, r, us, s)
-    exact = [sum((Zj[i] * speeds[j] for j, Zj in
-                  enumerate(fields_in_privileged_coordinates(_kinematic(spec), pc))), sp.Integer(0))
-             for i in range(n)]
+    Z = fields_in_privileged_coordinates(kinematic_spec(spec), pc)   # the exact z' per input
+    exact = [sum((Zj[i] * speeds[j] for j, Zj in enumerate(Z)), sp.Integer(0)) for i in range(n)]
     check_extended_orders(exact, f_z, variables, r, us, s)
     zero_u = {uj: 0 for uj in us}
     drift = tuple(sp.expand(e.subs(zero_u)) for e in f0)
     inputs = tuple(tuple(sp.expand(sp.diff(e, uj)) for e in f0) for uj in us)
-    return ActuatedSystem(spec=controller_spec(spec), kinematic=_kinematic(spec),
+    return ActuatedSystem(spec=controller_spec(spec), kinematic=kinematic_spec(spec),
                           z_symbols=variables, u_symbols=us, r=r, s=s, tau=0, drift=drift,
                           input_fields=inputs, witnesses=lemma1_witnesses(witnesses, nw))
-
-
-def _kinematic(spec: VehicleSpec) -> VehicleSpec:
-    return kinematic_spec(spec)
 
 
 def check_extended_homogeneity(f0, variables, r, us, s) -> None:

@@ -101,7 +101,6 @@ def _derive_actuated(spec: VehicleSpec) -> Design:
     na = nilpotent_approximation(kin, lie, pc)
     witnesses = quadratic_witnesses(kin)
     act = actuated_system(spec, pc, na, witnesses)
-    nw = len(spec.actuators)
     chart = extended_chart(dilation_chart(pc, na, ()), act.r[spec.n_x:])
     coords = tuple(pc.z) + tuple(act.z_symbols[spec.n_x:])
     tailored = tailored_cost(act.spec, coords, act.r, act.s, regularity=pc.frame_determinant,
@@ -109,6 +108,5 @@ def _derive_actuated(spec: VehicleSpec) -> Design:
     check_cost_homogeneity(tailored, act.z_symbols, act.u_symbols, act.r, act.s)
     cost = tailored if spec.cost.type == "tailored" else \
         quadratic_cost(act.spec, chart=chart, regularity=pc.frame_determinant, domain=domain)
-    assert len(chart.r) == spec.n_x + nw
     return Design(spec=spec, lie=lie, privileged=pc, nilpotent=na, tailored=tailored, cost=cost,
                   witnesses=witnesses, domain=domain, actuated=act)

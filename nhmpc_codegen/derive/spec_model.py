@@ -493,6 +493,10 @@ def _list_message(loc, data):
     for pattern, msg in _LIST_MESSAGES.items():
         if len(pattern) == len(loc) and all(p in ("*", q) for p, q in zip(pattern, loc)):
             n_x = len(data["states"]) if isinstance(data.get("states"), list) else "n"
+            acts = data.get("actuators")
+            if pattern == ("cost", "state_weights") and isinstance(n_x, int) \
+                    and isinstance(acts, dict):   # and one per velocity w_<input> (issue 36)
+                n_x += sum(1 for u in data.get("inputs") or () if u in acts)
             n_u = len(data["inputs"]) if isinstance(data.get("inputs"), list) else "m"
             return msg.format(n_x=n_x, n_u=n_u, got=_typename(_raw_at(data, loc)))
     return None
