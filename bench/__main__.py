@@ -421,11 +421,13 @@ def _targets(r) -> list:
                                for v, y in yard.items()) + f" | {'yes' if ok else 'no'} |")
     fw = {n: v for n, v in r.get("firmware", {}).items() if n != "skipped"}
     if fw:
-        for key, what in (("uncut", "uncut"), ("capped", f"`--max-iter {FW.WARM_CAP}`")):
-            mx = {n: v[key]["max"] for n, v in fw.items()}
-            out.append(f"| firmware: every step ≤ 75 M instructions ({what}) | "
-                       + ", ".join(f"{n} {v / 1e6:.1f} M" for n, v in mx.items())
-                       + f" | {'yes' if max(mx.values()) <= 75e6 else 'no'} |")
+        for key, what, limit in (("uncut", "uncut", 75e6), ("capped", f"`--max-iter {FW.WARM_CAP}`", 75e6),
+                                 ("budget", "the per-step budgets of bench/firmware/qemu.py", FW.STEP_GOAL)):
+            mx = {n: v[key]["max"] for n, v in fw.items() if key in v}
+            if mx:
+                out.append(f"| firmware: every step ≤ {limit / 1e6:g} M instructions ({what}) | "
+                           + ", ".join(f"{n} {v / 1e6:.1f} M" for n, v in mx.items())
+                           + f" | {'yes' if max(mx.values()) <= limit else 'no'} |")
     return out
 
 

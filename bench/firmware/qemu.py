@@ -13,6 +13,10 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[2]
 WARM_CAP = 20          # tests/test_firmware.py's cap: (75 M - 2 M) / 3.3 M per iteration, less a margin
+# issue 35: the per-step budget (max_iter, shared by every sub-solve of a step) that keeps
+# every step of each seed loop within STEP_GOAL instructions (-O3; bench/firmware/README.md)
+STEP_BUDGET = {"unicycle": 20, "kinematic_car": 10, "one_trailer": 10, "two_trailers": 4}
+STEP_GOAL = 15e6
 PART_HZ = 600e6        # the issue's part: 600 MHz, one instruction per cycle
 
 
@@ -46,7 +50,10 @@ def measure(name: str, x0, duration: float, out: Path) -> dict:
     steps = int(round(duration / 0.25))
     x = ",".join(repr(float(v)) for v in x0)
     res = {}
-    for key, extra in (("uncut", []), ("capped", ["--max-iter", str(WARM_CAP)])):
+    runs = [("uncut", []), ("capped", ["--max-iter", str(WARM_CAP)])]
+    if name in STEP_BUDGET:
+        runs.append(("budget", ["--max-iter", str(STEP_BUDGET[name])]))
+    for key, extra in runs:
         fw = run_firmware(elf, ["--max-time", "10", *extra, x, str(steps)])
         if fw.returncode != 0:
             raise RuntimeError(f"{name} firmware exited {fw.returncode}: {fw.stderr[-500:]}")
@@ -66,8 +73,9 @@ def render(fw: dict) -> list:
     if "skipped" in fw:
         return L + ["| firmware | not measured |", "|---|---|", f"| every example | {fw['skipped']} |", ""]
     L += ["| scenario (steps) | first solve (`prepare`) | median | p95 | max (its iterations) | max at 600 MHz | "
-          f"capped: max (iterations) | flash | RAM (work + stack + heap + data/bss) | every step ≤ 75 M: uncut / capped |",
-          "|---|---|---|---|---|---|---|---|---|---|"]
+          f"capped: max (iterations) | flash | RAM (work + stack + heap + data/bss) | every step ≤ 75 M: uncut / capped | "
+          f"per-step budget (issue 35): max_iter, max (iterations), median, ≤ {STEP_GOAL / 1e6:g} M |",
+          "|---|---|---|---|---|---|---|---|---|---|---|"]
     M = lambda v: f"{v / 1e6:.2f} M"  # noqa: E731
     for name, r in fw.items():
         u, c = r["uncut"], r["capped"]
@@ -75,5 +83,8 @@ def render(fw: dict) -> list:
                  f"{M(u['max'])} ({u['max_iterations']}) | {u['max'] / PART_HZ * 1e3:.1f} ms of 250 | "
                  f"{M(c['max'])} ({c['max_iterations']}) | {r['flash'] / 1024:.0f} KiB | "
                  f"{r['ram'] / 1024:.0f} KiB | {'yes' if u['max'] <= 75e6 else 'no'} / "
-                 f"{'yes' if c['max'] <= 75e6 else 'no'} |")
+                 f"{'yes' if c['max'] <= 75e6 else 'no'} | "
+                 + (f"{STEP_BUDGET[name]}, {M(r['budget']['max'])} ({r['budget']['max_iterations']}), "
+                    f"{M(r['budget']['median'])}, {'yes' if r['budget']['max'] <= STEP_GOAL else 'no'} |"
+                    if "budget" in r else "— |"))
     return L + [""]

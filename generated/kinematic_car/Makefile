@@ -44,7 +44,7 @@ all: lib$(NAME).a lib$(NAME).so $(NAME)_demo
 ARM_CC      ?= arm-none-eabi-gcc
 ARM_SIZE    ?= arm-none-eabi-size
 ARM_ARCH    ?= -mcpu=cortex-m7 -mthumb -mfloat-abi=hard -mfpu=fpv5-d16
-ARM_CFLAGS  ?= -O2 -Wall -Wextra -std=c99
+ARM_CFLAGS  ?= -O3 -Wall -Wextra -std=c99
 ARM_LDFLAGS ?=
 FW_GC       ?= 1
 BOARD_DIR   := firmware/mps2_an500
