@@ -176,3 +176,14 @@ class Engine:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def start_engine(scheduler, workers):
+    """The engine of nhmpc-study's --scheduler/--workers, or None after a one-line error on
+    stderr (the caller exits 2)."""
+    import sys
+    try:
+        return Engine(scheduler, workers, progress=True)
+    except (OSError, TimeoutError) as exc:
+        print(f"error: --scheduler: cannot connect to {scheduler}: {exc}", file=sys.stderr)
+        return None

@@ -105,7 +105,7 @@ def main_scenes(a, outdir: Path, meta: dict, options: dict, budget: float,
     import sys
 
     from ..emit.outdir import write_outdir
-    from .engine import ControllerPackage, Engine, TaskError
+    from .engine import ControllerPackage, TaskError, start_engine
     try:
         scenes = load_scenes(a.scenes, meta, outdir, a.duration)
         package = ControllerPackage.from_outdir(outdir)
@@ -116,10 +116,8 @@ def main_scenes(a, outdir: Path, meta: dict, options: dict, budget: float,
         print(f"error: {exc}", file=sys.stderr)
         return 2
     t0 = time.perf_counter()
-    try:
-        engine = Engine(a.scheduler, a.workers, progress=True)
-    except (OSError, TimeoutError) as exc:
-        print(f"error: --scheduler: cannot connect to {a.scheduler}: {exc}", file=sys.stderr)
+    engine = start_engine(a.scheduler, a.workers)
+    if engine is None:
         return 2
     try:
         with engine:

@@ -429,13 +429,9 @@ def _weights(text: str) -> tuple:
     return (tuple(parse_vector(q, "--weights.Q")), tuple(parse_vector(r, "--weights.R")))
 
 
-def _scenes(a, outdir: Path, meta: dict) -> int:
-    """--scenes DIR (study/scenes.py): the flags that apply checked here, ValueError else."""
-    for flag, val in (("--box", a.box), ("--starts", a.starts), ("--samples", a.samples),
-                      ("--weights", a.weights), ("--noise", a.noise), ("--delay", a.delay),
-                      ("--plant-param", a.plant_param), ("--plant-lag", a.plant_lag)):
-        if val is not None:
-            raise ValueError(f"{flag}: not with --scenes")
+def _run_options(a) -> float:
+    """The flags every study checks the same way (ValueError naming the flag); returns the
+    first-solve budget (10 s with a deadline, 0 without, unless --budget says)."""
     if a.duration is not None and not (math.isfinite(a.duration) and a.duration > 0):
         raise ValueError("--duration must be > 0")
     if a.workers is not None and a.workers < 1:
@@ -447,7 +443,17 @@ def _scenes(a, outdir: Path, meta: dict) -> int:
     if not (math.isfinite(a.tol) and a.tol > 0):
         raise ValueError("--tol must be > 0")
     check_budget(a.budget)
-    budget = (10.0 if a.max_time is not None else 0.0) if a.budget is None else a.budget
+    return (10.0 if a.max_time is not None else 0.0) if a.budget is None else a.budget
+
+
+def _scenes(a, outdir: Path, meta: dict) -> int:
+    """--scenes DIR (study/scenes.py): the flags that apply checked here, ValueError else."""
+    for flag, val in (("--box", a.box), ("--starts", a.starts), ("--samples", a.samples),
+                      ("--weights", a.weights), ("--noise", a.noise), ("--delay", a.delay),
+                      ("--plant-param", a.plant_param), ("--plant-lag", a.plant_lag)):
+        if val is not None:
+            raise ValueError(f"{flag}: not with --scenes")
+    budget = _run_options(a)
     out = Path(a.out)
     if out.exists() and not out.is_dir():
         raise ValueError(f"--out: {out} exists and is not a directory")
@@ -521,18 +527,7 @@ def main(argv=None) -> int:
             samples = a.samples
         if a.duration is None:
             raise ValueError("--duration: required (closed-loop seconds per sample)")
-        if not (math.isfinite(a.duration) and a.duration > 0):
-            raise ValueError("--duration must be > 0")
-        if a.workers is not None and a.workers < 1:
-            raise ValueError("--workers must be >= 1")
-        if a.scheduler is not None and a.workers is not None:
-            raise ValueError("--workers applies to the LocalCluster only, not with --scheduler")
-        if a.max_time is not None and not (math.isfinite(a.max_time) and a.max_time > 0):
-            raise ValueError("--max-time must be > 0")
-        if not (math.isfinite(a.tol) and a.tol > 0):
-            raise ValueError("--tol must be > 0")
-        check_budget(a.budget)
-        budget = (10.0 if a.max_time is not None else 0.0) if a.budget is None else a.budget
+        budget = _run_options(a)
         if a.seed < 0:
             raise ValueError("--seed must be >= 0")
         weights = None if a.weights is None else _weights(a.weights)
@@ -584,13 +579,10 @@ def main(argv=None) -> int:
         print(f"error: {exc}", file=sys.stderr)
         return 2
     from ..emit.outdir import write_outdir
-    from .engine import Engine
-    from .engine import TaskError
+    from .engine import TaskError, start_engine
     t0 = time.perf_counter()
-    try:
-        engine = Engine(a.scheduler, a.workers, progress=True)
-    except (OSError, TimeoutError) as exc:
-        print(f"error: --scheduler: cannot connect to {a.scheduler}: {exc}", file=sys.stderr)
+    engine = start_engine(a.scheduler, a.workers)
+    if engine is None:
         return 2
     try:
         with engine:
