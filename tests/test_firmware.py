@@ -37,6 +37,7 @@ FAST = (
     'test_every_step_within_the_issues_instruction_budget[unicycle]',
     'test_the_deadline_keeps_every_step_within_the_budget_on_the_board[unicycle]',
     'test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits[unicycle]',
+    'test_the_per_step_budget_keeps_every_step_within_15_M_instructions[unicycle]',
     'test_firmware_memory_fits[unicycle]',
     'test_host_demo_is_the_same_on_glibcs_fma_and_non_fma_paths[unicycle]',
     'test_ipopt_outdir_refuses_firmware',
@@ -258,6 +259,46 @@ def test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits
         dev = [abs(last[s] - d) for s, d in zip(meta["states"], meta["setpoint"])]
         assert max(dev) <= parked, (dev, parked)
 
+
+# issue 35: the per-step budget (max_iter, every sub-solve of a step together) that keeps every
+# step of the seed loop within 15 M instructions on the M7 with the firmware's -O3
+STEP_BUDGET = {"unicycle": "20", "kinematic_car": "10", "two_trailers": "4"}
+STEP_GOAL = 15e6
+
+
+@needs_arm
+def test_the_per_step_budget_keeps_every_step_within_15_M_instructions(run):
+    """Issue 35's goal for the seed loops: with its budget every step after prepare takes at
+    most 15 M instructions on the board, the rows are the host demo's with the same budget
+    bit for bit, the cut steps were continued (the loop parks: the two trailers meet the
+    paper's end state at 15 s, test_closed_loop's thresholds; the others their case's
+    distance)."""
+    name = run["name"]
+    x0, _, parked = CASES[name]
+    args = ["--max-time", MAX_TIME, "--max-iter", STEP_BUDGET[name], x0, str(STEPS)]
+    host = subprocess.run([str(run["out"] / f"{name}_demo"), *args], capture_output=True,
+                          text=True, timeout=300)
+    fw = subprocess.run(qemu_command(run["elf"], args), capture_output=True, text=True, timeout=900)
+    assert host.returncode == 0 and fw.returncode == 0, (host.stderr, fw.stderr[-2000:])
+    h_head, h_rows = read_csv(host.stdout)
+    head, rows = read_csv(fw.stdout)
+    ms = h_head.index("solve_ms")
+    assert [hr[:ms] + hr[ms + 1:] for hr in h_rows] == \
+        [fr[:ms] + fr[ms + 1:len(h_head)] for fr in rows]
+    iters = [int(r[head.index("iterations")]) for r in rows]
+    assert max(iters) <= int(STEP_BUDGET[name])
+    instr = [int(r[-1]) for r in rows]
+    assert max(instr) <= STEP_GOAL, (max(instr), instr)
+    last = dict(zip(head, map(float, rows[-1])))
+    if name == "two_trailers":
+        assert 2 in [int(r[head.index("status")]) for r in rows]     # the budget did cut
+        deg = 3.141592653589793 / 180
+        assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
+            and abs(last["theta2"]) <= 0.002 * deg, last
+    else:
+        meta = json.loads((run["out"] / "controller.json").read_text())
+        dev = [abs(last[s] - d) for s, d in zip(meta["states"], meta["setpoint"])]
+        assert max(dev) <= parked, (dev, parked)
 
 @needs_arm
 def test_firmware_memory_fits(run):
