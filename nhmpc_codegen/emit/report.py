@@ -100,6 +100,8 @@ def report_context(design: Design) -> dict:
     w = design.witnesses
     return dict(
         name=spec.name, description=spec.description, runtime=spec.runtime_setpoint,
+        max_iter=spec.solver.max_iter, max_time=f"{spec.solver.max_time:g}",
+        backend=spec.solver.backend,
         x=_vec(spec.state_symbols), u=_vec([sp.Symbol(u) for u in spec.inputs]),
         d=_vec(spec.setpoint), nominal=_vec(spec.nominal_setpoint),
         frame_determinant=sp.latex(pc.frame_determinant) if spec.runtime_setpoint else "",
