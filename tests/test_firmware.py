@@ -215,6 +215,23 @@ def test_the_deadline_keeps_every_step_within_the_budget_on_the_board(run):
             and abs(last["theta2"]) <= 0.002 * deg, last
 
 
+def host_and_board(run, args):
+    """The host demo and the firmware under qemu with the same arguments: both exit 0 and
+    give the same rows bit for bit (every column but solve_ms); the board's (head, rows)."""
+    name = run["name"]
+    host = subprocess.run([str(run["out"] / f"{name}_demo"), *args], capture_output=True,
+                          text=True, timeout=300)
+    fw = subprocess.run(qemu_command(run["elf"], args), capture_output=True, text=True, timeout=900)
+    assert host.returncode == 0 and fw.returncode == 0, (host.stderr, fw.stderr[-2000:])
+    h_head, h_rows = read_csv(host.stdout)
+    head, rows = read_csv(fw.stdout)
+    ms = h_head.index("solve_ms")
+    assert len(rows) == len(h_rows) == STEPS
+    assert [hr[:ms] + hr[ms + 1:] for hr in h_rows] == \
+        [fr[:ms] + fr[ms + 1:len(h_head)] for fr in rows]
+    return head, rows
+
+
 WARM_CAP = "20"   # warm iterations: (75 M - ~2 M of a warm start) / <= 3.3 M per iteration
 
 
@@ -230,16 +247,7 @@ def test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits
     name = run["name"]
     x0, _, parked = CASES[name]
     args = ["--max-time", MAX_TIME, "--max-iter", WARM_CAP, x0, str(STEPS)]
-    host = subprocess.run([str(run["out"] / f"{name}_demo"), *args], capture_output=True,
-                          text=True, timeout=300)
-    fw = subprocess.run(qemu_command(run["elf"], args), capture_output=True, text=True, timeout=900)
-    assert host.returncode == 0 and fw.returncode == 0, (host.stderr, fw.stderr[-2000:])
-    h_head, h_rows = read_csv(host.stdout)
-    head, rows = read_csv(fw.stdout)
-    ms = h_head.index("solve_ms")
-    assert len(rows) == len(h_rows) == STEPS
-    assert [hr[:ms] + hr[ms + 1:] for hr in h_rows] == \
-        [fr[:ms] + fr[ms + 1:len(h_head)] for fr in rows]
+    head, rows = host_and_board(run, args)
     iters = [int(r[head.index("iterations")]) for r in rows]
     status = [int(r[head.index("status")]) for r in rows]
     uncut = [int(r[head.index("iterations")]) for r in read_csv(run["fw"].stdout)[1]]
@@ -276,15 +284,7 @@ def test_the_per_step_budget_keeps_every_step_within_15_M_instructions(run):
     name = run["name"]
     x0, _, parked = CASES[name]
     args = ["--max-time", MAX_TIME, "--max-iter", STEP_BUDGET[name], x0, str(STEPS)]
-    host = subprocess.run([str(run["out"] / f"{name}_demo"), *args], capture_output=True,
-                          text=True, timeout=300)
-    fw = subprocess.run(qemu_command(run["elf"], args), capture_output=True, text=True, timeout=900)
-    assert host.returncode == 0 and fw.returncode == 0, (host.stderr, fw.stderr[-2000:])
-    h_head, h_rows = read_csv(host.stdout)
-    head, rows = read_csv(fw.stdout)
-    ms = h_head.index("solve_ms")
-    assert [hr[:ms] + hr[ms + 1:] for hr in h_rows] == \
-        [fr[:ms] + fr[ms + 1:len(h_head)] for fr in rows]
+    head, rows = host_and_board(run, args)
     iters = [int(r[head.index("iterations")]) for r in rows]
     assert max(iters) <= int(STEP_BUDGET[name])
     instr = [int(r[-1]) for r in rows]
