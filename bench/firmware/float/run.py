@@ -26,7 +26,7 @@ Each configuration is run twice; the script checks that stdout and stderr are id
 Prints a Markdown table and writes the raw numbers as JSON (``--out``, default out/bench/float).
 
     .venv/bin/python -m bench.firmware.float.run [--only kinematic_car,two_trailers] [--out DIR]
-        [--tols 1e-10,1e-5] [--steps N] [--select "max_iter=4"]
+        [--tols 1e-10,1e-5] [--double-tols 1e-3] [--steps N] [--select "max_iter=4"]
 """
 from __future__ import annotations
 
@@ -138,6 +138,7 @@ def main(argv=None) -> int:
     ap.add_argument("--only", default=",".join(SCENARIOS))
     ap.add_argument("--out", type=Path, default=ROOT / "out" / "bench" / "float")
     ap.add_argument("--tols", default="1e-10,1e-5", help="the float builds' --tol values")
+    ap.add_argument("--double-tols", default="", help="also run the double build at these --tol values")
     ap.add_argument("--steps", type=int, default=None, help="closed-loop steps (default: 60)")
     ap.add_argument("--select", default="", help="run only the configurations whose key contains this")
     a = ap.parse_args(argv)
@@ -156,6 +157,8 @@ def main(argv=None) -> int:
             float_copy(src, dst, floor)
             builds[var] = ("mps2-an386", build(dst, M4F, FLOAT_CFLAGS))
         runs = [("m7_double", None, None), ("m7_double", None, sc["budget"])]
+        for tol in filter(None, a.double_tols.split(",")):
+            runs += [("m7_double", tol, sc["budget"]), ("m7_double", tol, None)]
         for tol in reversed(a.tols.split(",")):        # the cheap (loose) tolerance first
             for var in ("m4f_float", "m4f_float_f64floor"):
                 runs += [(var, tol, sc["budget"]), (var, tol, None)]
