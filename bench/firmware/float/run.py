@@ -15,8 +15,8 @@ build (``float_copy``, below; bench/firmware/float/README.md lists every change)
 * constants outside float's range changed by sed: 1e300 -> 1e38, 1e-300 -> 1e-37 (nh_riccati.c),
   the inertia correction's give-up 1e40 -> 1e30, NH_TINY_SCALE 1e-200 -> 1e-30, NH_TINY_RHO
   1e-50 -> 1e-30 (nhmpc_runtime.h);
-* variant ``f`` (the float build proper) also sets the resolution floor's machine epsilon
-  (nh_below_resolution, nhmpc_runtime.c) to FLT_EPSILON; variant ``f64floor`` keeps the
+* variant ``m4f_float`` (the float build proper) also sets the resolution floor's machine epsilon
+  (nh_below_resolution, nhmpc_runtime.c) to FLT_EPSILON; variant ``m4f_float_f64floor`` keeps the
   double's 2.2e-16 there (the floor then never fires, and the solver sees float rounding).
 * ``-mcpu=cortex-m4 -mthumb -mfloat-abi=hard -mfpu=fpv4-sp-d16``; the board files are the
   AN500's, unchanged (the AN386 has the same memory map and CMSDK timer at 0x40000000 in qemu;
