@@ -210,9 +210,26 @@ def test_the_deadline_keeps_every_step_within_the_budget_on_the_board(run):
     else:   # the paper's thresholds (its x is still 2 cm off at 14.75 s without a prepare)
         status = [int(r[head.index("status")]) for r in rows]
         assert instr[0] > 50e6 and 3 in status   # the cold first step and others were cut
-        deg = 3.141592653589793 / 180
-        assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
-            and abs(last["theta2"]) <= 0.002 * deg, last
+        assert_paper_end_state(last)
+
+
+def assert_paper_end_state(last):
+    """The two trailers' end state at 15 s (test_closed_loop's thresholds, the paper's)."""
+    deg = 3.141592653589793 / 180
+    assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
+        and abs(last["theta2"]) <= 0.002 * deg, last
+
+
+def assert_loop_parked(run, head, rows, parked):
+    """The loop's last row: the two trailers at the paper's end state, the others within
+    their case's distance of the setpoint."""
+    last = dict(zip(head, map(float, rows[-1])))
+    if run["name"] == "two_trailers":
+        assert_paper_end_state(last)
+    else:
+        meta = json.loads((run["out"] / "controller.json").read_text())
+        dev = [abs(last[s] - d) for s, d in zip(meta["states"], meta["setpoint"])]
+        assert max(dev) <= parked, (dev, parked)
 
 
 def host_and_board(run, args):
@@ -257,15 +274,7 @@ def test_an_iteration_cap_keeps_every_step_within_the_budget_with_the_hosts_bits
         assert iters == uncut and 2 not in status
     instr = [int(r[-1]) for r in rows]
     assert max(instr) <= STEP_LIMIT, (max(instr), instr)
-    last = dict(zip(head, map(float, rows[-1])))
-    if name == "two_trailers":
-        deg = 3.141592653589793 / 180
-        assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
-            and abs(last["theta2"]) <= 0.002 * deg, last
-    else:
-        meta = json.loads((run["out"] / "controller.json").read_text())
-        dev = [abs(last[s] - d) for s, d in zip(meta["states"], meta["setpoint"])]
-        assert max(dev) <= parked, (dev, parked)
+    assert_loop_parked(run, head, rows, parked)
 
 
 # issue 35: the per-step budget (max_iter, every sub-solve of a step together) that keeps every
@@ -289,16 +298,10 @@ def test_the_per_step_budget_keeps_every_step_within_15_M_instructions(run):
     assert max(iters) <= int(STEP_BUDGET[name])
     instr = [int(r[-1]) for r in rows]
     assert max(instr) <= STEP_GOAL, (max(instr), instr)
-    last = dict(zip(head, map(float, rows[-1])))
     if name == "two_trailers":
         assert 2 in [int(r[head.index("status")]) for r in rows]     # the budget did cut
-        deg = 3.141592653589793 / 180
-        assert abs(last["y"]) <= 0.2e-3 and abs(last["theta1"]) <= 0.03 * deg \
-            and abs(last["theta2"]) <= 0.002 * deg, last
-    else:
-        meta = json.loads((run["out"] / "controller.json").read_text())
-        dev = [abs(last[s] - d) for s, d in zip(meta["states"], meta["setpoint"])]
-        assert max(dev) <= parked, (dev, parked)
+    assert_loop_parked(run, head, rows, parked)
+
 
 @needs_arm
 def test_firmware_memory_fits(run):
