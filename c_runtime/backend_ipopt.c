@@ -233,8 +233,7 @@ static void nhb_set_options(nh_solver *s)
     /* never read ./ipopt.opt: a stray file in the working directory must not change
      * (or break) an embedded controller */
     AddIpoptStrOption((IpoptProblem)s->be, "option_file_name", "");
-    AddIpoptIntOption((IpoptProblem)s->be, "max_iter", s->opt.max_iter);
-    AddIpoptNumOption((IpoptProblem)s->be, "tol", s->opt.tol);
+    AddIpoptNumOption((IpoptProblem)s->be, "tol", s->opt.tol);   /* max_iter: per run (nhb_run) */
     /* stop after a few "acceptable" iterates: the filter line search can stall at tiny
      * steps on the high-order costs (cf. the remark after eq:MPC_cost for two trailers:
      * larger exponents make eq:mpc_optprob_specific harder to solve) */
