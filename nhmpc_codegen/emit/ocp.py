@@ -118,6 +118,18 @@ def parameters(d, rho, cost) -> list:
         [float(v) for v in cost.input_weights]
 
 
+def vehicle_xdot(spec, xs: Mapping[str, ca.SX], u: ca.SX) -> ca.SX:
+    """x' = G(x) u, plus the drift f0(x) of the extended system of `actuators:` (issue 36,
+    derive/actuators.py), as CasADi SX in the states ``xs`` (name -> SX) and inputs ``u``."""
+    G = spec.G
+    xdot = ca.vertcat(*[sum((to_casadi(G[i, j], xs) * u[j] for j in range(spec.n_u)), ca.SX(0))
+                        for i in range(spec.n_x)])
+    drift = getattr(spec, "drift", ())
+    if drift:
+        xdot = ca.vertcat(*[to_casadi(f0, xs) for f0 in drift]) + xdot
+    return xdot
+
+
 def stage_functions(spec, cost) -> list:
     """The CasADi stage functions (see module docstring), all named ``<name>_*``; ``cost`` is
     design.derive's, which carries the dilation chart and the vehicle's domain it derived."""
@@ -131,12 +143,7 @@ def stage_functions(spec, cost) -> list:
     u = ca.SX.sym("u", nu)
     xs = {s: x[i] for i, s in enumerate(spec.states)}
 
-    G = spec.G
-    xdot = ca.vertcat(*[sum((to_casadi(G[i, j], xs) * u[j] for j in range(nu)), ca.SX(0))
-                        for i in range(nx)])
-    drift = getattr(spec, "drift", ())
-    if drift:   # issue 36: the extended system of `actuators:` (derive/actuators.py), f0(x) + G u
-        xdot = ca.vertcat(*[to_casadi(f0, xs) for f0 in drift]) + xdot
+    xdot = vehicle_xdot(spec, xs, u)
     f_cont = ca.Function(f"{name}_xdot", [x, u], [xdot], ["x", "u"], ["xdot"])
 
     # Per-solve parameter p = [d; rho; q; r]: the setpoint d, the scale rho of the dilation

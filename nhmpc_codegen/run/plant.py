@@ -113,16 +113,11 @@ class ParamPlant:
     def _xdot(self):
         """(x, u, f) with f(xx, uu) = G(xx) uu as CasADi SX (both plants' RK4 stages)."""
         import casadi as ca
-        from ..emit.ocp import to_casadi
+        from ..emit.ocp import vehicle_xdot
         spec = self.spec
         x = ca.SX.sym("x", spec.n_x)
         u = ca.SX.sym("u", spec.n_u)
-        syms = {s: x[i] for i, s in enumerate(spec.states)}
-        G = spec.G
-        xdot = ca.vertcat(*[sum((to_casadi(G[i, j], syms) * u[j] for j in range(spec.n_u)),
-                                ca.SX(0)) for i in range(spec.n_x)])
-        if spec.drift:      # the extended system of `actuators:` (issue 36): f0(x) + G u
-            xdot = ca.vertcat(*[to_casadi(e, syms) for e in spec.drift]) + xdot
+        xdot = vehicle_xdot(spec, {s: x[i] for i, s in enumerate(spec.states)}, u)
         f = lambda xx, uu: ca.substitute(xdot, ca.vertcat(x, u), ca.vertcat(xx, uu))  # noqa: E731
         return x, u, f
 
