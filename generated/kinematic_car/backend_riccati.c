@@ -33,8 +33,8 @@ typedef struct {
     /* the rate formulation's buffers (nhb_create) */
     double *x0a, *ua, *Fx, *Fu, *g, *Hm, *C, *Hc, *lbc, *ubc, *lbv, *ubv;
 #endif
-#if NH_INTER
-    /* the intersample rows (NH_INTER): their bounds (ni) and the rate formulation's buffers */
+#if NH_MIXED
+    /* the mixed rows (NH_INTER, NH_OBS): their bounds (ng) and the rate formulation's buffers */
     double *lbg, *ubg, *Gx, *Gu, *Hg, *Hga;
 #endif
 } nhb_riccati;
@@ -132,22 +132,54 @@ static int nhb_path_hess(void *user, int k, const double *x, const double *nuc, 
     return 0;
 }
 
-#if NH_INTER
-/* the intersample rows g_k(x_k, u_k) = c(x at the substeps inside interval k) (ocp.py
- * <name>_ipath): nh_riccati's mixed rows, G_x and G_u from <name>_ipath_jac */
+#if NH_MIXED
+/* a CasADi pattern's values -> rows r0.. of a dense column-major matrix of ld rows */
+static void nhb_densify_rows(const int *sp, const double *v, double *out, int ld, int r0)
+{
+    int c, p;
+    for (c = 0; c < sp[1]; ++c) {
+        for (p = 0; p < sp[0]; ++p) out[r0 + p + ld * c] = 0.0;
+        for (p = nh_sp_colind(sp, c); p < nh_sp_colind(sp, c + 1); ++p)
+            out[r0 + nh_sp_row(sp, p) + ld * c] = v[p];
+    }
+}
+
+/* the mixed rows g_k(x_k, u_k) of nh_riccati: the intersample rows c(x at the substeps inside
+ * interval k) (ocp.py <name>_ipath), then the obstacle rows (emit/obstacles.py <name>_orows,
+ * with this step's lines of stage k); G_x and G_u from their _jac functions */
 static int nhb_mixed(void *user, int k, const double *x, const double *u, double *g,
                      double *Gx, double *Gu)
 {
     nh_solver *s = (nh_solver *)user;
-    const nh_function *f = &s->m.ipath_jac;
-    double *vx = s->tmp, *vu = s->tmp + nh_nnz(f->sparsity_out(0));
+    int ng = nh_ng(s), r0 = 0;
     (void)k;
-    if (g != NULL && nh_call(s, &s->m.ipath, x, u, s->p, NULL, g, NULL)) return 1;
-    if (Gx != NULL || Gu != NULL) {
-        if (nh_call(s, f, x, u, s->p, NULL, vx, vu)) return 1;
-        if (Gx) nhb_densify(f->sparsity_out(0), vx, Gx, 0, 0);
-        if (Gu) nhb_densify(f->sparsity_out(1), vu, Gu, 0, 0);
+#if NH_INTER
+    {
+        const nh_function *f = &s->m.ipath_jac;
+        double *vx = s->tmp, *vu = s->tmp + nh_nnz(f->sparsity_out(0));
+        if (g != NULL && nh_call(s, &s->m.ipath, x, u, s->p, NULL, g, NULL)) return 1;
+        if (Gx != NULL || Gu != NULL) {
+            if (nh_call(s, f, x, u, s->p, NULL, vx, vu)) return 1;
+            if (Gx) nhb_densify_rows(f->sparsity_out(0), vx, Gx, ng, 0);
+            if (Gu) nhb_densify_rows(f->sparsity_out(1), vu, Gu, ng, 0);
+        }
+        r0 = s->m.ni;
     }
+#endif
+#if NH_OBS
+    {
+        const nh_function *f = &s->m.orows_jac;
+        const double *P = s->oP + k * 3 * s->m.nbody * s->m.nearest;
+        double *vx = s->tmp, *vu = s->tmp + nh_nnz(f->sparsity_out(0));
+        if (g != NULL && nh_call(s, &s->m.orows, x, u, s->p, P, g + r0, NULL)) return 1;
+        if (Gx != NULL || Gu != NULL) {
+            if (nh_call(s, f, x, u, s->p, P, vx, vu)) return 1;
+            if (Gx) nhb_densify_rows(f->sparsity_out(0), vx, Gx, ng, r0);
+            if (Gu) nhb_densify_rows(f->sparsity_out(1), vu, Gu, ng, r0);
+        }
+    }
+#endif
+    (void)r0; (void)ng;
     return 0;
 }
 
@@ -157,20 +189,36 @@ static int nhb_mixed_hess(void *user, int k, const double *x, const double *u, c
 {
     nh_solver *s = (nh_solver *)user;
     (void)k;
+#if NH_INTER
     if (nh_call(s, &s->m.ipath_hess, x, u, yg, s->p, s->tmp, NULL)) return 1;
     nhb_densify(s->m.ipath_hess.sparsity_out(0), s->tmp, Hm, 1, 1);
+    yg += s->m.ni;
+#endif
+#if NH_OBS
+    /* <name>_orows_hess(zh, uh, nuo, P, p): nh_call passes p as the fifth argument */
+    if (nh_call(s, &s->m.orows_hess, x, u, yg, s->oP + k * 3 * s->m.nbody * s->m.nearest,
+                s->tmp, NULL)) return 1;
+    nhb_densify(s->m.orows_hess.sparsity_out(0), s->tmp, Hm, 1, 1);
+#endif
     return 0;
 }
 
-/* the rows' bounds: the nc path rows' bounds at every substep */
+/* the rows' bounds: the nc path rows' bounds at every substep, then n . v - c - clearance >= 0 */
 static void nhb_mixed_bounds(nh_solver *s, nhr_problem *pr)
 {
     nhb_riccati *b = (nhb_riccati *)s->be;
-    int i;
+    int i, r0 = 0;
+#if NH_INTER
     for (i = 0; i < s->m.ni; ++i) {
         b->lbg[i] = s->m.lbx[i % s->m.nc];
         b->ubg[i] = s->m.ubx[i % s->m.nc];
     }
+    r0 = s->m.ni;
+#endif
+#if NH_OBS
+    for (i = r0; i < r0 + s->m.no; ++i) { b->lbg[i] = 0.0; b->ubg[i] = NH_INF; }
+#endif
+    (void)i; (void)r0;
     pr->lbg = b->lbg; pr->ubg = b->ubg;
 }
 #endif
@@ -305,15 +353,15 @@ static int nhb_rpath(void *user, int k, const double *xa, double *c, double *Ca)
     return 0;
 }
 
-#if NH_INTER
-/* the intersample rows in the rate formulation: g(x, u_prev + v), d/dx~ = [G_x, G_u],
+#if NH_MIXED
+/* the mixed rows in the rate formulation: g(x, u_prev + v), d/dx~ = [G_x, G_u],
  * d/dv = G_u */
 static int nhb_rmixed(void *user, int k, const double *xa, const double *v, double *g,
                       double *Gxa, double *Gva)
 {
     nh_solver *s = (nh_solver *)user;
     nhb_riccati *b = (nhb_riccati *)s->be;
-    int i, j, nx = s->m.nx, nu = s->m.nu, ni = s->m.ni, jac = Gxa != NULL || Gva != NULL;
+    int i, j, nx = s->m.nx, nu = s->m.nu, ni = nh_ng(s), jac = Gxa != NULL || Gva != NULL;
     for (j = 0; j < nu; ++j) b->ua[j] = xa[nx + j] + v[j];
     if (nhb_mixed(user, k, xa, b->ua, g, jac ? b->Gx : NULL, jac ? b->Gu : NULL)) return 1;
     if (Gxa) {
@@ -357,17 +405,17 @@ static int nhb_rpath_hess(void *user, int k, const double *xa, const double *nuc
 }
 #endif
 
-#if NH_INTER
-/* the intersample rows' multipliers: the core's mg (after all other rows, nh_ioff) <->
+#if NH_MIXED
+/* the mixed rows' multipliers: the core's mg (after all other rows, nh_ioff) <->
  * the solver's yg (their slacks and bound duals stay in the solver's workspace) */
 static void nhb_mixed_in(nh_solver *s, nhr_solver *ws)
 {
-    memcpy(nhr_yg(ws), s->mg + nh_ioff(s), (size_t)(s->m.H * s->m.ni) * sizeof(double));
+    memcpy(nhr_yg(ws), s->mg + nh_ioff(s), (size_t)(s->m.H * nh_ng(s)) * sizeof(double));
 }
 
 static void nhb_mixed_out(nh_solver *s, nhr_solver *ws)
 {
-    memcpy(s->mg + nh_ioff(s), nhr_yg(ws), (size_t)(s->m.H * s->m.ni) * sizeof(double));
+    memcpy(s->mg + nh_ioff(s), nhr_yg(ws), (size_t)(s->m.H * nh_ng(s)) * sizeof(double));
 }
 #endif
 
@@ -375,8 +423,8 @@ static nhr_dims nhb_dims(const nh_solver *s)
 {
     nhr_dims d;
     d.nx = s->m.nx; d.nu = s->m.nu; d.nc = s->m.nc; d.H = s->m.H;
-#if NH_INTER
-    d.ng = s->m.ni;           /* the intersample rows: mixed rows of stage k's x_k and u_k */
+#if NH_MIXED
+    d.ng = nh_ng(s);          /* intersample and obstacle rows: mixed rows of x_k and u_k */
 #else
     d.ng = 0;
 #endif
@@ -401,9 +449,9 @@ static size_t nhb_rate_doubles(const nh_solver *s)
 static size_t nhb_work_size(const nh_solver *s)
 {
     nhr_dims d = nhb_dims(s);
-#if NH_INTER
-    /* bounds 2 ni, the rate formulation's G_x, G_u, H and T^T H T; 6 alignments */
-    size_t ni = (size_t)s->m.ni, n = (size_t)(s->m.nx + s->m.nu), nt = n + (size_t)s->m.nu;
+#if NH_MIXED
+    /* bounds 2 ng, the rate formulation's G_x, G_u, H and T^T H T; 6 alignments */
+    size_t ni = (size_t)nh_ng(s), n = (size_t)(s->m.nx + s->m.nu), nt = n + (size_t)s->m.nu;
     size_t inter = (2 * ni + ni * n + n * n + nt * nt + 6 * (NH_ALIGN / sizeof(double)))
                    * sizeof(double);
 #else
@@ -438,9 +486,9 @@ static int nhb_create(nh_solver *s, nh_arena *a)
         if (b->ubv == NULL) return 0;
     }
 #endif
-#if NH_INTER
+#if NH_MIXED
     {
-        int ni = s->m.ni, n = s->m.nx + s->m.nu, nt = n + s->m.nu;
+        int ni = nh_ng(s), n = s->m.nx + s->m.nu, nt = n + s->m.nu;
 #define NHB_TAKE(p, cnt) (p) = (double *)nh_take(a, (size_t)(cnt), sizeof(double))
         NHB_TAKE(b->lbg, ni); NHB_TAKE(b->ubg, ni); NHB_TAKE(b->Gx, ni * s->m.nx);
         NHB_TAKE(b->Gu, ni * s->m.nu); NHB_TAKE(b->Hg, n * n); NHB_TAKE(b->Hga, nt * nt);
@@ -538,7 +586,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     pr.should_stop = nhb_should_stop;
     pr.lbu = b->lbv; pr.ubu = b->ubv;
     pr.lbc = b->lbc; pr.ubc = b->ubc;
-#if NH_INTER
+#if NH_MIXED
     pr.mixed = nhb_rmixed; pr.mixed_hess = nhb_rmixed_hess;
     nhb_mixed_bounds(s, &pr);
     nhb_mixed_in(s, ws);
@@ -566,7 +614,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
         memcpy(s->mu + k * nb, zu + k * nu, (size_t)nu * sizeof(double));
         if (nc > 0) memcpy(s->mg + H * nx + k * nc, y + k * ncp, (size_t)nc * sizeof(double));
     }
-#if NH_INTER
+#if NH_MIXED
     nhb_mixed_out(s, ws);
 #endif
     return nhb_status(s, st);
@@ -601,7 +649,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     pr.should_stop = nhb_should_stop;
     pr.lbu = lbu; pr.ubu = ubu;
     pr.lbc = s->m.lbx; pr.ubc = s->m.ubx;
-#if NH_INTER
+#if NH_MIXED
     pr.mixed = nhb_mixed; pr.mixed_hess = nhb_mixed_hess;
     nhb_mixed_bounds(s, &pr);
     nhb_mixed_in(s, ws);
@@ -621,7 +669,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
         memcpy(s->mu + k * nb, zu + k * nu, (size_t)nu * sizeof(double));
         if (nc > 0) memcpy(s->mg + H * nx + k * nc, y + k * nc, (size_t)nc * sizeof(double));
     }
-#if NH_INTER
+#if NH_MIXED
     nhb_mixed_out(s, ws);
 #endif
     return nhb_status(s, st);

@@ -19,6 +19,9 @@
 #endif
 
 #include "nhmpc_runtime.h"
+#if NH_OBS
+#include "nh_obstacles.h"   /* the obstacles' convex pieces, lines and distances */
+#endif
 
 /* What a step's budget left unfinished (nh_solver.task; "The per-step budget" above
  * nh_solve): the main solve, one of its recoveries, or stand-still guess v (STILL + v) */
@@ -102,6 +105,15 @@ typedef struct {
     double *rl;               /* nu: min(R dt, ubu - lbu) / rho^s, the largest |du_hat| */
     double *ulh;              /* nu: u_last / rho^s, u_hat_{-1} of this solve */
     double *ukeep;            /* nu: u_last across nh_prepare */
+#endif
+#if NH_OBS
+    /* run-time obstacles (issue 34): the active set obs[cur] (the other is where
+     * nh_set_obstacles checks a new one), in the frame of the setpoint's position */
+    nh_obstacles obs[2];
+    int cur;
+    double *oP;               /* H * 3 * nbody * nearest: this step's lines (n_x, n_y, c) */
+    double *vert;             /* ntimes * nvert * 2: the hull vertices of one interval */
+    double *opts;             /* 2 * ntimes * max body_nv: one body's points of an interval */
 #endif
 } nh_solver;
 
@@ -213,9 +225,22 @@ static void *nh_take(nh_arena *a, size_t count, size_t elem)
     return a->base + off;
 }
 
+#if NH_MIXED
+/* the mixed rows of a stage (NH_INTER's intersample rows, then NH_OBS's obstacle rows) */
+static int nh_ng(const nh_solver *s)
+{
+    int ng = 0;
 #if NH_INTER
-/* the intersample rows (NH_INTER): their multipliers, ni per stage, after all others in mg */
-static int nh_ioff(const nh_solver *s) { return s->ncon - s->m.H * s->m.ni; }
+    ng += s->m.ni;
+#endif
+#if NH_OBS
+    ng += s->m.no;
+#endif
+    (void)s;
+    return ng;
+}
+/* their multipliers, nh_ng per stage, after all others in mg */
+static int nh_ioff(const nh_solver *s) { return s->ncon - s->m.H * nh_ng(s); }
 #endif
 
 /* ---------------------------------------------------------------------- backend */
@@ -254,10 +279,18 @@ static void nh_scale_bounds(nh_solver *s)
         }
 #endif
 #if NH_INTER
-    for (i = 0; i < H * s->m.ni; ++i) {   /* row i % nc of the path rows at a substep */
-        s->gl[nh_ioff(s) + i] = s->m.lbx[i % nc];
-        s->gu[nh_ioff(s) + i] = s->m.ubx[i % nc];
-    }
+    for (k = 0; k < H; ++k)
+        for (i = 0; i < s->m.ni; ++i) {   /* row i % nc of the path rows at a substep */
+            s->gl[nh_ioff(s) + k * nh_ng(s) + i] = s->m.lbx[i % nc];
+            s->gu[nh_ioff(s) + k * nh_ng(s) + i] = s->m.ubx[i % nc];
+        }
+#endif
+#if NH_OBS
+    for (k = 0; k < H; ++k)
+        for (i = nh_ng(s) - s->m.no; i < nh_ng(s); ++i) {   /* n . v - c - clearance >= 0 */
+            s->gl[nh_ioff(s) + k * nh_ng(s) + i] = 0.0;
+            s->gu[nh_ioff(s) + k * nh_ng(s) + i] = NH_INF;
+        }
 #endif
 }
 
@@ -358,6 +391,18 @@ static void nh_dims(nh_solver *s)
         if (s->m.ni > s->ntmp) s->ntmp = s->m.ni;
     }
 #endif
+#if NH_OBS
+    {   /* the obstacle rows: no per stage after the intersample rows (the riccati backend) */
+        const int *sgx = s->m.orows_jac.sparsity_out(0), *sgu = s->m.orows_jac.sparsity_out(1);
+        const int *sgh = s->m.orows_hess.sparsity_out(0);
+        nh_fit_work(s, &s->m.orows); nh_fit_work(s, &s->m.orows_jac);
+        nh_fit_work(s, &s->m.orows_hess); nh_fit_work(s, &s->m.vertices);
+        s->ncon += H * s->m.no;
+        if (nh_nnz(sgx) + nh_nnz(sgu) > s->ntmp) s->ntmp = nh_nnz(sgx) + nh_nnz(sgu);
+        if (nh_nnz(sgh) > s->ntmp) s->ntmp = nh_nnz(sgh);
+        if (s->m.no > s->ntmp) s->ntmp = s->m.no;
+    }
+#endif
 }
 
 /* every array of the handle, from the arena (a counting arena leaves them NULL) */
@@ -380,6 +425,15 @@ static void nh_carve(nh_solver *s, nh_arena *a)
 #if NH_RATE
     NH_TAKE(s->ulast, s->m.nu); NH_TAKE(s->rl, s->m.nu); NH_TAKE(s->ulh, s->m.nu);
     NH_TAKE(s->ukeep, s->m.nu);
+#endif
+#if NH_OBS
+    {
+        int b, most = 0;
+        for (b = 0; b < s->m.nbody; ++b) if (s->m.body_nv[b] > most) most = s->m.body_nv[b];
+        NH_TAKE(s->oP, s->m.H * 3 * s->m.nbody * s->m.nearest);
+        NH_TAKE(s->vert, 2 * s->m.ntimes * s->m.nvert);
+        NH_TAKE(s->opts, 2 * s->m.ntimes * most + 2 * s->m.nvert);
+    }
 #endif
 #undef NH_TAKE
 }
@@ -474,6 +528,11 @@ static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, voi
     }
     s->det_nominal = fabs(nh_regularity(s, s->d));
     nh_update_chart_jac(s);
+#if NH_OBS
+    s->cur = 0;               /* no obstacles */
+    nh_obs_set(&s->obs[0], 0, NULL, NULL, s->d[s->m.ipos[0]], s->d[s->m.ipos[1]], NULL);
+    nh_obs_set(&s->obs[1], 0, NULL, NULL, s->d[s->m.ipos[0]], s->d[s->m.ipos[1]], NULL);
+#endif
     nh_set_tolerance(s, NULL);   /* none unless <name>.c sets the spec's */
     return s;
 }
@@ -568,6 +627,124 @@ static int nh_row_status(nh_solver *s, const double *x, int strict)
     return 0;
 }
 
+#if NH_OBS
+/* ---------------------------------------------------------------------- obstacles (issue 34)
+ * The obstacles are kept in the frame of the setpoint's position (nh_obs_frame), as the
+ * rows see the vehicle (emit/obstacles.py): a site's coordinates far from the origin meet
+ * only differences.  <name>_vertices gives the footprint's hull vertices at the evaluated
+ * times of the interval from z_hat with u_hat: (time, body, vertex, [x, y]). */
+#define NH_OBS_ROW_TOL 1e-6    /* metres an obstacle row of a rollout may miss (anytime rule) */
+#define NH_OBS_IDLE 1.0        /* an unused slot's row: 0 . v + 1 + clearance - clearance = 1 */
+
+/* body b's hull points at the times ts..te-1 of the interval in s->vert -> s->opts */
+static int nh_obs_points(const nh_solver *s, int b, int ts, int te)
+{
+    int t, i, off = 0, cnt = 0;
+    for (i = 0; i < b; ++i) off += s->m.body_nv[i];
+    for (t = ts; t < te; ++t)
+        for (i = 0; i < s->m.body_nv[b]; ++i, ++cnt) {
+            s->opts[2 * cnt] = s->vert[2 * (t * s->m.nvert + off + i)];
+            s->opts[2 * cnt + 1] = s->vert[2 * (t * s->m.nvert + off + i) + 1];
+        }
+    return cnt;
+}
+
+/* this step's lines from the iterate w (the shifted previous plan, or the cold guess): per
+ * interval k and body b the nearest pieces to the body over the interval and the lines that
+ * have them on their far side (nh_obs_nearest).  Each line is then moved back, where needed,
+ * until it holds at the measured state, which the rows cannot move (it was accepted: it does
+ * not overlap, but may be within the clearance): standing still then keeps every row, so
+ * the OCP is never infeasible (a driftless vehicle can always stop), and a line through a
+ * plan that cut into a piece (the cold guess does not know the obstacles) does not ask for a
+ * jump.  Such a moved line no longer has the whole piece on its far side; the applied input
+ * is checked against all obstacles in any case (nh_solve). */
+static void nh_obs_lines(nh_solver *s, const double *w)
+{
+    int k, b, j, i, K = s->m.nearest, nb = s->m.nbody, off;
+    int idx[16];
+    double nrm[32], c[16], dist[16], clear = s->m.margin + s->m.sag;
+    double *v0 = s->opts + 2 * s->m.ntimes * s->m.nvert;   /* the measured state's vertices */
+    const nh_obstacles *o = &s->obs[s->cur];
+    memset(s->tmp2, 0, (size_t)s->m.nu * sizeof(double));
+    nh_call(s, &s->m.vertices, s->x0, s->tmp2, s->p, NULL, s->vert, NULL);
+    memcpy(v0, s->vert, (size_t)(2 * s->m.nvert) * sizeof(double));
+    for (k = 0; k < s->m.H; ++k) {
+        double *P = s->oP + k * 3 * nb * K;
+        nh_call(s, &s->m.vertices, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->vert, NULL);
+        for (b = 0, off = 0; b < nb; off += s->m.body_nv[b], ++b) {
+            int n = nh_obs_nearest(o, s->opts, nh_obs_points(s, b, 0, s->m.ntimes), K, idx, nrm, c, dist);
+            for (j = 0; j < K; ++j) {
+                double *L = P + 3 * (b * K + j), lo = INFINITY;
+                if (j >= n) { L[0] = 0.0; L[1] = 0.0; L[2] = -(NH_OBS_IDLE + clear); continue; }
+                L[0] = nrm[2 * j]; L[1] = nrm[2 * j + 1]; L[2] = c[j];
+                for (i = 0; i < s->m.body_nv[b]; ++i) {
+                    double r = L[0] * v0[2 * (off + i)] + L[1] * v0[2 * (off + i) + 1] - L[2] - clear;
+                    if (r < lo) lo = r;
+                }
+                if (lo < 0.0) L[2] += lo;
+            }
+        }
+    }
+}
+
+/* 1 if the footprint at the times ts..te-1 of the interval from z_hat xk with u_hat uk
+ * meets an obstacle grown by margin */
+static int nh_obs_hit(nh_solver *s, const double *xk, const double *uk, int ts, int te, double margin)
+{
+    int b;
+    const nh_obstacles *o = &s->obs[s->cur];
+    if (nh_call(s, &s->m.vertices, xk, uk, s->p, NULL, s->vert, NULL)) return 1;
+    for (b = 0; b < s->m.nbody; ++b)
+        if (nh_obs_overlap(o, s->opts, nh_obs_points(s, b, ts, te), margin)) return 1;
+    return 0;
+}
+
+/* 1 if the footprint at the deviation xi (setpoint frame) meets an obstacle grown by margin */
+static int nh_obs_hit_at(nh_solver *s, const double *xi, double margin)
+{
+    double keep = s->p[s->m.nx], *zh = s->tmp2, *uh = s->tmp2 + s->m.nx;
+    int hit;
+    s->p[s->m.nx] = 1.0;
+    nh_call(s, &s->m.chart, xi, s->p, NULL, NULL, zh, NULL);
+    memset(uh, 0, (size_t)s->m.nu * sizeof(double));
+    hit = nh_obs_hit(s, zh, uh, 0, 1, margin);
+    s->p[s->m.nx] = keep;
+    return hit;
+}
+
+/* 1 if stage k's obstacle rows hold within tol at (xk, uk) (the anytime rule's rollouts) */
+static int nh_obs_rows_hold(nh_solver *s, int k, const double *xk, const double *uk, double tol)
+{
+    int i;
+    double *g = s->tmp2;
+    if (nh_call(s, &s->m.orows, xk, uk, s->p, s->oP + k * 3 * s->m.nbody * s->m.nearest, g, NULL))
+        return 0;
+    for (i = 0; i < s->m.no; ++i)
+        if (!(g[i] >= -tol)) return 0;
+    return 1;
+}
+
+/* new obstacles (x, y pairs of all polygons, n_vertices[i] each; absolute coordinates):
+ * 0, or an NH_OBS_E_* error of nh_obs_set, or NH_OBS_E_AT_SETPOINT if the footprint at the
+ * setpoint (grown by the margin) meets one; on an error the obstacles are unchanged */
+#define NH_OBS_E_AT_SETPOINT 100
+static int nh_set_obstacles(nh_solver *s, int n, const int *n_vertices, const double *xy, int *bad)
+{
+    int nx = s->m.nx, e, old = s->cur;
+    double *xi = s->aux;
+    const double *dp = s->d;
+    e = nh_obs_set(&s->obs[1 - old], n, n_vertices, xy, dp[s->m.ipos[0]], dp[s->m.ipos[1]], bad);
+    if (e) return e;
+    s->cur = 1 - old;
+    memset(xi, 0, (size_t)nx * sizeof(double));
+    if (nh_obs_hit_at(s, xi, s->m.margin)) {
+        s->cur = old;
+        return NH_OBS_E_AT_SETPOINT;
+    }
+    return 0;
+}
+#endif
+
 /* A run-time setpoint must be finite, inside the domain and the state bounds, and regular:
  * |det A^T(d)| >= NH_REGULAR_TOL |det A^T(d_0)| and finite (the adapted frame stays a basis);
  * a fixed-setpoint controller accepts only its own d.  The warm start is kept: the stored
@@ -597,6 +774,21 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     if (!nh_in_domain(s, d) || nh_row_status(s, d, 1)) return NH_INVALID_SETPOINT;
     det = nh_regularity(s, d);
     if (!(isfinite(det) && fabs(det) >= NH_REGULAR_TOL * s->det_nominal)) return NH_INVALID_SETPOINT;
+#if NH_OBS
+    {   /* the footprint at d, grown by the margin, off every obstacle (in d's frame) */
+        int hit;
+        memcpy(dold, s->d, (size_t)nx * sizeof(double));
+        memcpy(s->d, d, (size_t)nx * sizeof(double));
+        nh_obs_frame(&s->obs[s->cur], d[s->m.ipos[0]], d[s->m.ipos[1]]);
+        memset(xi, 0, (size_t)nx * sizeof(double));
+        hit = nh_obs_hit_at(s, xi, s->m.margin);
+        memcpy(s->d, dold, (size_t)nx * sizeof(double));
+        if (hit) {
+            nh_obs_frame(&s->obs[s->cur], dold[s->m.ipos[0]], dold[s->m.ipos[1]]);
+            return NH_INVALID_SETPOINT;
+        }
+    }
+#endif
     /* the stored plan (scale rho_prev): absolute states kept, coordinates of the new d */
     memcpy(dold, s->d, (size_t)nx * sizeof(double));
     s->p[nx] = s->rho_prev;
@@ -710,9 +902,9 @@ static void nh_shift_iterate(nh_solver *s, const double *pw, const double *pmg, 
         for (i = 0; i < s->nq; ++i)   /* per u_hat_j row: the factor of u_j's bound duals */
             gmg[H * (nx + nc) + k * s->nq + i] = pmg[H * (nx + nc) + src * s->nq + i] * l[i % nu];
 #endif
-#if NH_INTER
-        for (i = 0; i < s->m.ni; ++i)  /* undilated rows, as the path rows' */
-            gmg[nh_ioff(s) + k * s->m.ni + i] = pmg[nh_ioff(s) + src * s->m.ni + i] * lc;
+#if NH_MIXED
+        for (i = 0; i < nh_ng(s); ++i)  /* undilated rows, as the path rows' */
+            gmg[nh_ioff(s) + k * nh_ng(s) + i] = pmg[nh_ioff(s) + src * nh_ng(s) + i] * lc;
 #endif
     }
     if (shift)
@@ -749,9 +941,9 @@ static void nh_shift_stored(nh_solver *s)
         memmove(s->pmg + H * (nx + nc) + k * s->nq, s->pmg + H * (nx + nc) + (k + 1) * s->nq,
                 (size_t)s->nq * sizeof(double));
 #endif
-#if NH_INTER
-        memmove(s->pmg + nh_ioff(s) + k * s->m.ni, s->pmg + nh_ioff(s) + (k + 1) * s->m.ni,
-                (size_t)s->m.ni * sizeof(double));
+#if NH_MIXED
+        memmove(s->pmg + nh_ioff(s) + k * nh_ng(s), s->pmg + nh_ioff(s) + (k + 1) * nh_ng(s),
+                (size_t)nh_ng(s) * sizeof(double));
 #endif
     }
 }
@@ -910,6 +1102,9 @@ static double nh_rollout(nh_solver *s, const double *src, double *dst)
         J += nh_stage_cost(s, xk, uk);
 #if NH_INTER
         if (!nh_inter_inside(s, xk, uk, 1)) return INFINITY;   /* between the samples too */
+#endif
+#if NH_OBS
+        if (!nh_obs_rows_hold(s, k, xk, uk, NH_OBS_ROW_TOL)) return INFINITY;
 #endif
         if (nh_call(s, &s->m.F, xk, uk, s->p, NULL, xn, NULL)) return INFINITY;
         if (nc > 0) {
@@ -1140,6 +1335,12 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         return res->status;
     }
     for (i = 0; i < nx; ++i) s->xi0[i] = x[i] - s->d[i];   /* the NLP works in xi = x - d */
+#if NH_OBS
+    if (nh_obs_hit_at(s, s->xi0, 0.0)) {      /* the footprint overlaps an obstacle */
+        nh_zero_result(s, u, res, NH_STATE_OUT_OF_BOUNDS);
+        return res->status;
+    }
+#endif
     if (s->tol != NULL && nh_rest(s)) {
         res->at_rest = 1;
         nh_zero_result(s, u, res, NH_OK);
@@ -1189,6 +1390,9 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_cold_guess(s, 0, l0 / s->m.H, 0);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
     }
+#if NH_OBS
+    nh_obs_lines(s, s->w);    /* this step's lines, from the plan it starts from */
+#endif
     /* The first solve and its recoveries: a warm solve that failed is solved again cold
      * (NH_WARM_FAIL_COLD: without it a failure at a path row's bound repeats, the anytime
      * rule keeps the shifted plan, from which the solver fails again at 0 iterations, and the
@@ -1321,6 +1525,19 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     }
     s->have_prev = 1;
     s->unshifted = 0;
+#if NH_OBS
+    {   /* the applied input's interval, at the evaluated times, off every obstacle (not
+         * only the nearest the rows kept off): else stand still (driftless: the vehicle
+         * stays where it is), and the plan stays the warm start of the next solve, unshifted */
+        double *uh = s->aux;
+        for (i = 0; i < nu; ++i) uh[i] = u[i] / nh_powi(s->rho, s->m.s_deg[i]);
+        if (nh_obs_hit(s, s->x0, uh, 0, s->m.ntimes, 0.0)) {
+            for (i = 0; i < nu; ++i) u[i] = nh_clip(0.0, s->m.lbu[i], s->m.ubu[i]);
+            res->fallback = 1;
+            s->unshifted = 1;
+        }
+    }
+#endif
     if (!keep_scale) {
         s->scale_prev = s->scale;
         s->rho_prev = s->rho;

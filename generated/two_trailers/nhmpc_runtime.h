@@ -37,6 +37,19 @@
 #define NH_INTER 0
 #endif
 
+/* NH_OBS 1 (set by <name>.c for a spec with `obstacles:`, issue 34): run-time polygon
+ * obstacles (nh_obstacles.h, sized by NH_OBS_MAX and NH_OBS_MAX_V) and no rows per stage
+ * k = 0..H-1 that keep the footprint's convex hulls off the nearest of their convex pieces
+ * at the evaluated times of interval k (ocp: <name>_orows, emit/obstacles.py): mixed rows of
+ * x_k and u_k, n . v - c - clearance >= 0 with this step's lines (n, c) (nh_obs_lines), their
+ * multipliers in mg after the intersample rows'.  Without it the runtime compiles exactly as
+ * before. */
+#ifndef NH_OBS
+#define NH_OBS 0
+#endif
+/* the mixed rows of stage k's x_k and u_k: the intersample rows, then the obstacle rows */
+#define NH_MIXED (NH_INTER || NH_OBS)
+
 /* signatures of CasADi-generated code with casadi_int = int, casadi_real = double */
 typedef int (*nh_eval_fn)(const double **arg, double **res, int *iw, double *w, int mem);
 typedef int (*nh_work_fn)(int *sz_arg, int *sz_res, int *sz_iw, int *sz_w);
@@ -78,6 +91,16 @@ typedef struct {
                                * state inside an interval (bounds lbx, ubx of row i % nc) */
     nh_function ipath, ipath_jac, ipath_hess;
 #endif
+#if NH_OBS
+    int no;                   /* obstacle rows per stage: ntimes * nbody * nearest lines' worth */
+    int nbody, nearest, ntimes, nvert;   /* bodies (body, trailers), slots per body, times per
+                               * interval, hull vertices of all bodies */
+    const int *body_nv;       /* hull vertices per body */
+    int ipos[2];              /* the position states (drawing.position): the obstacles' frame
+                               * is the setpoint's position */
+    double margin, sag;       /* the footprint's margin; the intersample allowance (metres) */
+    nh_function orows, orows_jac, orows_hess, vertices;
+#endif
 } nh_model;
 
 typedef struct {
@@ -99,8 +122,8 @@ enum {
                              * path rows): u = 0 (clipped), no solve */
     /* 6 is not used (was "no memory": create returns NULL instead) */
     NH_INVALID_SETPOINT = 7,/* set_setpoint: d not finite, not regular, outside the domain or bounds */
-    NH_STATE_OUT_OF_BOUNDS = 8 /* the measured state violates state_bounds or path_constraints:
-                                * u = 0, warm start kept */
+    NH_STATE_OUT_OF_BOUNDS = 8 /* the measured state violates state_bounds or path_constraints,
+                                * or its footprint overlaps an obstacle: u = 0, warm start kept */
 };
 
 #define NH_TINY_SCALE 1e-200

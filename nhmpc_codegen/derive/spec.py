@@ -80,6 +80,14 @@ class FootprintSpec:
 
 
 @dataclass(frozen=True)
+class ObstaclesSpec:
+    """The controller's sizing for run-time obstacles (issue 34, item 2)."""
+    max: int = 64                  # obstacles at most
+    max_vertices: int = 16         # vertices per obstacle at most
+    nearest: int = 4               # convex pieces kept off per body and interval
+
+
+@dataclass(frozen=True)
 class PathConstraint:
     """lower <= expr(x) <= upper on the predicted states x_1..x_H (eq:mpc_optprob_specific's
     path constraints); one of the bounds may be infinite."""
@@ -130,6 +138,7 @@ class VehicleSpec:
     noise: Any = None              # measurement noise sigma per state (floats, 0.0 = measured
                                    # exactly), or None without a `noise:` field (no filter)
     footprint: Any = None          # FootprintSpec or None (host side: clearance, figures)
+    obstacles: Any = None          # ObstaclesSpec or None: obstacle rows (needs footprint)
     actuators: tuple = ()          # ActuatorSpec per actuated input, in the order of inputs
                                    # (issue 36), or () without an `actuators:` field
     drift: tuple = ()              # f0(x) of x' = f0(x) + G(x) u per state, () = driftless:
@@ -355,6 +364,7 @@ def vehicle_from_document(doc) -> VehicleSpec:
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))
     footprint = _footprint(doc.footprint, drawing)
+    obstacles = _obstacles(doc.obstacles, footprint, solver)
     tolerance = _tolerance(doc.tolerance, states, dict(params))
     noise = _tolerance(doc.noise, states, dict(params), field="noise",
                        missing="measured exactly")
@@ -364,6 +374,7 @@ def vehicle_from_document(doc) -> VehicleSpec:
                        input_bounds=bounds, cost=cost, mpc=mpc, solver=solver, drawing=drawing,
                        state_bounds=state_bounds, path_constraints=path_constraints,
                        tolerance=tolerance, noise=noise, footprint=footprint, actuators=actuators,
+                       obstacles=obstacles,
                        input_rate_bounds=_input_rate_bounds(doc.input_rate_bounds, inputs))
 
 
@@ -608,6 +619,20 @@ def _footprint(raw, drawing):
         return tuple((float(x), float(y)) for x, y in vs)
     return FootprintSpec(body=poly(raw.body), trailers=tuple(poly(t) for t in trailers),
                          margin=float(raw.margin))
+
+
+def _obstacles(raw, footprint, solver):
+    """raw: a spec_model.ObstaclesModel or None.  The rows keep the footprint off the
+    obstacles, so it needs one; only the riccati backend has the rows (nh_riccati's mixed
+    rows, backend_riccati.c)."""
+    if raw is None:
+        return None
+    if footprint is None:
+        raise SpecError("obstacles", "needs footprint (the outlines kept off the obstacles)")
+    if solver.backend != "riccati":
+        raise SpecError("obstacles", "needs solver.backend riccati (the ipopt backend has no "
+                                     "obstacle rows)")
+    return ObstaclesSpec(max=raw.max, max_vertices=raw.max_vertices, nearest=raw.nearest)
 
 
 def _cost(raw, n_x: int, n_u: int) -> CostSpec:

@@ -261,6 +261,17 @@ class FootprintModel(_Strict):
                          "ones that must stay off obstacles")
 
 
+class ObstaclesModel(_Strict):
+    """How many run-time obstacles the controller is sized for (issue 34, item 2)."""
+    max: Annotated[int, Field(strict=True, ge=1, le=256)] = Field(
+        64, description="obstacles set_obstacles accepts at most (1..256)")
+    max_vertices: Annotated[int, Field(strict=True, ge=3, le=64)] = Field(
+        16, description="vertices per obstacle at most (3..64)")
+    nearest: Annotated[int, Field(strict=True, ge=1, le=16)] = Field(
+        4, description="convex pieces of obstacles each body keeps off in every interval of a "
+                       "plan: the nearest ones to it in the plan before (1..16)")
+
+
 class ActuatorModel(_Strict):
     """One input's drive (issue 36): a first-order velocity loop or an acceleration input."""
     lag: Optional[Positive] = Field(
@@ -325,7 +336,12 @@ class SpecDocument(_Strict):
     footprint: Optional[FootprintModel] = Field(
         None, description="optional outlines of the body and trailers (needs drawing with a "
                           "heading): clearance to obstacles in nhmpc-sim --scene and the "
-                          "figure; not used by the generated controller")
+                          "figure; with obstacles: also the controller's")
+    # obstacles given at run time (issue 34, item 2): the controller keeps the footprint off them
+    obstacles: Optional[ObstaclesModel] = Field(
+        None, description="optional sizing of the run-time obstacles (needs footprint): simple "
+                          "polygons set with <name>_set_obstacles / Controller.set_obstacles, "
+                          "which every plan keeps the footprint and its margin off")
     # parking tolerance (issue 20): per state, in state units; a missing state: as precise
     # as possible
     tolerance: Optional[Dict[StrictStr, Expr]] = Field(

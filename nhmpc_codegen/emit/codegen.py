@@ -29,11 +29,13 @@ import jinja2
 
 from . import interface
 from ._resources import data_dir
-from .ocp import intersample_rows, stage_functions
+from .ocp import intersample_rows, obstacle_rows, stage_functions
 from .report import path_constraints_json
 
 # nh_math.h: the deterministic sin, cos, exp, log, pow, ... of the runtime and <name>_funcs.c
 RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h", "nh_math.h")
+# the obstacles' geometry (issue 34): only for a spec with `obstacles:`
+OBSTACLE_FILES = ("nh_obstacles.h",)
 # the solver adapter each backend adds (nhmpc_runtime.c #includes it)
 BACKEND_FILES = {"ipopt": ("backend_ipopt.c",),
                  "riccati": ("backend_riccati.c", "nh_riccati.c", "nh_riccati.h")}
@@ -133,7 +135,9 @@ def generate(spec, cost, outdir, funcs=None) -> list:
     check_bounds = [spec.state_bounds[i] for i in spec.bounded_states] + \
         [(pc.lower, pc.upper) for pc in spec.path_constraints] + \
         [(lo, math.inf) for _, lo in domain_rows]
-    runtime_files = list(RUNTIME_FILES) + list(BACKEND_FILES[spec.solver.backend])
+    orows = obstacle_rows(spec)
+    runtime_files = list(RUNTIME_FILES) + list(BACKEND_FILES[spec.solver.backend]) + \
+        (list(OBSTACLE_FILES) if orows is not None else [])
     ctx = dict(
         name=name, NAME=name.upper(), nx=spec.n_x, nu=spec.n_u, H=spec.mpc.horizon,
         # which solver the Makefile links: "ipopt" (pkg-config ipopt) or "riccati" (libm only)
@@ -160,7 +164,9 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         **interface.template_context(name, delay=_delay(spec) is not None,
                                      tolerance=spec.tolerance is not None,
                                      rate=bool(spec.input_rate_bounds),
-                                     estimate=_estimate(spec, funcs) is not None),
+                                     estimate=_estimate(spec, funcs) is not None,
+                                     obstacles=orows is not None),
+        obstacles=_obstacles(spec, orows),   # None without `obstacles:` (nothing rendered)
         delay=_delay(spec),                   # None, or the input delay's pieces (issue 20)
         # parking tolerance (issue 20): None without a spec `tolerance:` (nothing rendered)
         tolerance=None if spec.tolerance is None else [_c(v) for v in spec.tolerance],
@@ -197,7 +203,8 @@ def generate(spec, cost, outdir, funcs=None) -> list:
                                            delay=_delay(spec) is not None,
                                            tolerance=spec.tolerance is not None,
                                            rate=bool(spec.input_rate_bounds),
-                                           estimate=_estimate(spec, funcs) is not None),
+                                           estimate=_estimate(spec, funcs) is not None,
+                                           obstacles=orows is not None),
     )
     if getattr(spec, "drift", ()):   # issue 36: the extended system of `actuators:` (only then)
         meta["drift"] = [str(e) for e in spec.drift]
@@ -214,8 +221,24 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         meta["footprint"] = {"body": [list(v) for v in spec.footprint.body],
                              "trailers": [[list(v) for v in t] for t in spec.footprint.trailers],
                              "margin": spec.footprint.margin}
+    if orows is not None:   # issue 34: the controller's obstacle rows (only then)
+        meta["obstacles"] = {"max": orows.max, "max_vertices": orows.max_vertices,
+                             "nearest": orows.nearest, "hulls": [list(map(list, h)) for h in orows.hulls],
+                             "times": list(orows.times), "sag": orows.sag}
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
+
+
+def _obstacles(spec, orows):
+    """The template context of `obstacles:` (issue 34), or None without it."""
+    if orows is None:
+        return None
+    return dict(max=orows.max, max_vertices=orows.max_vertices, nearest=orows.nearest,
+                nbody=len(orows.hulls), body_nv=[len(h) for h in orows.hulls],
+                ntimes=len(orows.times), nvert=orows.vertices, no=orows.row_count,
+                max_points=max(64, len(orows.times) * max(len(h) for h in orows.hulls)),
+                margin=_c(orows.margin), sag=_c(orows.sag),
+                ipos=[spec.states.index(n) for n in spec.drawing.position])
 
 
 def _own_math(spec) -> bool:

@@ -60,6 +60,24 @@ ERRORS = (
     Code(3, "invalid_weights", "q or r NULL, or a weight not finite or <= 0"),
 )
 
+# issue 34: appended to ERRORS only for a spec with `obstacles:` ({n}_set_obstacles)
+OBSTACLE_ERRORS = (
+    Code(4, "too_many_obstacles", "n < 0 or n > MAX_OBSTACLES"),
+    Code(5, "obstacle_vertices", "an obstacle with fewer than 3 or more than "
+                                 "MAX_OBSTACLE_VERTICES vertices (or NULL arrays with n > 0)"),
+    Code(6, "obstacle_not_finite", "a vertex coordinate is NaN or infinite"),
+    Code(7, "obstacle_not_simple", "an obstacle's boundary crosses or touches itself, or its "
+                                   "area is zero"),
+    Code(8, "obstacle_at_setpoint", "the footprint at the setpoint, grown by its margin, meets "
+                                    "an obstacle"),
+)
+
+
+def errors(obstacles: bool = False) -> tuple:
+    """The API error codes: ERRORS, plus OBSTACLE_ERRORS for a controller with obstacles."""
+    return ERRORS + (OBSTACLE_ERRORS if obstacles else ())
+
+
 OPTIONS = (
     Field("int", "max_iter", "per-step budget: iterations of all sub-solves of one solve together "
                               "(and one per sub-solve after the first); what is left unfinished "
@@ -178,10 +196,22 @@ RATE_FUNCTIONS = (
 )
 
 
-def functions(rate: bool = False) -> tuple:
+# issue 34: appended to FUNCTIONS only for a spec with `obstacles:`
+OBSTACLE_FUNCTIONS = (
+    ("the obstacles for the next solves (issue 34): n simple polygons, convex or not, obstacle i\n"
+     " * with n_vertices[i] vertices, all (x, y) pairs in xy in the setpoint's coordinates (a site's\n"
+     " * own, up to MAX_ABS_STATE); n = 0 removes them.  Every plan keeps the footprint and its\n"
+     " * margin off them, a setpoint whose footprint meets one is refused, a measured state whose\n"
+     " * footprint overlaps one gets STATUS_STATE_OUT_OF_BOUNDS.  Returns {NAME}_ERROR_NONE or an\n"
+     " * obstacle error, _NULL_HANDLE (obstacles unchanged on an error)",
+     "int {n}_set_obstacles({n}_handle *h, int n, const int *n_vertices, const double *xy);"),
+)
+
+
+def functions(rate: bool = False, obstacles: bool = False) -> tuple:
     """The C API's functions: FUNCTIONS, plus RATE_FUNCTIONS for a controller with input
-    rate limits."""
-    return FUNCTIONS + (RATE_FUNCTIONS if rate else ())
+    rate limits and OBSTACLE_FUNCTIONS for one with obstacles."""
+    return FUNCTIONS + (RATE_FUNCTIONS if rate else ()) + (OBSTACLE_FUNCTIONS if obstacles else ())
 
 
 _C_DIM = {"H": "{NAME}_H", "H1": "({NAME}_H + 1)", "NX": "{NAME}_NX", "NU": "{NAME}_NU"}
@@ -207,23 +237,23 @@ def _struct(fields, tag: str, H: int, nx: int, nu: int) -> str:
 
 def cdef(name: str, H: int, nx: int, nu: int, delay: bool = False,
          tolerance: bool = False, rate: bool = False,
-         estimate: bool = False) -> str:
+         estimate: bool = False, obstacles: bool = False) -> str:
     """cffi declarations of the whole header (numeric array lengths, no macros)."""
     lines = [_struct(OPTIONS, f"{name}_options", H, nx, nu),
              _struct(stats_fields(delay, tolerance, estimate), f"{name}_stats", H, nx, nu),
              f"typedef struct {name}_handle {name}_handle;"]
-    lines += [proto.format(n=name) for _, proto in functions(rate)]
+    lines += [proto.format(n=name) for _, proto in functions(rate, obstacles)]
     return "\n".join(lines) + "\n"
 
 
 def interface_json(name: str, H: int, nx: int, nu: int, delay: bool = False,
                    tolerance: bool = False, rate: bool = False,
-                   estimate: bool = False) -> dict:
+                   estimate: bool = False, obstacles: bool = False) -> dict:
     """The "interface" section of controller.json."""
     return {
-        "cdef": cdef(name, H, nx, nu, delay, tolerance, rate, estimate),
+        "cdef": cdef(name, H, nx, nu, delay, tolerance, rate, estimate, obstacles),
         "statuses": {str(c.code): c.name for c in STATUSES},
-        "errors": {str(c.code): c.name for c in ERRORS},
+        "errors": {str(c.code): c.name for c in errors(obstacles)},
         "options": {f.name: f.ctype for f in OPTIONS},
     }
 
@@ -249,7 +279,7 @@ def _aligned(decls, comments, width: int = 100) -> list:
 
 
 def template_context(name: str, delay: bool = False, tolerance: bool = False,
-                     rate: bool = False, estimate: bool = False) -> dict:
+                     rate: bool = False, estimate: bool = False, obstacles: bool = False) -> dict:
     """What templates/vehicle.{h,c}.j2 need to render the same tables: the names, and the
     header's lines (declaration + aligned comment)."""
     NAME = name.upper()
@@ -262,11 +292,12 @@ def template_context(name: str, delay: bool = False, tolerance: bool = False,
         options=list(OPTIONS),
         status_lines=_aligned([f"#define {NAME}_STATUS_{c.name.upper()} {c.code}" for c in STATUSES],
                               [c.comment.format(**fmt) for c in STATUSES]),
-        error_lines=_aligned([f"#define {NAME}_ERROR_{c.name.upper()} {c.code}" for c in ERRORS],
-                             [c.comment for c in ERRORS]),
+        error_lines=_aligned([f"#define {NAME}_ERROR_{c.name.upper()} {c.code}"
+                              for c in errors(obstacles)],
+                             [c.comment for c in errors(obstacles)]),
         option_lines=_aligned([f"    {f.ctype} {f.name};" for f in OPTIONS],
                               [f.comment for f in OPTIONS]),
         stats_lines=_aligned(stats_decl, [f.comment.format(**fmt) for f in stats]),
         functions=[(None if c is None else c.format(n=name, NAME=NAME), proto.format(n=name))
-                   for c, proto in functions(rate)],
+                   for c, proto in functions(rate, obstacles)],
     )

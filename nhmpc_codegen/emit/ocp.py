@@ -33,6 +33,8 @@ the C runtime assembles the multiple-shooting NLP from them:
                                   `actuators:` the extended system f0(x) + G u, issue 36)
     <name>_regularity(d)         -> det A^T(d)            (run-time setpoints: valid if != 0)
     <name>_domain(x)             -> margins, > 0 where G is finite (domain.py)
+    <name>_orows, _orows_jac, _orows_hess, _vertices
+                                 (the obstacle rows of `obstacles:`: emit/obstacles.py)
     <name>_est_step(x, u, h)     -> x_next, dx_next/dx    (one RK4 step and its Jacobian, dense:
                                   the state estimator's prediction; only with a spec `noise:`)
 """
@@ -289,9 +291,22 @@ def stage_functions(spec, cost) -> list:
     margins = [to_casadi(mg, xs) for mg in dom.margins] or [ca.SX(1.0)]
     Dm = ca.Function(f"{name}_domain", [x], [ca.vertcat(*margins)], ["x"], ["margin"])
     funcs = [F, L, Lg, Fj, Hs, f_cont, reg, Zc, Xc, Pc, Pj, Ph, Dm, Jc, Dv, Px] + inter
+    orows = obstacle_rows(spec)       # the obstacle rows (issue 34): only with `obstacles:`
+    if orows is not None:
+        from . import obstacles
+        funcs += obstacles.stage_functions(spec, orows, zh, uh, p, d,
+                                           [xi] + substates + [xi + dxi])
     if getattr(spec, "noise", None) is not None:   # the state estimator (issue 20)
         funcs.append(estimator_step(name, x, u, f_cont))
     return funcs
+
+
+def obstacle_rows(spec):
+    """emit/obstacles.py's ObstacleRows of ``spec`` (None without `obstacles:`): rows at both
+    ends of an interval and at its intersample_substeps."""
+    from . import obstacles
+    m = int(spec.mpc.substeps)
+    return obstacles.design(spec, (0,) + tuple(intersample_substeps(spec)) + (m,), vehicle_xdot)
 
 
 def intersample_substeps(spec) -> tuple:

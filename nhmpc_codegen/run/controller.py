@@ -240,6 +240,41 @@ class Controller:
         self.setpoint = d.copy()
 
     @property
+    def has_obstacles(self) -> bool:
+        """True for a controller generated with `obstacles:` (issue 34)."""
+        return "obstacles" in self.meta
+
+    def set_obstacles(self, obstacles) -> None:
+        """The obstacles for the next solves (<name>_set_obstacles, issue 34): a list of
+        simple polygons, each a (k, 2) array of vertices in the setpoint's coordinates,
+        convex or not; [] removes them.  Raises ValueError, one line naming the obstacle and
+        what is wrong (too many, too few or many vertices, not finite, not simple, meeting
+        the footprint at the setpoint); the obstacles are unchanged then."""
+        from .footprint import check_obstacles
+        self._live()
+        ob = self.meta.get("obstacles")
+        if ob is None:
+            raise RuntimeError(f"set_obstacles: {self.name} was generated without `obstacles:` "
+                               "(its OCP has no obstacle rows)")
+        polys = check_obstacles(obstacles, ob["max"], ob["max_vertices"])
+        n = len(polys)
+        nv = self._ffi.new("int[]", max(1, n))
+        xy = self._ffi.new("double[]", max(1, 2 * sum(len(p) for p in polys)))
+        k = 0
+        for i, p in enumerate(polys):
+            nv[i] = len(p)
+            for a, b in p:
+                xy[k], xy[k + 1] = float(a), float(b)
+                k += 2
+        err = getattr(self._lib, f"{self.name}_set_obstacles")(self._h, n, nv, xy)
+        if err != 0:
+            name = self._errors.get(err, str(err))
+            if name == "obstacle_at_setpoint":
+                raise ValueError(f"obstacles rejected: the footprint at the setpoint "
+                                 f"{_plain(self.setpoint)}, grown by its margin, meets one")
+            raise ValueError(f"obstacles rejected ({name})")
+
+    @property
     def weights(self) -> tuple:
         """The cost weights (q, r) of eq:MPC_cost the next solves use (<name>_get_weights)."""
         self._live()

@@ -10,8 +10,9 @@ every plant substep (``sim.simulate``'s fine path) and reported.
     duration: 30                      # seconds, optional (default 30)
     description: free text            # optional
 
-The controller does not see the obstacles yet: the scene measures what the vehicle's outline
-does among them (the baseline for obstacle-aware controllers).  Entries of start and goal may
+A controller generated with `obstacles:` gets the scene's obstacles (apply_scene) and keeps
+its footprint off them; one without sees none, and the scene measures what its outline does
+among them (the baseline).  Entries of start and goal may
 be constant expressions as in the vehicle YAML (``pi/2``); never eval.
 """
 from __future__ import annotations
@@ -158,13 +159,19 @@ def check_scene(meta: dict, scene: Scene, outdir="OUTDIR") -> Footprint:
     return fp
 
 
-def set_goal(controller, scene: Scene) -> None:
-    """The scene's goal as the controller's run-time setpoint (refused: SceneError)."""
+def apply_scene(controller, scene: Scene) -> None:
+    """The scene's goal as the controller's run-time setpoint and, for a controller with
+    obstacle rows (`obstacles:`), its obstacles (refused: SceneError)."""
     if scene.goal is not None and controller.meta.get("runtime_setpoint"):
         try:
             controller.set_setpoint(scene.goal)
         except ValueError as exc:
             raise SceneError(f"{scene.path}: goal: {exc}") from None
+    if controller.has_obstacles:
+        try:
+            controller.set_obstacles(list(scene.obstacles))
+        except ValueError as exc:
+            raise SceneError(f"{scene.path}: obstacles: {exc}") from None
 
 
 @dataclass(frozen=True)

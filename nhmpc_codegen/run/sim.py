@@ -551,8 +551,8 @@ def main(argv=None) -> int:
                 raise ValueError(f"--x0: expected {c.nx} values ({', '.join(c.states)}), got {len(x0)}")
             check_delay(a.delay, c.dt)
             if scene is not None:
-                from .scene import set_goal
-                set_goal(c, scene)
+                from .scene import apply_scene
+                apply_scene(c, scene)
             plant = None if plant_params is None else plant_for(c, spec_path, plant_params,
                                                                 spec_label)
             lag = plant_lag_for(c, a.plant_lag, outdir, a.spec, plant)

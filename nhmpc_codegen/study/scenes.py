@@ -10,7 +10,7 @@ import csv
 import time
 from pathlib import Path
 
-from ..run.scene import PARK_TOL, check_scene, load_scene, report, scene_files, set_goal
+from ..run.scene import PARK_TOL, check_scene, load_scene, report, scene_files, apply_scene
 from ..run.sim import simulate
 
 COLUMNS = ("scene", "parked", "time_to_park", "min_clearance", "overlap", "first_overlap_t",
@@ -38,7 +38,7 @@ def run_scene(item, package, options, budget=0.0, tol=PARK_TOL) -> dict:
     index, scene = item
     with package.controller(**options) as c:
         fp = check_scene(c.meta, scene, c.outdir)
-        set_goal(c, scene)
+        apply_scene(c, scene)
         res = simulate(c, scene.start, scene.duration, progress=False, budget=budget)
         r = report(res, c, scene, fp, tol)
     return {"index": index, "scene": r.name, "parked": r.parked, "time_to_park": r.time_to_park,
@@ -111,7 +111,7 @@ def main_scenes(a, outdir: Path, meta: dict, options: dict, budget: float,
         package = ControllerPackage.from_outdir(outdir)
         with package.controller(**options) as probe:    # fail here, not on every worker
             for scene in scenes:
-                set_goal(probe, scene)
+                apply_scene(probe, scene)
     except (ValueError, OSError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2
