@@ -82,15 +82,35 @@ def test_state_weights_count_the_velocities():
     assert str(exc.value) == "cost.state_weights: expected 5 weights, got 4"
 
 
-@pytest.mark.parametrize("field,value,message", [
-    ("setpoint", "runtime", "setpoint: a run-time setpoint is not supported with actuators"),
-    ("tolerance", {"x": 0.01}, "tolerance: a parking tolerance is not supported with actuators"),
-    ("noise", {"x": 0.01}, "noise: the state estimator is not supported with actuators"),
+@pytest.mark.parametrize("actuators,field,value,message", [
+    ({"v": {"lag": 0.1}}, "setpoint", "runtime",
+     "setpoint: a run-time setpoint is not supported with actuators"),
+    ({"v": {"acceleration": [-1, 1]}}, "tolerance", {"x": 0.01},
+     "tolerance: not supported with an acceleration input (actuators.v): at rest the input "
+     "a = 0 keeps the velocity w_v"),
+    ({"v": {"lag": 0.1}}, "tolerance", {"w_omega": 0.01}, "tolerance.w_omega: 'w_omega' is not a state"),
 ])
-def test_fields_the_extended_system_does_not_handle_yet_are_refused(field, value, message):
+def test_fields_the_extended_system_does_not_handle_are_refused(actuators, field, value, message):
     with pytest.raises(SpecError) as exc:
-        spec_from_dict(car({"v": {"lag": 0.1}}, **{field: value}))
+        spec_from_dict(car(actuators, **{field: value}))
     assert str(exc.value).startswith(message), str(exc.value)
+
+
+def test_tolerance_noise_and_delay_cover_the_velocities():
+    """With lags, `tolerance:` and `noise:` may name the velocities w_<input> (a velocity left
+    out: 0, as a state left out), and mpc.input_delay is accepted; the controller's system
+    carries the box and the noise over (x, w)."""
+    from nhmpc_codegen.derive.actuators import controller_spec, kinematic_spec
+    data = car({"v": {"lag": 0.1}, "omega": {"lag": 0.05}},
+               tolerance={"x": 0.01, "w_v": 0.02}, noise={"y": 1e-4, "w_omega": 1e-3})
+    data["mpc"]["input_delay"] = 0.1
+    spec = spec_from_dict(data)
+    assert spec.tolerance == (0.01, 0.0, 0.0, 0.0, 0.02, 0.0)
+    assert spec.noise == (0.0, 1e-4, 0.0, 0.0, 0.0, 1e-3)
+    assert spec.mpc.input_delay == 0.1
+    ext = controller_spec(spec)
+    assert ext.tolerance == spec.tolerance and ext.noise == spec.noise
+    assert kinematic_spec(spec).tolerance == (0.01, 0.0, 0.0, 0.0)
 
 
 def test_omitted_weights_are_refused_with_actuators():

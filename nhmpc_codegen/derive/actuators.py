@@ -68,7 +68,9 @@ def kinematic_spec(spec: VehicleSpec) -> VehicleSpec:
     is made for it): no actuators, the state weights of x only."""
     n = spec.n_x
     cost = dataclasses.replace(spec.cost, state_weights=tuple(spec.cost.state_weights[:n]))
-    return dataclasses.replace(spec, actuators=(), cost=cost)
+    cut = (lambda v: None if v is None else tuple(v[:n]))   # the box / noise of x only
+    return dataclasses.replace(spec, actuators=(), cost=cost, tolerance=cut(spec.tolerance),
+                               noise=cut(spec.noise))
 
 
 def controller_spec(spec: VehicleSpec) -> VehicleSpec:
@@ -112,7 +114,14 @@ def controller_spec(spec: VehicleSpec) -> VehicleSpec:
         spec, states=spec.controller_states, vector_fields=tuple(columns),
         setpoint=tuple(spec.setpoint) + (zero,) * nw, input_bounds=tuple(input_bounds),
         state_bounds=tuple(spec.state_bounds) + tuple(w_bounds), actuators=(),
-        drift=tuple(sp.expand(e) for e in drift), tolerance=None, noise=None)
+        drift=tuple(sp.expand(e) for e in drift), tolerance=_padded(spec.tolerance, n + nw),
+        noise=_padded(spec.noise, n + nw))
+
+
+def _padded(box, n):
+    """A tolerance box or the noise's sigma over (x, w) (spec.py gives one entry per state and
+    velocity): None stays None."""
+    return None if box is None else tuple(box) + (0.0,) * (n - len(box))
 
 
 def extended_chart(chart: DilationChart, weights: tuple) -> DilationChart:

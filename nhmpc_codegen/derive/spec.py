@@ -355,8 +355,10 @@ def vehicle_from_document(doc) -> VehicleSpec:
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))
     footprint = _footprint(doc.footprint, drawing)
-    tolerance = _tolerance(doc.tolerance, states, dict(params))
-    noise = _tolerance(doc.noise, states, dict(params), field="noise",
+    # with actuators (issue 36) the box and the noise also name the velocities w_<input>
+    wstates = states + tuple(velocity_name(a.input) for a in actuators)
+    tolerance = _tolerance(doc.tolerance, wstates, dict(params))
+    noise = _tolerance(doc.noise, wstates, dict(params), field="noise",
                        missing="measured exactly")
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
@@ -368,8 +370,7 @@ def vehicle_from_document(doc) -> VehicleSpec:
 
 
 # what the extended system of `actuators:` does not handle yet (issue 36): refused by name
-_NOT_WITH_ACTUATORS = (("setpoint", "a run-time setpoint"), ("tolerance", "a parking tolerance"),
-                       ("noise", "the state estimator"), ("mpc.input_delay", "an input delay"))
+_NOT_WITH_ACTUATORS = (("setpoint", "a run-time setpoint"),)
 
 
 def _actuators(raw: Any, inputs: tuple, params: dict, input_bounds: tuple) -> tuple:
@@ -410,9 +411,12 @@ def _check_actuator_combinations(doc, actuators: tuple, cost) -> None:
     """The fields the extended system of `actuators:` does not support yet: one line each."""
     if not actuators:
         return
-    given = {"setpoint": doc.setpoint == "runtime", "tolerance": doc.tolerance is not None,
-             "noise": doc.noise is not None,
-             "mpc.input_delay": doc.mpc is not None and float(doc.mpc.input_delay) > 0}
+    accel = [a.input for a in actuators if a.kind == "acceleration"]
+    if doc.tolerance is not None and accel:
+        raise SpecError("tolerance", f"not supported with an acceleration input (actuators."
+                                     f"{accel[0]}): at rest the input a = 0 keeps the velocity "
+                                     f"w_{accel[0]}, and the vehicle would coast away")
+    given = {"setpoint": doc.setpoint == "runtime"}
     for field, what in _NOT_WITH_ACTUATORS:
         if given[field]:
             raise SpecError(field, f"{what} is not supported with actuators yet (issue 36)")

@@ -441,6 +441,8 @@ class SpecDocument(_Strict):
         states = info.data.get("states")
         if states is None or not isinstance(value, dict):
             return value
+        if info.field_name in ("tolerance", "noise"):   # with actuators: w_<input> too
+            states = (info.context or {}).get("controller_states") or states
         for key, b in value.items():
             label = key if isinstance(key, str) and _IDENT.match(key) else repr(key)
             if key not in states:

@@ -162,6 +162,9 @@ def generate(spec, cost, outdir, funcs=None) -> list:
                                      rate=bool(spec.input_rate_bounds),
                                      estimate=_estimate(spec, funcs) is not None),
         delay=_delay(spec),                   # None, or the input delay's pieces (issue 20)
+        # the extended system of `actuators:` (issue 36): the runtime's drift-aware
+        # stand-still cost and shift (NH_DRIFT); False without them (nothing rendered)
+        drift=bool(getattr(spec, "drift", ())),
         # parking tolerance (issue 20): None without a spec `tolerance:` (nothing rendered)
         tolerance=None if spec.tolerance is None else [_c(v) for v in spec.tolerance],
         # input rate limits (issue 21): None without a spec `input_rate_bounds:` (nothing
