@@ -58,7 +58,8 @@ def generate_outdir(spec_path: Path, outdir: Path, *, derive_only: bool = False,
                 + (f"; the search was cut by --tune-budget {tuning.budget:g} {tuning.cut_note}"
                    + (" (cached as cut: --retune searches again)" if tuning.cached else "")
                    if tuning.cut else "")
-                + ("" if tuning.validated else "; WARNING: " + _unvalidated(tuning, spec)))
+                + ("" if tuning.validated else "; WARNING: " +
+                   _unvalidated(tuning, design.controller_spec)))
     spec = design.spec
 
     def write(tmp: Path) -> None:

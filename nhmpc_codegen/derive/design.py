@@ -56,7 +56,13 @@ def with_tuned_weights(design: Design, tuning) -> Design:
         design.spec.cost, state_weights=q, input_weights=r))
     tailored = dataclasses.replace(design.tailored, state_weights=q, input_weights=r)
     cost = tailored if design.cost.type == "tailored" else design.cost
-    return dataclasses.replace(design, spec=spec, tailored=tailored, cost=cost, tuning=tuning)
+    actuated = design.actuated
+    if actuated is not None:     # issue 36: the extended system's spec carries them too
+        actuated = dataclasses.replace(actuated, spec=dataclasses.replace(
+            actuated.spec, cost=dataclasses.replace(actuated.spec.cost, state_weights=q,
+                                                    input_weights=r)))
+    return dataclasses.replace(design, spec=spec, tailored=tailored, cost=cost, tuning=tuning,
+                               actuated=actuated)
 
 
 def derive(spec: VehicleSpec) -> Design:

@@ -420,10 +420,6 @@ def _check_actuator_combinations(doc, actuators: tuple, cost) -> None:
     for field, what in _NOT_WITH_ACTUATORS:
         if given[field]:
             raise SpecError(field, f"{what} is not supported with actuators yet (issue 36)")
-    if cost.type == "tailored" and cost.auto_weights:
-        raise SpecError("cost.state_weights" if cost.tune_state else "cost.input_weights",
-                        "required with actuators: the weight tuner does not handle them yet "
-                        "(give one weight per state and velocity w_<input>, and per input)")
 
 
 def _input_rate_bounds(raw: Any, inputs: tuple) -> tuple:

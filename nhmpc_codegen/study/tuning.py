@@ -265,12 +265,18 @@ class _Problem:
     against the progress it buys in the hard ones -- the pattern of the paper's examples,
     and it keeps the search at n_u + 1 dimensions for every vehicle."""
 
-    def __init__(self, cost_spec, r_deg):
+    def __init__(self, cost_spec, r_deg, tied=()):
         self.q0 = tuple(cost_spec.state_weights)
         self.r0 = tuple(cost_spec.input_weights)
         self.tq, self.tr = cost_spec.tune_state, cost_spec.tune_input
         self.n, self.m = len(self.q0), len(self.r0)
-        self.iq = [i for i in range(self.n) if int(r_deg[i]) == 1] if self.tq else []
+        # with `actuators:` (issue 36) the velocity w_k (state i) is weighted like the input j
+        # it replaces, q_i = r_j (tied: (i, j) pairs; the construction gives w_k the input's
+        # dilation weight): the search keeps its n_u + 1 dimensions
+        self.tied = tuple(tied) if self.tq else ()
+        skip = {i for i, _ in self.tied}
+        self.iq = [i for i in range(self.n) if int(r_deg[i]) == 1 and i not in skip] \
+            if self.tq else []
         self.bounds = [LOG_Q] * len(self.iq) + ([LOG_R] if self.tr else [])
 
     def weights(self, theta) -> tuple:
@@ -278,6 +284,8 @@ class _Problem:
         for k, i in enumerate(self.iq):
             q[i] = float(10.0 ** theta[k])
         r = [float(10.0 ** theta[-1])] * self.m if self.tr else list(self.r0)
+        for i, j in self.tied:
+            q[i] = r[j]
         return tuple(q), tuple(r)
 
     def start(self):
@@ -500,6 +508,8 @@ def spec_hash(spec, seed: int) -> str:
                   LOG_R, POPSIZE, GENERATIONS, VALIDATION_OFFSET, VALIDATION_TIME, VALIDATION_TOL,
                   WIDER_STEPS, WIDER_ROUNDS, LOG_Q_WIDE, LOG_R_WIDE, TRIAL_FUNCS_CFLAGS],
     }
+    if getattr(spec, "drift", ()):   # the extended system of `actuators:` (only then)
+        key["drift"] = [str(e) for e in spec.drift]
     return hashlib.sha256(json.dumps(key, sort_keys=True).encode()).hexdigest()
 
 
@@ -608,13 +618,19 @@ def tune_weights(spec, cost, *, budget: float = 120.0, seed: int = 0, engine=Non
     engine's task bars on a terminal; ``on_progress(Progress)``: called as the tuner goes (the
     trial build, each generation, each validation; never for a cached result)."""
     clock_budget = Budget(budget, clock)
+    tied = ()
+    if spec.actuators:   # issue 36: the trials, validations and weights are the extended system's
+        from ..derive.actuators import controller_spec
+        tied = tuple((spec.n_x + k, spec.inputs.index(a.input))
+                     for k, a in enumerate(spec.actuators))
+        spec = controller_spec(spec)
     path = cache_dir() / f"tune-{spec_hash(spec, seed)}.json"
     if use_cache and not retune:
         hit = _load_cached(path)
         if hit is not None:
             return dataclasses.replace(hit, cached=True)
     from .engine import ControllerPackage, Engine
-    problem = _Problem(spec.cost, cost.chart.r)
+    problem = _Problem(spec.cost, cost.chart.r, tied)
     own = engine is None
     engines = [] if own else [engine]
     count = {"validations": 0, "wider": 0}
