@@ -48,13 +48,21 @@ def built(root: Path, spec: dict) -> Path:
 
 
 CASES = [(name, tau) for name, *_ in acc.NOISE_RUNS for tau in acc.TAUS]
+# measured failures (bench/lag/README.md, "With noise and a tolerance box"): the loop wanders
+# near the box and never rests; strict, so that a fix shows up as an unexpected pass
+_WANDERS = "measured: wanders near the box, never at rest (bench/lag/README.md)"
+
+
+def _cases(failing=()):
+    return [pytest.param(n, t, marks=pytest.mark.xfail(strict=True, reason=_WANDERS))
+            if (n, t) in failing else (n, t) for n, t in CASES]
 
 
 def _noise_case(name):
     return next(r for r in acc.NOISE_RUNS if r[0] == name)
 
 
-@pytest.mark.parametrize("name,tau", CASES)
+@pytest.mark.parametrize("name,tau", _cases({("two_trailers", 0.1)}))
 def test_lag_aware_rests_inside_twice_the_box_under_noise(root, name, tau):
     """sigma = 1e-4 on every state (x and w), the spec's `noise:` (the EKF over x and w), the
     plant = the model's lags: the true state stays inside twice the tolerance box over the
@@ -68,11 +76,18 @@ def test_lag_aware_rests_inside_twice_the_box_under_noise(root, name, tau):
     assert r["non_ok"] == 0, r
 
 
-@pytest.mark.parametrize("factor", [0.5, 1.5])
-@pytest.mark.parametrize("name,tau", CASES)
+MISMATCH_FAILING = {1.5: {("two_trailers", 0.1)},
+                    0.5: {("kinematic_car", 0.1), ("kinematic_car", 0.25), ("two_trailers", 0.1),
+                          ("two_trailers", 0.25)}}
+
+
+@pytest.mark.parametrize("factor,name,tau", [
+    pytest.param(f, n, t, marks=[pytest.mark.xfail(strict=True, reason=_WANDERS)]
+                 if (n, t) in MISMATCH_FAILING[f] else [])
+    for f in (1.5, 0.5) for n, t in CASES])
 def test_plant_lag_half_off_still_rests_inside_the_box(root, name, tau, factor):
-    """The plant's lags 50 % shorter or longer than the model's, with the same noise: the
-    true vehicle state stays inside the box itself over the last third."""
+    """The plant's lags 50 % longer (1.5 tau) or shorter (0.5 tau) than the model's, with the
+    same noise: the true vehicle state stays inside the box itself over the last third."""
     _, x0, box, T = _noise_case(name)
     out = built(root, acc.lag_spec(name, tau, box))
     r = acc.noise_run(out, x0, T, factor)

@@ -677,8 +677,49 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
     memset(s->mu, 0, (size_t)s->n * sizeof(double));
 }
 
+#if NH_DRIFT
+/* The extended system of `actuators:` (issue 36) has a drift: u = 0 does not hold the state
+ * (a lagging drive coasts while its velocity decays, an acceleration input keeps it).
+ * x <- F(x, 0) in place, in the scale rho (s->p[nx] restored after). */
+static void nh_drift_step(nh_solver *s, double *x, double rho)
+{
+    int i, nx = s->m.nx;
+    double *zero = s->tmp, *xn = s->tmp + s->m.nu, keep = s->p[nx];
+    memset(zero, 0, (size_t)s->m.nu * sizeof(double));
+    s->p[nx] = rho;
+    if (nh_call(s, &s->m.F, x, zero, s->p, NULL, xn, NULL) == 0)
+        for (i = 0; i < nx; ++i)
+            if (isfinite(xn[i])) x[i] = xn[i];
+    s->p[nx] = keep;
+}
+
+/* The scaled cost of standing still from z_hat(x_0): u = 0 over the horizon, rolled out
+ * through F (sum_k l(x_k, 0); without a drift H l(x_0, 0) = l0, which is returned as is).
+ * Each x_k is written to plan (nx each, k = 1..H, scaled coordinates) when plan != NULL. */
+static double nh_still_value(nh_solver *s, double l0, double *plan)
+{
+    int k, nx = s->m.nx;
+    double J = 0.0, *x = s->tmp2, *zero = s->tmp2 + nx;
+    memset(zero, 0, (size_t)s->m.nu * sizeof(double));
+    memcpy(x, s->x0, (size_t)nx * sizeof(double));
+    for (k = 0; k < s->m.H; ++k) {
+        J += nh_stage_cost(s, x, zero);
+        nh_drift_step(s, x, s->rho);
+        if (plan) memcpy(plan + k * nx, x, (size_t)nx * sizeof(double));
+    }
+    (void)l0;
+    return isfinite(J) ? J : INFINITY;
+}
+#else
+static double nh_still_value(nh_solver *s, double l0, double *plan)
+{
+    (void)s; (void)plan;
+    return l0;
+}
+#endif
+
 /* shift the last accepted solution by one interval; the appended input is 0 (driftless:
- * the state then stays put).  The stored plan is in the scale rho_prev: primal variables
+ * the state then stays put; with a drift, NH_DRIFT, the appended state is F(x_{H-1}, 0)).  The stored plan is in the scale rho_prev: primal variables
  * are re-dilated, z_hat_i *= (rho_prev/rho)^r_i, u_hat_j *= (rho_prev/rho)^s_j, and the
  * multipliers follow from the unscaled ones (lambda_i = lambda_hat_i scale rho^(degree-r_i)). */
 static void nh_shift_iterate(nh_solver *s, const double *pw, const double *pmg, const double *pml,
@@ -724,6 +765,12 @@ static void nh_shift_iterate(nh_solver *s, const double *pw, const double *pmg, 
         gw[(H - 1) * nb + nu + i] = H > 1 ? gw[(H - 2) * nb + nu + i] : s->x0[i];
         if (sw) sw[(H - 1) * nb + nu + i] = H > 1 ? sw[(H - 2) * nb + nu + i] : s->x0[i] / fz[i];
     }
+#if NH_DRIFT
+    if (shift) {   /* with a drift u = 0 does not hold the state: x_H = F(x_{H-1}, 0) */
+        nh_drift_step(s, gw + (H - 1) * nb + nu, s->rho);
+        if (sw) nh_drift_step(s, sw + (H - 1) * nb + nu, rho_src);
+    }
+#endif
 }
 
 /* the stored plan, shifted: the warm start guess gw.. and the exact fallback plan sw */
@@ -1219,7 +1266,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
      * trailers from folded trailer angles, bench/warm_steps/README.md); once such a retry finds
      * nothing better (Lemma 1: the quadratic cost stands still near the setpoint), the
      * next ones wait until a solve moves again. */
-    jstill = l0 / s->scale;                      /* standing still, scaled */
+    jstill = nh_still_value(s, l0, NULL) / s->scale;   /* standing still, scaled */
     zplan = nh_plan_is_zero(s);
     still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * jstill;
     if (!still) nh_still_afresh(s);
@@ -1316,6 +1363,16 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             if (pu) memset(pu, 0, (size_t)(s->m.H * nu) * sizeof(double));
             if (res->plan_x)
                 for (k = 1; k <= s->m.H; ++k) memcpy(res->plan_x + k * nx, x, (size_t)nx * sizeof(double));
+#if NH_DRIFT
+            if (res->plan_x) {    /* u = 0 rolled out: the state coasts (nh_still_value) */
+                double *xk = s->bw;
+                nh_still_value(s, l0, xk);
+                for (k = 1; k <= s->m.H; ++k) {
+                    nh_call(s, &s->m.chart_inv, xk + (k - 1) * nx, s->p, NULL, NULL, res->plan_x + k * nx, NULL);
+                    for (i = 0; i < nx; ++i) res->plan_x[k * nx + i] += s->d[i];
+                }
+            }
+#endif
             value = jstill;
         }
     }
