@@ -30,7 +30,8 @@ FAST = ("test_lag_aware_rests_inside_twice_the_box_under_noise[kinematic_car-0.1
         "test_stand_still_plan_coasts_with_a_drift",
         "test_without_actuators_the_runtime_has_no_drift",
         "test_derivation_of_an_untuned_vehicle_with_lags_verifies",
-        "test_acceleration_car_parks_from_the_paper_start")
+        "test_acceleration_car_parks_from_the_paper_start",
+        "test_tuner_searches_the_vehicle_weights_and_ties_the_velocities_to_the_inputs")
 
 
 @pytest.fixture(scope="module")
@@ -194,3 +195,17 @@ def test_without_actuators_the_runtime_has_no_drift():
     the runtime exactly as before."""
     for name in ("kinematic_car", "one_trailer", "two_trailers", "unicycle"):
         assert "NH_DRIFT" not in (ROOT / "generated" / name / f"{name}.c").read_text()
+
+
+def test_tuner_searches_the_vehicle_weights_and_ties_the_velocities_to_the_inputs():
+    """With actuators the search keeps its n_u + 1 dimensions: the velocities (degree-1
+    coordinates of the extended chart) are not searched but weighted like their inputs."""
+    from nhmpc_codegen.study.tuning import _Problem
+    data = yaml.safe_load((ROOT / "examples/kinematic_car_lag.yaml").read_text())
+    del data["cost"]["state_weights"], data["cost"]["input_weights"]
+    spec = spec_from_dict(data)
+    design = derive(spec)
+    p = _Problem(spec.cost, design.cost.chart.r, ((4, 0), (5, 1)))
+    assert design.cost.chart.r == (1, 1, 2, 3, 1, 1) and p.iq == [0, 1] and len(p.bounds) == 3
+    q, r = p.weights([-3.0, -1.0, -7.0])
+    assert q == (1e-3, 0.1, 1.0, 1.0, 1e-7, 1e-7) and r == (1e-7, 1e-7)

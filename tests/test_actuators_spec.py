@@ -113,12 +113,12 @@ def test_tolerance_noise_and_delay_cover_the_velocities():
     assert kinematic_spec(spec).tolerance == (0.01, 0.0, 0.0, 0.0)
 
 
-def test_omitted_weights_are_refused_with_actuators():
+def test_omitted_weights_are_left_to_the_tuner_with_actuators():
+    """One weight per state and velocity, to be tuned (study/tuning.py ties q_w to r)."""
     data = car({"v": {"lag": 0.1}})
     del data["cost"]["state_weights"]
-    with pytest.raises(SpecError) as exc:
-        spec_from_dict(data)
-    assert str(exc.value).startswith("cost.state_weights: required with actuators")
+    spec = spec_from_dict(data)
+    assert spec.cost.tune_state and len(spec.cost.state_weights) == 5
 
 
 def test_nhmpc_gen_exits_2_with_one_line_and_writes_nothing(tmp_path):
