@@ -364,9 +364,11 @@ def vehicle_from_document(doc) -> VehicleSpec:
                         max_time=float(solver.max_time), backend=solver.backend)
     drawing = _drawing(doc.drawing, states, dict(params))
     footprint = _footprint(doc.footprint, drawing)
-    obstacles = _obstacles(doc.obstacles, footprint, solver)
-    tolerance = _tolerance(doc.tolerance, states, dict(params))
-    noise = _tolerance(doc.noise, states, dict(params), field="noise",
+    obstacles = _obstacles(doc.obstacles, footprint, solver, actuators)
+    # with actuators (issue 36) the box and the noise also name the velocities w_<input>
+    wstates = states + tuple(velocity_name(a.input) for a in actuators)
+    tolerance = _tolerance(doc.tolerance, wstates, dict(params))
+    noise = _tolerance(doc.noise, wstates, dict(params), field="noise",
                        missing="measured exactly")
 
     return VehicleSpec(name=name, description=description, states=states, inputs=inputs,
@@ -379,8 +381,7 @@ def vehicle_from_document(doc) -> VehicleSpec:
 
 
 # what the extended system of `actuators:` does not handle yet (issue 36): refused by name
-_NOT_WITH_ACTUATORS = (("setpoint", "a run-time setpoint"), ("tolerance", "a parking tolerance"),
-                       ("noise", "the state estimator"), ("mpc.input_delay", "an input delay"))
+_NOT_WITH_ACTUATORS = (("setpoint", "a run-time setpoint"),)
 
 
 def _actuators(raw: Any, inputs: tuple, params: dict, input_bounds: tuple) -> tuple:
@@ -421,16 +422,15 @@ def _check_actuator_combinations(doc, actuators: tuple, cost) -> None:
     """The fields the extended system of `actuators:` does not support yet: one line each."""
     if not actuators:
         return
-    given = {"setpoint": doc.setpoint == "runtime", "tolerance": doc.tolerance is not None,
-             "noise": doc.noise is not None,
-             "mpc.input_delay": doc.mpc is not None and float(doc.mpc.input_delay) > 0}
+    accel = [a.input for a in actuators if a.kind == "acceleration"]
+    if doc.tolerance is not None and accel:
+        raise SpecError("tolerance", f"not supported with an acceleration input (actuators."
+                                     f"{accel[0]}): at rest the input a = 0 keeps the velocity "
+                                     f"w_{accel[0]}, and the vehicle would coast away")
+    given = {"setpoint": doc.setpoint == "runtime"}
     for field, what in _NOT_WITH_ACTUATORS:
         if given[field]:
             raise SpecError(field, f"{what} is not supported with actuators yet (issue 36)")
-    if cost.type == "tailored" and cost.auto_weights:
-        raise SpecError("cost.state_weights" if cost.tune_state else "cost.input_weights",
-                        "required with actuators: the weight tuner does not handle them yet "
-                        "(give one weight per state and velocity w_<input>, and per input)")
 
 
 def _input_rate_bounds(raw: Any, inputs: tuple) -> tuple:
@@ -621,7 +621,7 @@ def _footprint(raw, drawing):
                          margin=float(raw.margin))
 
 
-def _obstacles(raw, footprint, solver):
+def _obstacles(raw, footprint, solver, actuators=()):
     """raw: a spec_model.ObstaclesModel or None.  The rows keep the footprint off the
     obstacles, so it needs one; only the riccati backend has the rows (nh_riccati's mixed
     rows, backend_riccati.c)."""
@@ -632,6 +632,9 @@ def _obstacles(raw, footprint, solver):
     if solver.backend != "riccati":
         raise SpecError("obstacles", "needs solver.backend riccati (the ipopt backend has no "
                                      "obstacle rows)")
+    if actuators:   # the rows' sag bound and the stand-still safety assume x' = G(x) u
+        raise SpecError("obstacles", "not supported with actuators yet (a vehicle with drift "
+                                     "cannot stop at once)")
     return ObstaclesSpec(max=raw.max, max_vertices=raw.max_vertices, nearest=raw.nearest)
 
 
