@@ -169,7 +169,7 @@ static int nhb_mixed(void *user, int k, const double *x, const double *u, double
 #if NH_OBS
     {
         const nh_function *f = &s->m.orows_jac;
-        const double *P = s->oP + k * 3 * s->m.nbody * s->m.nearest;
+        const double *P = nh_obs_P(s, k);
         double *vx = s->tmp, *vu = s->tmp + nh_nnz(f->sparsity_out(0));
         if (g != NULL && nh_call(s, &s->m.orows, x, u, s->p, P, g + r0, NULL)) return 1;
         if (Gx != NULL || Gu != NULL) {
@@ -196,7 +196,7 @@ static int nhb_mixed_hess(void *user, int k, const double *x, const double *u, c
 #endif
 #if NH_OBS
     /* <name>_orows_hess(zh, uh, nuo, P, p): nh_call passes p as the fifth argument */
-    if (nh_call(s, &s->m.orows_hess, x, u, yg, s->oP + k * 3 * s->m.nbody * s->m.nearest,
+    if (nh_call(s, &s->m.orows_hess, x, u, yg, nh_obs_P(s, k),
                 s->tmp, NULL)) return 1;
     nhb_densify(s->m.orows_hess.sparsity_out(0), s->tmp, Hm, 1, 1);
 #endif

@@ -111,11 +111,15 @@ typedef struct {
      * nh_set_obstacles checks a new one), in the frame of the setpoint's position */
     nh_obstacles obs[2];
     int cur;
-    double *oP;               /* H * 3 * nbody * nearest: this step's lines (n_x, n_y, c) */
+    double *oP;               /* H * 3 * ntimes * nbody * nearest: this step's lines (nh_obs_P) */
     double *vert;             /* ntimes * nvert * 2: the hull vertices of one interval */
     double *opts;             /* 2 * ntimes * max body_nv: one body's points of an interval */
 #endif
 } nh_solver;
+#if NH_OBS
+/* stage k's lines: (n_x, n_y, c) per evaluated time, body and slot */
+#define nh_obs_P(s, k) ((s)->oP + (k) * 3 * (s)->m.ntimes * (s)->m.nbody * (s)->m.nearest)
+#endif
 
 typedef struct {
     int status, iterations, fallback, anytime;
@@ -430,7 +434,7 @@ static void nh_carve(nh_solver *s, nh_arena *a)
     {
         int b, most = 0;
         for (b = 0; b < s->m.nbody; ++b) if (s->m.body_nv[b] > most) most = s->m.body_nv[b];
-        NH_TAKE(s->oP, s->m.H * 3 * s->m.nbody * s->m.nearest);
+        NH_TAKE(s->oP, s->m.H * 3 * s->m.ntimes * s->m.nbody * s->m.nearest);
         NH_TAKE(s->vert, 2 * s->m.ntimes * s->m.nvert);
         NH_TAKE(s->opts, 2 * s->m.ntimes * most + 2 * s->m.nvert);
     }
@@ -634,6 +638,9 @@ static int nh_row_status(nh_solver *s, const double *x, int strict)
  * only differences.  <name>_vertices gives the footprint's hull vertices at the evaluated
  * times of the interval from z_hat with u_hat: (time, body, vertex, [x, y]). */
 #define NH_OBS_ROW_TOL 1e-6    /* metres an obstacle row of a rollout may miss (anytime rule) */
+#define NH_OBS_SLACK 0.05      /* a moved line leaves the measured state this fraction of the
+                                * clearance inside: a row of x_0 (a constant) exactly at its
+                                * bound has no interior, and the barrier solve stalls there */
 #define NH_OBS_IDLE 1.0        /* an unused slot's row: 0 . v + 1 + clearance - clearance = 1 */
 
 /* body b's hull points at the times ts..te-1 of the interval in s->vert -> s->opts */
@@ -649,7 +656,8 @@ static int nh_obs_points(const nh_solver *s, int b, int ts, int te)
     return cnt;
 }
 
-/* this step's lines from the iterate w (the shifted previous plan, or the cold guess): per
+/* this step's lines from the iterate w (the shifted previous plan; NULL: none, standing still
+ * at the measured state, whose lines bound the free region around it): per
  * interval k and body b the nearest pieces to the body over the interval and the lines that
  * have them on their far side (nh_obs_nearest).  Each line is then moved back, where needed,
  * until it holds at the measured state, which the rows cannot move (it was accepted: it does
@@ -660,7 +668,7 @@ static int nh_obs_points(const nh_solver *s, int b, int ts, int te)
  * is checked against all obstacles in any case (nh_solve). */
 static void nh_obs_lines(nh_solver *s, const double *w)
 {
-    int k, b, j, i, K = s->m.nearest, nb = s->m.nbody, off;
+    int k, b, j, i, t, K = s->m.nearest, nb = s->m.nbody, nt = s->m.ntimes, off;
     int idx[16];
     double nrm[32], c[16], dist[16], clear = s->m.margin + s->m.sag;
     double *v0 = s->opts + 2 * s->m.ntimes * s->m.nvert;   /* the measured state's vertices */
@@ -669,19 +677,39 @@ static void nh_obs_lines(nh_solver *s, const double *w)
     nh_call(s, &s->m.vertices, s->x0, s->tmp2, s->p, NULL, s->vert, NULL);
     memcpy(v0, s->vert, (size_t)(2 * s->m.nvert) * sizeof(double));
     for (k = 0; k < s->m.H; ++k) {
-        double *P = s->oP + k * 3 * nb * K;
-        nh_call(s, &s->m.vertices, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->vert, NULL);
+        double *P = nh_obs_P(s, k), L[3];
+        if (w == NULL)   /* no plan before: standing still at the measured state */
+            memcpy(s->vert, v0, (size_t)(2 * s->m.nvert) * sizeof(double));
+        else
+            nh_call(s, &s->m.vertices, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->vert, NULL);
         for (b = 0, off = 0; b < nb; off += s->m.body_nv[b], ++b) {
-            int n = nh_obs_nearest(o, s->opts, nh_obs_points(s, b, 0, s->m.ntimes), K, idx, nrm, c, dist);
+            int n = nh_obs_nearest(o, s->opts, nh_obs_points(s, b, 0, w == NULL ? 1 : nt),
+                                   K, idx, nrm, c, dist);
             for (j = 0; j < K; ++j) {
-                double *L = P + 3 * (b * K + j), lo = INFINITY;
-                if (j >= n) { L[0] = 0.0; L[1] = 0.0; L[2] = -(NH_OBS_IDLE + clear); continue; }
-                L[0] = nrm[2 * j]; L[1] = nrm[2 * j + 1]; L[2] = c[j];
-                for (i = 0; i < s->m.body_nv[b]; ++i) {
-                    double r = L[0] * v0[2 * (off + i)] + L[1] * v0[2 * (off + i) + 1] - L[2] - clear;
-                    if (r < lo) lo = r;
+                double lo = INFINITY;
+                if (j >= n) { L[0] = 0.0; L[1] = 0.0; L[2] = -(NH_OBS_IDLE + clear); }
+                else {
+                    L[0] = nrm[2 * j]; L[1] = nrm[2 * j + 1]; L[2] = c[j];
+                    for (i = 0; i < s->m.body_nv[b]; ++i) {
+                        double r = L[0] * v0[2 * (off + i)] + L[1] * v0[2 * (off + i) + 1] - L[2] - clear;
+                        if (r < lo) lo = r;
+                    }
+                    if (lo < NH_OBS_SLACK * clear) L[2] += lo - NH_OBS_SLACK * clear;
                 }
-                if (lo < 0.0) L[2] += lo;
+                for (t = 0; t < nt; ++t) memcpy(P + 3 * ((t * nb + b) * K + j), L, sizeof L);
+            }
+            /* time 0 of interval k is x_k, the end of interval k-1: a line it repeats there
+             * (a vehicle standing still) would be the same row twice, and the barrier solve's
+             * multipliers of two equal rows are not unique (it stalled, the duals growing);
+             * at k = 0 the rows of x_0, a constant, are not needed at all */
+            for (j = 0; j < K; ++j) {
+                double *L0 = P + 3 * (b * K + j);
+                int dup = k == 0;
+                for (i = 0; i < K && !dup && j < n; ++i) {
+                    const double *Lp = nh_obs_P(s, k - 1) + 3 * (((nt - 1) * nb + b) * K + i);
+                    dup = Lp[0] == L0[0] && Lp[1] == L0[1] && Lp[2] == L0[2];
+                }
+                if (dup) { L0[0] = 0.0; L0[1] = 0.0; L0[2] = -(NH_OBS_IDLE + clear); }
             }
         }
     }
@@ -717,7 +745,7 @@ static int nh_obs_rows_hold(nh_solver *s, int k, const double *xk, const double 
 {
     int i;
     double *g = s->tmp2;
-    if (nh_call(s, &s->m.orows, xk, uk, s->p, s->oP + k * 3 * s->m.nbody * s->m.nearest, g, NULL))
+    if (nh_call(s, &s->m.orows, xk, uk, s->p, nh_obs_P(s, k), g, NULL))
         return 0;
     for (i = 0; i < s->m.no; ++i)
         if (!(g[i] >= -tol)) return 0;
@@ -853,6 +881,14 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
             nh_call(s, &s->m.F, nh_xk(s, s->w, k), uk, s->p, NULL, xn, NULL);
             for (j = 0; j < nx; ++j)
                 if (!isfinite(xn[j])) xn[j] = s->x0[j];
+#if NH_OBS
+            /* the obstacle rows always: a guess through an obstacle is a start the barrier
+             * solve does not recover from (it stalls at a primal infeasibility), while the
+             * lines are moved to hold at the measured state (nh_obs_lines): a small enough
+             * guess keeps them */
+            if (inside && h < NH_GUESS_HALVINGS && !nh_obs_rows_hold(s, k, nh_xk(s, s->w, k), uk, 0.0))
+                inside = 0;
+#endif
             if (keep_rows && nc > 0 && inside && h < NH_GUESS_HALVINGS) {
                 if (nh_call(s, &s->m.path, xn, s->p, NULL, NULL, s->tmp2, NULL)) inside = 0;
                 for (i = 0; i < nc && inside; ++i)
@@ -1430,6 +1466,9 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     s->runs = 0;
     s->cut = 0;
     iters = 0;
+#if NH_OBS
+    if (!had_prev) nh_obs_lines(s, NULL);   /* the lines first: the cold guess keeps them */
+#endif
     if (had_prev) {
         nh_shift_guess(s, !s->unshifted);
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 0);
@@ -1438,7 +1477,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_copy_iterate(s, s->gw, s->gmg, s->gml, s->gmu, 1);
     }
 #if NH_OBS
-    nh_obs_lines(s, s->w);    /* this step's lines, from the plan it starts from */
+    if (had_prev) nh_obs_lines(s, s->w);   /* this step's lines, from the plan before */
 #endif
     /* The first solve and its recoveries: a warm solve that failed is solved again cold
      * (NH_WARM_FAIL_COLD: without it a failure at a path row's bound repeats, the anytime

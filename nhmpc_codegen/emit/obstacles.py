@@ -27,7 +27,8 @@ states, the headings absolute): a site's coordinates of 1e10 m never meet the ro
     <name>_vertices(zh, uh, p)            -> the hull vertices at every evaluated time
                                              (t, body, vertex, [x, y]), setpoint frame
 
-P = (n_x, n_y, c) per body and slot (body-major), 3 * bodies * nearest numbers per stage.
+P = (n_x, n_y, c) per evaluated time, body and slot (time-major, then body), 3 * times *
+bodies * nearest numbers per stage.
 """
 from __future__ import annotations
 
@@ -70,8 +71,10 @@ class ObstacleRows:
 
     @property
     def line_count(self) -> int:
-        """lines (n_x, n_y, c) per stage"""
-        return len(self.hulls) * self.nearest
+        """lines (n_x, n_y, c) per stage: one per evaluated time, body and slot (the runtime
+        gives the times of an interval the same line, except where a row would repeat one of
+        the interval before on the same state: nh_obs_lines)"""
+        return len(self.times) * len(self.hulls) * self.nearest
 
 
 def convex_hull(points) -> tuple:
@@ -186,10 +189,11 @@ def stage_functions(spec, rows: ObstacleRows, zh, uh, p, d, states) -> list:
 
     placed = [vertices_at(states[t]) for t in rows.times]
     g, verts = [], []
-    for per_body in placed:
+    nb = len(rows.hulls)
+    for ti, per_body in enumerate(placed):
         for b, vs in enumerate(per_body):
             for j in range(K):
-                o = 3 * (b * K + j)
+                o = 3 * ((ti * nb + b) * K + j)
                 g += [P[o] * vx + P[o + 1] * vy - P[o + 2] - rows.clearance for vx, vy in vs]
             verts += [c for v in vs for c in v]
     g = ca.vertcat(*g)
