@@ -638,9 +638,6 @@ static int nh_row_status(nh_solver *s, const double *x, int strict)
  * only differences.  <name>_vertices gives the footprint's hull vertices at the evaluated
  * times of the interval from z_hat with u_hat: (time, body, vertex, [x, y]). */
 #define NH_OBS_ROW_TOL 1e-6    /* metres an obstacle row of a rollout may miss (anytime rule) */
-#define NH_OBS_SLACK 0.05      /* a moved line leaves the measured state this fraction of the
-                                * clearance inside: a row of x_0 (a constant) exactly at its
-                                * bound has no interior, and the barrier solve stalls there */
 #define NH_OBS_IDLE 1.0        /* an unused slot's row: 0 . v + 1 + clearance - clearance = 1 */
 
 /* body b's hull points at the times ts..te-1 of the interval in s->vert -> s->opts */
@@ -657,15 +654,16 @@ static int nh_obs_points(const nh_solver *s, int b, int ts, int te)
 }
 
 /* this step's lines from the iterate w (the shifted previous plan; NULL: none, standing still
- * at the measured state, whose lines bound the free region around it): per
- * interval k and body b the nearest pieces to the body over the interval and the lines that
- * have them on their far side (nh_obs_nearest).  Each line is then moved back, where needed,
- * until it holds at the measured state, which the rows cannot move (it was accepted: it does
- * not overlap, but may be within the clearance): standing still then keeps every row, so
- * the OCP is never infeasible (a driftless vehicle can always stop), and a line through a
- * plan that cut into a piece (the cold guess does not know the obstacles) does not ask for a
- * jump.  Such a moved line no longer has the whole piece on its far side; the applied input
- * is checked against all obstacles in any case (nh_solve). */
+ * at the measured state): per interval k and body b the nearest pieces to the body over the
+ * interval and the lines that have them on their far side (nh_obs_nearest).  A line is then
+ * moved back, where needed, to hold at the measured state (which the rows cannot move: it was
+ * accepted, it does not overlap, but may be within the clearance) and at the plan the step
+ * starts from: standing still and the warm start keep every row, so the OCP is never
+ * infeasible (a driftless vehicle can always stop) and the barrier solve starts inside.
+ * Where the measured body is on the piece's side of a line, its own line to the piece
+ * replaces it (moving the line that far would put it inside the piece).  A moved line may
+ * no longer have the whole piece on its far side: the applied input is checked against all
+ * obstacles in any case (nh_solve). */
 static void nh_obs_lines(nh_solver *s, const double *w)
 {
     int k, b, j, i, t, K = s->m.nearest, nb = s->m.nbody, nt = s->m.ntimes, off;
@@ -683,8 +681,8 @@ static void nh_obs_lines(nh_solver *s, const double *w)
         else
             nh_call(s, &s->m.vertices, nh_xk(s, w, k), w + k * s->nb, s->p, NULL, s->vert, NULL);
         for (b = 0, off = 0; b < nb; off += s->m.body_nv[b], ++b) {
-            int n = nh_obs_nearest(o, s->opts, nh_obs_points(s, b, 0, w == NULL ? 1 : nt),
-                                   K, idx, nrm, c, dist);
+            int np = nh_obs_points(s, b, 0, w == NULL ? 1 : nt);
+            int n = nh_obs_nearest(o, s->opts, np, K, idx, nrm, c, dist);
             for (j = 0; j < K; ++j) {
                 double lo = INFINITY;
                 if (j >= n) { L[0] = 0.0; L[1] = 0.0; L[2] = -(NH_OBS_IDLE + clear); }
@@ -694,7 +692,26 @@ static void nh_obs_lines(nh_solver *s, const double *w)
                         double r = L[0] * v0[2 * (off + i)] + L[1] * v0[2 * (off + i) + 1] - L[2] - clear;
                         if (r < lo) lo = r;
                     }
-                    if (lo < NH_OBS_SLACK * clear) L[2] += lo - NH_OBS_SLACK * clear;
+                    if (lo < -clear) {
+                        /* the measured state is beyond this line: moved back to it, the line
+                         * would enter the piece; the measured body's own line to the piece
+                         * instead (it is outside the piece, the body at distance >= 0) */
+                        nh_obs_separation(o, idx[j], v0 + 2 * off, s->m.body_nv[b], L, L + 2);
+                        lo = INFINITY;
+                        for (i = 0; i < s->m.body_nv[b]; ++i) {
+                            double r = L[0] * v0[2 * (off + i)] + L[1] * v0[2 * (off + i) + 1] - L[2] - clear;
+                            if (r < lo) lo = r;
+                        }
+                    }
+                    if (lo < 0.0) L[2] += lo;    /* exactly: no closer than now (no creep) */
+                    /* and at the plan the step starts from: every row then holds at the
+                     * warm start (from a start outside its rows the barrier solve failed on
+                     * a third of the scene's steps, with 3-4x the iterations; a line so
+                     * moved into a piece is caught by the applied input's check) */
+                    for (i = 0; i < np; ++i) {
+                        double r = L[0] * s->opts[2 * i] + L[1] * s->opts[2 * i + 1] - L[2] - clear;
+                        if (r < 0.0) L[2] += r;
+                    }
                 }
                 for (t = 0; t < nt; ++t) memcpy(P + 3 * ((t * nb + b) * K + j), L, sizeof L);
             }
@@ -715,15 +732,16 @@ static void nh_obs_lines(nh_solver *s, const double *w)
     }
 }
 
-/* 1 if the footprint at the times ts..te-1 of the interval from z_hat xk with u_hat uk
- * meets an obstacle grown by margin */
+/* 1 if the footprint at one of the times ts..te-1 of the interval from z_hat xk with u_hat
+ * uk meets an obstacle grown by margin */
 static int nh_obs_hit(nh_solver *s, const double *xk, const double *uk, int ts, int te, double margin)
 {
-    int b;
+    int b, t;
     const nh_obstacles *o = &s->obs[s->cur];
     if (nh_call(s, &s->m.vertices, xk, uk, s->p, NULL, s->vert, NULL)) return 1;
-    for (b = 0; b < s->m.nbody; ++b)
-        if (nh_obs_overlap(o, s->opts, nh_obs_points(s, b, ts, te), margin)) return 1;
+    for (t = ts; t < te; ++t)      /* each pose by itself (the hull of two would be larger) */
+        for (b = 0; b < s->m.nbody; ++b)
+            if (nh_obs_overlap(o, s->opts, nh_obs_points(s, b, t, t + 1), margin)) return 1;
     return 0;
 }
 
