@@ -115,6 +115,8 @@ def test_set_obstacles_refuses_bad_polygons_in_one_line(parking):
     nv2 = ffi.new("int[]", [2])
     assert getattr(lib, f"{c.name}_set_obstacles")(h, 1, nv2, bow) == errors["obstacle_vertices"]
     c.set_obstacles([sq])        # a good one is taken, also [] (none)
+    # repeated vertices and a closed ring (as the TPCAP files have them): the same polygon
+    c.set_obstacles([[[1, 1], [1, 1], [1.2, 1], [1.2, 1.2], [1.2, 1.2], [1, 1.2], [1, 1]]])
     c.set_obstacles([])
 
 

@@ -57,6 +57,14 @@ class SolveStats:
                 f"plan_x=<{'x'.join(map(str, self.plan_x.shape))}>, setpoint={sp})")
 
 
+def _without_repeats(poly: np.ndarray) -> np.ndarray:
+    """The polygon without a vertex equal to the one before it (nor a last equal to the
+    first, a closed ring): the same polygon, which shapely accepts and the C side refuses
+    as touching itself (<name>_set_obstacles counts vertices, not points)."""
+    keep = [i for i in range(len(poly)) if not np.array_equal(poly[i], poly[i - 1])]
+    return poly[keep] if keep else poly[:1]
+
+
 def read_metadata(outdir) -> dict:
     """controller.json (written by codegen.generate), refined by design.json if present."""
     outdir = Path(outdir)
@@ -236,6 +244,8 @@ class Controller:
                 f"this controller's fixed setpoint {_plain(self.setpoint)}"
             where = " inside the domain, state_bounds and path_constraints" \
                 if self.meta.get("runtime_setpoint") else ""
+            if self.has_obstacles and self.meta.get("runtime_setpoint"):
+                where += ", with its footprint grown by the margin off the obstacles"
             raise ValueError(f"setpoint {_plain(d)} rejected: must be {kind}{where}")
         self.setpoint = d.copy()
 
@@ -256,7 +266,8 @@ class Controller:
         if ob is None:
             raise RuntimeError(f"set_obstacles: {self.name} was generated without `obstacles:` "
                                "(its OCP has no obstacle rows)")
-        polys = check_obstacles(obstacles, ob["max"], ob["max_vertices"])
+        polys = [_without_repeats(p) for p in check_obstacles(obstacles, ob["max"],
+                                                                ob["max_vertices"])]
         n = len(polys)
         nv = self._ffi.new("int[]", max(1, n))
         xy = self._ffi.new("double[]", max(1, 2 * sum(len(p) for p in polys)))

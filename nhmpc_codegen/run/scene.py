@@ -162,6 +162,8 @@ def check_scene(meta: dict, scene: Scene, outdir="OUTDIR") -> Footprint:
 def apply_scene(controller, scene: Scene) -> None:
     """The scene's goal as the controller's run-time setpoint and, for a controller with
     obstacle rows (`obstacles:`), its obstacles (refused: SceneError)."""
+    if controller.has_obstacles:       # another scene's obstacles must not judge this goal
+        controller.set_obstacles([])
     if scene.goal is not None and controller.meta.get("runtime_setpoint"):
         try:
             controller.set_setpoint(scene.goal)
@@ -237,7 +239,7 @@ def _part(i: int) -> str:
     return "body" if i == 0 else f"trailer {i}"
 
 
-def report_lines(r: SceneReport, n_substeps: int) -> list:
+def report_lines(r: SceneReport, n_substeps: int, sees_obstacles: bool = False) -> list:
     part, ob = r.nearest
     lines = [f"clearance: minimum {r.min_clearance:.4g} m at t = {r.min_clearance_t:.3f} s "
              f"({_part(part)} to obstacles[{ob}]), over {n_substeps} plant substeps; margin "
@@ -250,8 +252,8 @@ def report_lines(r: SceneReport, n_substeps: int) -> list:
     lines.append(f"parked: {'yes' if r.parked else 'no'}"
                  + (f", within {r.tol:g} of the goal from t = {r.time_to_park:g} s"
                     if r.parked else f" (max |x - goal| = {r.final_dev:.3g} at the end)"))
-    if r.overlap:
-        lines.append("note: the controller does not see the obstacles (issue 34: no obstacle "
-                     "rows in the OCP yet), so it drives through them; these numbers are the "
+    if r.overlap and not sees_obstacles:
+        lines.append("note: the controller does not see the obstacles (generated without "
+                     "`obstacles:`), so it drives through them; these numbers are the "
                      "baseline for obstacle-aware control")
     return lines

@@ -581,7 +581,7 @@ def main(argv=None) -> int:
                 from .scene import report, report_lines
                 rep = report(res, c, scene, fp)
                 print(f"scene {scene.name}: {len(scene.obstacles)} obstacles")
-                print("\n".join(report_lines(rep, len(res["x_fine"]))))
+                print("\n".join(report_lines(rep, len(res["x_fine"]), c.has_obstacles)))
                 first = rep.first_overlap_state
             run = plot_run(res, c, () if scene is None else scene.obstacles,
                            None if first is None else np.asarray(first))

@@ -71,7 +71,7 @@ def write_results(path, rows) -> None:
 
 
 def summary_markdown(rows, name: str, folder, engine_description: str, wall_s: float,
-                     deadline: str, tol: float = PARK_TOL) -> str:
+                     deadline: str, tol: float = PARK_TOL, sees_obstacles: bool = False) -> str:
     n = len(rows)
     parked = sum(r["parked"] for r in rows)
     hit = sum(r["overlap"] for r in rows)
@@ -82,8 +82,10 @@ def summary_markdown(rows, name: str, folder, engine_description: str, wall_s: f
              f"- footprint overlapped an obstacle (at some plant substep): {hit} of {n}",
              f"- parked without any overlap: {clean} of {n}",
              f"- {deadline}",
-             "- the controller does not see the obstacles yet (issue 34): the overlaps are the "
-             "baseline for obstacle-aware control",
+             "- the controller keeps its footprint off the obstacles (`obstacles:`, issue 34)"
+             if sees_obstacles else
+             "- the controller does not see the obstacles (generated without `obstacles:`): "
+             "the overlaps are the baseline for obstacle-aware control",
              f"- engine: {engine_description}", f"- wall time: {wall_s:.1f} s", "",
              "| scene | parked | time to park (s) | min clearance (m) | overlap | first overlap (s) "
              "| overlap share | obstacles |",
@@ -127,7 +129,8 @@ def main_scenes(a, outdir: Path, meta: dict, options: dict, budget: float,
         print(f"error: scene {exc.index} failed on a worker: {exc}", file=sys.stderr)
         return 3
     wall = time.perf_counter() - t0
-    text = summary_markdown(rows, package.name, a.scenes, description, wall, deadline, a.tol)
+    text = summary_markdown(rows, package.name, a.scenes, description, wall, deadline, a.tol,
+                            sees_obstacles="obstacles" in meta)
 
     def write(tmp: Path) -> None:
         write_results(tmp / "results.csv", rows)
