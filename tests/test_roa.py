@@ -43,6 +43,7 @@ from nhmpc_codegen.run.sim import simulate
 # the fast tier (`make test`) runs only these; `make check` all (tests/conftest.py)
 FAST = (
     'test_parks_within_the_hitch_limit[warm_fails]',
+    'test_parks_within_the_hitch_limit_at_a_small_per_step_budget[10]',
 )
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -69,6 +70,23 @@ def test_parks_within_the_hitch_limit(trailer, x0, duration):
     hitch = res["x_fine"][:, 2] - res["x_fine"][:, 3]
     assert np.max(np.abs(hitch)) <= HITCH + 1e-4
     assert int(np.sum(res["status"] == failure)) == 0
+
+
+# Issue 35: with a per-step budget of 10 (the one trailer's firmware budget, bench/firmware/
+# README.md) the same start used to stall 1.3 m off with status 2 (budget cut) on 239 of 240
+# steps (12 and 20 parked, 15 stalled): the cut warm solve, continued step after step, never
+# converged, so neither the stand-still test nor the recoveries ran.  A continued solve that
+# has not converged after NH_CONT_STEPS steps now counts as failed (the recovery chain runs,
+# spread over steps, the vehicle standing still meanwhile), and a cut step's plan is judged
+# for standing still too.
+@pytest.mark.parametrize("max_iter", [10, 15])
+def test_parks_within_the_hitch_limit_at_a_small_per_step_budget(trailer, max_iter):
+    with Controller(trailer, max_time=10.0, max_iter=max_iter) as c:
+        res = simulate(c, WARM_FAILS, 60.0)
+    assert np.max(np.abs(res["x"][-1])) <= 1e-3, res["x"][-1]
+    assert int(np.max(res["iterations"])) <= max_iter
+    hitch = res["x_fine"][:, 2] - res["x_fine"][:, 3]
+    assert np.max(np.abs(hitch)) <= HITCH + 1e-4
 
 
 TWO = (ROOT / "examples" / "two_trailers.yaml").read_text(encoding="utf-8").replace(
