@@ -70,6 +70,8 @@ typedef struct {
     double u_rho, u_scale, u_mu;
     int u_fresh;              /* the task was cut before its first iteration: it starts over */
     int u_steps;              /* steps the kept task has run without converging (NH_CONT_STEPS) */
+    int u_recover;            /* the kept task recovers from a plan that failed or stood still
+                               * (not the first solve's chain from no plan at all) */
     int escape;               /* solves left with the stand-still escape weights (nh_solve) */
     double *wsave;            /* nx + nu: the weights [q; r] the escape replaced */
     double scale_prev, rho_prev;
@@ -1140,6 +1142,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
     int i, st, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
     int cont, phase, age, expired, pending, resumed = NH_TASK_NONE, start, forced_still = 0;
+    int recover;
     double obj = 0.0, value, l0, rho, jstill, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
@@ -1237,9 +1240,11 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             if (phase == NH_TASK_NONE) phase = NH_TASK_MAIN;
             start = phase != cont ? (phase == NH_TASK_MAIN ? 1 : 0) : s->u_fresh ? 0 : 2;
             if (phase == cont) resumed = cont;
+            recover = s->u_recover || cont == NH_TASK_MAIN;
         } else {
             phase = had_prev ? NH_TASK_MAIN : NH_TASK_COLD;
             start = 1;
+            recover = had_prev;
         }
         status = nh_run_phase(s, phase, start, l0 / s->m.H, &obj, &iters);
         value = obj;
@@ -1251,6 +1256,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             resumed = NH_TASK_NONE;
         }
         if (s->cut && status > NH_ACCEPTABLE) nh_keep_unfinished(s, phase);
+        s->u_recover = recover && phase != NH_TASK_MAIN;
     }
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
@@ -1284,7 +1290,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             else nh_cold_guess(s, v, l0 / s->m.H, 0);
             status = nh_run(s, resume && v == v0, &obj, &iters);
             value = obj;
-            if (s->cut && status > NH_ACCEPTABLE) nh_keep_unfinished(s, NH_TASK_STILL + v);
+            if (s->cut && status > NH_ACCEPTABLE) {
+                nh_keep_unfinished(s, NH_TASK_STILL + v);
+                s->u_recover = 1;
+            }
             if (!(status <= NH_ACCEPTABLE && (st1 > NH_ACCEPTABLE || value < v1))) {
                 nh_copy_iterate(s, s->bw, s->bmg, s->bml, s->bmu, 0);
                 status = st1;
@@ -1331,12 +1340,12 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
          * bench/firmware/README.md).  The vehicle also stands still while a recovery or a
          * stand-still retry is spread over steps after a valid plan (recovering): its OCP
          * then stays the one it started (the iterate is continued unshifted), and the plan
-         * it replaces failed or stood still.  (A first cold solve the budget cuts, with no
-         * plan before it, is applied by the rule as before.) */
+         * it replaces failed or stood still.  (The first solve's chain, from no plan at all,
+         * is applied by the rule as before: A once it counts.) */
         int k, finite = 1, use_a, recovering;
         double ja = INFINITY, jb = jstill;
         had_prev = had_prev && s->plan_valid;
-        recovering = had_prev && s->task > NH_TASK_MAIN;
+        recovering = had_prev && s->task > NH_TASK_MAIN && s->u_recover;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
         if (finite && !recovering) ja = nh_rollout(s, s->w, s->bw);
         if (had_prev && !recovering) jb = nh_rollout(s, s->gw, s->gw);
@@ -1393,6 +1402,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         s->task = NH_TASK_STILL;
         s->u_fresh = 1;
         s->u_steps = 1;
+        s->u_recover = 1;
     }
     s->have_prev = 1;
     s->unshifted = forced_still;  /* u = 0 applied: the stored plans start at the coming state */

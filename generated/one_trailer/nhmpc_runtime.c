@@ -69,6 +69,7 @@ typedef struct {
     double *uw, *umg, *uml, *umu;
     double u_rho, u_scale, u_mu;
     int u_fresh;              /* the task was cut before its first iteration: it starts over */
+    int u_steps;              /* steps the kept task has run without converging (NH_CONT_STEPS) */
     int escape;               /* solves left with the stand-still escape weights (nh_solve) */
     double *wsave;            /* nx + nu: the weights [q; r] the escape replaced */
     double scale_prev, rho_prev;
@@ -769,6 +770,29 @@ static void nh_shift_stored(nh_solver *s)
 
 static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, double *mu, int to);
 
+/* A continued sub-solve that has not converged after this many steps counts as failed (the
+ * budget cut it in every one of them): the main solve's recovery chain starts (cold, cold in
+ * the path rows, relaxed), a recovery goes on to the next one, a stand-still guess to the next
+ * guess.  In the yard a warm solve cut by a small budget either converges within a few steps
+ * or, continued, never does (the iterate keeps re-planning from a moving state); a cold
+ * solve needs 100-1000 iterations, so it gets more steps (bench/firmware/README.md). */
+#ifndef NH_CONT_STEPS
+#define NH_CONT_STEPS 16
+#endif
+#ifndef NH_CONT_COLD_STEPS
+#define NH_CONT_COLD_STEPS 20
+#endif
+
+/* the next sub-solve of the main solve's recovery chain after a failed one (NONE: none) */
+static int nh_next_phase(const nh_solver *s, int phase)
+{
+    phase = phase == NH_TASK_MAIN ? (NH_WARM_FAIL_COLD ? NH_TASK_COLD : NH_TASK_NONE)
+          : phase == NH_TASK_COLD ? (s->m.nc > 0 ? NH_TASK_COLD_ROWS : NH_TASK_RELAX)
+          : phase == NH_TASK_COLD_ROWS ? NH_TASK_RELAX : NH_TASK_NONE;
+    if (phase == NH_TASK_RELAX && !(NH_RELAX_TOL > 0.0)) phase = NH_TASK_NONE;
+    return phase;
+}
+
 /* one backend run within what is left of the step's budget */
 static int nh_run(nh_solver *s, int warm, double *obj, int *iters)
 {
@@ -1115,7 +1139,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 #endif
 {
     int i, st, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
-    int cont, phase;
+    int cont, phase, age, expired, pending, resumed = NH_TASK_NONE, start, forced_still = 0;
     double obj = 0.0, value, l0, rho, jstill, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
@@ -1177,6 +1201,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 
     had_prev = s->have_prev;
     cont = had_prev ? s->task : NH_TASK_NONE;   /* what the last step left unfinished */
+    age = cont != NH_TASK_NONE ? s->u_steps : 0;
+    expired = cont != NH_TASK_NONE
+           && age >= (cont == NH_TASK_MAIN ? NH_CONT_STEPS : NH_CONT_COLD_STEPS);
+    pending = cont >= NH_TASK_STILL;            /* a stand-still retry spread over steps */
     s->task = NH_TASK_NONE;
     s->left = s->opt.max_iter;
     s->runs = 0;
@@ -1195,21 +1223,35 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
      * loop creeps along the fallback plans and stalls with the trailer at the hitch limit;
      * issue 21, bench/roa/README.md), with path rows then from the guess shrunk into them,
      * then once more to the relaxed tolerance (nh_run_phase).  gw keeps the shifted plan
-     * for the anytime rule.  A sub-solve the budget cuts is continued by the next step. */
-    phase = cont >= NH_TASK_MAIN && cont <= NH_TASK_RELAX ? cont
-          : had_prev ? NH_TASK_MAIN : NH_TASK_COLD;
-    status = nh_run_phase(s, phase, cont != phase ? 1 : s->u_fresh ? 0 : 2, l0 / s->m.H, &obj, &iters);
-    value = obj;
-    while (status == NH_SOLVER_FAILURE && !s->cut && !s->opt.zero_initial_guess) {
-        phase = phase == NH_TASK_MAIN ? (NH_WARM_FAIL_COLD ? NH_TASK_COLD : NH_TASK_NONE)
-              : phase == NH_TASK_COLD ? (s->m.nc > 0 ? NH_TASK_COLD_ROWS : NH_TASK_RELAX)
-              : phase == NH_TASK_COLD_ROWS ? NH_TASK_RELAX : NH_TASK_NONE;
-        if (phase == NH_TASK_RELAX && !(NH_RELAX_TOL > 0.0)) phase = NH_TASK_NONE;
-        if (phase == NH_TASK_NONE) break;
-        status = nh_run_phase(s, phase, 0, l0 / s->m.H, &obj, &iters);
+     * for the anytime rule.  A sub-solve the budget cuts is continued by the next step; one
+     * continued for NH_CONT_STEPS (recoveries NH_CONT_COLD_STEPS) steps without converging
+     * counts as failed, and the chain goes on (after the last recovery: the main solve
+     * afresh from the shifted plan).  A stand-still retry the budget spread over steps goes
+     * on before any main solve (below): its guesses would otherwise get no budget left. */
+    if (pending) {
+        status = NH_MAX_ITER;                   /* the shifted plan in w, not a solve */
+        value = INFINITY;
+    } else {
+        if (cont >= NH_TASK_MAIN && cont <= NH_TASK_RELAX) {
+            phase = expired ? nh_next_phase(s, cont) : cont;
+            if (phase == NH_TASK_NONE) phase = NH_TASK_MAIN;
+            start = phase != cont ? (phase == NH_TASK_MAIN ? 1 : 0) : s->u_fresh ? 0 : 2;
+            if (phase == cont) resumed = cont;
+        } else {
+            phase = had_prev ? NH_TASK_MAIN : NH_TASK_COLD;
+            start = 1;
+        }
+        status = nh_run_phase(s, phase, start, l0 / s->m.H, &obj, &iters);
         value = obj;
+        while (status == NH_SOLVER_FAILURE && !s->cut && !s->opt.zero_initial_guess) {
+            phase = nh_next_phase(s, phase);
+            if (phase == NH_TASK_NONE) break;
+            status = nh_run_phase(s, phase, 0, l0 / s->m.H, &obj, &iters);
+            value = obj;
+            resumed = NH_TASK_NONE;
+        }
+        if (s->cut && status > NH_ACCEPTABLE) nh_keep_unfinished(s, phase);
     }
-    if (s->cut && status > NH_ACCEPTABLE) nh_keep_unfinished(s, phase);
 
     /* u = 0 is a KKT point of the tailored OCP away from the setpoint: retry once from
      * a perturbed non-zero start and keep the better of the two (not after a timeout:
@@ -1220,8 +1262,8 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
      * nothing better (Lemma 1: the quadratic cost stands still near the setpoint), the
      * next ones wait until a solve moves again. */
     jstill = l0 / s->scale;                      /* standing still, scaled */
-    zplan = nh_plan_is_zero(s);
-    still = status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * jstill;
+    zplan = !pending && nh_plan_is_zero(s);
+    still = pending || (status <= NH_ACCEPTABLE && value >= (1.0 - NH_STILL_REL) * jstill);
     if (!still) nh_still_afresh(s);
     if (!s->opt.zero_initial_guess && !s->cut && (zplan || (still && !s->still_retried))) {
         int v, v0 = zplan ? 1 : 0;   /* cold guess variants: 0 is the first solve's */
@@ -1229,6 +1271,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         if (still && cont >= NH_TASK_STILL && cont - NH_TASK_STILL >= v0) {
             v0 = cont - NH_TASK_STILL;   /* the guess the budget cut: go on with it */
             resume = !s->u_fresh;
+            if (expired) {               /* ... unless it counts as failed: the next one */
+                ++v0;
+                resume = 0;
+            } else resumed = cont;
         }
         for (v = v0; v < NH_STILL_GUESSES && !s->cut; ++v) {
             int st1 = status;
@@ -1257,11 +1303,12 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 #if NH_ESCAPE_STEPS > 0
         /* every guess tried (over one solve or, cut by the budget, several): escape */
         if (s->still_retried && s->escape == 0 && s->m.degree > 2.0
-            && status <= NH_ACCEPTABLE)
+            && (status <= NH_ACCEPTABLE || pending))
             nh_escape_begin(s);     /* from the next solve on (this one stands still) */
 #endif
     }
 
+    if (s->task != NH_TASK_NONE) s->u_steps = s->task == resumed ? age + 1 : 1;
     res->iterations = iters;
     res->kkt = s->kkt;
     if (status <= NH_ACCEPTABLE) {
@@ -1275,13 +1322,24 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
          * fallback) and is the next step's warm start and previous plan -- except that
          * without a previous plan A (if finite and within the state bounds) is the warm start
          * even when standing still was cheaper: a solve cut by the deadline or the iteration
-         * cap is never thrown away, and the applied cost never exceeds the shifted plan's. */
-        int k, finite = 1, use_a;
-        double ja = INFINITY, jb;
+         * cap is never thrown away, and the applied cost never exceeds the shifted plan's.
+         * A plan counts only if its rollout keeps the path rows (nh_rollout: INFINITY).  If
+         * neither does, the vehicle stands still (u = 0), and B, unshifted from here on, stays
+         * the warm start: for x' = G(x) u standing still keeps the measured state,
+         * which is within the rows (else status 8), while B is a plan already known to leave
+         * them (applying it anyway broke the hitch limit by up to 0.42 rad in cut yard loops,
+         * bench/firmware/README.md).  The vehicle also stands still while a recovery or a
+         * stand-still retry is spread over steps after a valid plan (recovering): its OCP
+         * then stays the one it started (the iterate is continued unshifted), and the plan
+         * it replaces failed or stood still.  (A first cold solve the budget cuts, with no
+         * plan before it, is applied by the rule as before.) */
+        int k, finite = 1, use_a, recovering;
+        double ja = INFINITY, jb = jstill;
         had_prev = had_prev && s->plan_valid;
+        recovering = had_prev && s->task > NH_TASK_MAIN;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
-        if (finite) ja = nh_rollout(s, s->w, s->bw);
-        jb = had_prev ? nh_rollout(s, s->gw, s->gw) : jstill;
+        if (finite && !recovering) ja = nh_rollout(s, s->w, s->bw);
+        if (had_prev && !recovering) jb = nh_rollout(s, s->gw, s->gw);
         use_a = ja < jb;
         if (ja < INFINITY && (use_a || !had_prev)) {    /* A becomes the warm start */
             memcpy(s->w, s->bw, (size_t)s->n * sizeof(double));
@@ -1292,7 +1350,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             res->anytime = 1;
             nh_fill_result(s, s->w, u, res);
             value = ja;
-        } else if (had_prev) {
+        } else if (had_prev && jb < INFINITY && !recovering) {
             res->fallback = 1;
             nh_shift_stored(s);         /* B stays the warm start, in its scale rho_prev */
             keep_scale = 1;
@@ -1304,7 +1362,14 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         } else {
             double *pu = res->plan_u;
             res->fallback = 1;
-            if (ja == INFINITY) {       /* no usable iterate: start the next solve cold */
+            if (had_prev) {             /* neither keeps the rows, or recovering: B, shifted
+                                         * to this state, is the stored plan, as after a
+                                         * fallback, and the next step starts from it unshifted */
+                forced_still = 1;
+                nh_shift_stored(s);
+                keep_scale = 1;
+            }
+            if (!had_prev && ja == INFINITY) {   /* no usable iterate: start the next solve cold */
                 nh_cold_guess(s, 0, l0 / s->m.H, 0);
                 nh_copy_iterate(s, s->pw, s->pmg, s->pml, s->pmu, 1);
                 s->plan_valid = 0;
@@ -1319,8 +1384,18 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             value = jstill;
         }
     }
+    /* A cut step whose applied plan is worth no more than standing still is a stand-still
+     * too (a small budget cuts every step in the yard, so the converged-only test above never
+     * judged them): the stand-still retry starts with the next step, before the main solve. */
+    if (s->cut && status > NH_ACCEPTABLE && !forced_still && !pending && !s->still_retried
+        && !s->opt.zero_initial_guess && s->task <= NH_TASK_MAIN
+        && value >= (1.0 - NH_STILL_REL) * jstill) {
+        s->task = NH_TASK_STILL;
+        s->u_fresh = 1;
+        s->u_steps = 1;
+    }
     s->have_prev = 1;
-    s->unshifted = 0;
+    s->unshifted = forced_still;  /* u = 0 applied: the stored plans start at the coming state */
     if (!keep_scale) {
         s->scale_prev = s->scale;
         s->rho_prev = s->rho;
@@ -1333,7 +1408,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 
 static void nh_reset(nh_solver *s)
 {
-    s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; s->task = NH_TASK_NONE;
+    s->have_prev = 0; s->plan_valid = 0; s->unshifted = 0; s->task = NH_TASK_NONE; s->u_steps = 0;
     nh_still_afresh(s);
     nh_escape_end(s);
 }

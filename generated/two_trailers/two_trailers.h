@@ -34,17 +34,20 @@ extern "C" {
  *   A  the cut solve's iterate (its inputs, clipped to the bounds), and
  *   B  the previous plan shifted by one interval (its last input 0), or standing still
  *      when there is none.
- * A counts only if it is finite and keeps every predicted state inside state_bounds and
- * path_constraints (to 1e-3 of a row's range, or of its finite bound for a one-sided row).
- * The cheaper of A and B is applied: stats.anytime = 1 for A,
+ * A plan counts only if it is finite and keeps every predicted state inside state_bounds
+ * and path_constraints (to 1e-3 of a row's range, or of its finite bound for a one-sided
+ * row).  The cheaper of A and B is applied: stats.anytime = 1 for A,
  * stats.fallback = 1 for B (B's first input is the previous plan's second, bit for bit).
- * The applied plan is the next solve's previous plan; without a previous plan, A (when it
- * counts) is so even if standing still was applied.  A solve cut by max_iter (the step's
- * budget) or max_time is not thrown away: the next solve continues it from its iterate
- * (warm, from its own barrier parameter), whatever was applied, so the work of a step
- * carries over to the next, and the applied cost never exceeds the shifted previous
- * plan's.  stats.plan_* and stats.value report the applied plan.
- * Statuses 5 and 8 keep the warm start. */
+ * If neither counts, the vehicle stands still (u = 0, stats.fallback = 1): for x' = G(x) u
+ * that keeps the measured state, which is inside the rows.  The applied plan is the next
+ * solve's previous plan; without a previous plan, A (when it counts) is so even if standing
+ * still was applied.  A solve cut by max_iter (the step's budget) or max_time is not thrown
+ * away: the next solve continues it from its iterate (warm, from its own barrier
+ * parameter), so the work of a step carries over to the next, and the applied cost never
+ * exceeds the shifted previous plan's.  A continued solve that has not converged after 16
+ * steps counts as failed: the recoveries (cold solves) start, and while a recovery or a
+ * stand-still retry is spread over steps the vehicle stands still.  stats.plan_* and
+ * stats.value report the applied plan.  Statuses 5 and 8 keep the warm start. */
 #define TWO_TRAILERS_STATUS_OK 0                  /* converged to tol */
 #define TWO_TRAILERS_STATUS_ACCEPTABLE 1          /* converged to the acceptable level */
 #define TWO_TRAILERS_STATUS_MAX_ITER 2            /* the step's budget of max_iter iterations
