@@ -77,7 +77,10 @@ def test_capped_closed_loop_still_parks(built, k):
     """Every solve capped at k iterations, from a cold start (the first one needs far more):
     the work carries over from step to step, so the car moves within the first steps and the
     value falls by 15 orders of magnitude in the paper's 15 s; the lateral offset y, the hard
-    direction, is parked to 1e-5 m."""
+    direction, is parked to 2e-5 m (1e-5 before issue 35's expiry of continued solves: a
+    solve that has not converged after 16 steps, 32 iterations at k = 2, now counts as
+    failed and is solved again cold; the ipopt loop with k = 2 ends at y = 1.05e-5, with the
+    expiry at 32 steps as before at 1.8e-6)."""
     out = built("kinematic_car")
     with Controller(out, max_time=MAX_TIME) as c:
         _, cold = c.solve(X0)
@@ -93,7 +96,7 @@ def test_capped_closed_loop_still_parks(built, k):
             x = c.plant_step(x, u)
     assert first_move is not None and first_move <= 5, first_move
     assert values[-1] <= 1e-15 * values[0], values[::10]
-    assert abs(x[1]) <= 1e-5, x
+    assert abs(x[1]) <= 2e-5, x
 
 
 def test_prepare_gives_a_warm_first_step(built):

@@ -45,9 +45,9 @@ extern "C" {
  * away: the next solve continues it from its iterate (warm, from its own barrier
  * parameter), so the work of a step carries over to the next, and the applied cost never
  * exceeds the shifted previous plan's.  A continued solve that has not converged after 16
- * steps counts as failed: the recoveries (cold solves) start, and while a recovery or a
- * stand-still retry is spread over steps the vehicle stands still.  stats.plan_* and
- * stats.value report the applied plan.  Statuses 5 and 8 keep the warm start. */
+ * steps counts as failed: the recoveries (cold solves) start, spread over steps by the
+ * budget and applied by this same rule.  stats.plan_* and stats.value report the applied
+ * plan.  Statuses 5 and 8 keep the warm start. */
 #define ONE_TRAILER_STATUS_OK 0                  /* converged to tol */
 #define ONE_TRAILER_STATUS_ACCEPTABLE 1          /* converged to the acceptable level */
 #define ONE_TRAILER_STATUS_MAX_ITER 2            /* the step's budget of max_iter iterations

@@ -782,6 +782,9 @@ static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, dou
 #ifndef NH_CONT_COLD_STEPS
 #define NH_CONT_COLD_STEPS 20
 #endif
+#ifndef NH_STILL_CUT
+#define NH_STILL_CUT 0
+#endif
 
 /* the next sub-solve of the main solve's recovery chain after a failed one (NONE: none) */
 static int nh_next_phase(const nh_solver *s, int phase)
@@ -1140,6 +1143,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
     int i, st, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
     int cont, phase, age, expired, pending, resumed = NH_TASK_NONE, start, forced_still = 0;
+
     double obj = 0.0, value, l0, rho, jstill, *zero = s->tmp2;
     nh_result dummy;
     if (res == NULL) { memset(&dummy, 0, sizeof dummy); res = &dummy; }
@@ -1328,18 +1332,15 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
          * the warm start: for x' = G(x) u standing still keeps the measured state,
          * which is within the rows (else status 8), while B is a plan already known to leave
          * them (applying it anyway broke the hitch limit by up to 0.42 rad in cut yard loops,
-         * bench/firmware/README.md).  The vehicle also stands still while a recovery or a
-         * stand-still retry is spread over steps after a valid plan (recovering): its OCP
-         * then stays the one it started (the iterate is continued unshifted), and the plan
-         * it replaces failed or stood still.  (A first cold solve the budget cuts, with no
-         * plan before it, is applied by the rule as before.) */
-        int k, finite = 1, use_a, recovering;
-        double ja = INFINITY, jb = jstill;
+         * bench/firmware/README.md).  A recovery spread over steps is applied by the same
+         * rule (standing still meanwhile instead parked fewer yard starts: two trailers at
+         * budget 10, 31 of 40 against 38). */
+        int k, finite = 1, use_a;
+        double ja = INFINITY, jb;
         had_prev = had_prev && s->plan_valid;
-        recovering = had_prev && s->task > NH_TASK_MAIN;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
-        if (finite && !recovering) ja = nh_rollout(s, s->w, s->bw);
-        if (had_prev && !recovering) jb = nh_rollout(s, s->gw, s->gw);
+        if (finite) ja = nh_rollout(s, s->w, s->bw);
+        jb = had_prev ? nh_rollout(s, s->gw, s->gw) : jstill;
         use_a = ja < jb;
         if (ja < INFINITY && (use_a || !had_prev)) {    /* A becomes the warm start */
             memcpy(s->w, s->bw, (size_t)s->n * sizeof(double));
@@ -1350,7 +1351,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             res->anytime = 1;
             nh_fill_result(s, s->w, u, res);
             value = ja;
-        } else if (had_prev && jb < INFINITY && !recovering) {
+        } else if (had_prev && jb < INFINITY) {
             res->fallback = 1;
             nh_shift_stored(s);         /* B stays the warm start, in its scale rho_prev */
             keep_scale = 1;
@@ -1362,9 +1363,9 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         } else {
             double *pu = res->plan_u;
             res->fallback = 1;
-            if (had_prev) {             /* neither keeps the rows, or recovering: B, shifted
-                                         * to this state, is the stored plan, as after a
-                                         * fallback, and the next step starts from it unshifted */
+            if (had_prev) {             /* neither keeps the rows: B, shifted to this state,
+                                         * is the stored plan, as after a fallback, and the
+                                         * next step starts from it unshifted */
                 forced_still = 1;
                 nh_shift_stored(s);
                 keep_scale = 1;
@@ -1384,11 +1385,13 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             value = jstill;
         }
     }
-    /* A cut step whose applied plan is worth no more than standing still is a stand-still
-     * too (a small budget cuts every step in the yard, so the converged-only test above never
-     * judged them): the stand-still retry starts with the next step, before the main solve. */
-    if (s->cut && status > NH_ACCEPTABLE && !forced_still && !pending && !s->still_retried
-        && !s->opt.zero_initial_guess && s->task <= NH_TASK_MAIN
+    /* NH_STILL_CUT: a cut step whose applied plan is worth no more than standing still is a
+     * stand-still too (a small budget cuts every step in the yard, so the converged-only test
+     * above never judges them): the stand-still retry starts with the next step, before the
+     * main solve.  Off by default: in the yard it parked fewer starts (two trailers at budget
+     * 4, 30 of 40 against 34; bench/firmware/README.md, "The budget against the yard"). */
+    if (NH_STILL_CUT && s->cut && status > NH_ACCEPTABLE && !forced_still && !pending
+        && !s->still_retried && !s->opt.zero_initial_guess && s->task <= NH_TASK_MAIN
         && value >= (1.0 - NH_STILL_REL) * jstill) {
         s->task = NH_TASK_STILL;
         s->u_fresh = 1;
