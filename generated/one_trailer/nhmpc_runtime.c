@@ -1208,7 +1208,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     age = cont != NH_TASK_NONE ? s->u_steps : 0;
     expired = cont != NH_TASK_NONE
            && age >= (cont == NH_TASK_MAIN ? NH_CONT_STEPS : NH_CONT_COLD_STEPS);
-    pending = cont >= NH_TASK_STILL;            /* a stand-still retry spread over steps */
+    pending = NH_STILL_CUT && cont >= NH_TASK_STILL;   /* a cut step's stand-still retry */
     s->task = NH_TASK_NONE;
     s->left = s->opt.max_iter;
     s->runs = 0;
@@ -1230,8 +1230,11 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
      * for the anytime rule.  A sub-solve the budget cuts is continued by the next step; one
      * continued for NH_CONT_STEPS (recoveries NH_CONT_COLD_STEPS) steps without converging
      * counts as failed, and the chain goes on (after the last recovery: the main solve
-     * afresh from the shifted plan).  A stand-still retry the budget spread over steps goes
-     * on before any main solve (below): its guesses would otherwise get no budget left. */
+     * afresh from the shifted plan).  With NH_STILL_CUT, a stand-still retry that a cut
+     * step started goes on before any main solve (below): its guesses would otherwise get no
+     * budget left.  (Without it, a retry the budget cut goes on after the main solve, as
+     * before: run first, it parked one of tests/test_roa.py's twenty one-trailer starts
+     * fewer at max_iter 500.) */
     if (pending) {
         status = NH_MAX_ITER;                   /* the shifted plan in w, not a solve */
         value = INFINITY;
