@@ -654,6 +654,18 @@ static int nh_obs_points(const nh_solver *s, int b, int ts, int te)
     return cnt;
 }
 
+/* the smallest row n . v - c - clear of line L = (n_x, n_y, c) over the np points v */
+static double nh_obs_row_min(const double *L, const double *v, int np, double clear)
+{
+    int i;
+    double lo = INFINITY;
+    for (i = 0; i < np; ++i) {
+        double r = L[0] * v[2 * i] + L[1] * v[2 * i + 1] - L[2] - clear;
+        if (r < lo) lo = r;
+    }
+    return lo;
+}
+
 /* this step's lines from the iterate w (the shifted previous plan; NULL: none, standing still
  * at the measured state): per interval k and body b the nearest pieces to the body over the
  * interval and the lines that have them on their far side (nh_obs_nearest).  A line is then
@@ -685,24 +697,17 @@ static void nh_obs_lines(nh_solver *s, const double *w)
             int np = nh_obs_points(s, b, 0, w == NULL ? 1 : nt);
             int n = nh_obs_nearest(o, s->opts, np, K, idx, nrm, c, dist);
             for (j = 0; j < K; ++j) {
-                double lo = INFINITY;
+                double lo;
                 if (j >= n) { L[0] = 0.0; L[1] = 0.0; L[2] = -(NH_OBS_IDLE + clear); }
                 else {
                     L[0] = nrm[2 * j]; L[1] = nrm[2 * j + 1]; L[2] = c[j];
-                    for (i = 0; i < s->m.body_nv[b]; ++i) {
-                        double r = L[0] * v0[2 * (off + i)] + L[1] * v0[2 * (off + i) + 1] - L[2] - clear;
-                        if (r < lo) lo = r;
-                    }
+                    lo = nh_obs_row_min(L, v0 + 2 * off, s->m.body_nv[b], clear);
                     if (lo < -clear) {
                         /* the measured state is beyond this line: moved back to it, the line
                          * would enter the piece; the measured body's own line to the piece
                          * instead (it is outside the piece, the body at distance >= 0) */
                         nh_obs_separation(o, idx[j], v0 + 2 * off, s->m.body_nv[b], L, L + 2);
-                        lo = INFINITY;
-                        for (i = 0; i < s->m.body_nv[b]; ++i) {
-                            double r = L[0] * v0[2 * (off + i)] + L[1] * v0[2 * (off + i) + 1] - L[2] - clear;
-                            if (r < lo) lo = r;
-                        }
+                        lo = nh_obs_row_min(L, v0 + 2 * off, s->m.body_nv[b], clear);
                     }
                     if (lo < 0.0) L[2] += lo;    /* exactly: no closer than now (no creep) */
                     /* and at the plan the step starts from: every row then holds at the

@@ -1,7 +1,7 @@
 """The obstacle rows of the OCP (issue 34, items 2-3): the footprint kept off run-time
 obstacles, at and between the sampling instants.
 
-Formulation (bench/obstacles/README.md says why this one): the footprint's outlines are
+Formulation (docs/parking.md says why this one): the footprint's outlines are
 replaced by their convex hulls (the body's and each trailer's, in their own frames:
 ``hulls``), the obstacles by convex pieces (the runtime splits them, nh_obstacles.h).  For
 every interval k of a plan and every body b the runtime picks the ``nearest`` pieces to
@@ -15,7 +15,7 @@ with v(t) the vertex at the state t/m of the way through the interval (the RK4 s
 states of the prediction, t = 0 and m: x_k and x_{k+1}; in between those of
 ocp.intersample_substeps).  The same line at two consecutive times keeps the chord between
 them off the piece; the vertex path leaves its chord by at most h^2/8 max|v''| (h the time
-between them), so ``clearance`` = margin + that sag (``sag_bound``) keeps the margin all
+between them), so ``clearance`` = margin + that sag (``max_vertex_acceleration``) keeps the margin all
 along the interval.  The rows are rows of (x_k, u_k): nh_riccati's mixed rows.
 
 Everything is in the frame whose origin is the setpoint's position (x - d for the position
@@ -39,8 +39,8 @@ import casadi as ca
 import numpy as np
 
 
-# the sampled maximum of |v''| is taken this much larger (the sample misses the true maximum
-# by a few per cent on the seed vehicles: bench/obstacles/README.md)
+# the sampled maximum of |v''| is taken this much larger: a sample can miss the true maximum
+# (by how much was not measured)
 SAG_SAFETY = 1.25
 SAG_SAMPLES = 4096
 
