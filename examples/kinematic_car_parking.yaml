@@ -28,4 +28,4 @@ footprint:                 # a 4.7 m x 1.9 m passenger car with a 2.8 m wheelbas
   # l = 0.2 (1/14), about the rear axle P
   body: [[-0.065, -0.07], [0.27, -0.07], [0.27, 0.07], [-0.065, 0.07]]
   margin: 0.01
-obstacles: {max: 64, max_vertices: 16, nearest: 4}
+obstacles: {max: 64, max_vertices: 16, nearest: 4, route_nodes: 200000, route_ahead: 2}

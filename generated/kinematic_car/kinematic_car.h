@@ -111,7 +111,8 @@ typedef struct {
     double plan_x[(KINEMATIC_CAR_H + 1) * KINEMATIC_CAR_NX]; /* predicted states, (H+1) x NX, row
                                                               * 0 = x */
     double setpoint[KINEMATIC_CAR_NX];                       /* the setpoint d this solve steered
-                                                              * to */
+                                                              * to (with obstacles: the route's
+                                                              * pose it followed, if any) */
 } kinematic_car_stats;
 
 typedef struct kinematic_car_handle kinematic_car_handle;
@@ -126,7 +127,9 @@ kinematic_car_handle *kinematic_car_create(const kinematic_car_options *opt);
 int kinematic_car_solve(kinematic_car_handle *h, const double *x, double *u, kinematic_car_stats *stats);
 /* the first-solve budget, for before the control loop starts: a cold solve from x0 with
  * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
- * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
+ * starts the first solve from x0.  stats may be NULL; returns the status of that solve.
+ * With obstacles (spec `obstacles:`, a run-time setpoint) it first searches a route to the
+ * setpoint around them in up to 80 % of budget_s, which the later solves follow (kinematic_car_route) */
 int kinematic_car_prepare(kinematic_car_handle *h, const double *x0, double budget_s, kinematic_car_stats *stats);
 /* bytes kinematic_car_create_in needs (any alignment): the whole controller in one block */
 size_t kinematic_car_work_size(void);

@@ -107,7 +107,9 @@ typedef struct {
     double plan_u[ONE_TRAILER_H * ONE_TRAILER_NU];       /* predicted inputs, row-major H x NU */
     double plan_x[(ONE_TRAILER_H + 1) * ONE_TRAILER_NX]; /* predicted states, (H+1) x NX, row 0 =
                                                           * x */
-    double setpoint[ONE_TRAILER_NX];                     /* the setpoint d this solve steered to */
+    double setpoint[ONE_TRAILER_NX];                     /* the setpoint d this solve steered to
+                                                          * (with obstacles: the route's pose it
+                                                          * followed, if any) */
 } one_trailer_stats;
 
 typedef struct one_trailer_handle one_trailer_handle;
@@ -122,7 +124,9 @@ one_trailer_handle *one_trailer_create(const one_trailer_options *opt);
 int one_trailer_solve(one_trailer_handle *h, const double *x, double *u, one_trailer_stats *stats);
 /* the first-solve budget, for before the control loop starts: a cold solve from x0 with
  * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
- * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
+ * starts the first solve from x0.  stats may be NULL; returns the status of that solve.
+ * With obstacles (spec `obstacles:`, a run-time setpoint) it first searches a route to the
+ * setpoint around them in up to 80 % of budget_s, which the later solves follow (one_trailer_route) */
 int one_trailer_prepare(one_trailer_handle *h, const double *x0, double budget_s, one_trailer_stats *stats);
 /* bytes one_trailer_create_in needs (any alignment): the whole controller in one block */
 size_t one_trailer_work_size(void);

@@ -100,6 +100,11 @@ typedef struct {
                                * is the setpoint's position */
     double margin, sag;       /* the footprint's margin; the intersample allowance (metres) */
     nh_function orows, orows_jac, orows_hess, vertices;
+    int route_nodes;          /* the route search's node pool (nh_route.c; 0: no route) */
+    int route_ahead;          /* route nodes between the progress and the solve's setpoint */
+    const double *route_goal; /* nx: how far the route's first node may be from the start
+                               * (position: ignored, one cell; >= 1e20: free, e.g. the
+                               * steering angle; nh_route.c searches from the goal back) */
 #endif
 } nh_model;
 

@@ -109,7 +109,8 @@ typedef struct {
     double plan_x[(TWO_TRAILERS_H + 1) * TWO_TRAILERS_NX]; /* predicted states, (H+1) x NX, row 0
                                                             * = x */
     double setpoint[TWO_TRAILERS_NX];                      /* the setpoint d this solve steered
-                                                            * to */
+                                                            * to (with obstacles: the route's
+                                                            * pose it followed, if any) */
 } two_trailers_stats;
 
 typedef struct two_trailers_handle two_trailers_handle;
@@ -124,7 +125,9 @@ two_trailers_handle *two_trailers_create(const two_trailers_options *opt);
 int two_trailers_solve(two_trailers_handle *h, const double *x, double *u, two_trailers_stats *stats);
 /* the first-solve budget, for before the control loop starts: a cold solve from x0 with
  * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
- * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
+ * starts the first solve from x0.  stats may be NULL; returns the status of that solve.
+ * With obstacles (spec `obstacles:`, a run-time setpoint) it first searches a route to the
+ * setpoint around them in up to 80 % of budget_s, which the later solves follow (two_trailers_route) */
 int two_trailers_prepare(two_trailers_handle *h, const double *x0, double budget_s, two_trailers_stats *stats);
 /* bytes two_trailers_create_in needs (any alignment): the whole controller in one block */
 size_t two_trailers_work_size(void);

@@ -115,6 +115,19 @@ typedef struct {
     double *oP;               /* H * 3 * ntimes * nbody * nearest: this step's lines (nh_obs_P) */
     double *vert;             /* ntimes * nvert * 2: the hull vertices of one interval */
     double *opts;             /* 2 * ntimes * max body_nv: one body's points of an interval */
+    /* the route (issue 34, item 4; nh_route.c): the goal the user set (d is the route's
+     * target while one is followed), the search's node pool and the route found */
+    double *goal;             /* nx */
+    int rcap, nhash, rnodes;  /* pool size, hash slots (a power of 2), nodes the last search made */
+    int rlen, rprog, rtgt;    /* route nodes (0: none), the progress along it, its target */
+    int rfails;               /* steps in a row a failed solve stood still on the route */
+    int rdrive;               /* bit j: input j drives (moves the position) */
+    double *rx, *rg, *rf;     /* per node: deviation (nx), cost to come, g + eps h */
+    uint64_t *rkey;           /* per node: its cell */
+    int *rpar, *rprim, *rpos; /* per node: parent, primitive, heap position (or NONE, CLOSED) */
+    int *rheap, *rhash, *rpath;   /* open heap (rcap), cell table (nhash), route (rcap) */
+    double *rbuf, *rdnp, *rrate, *rcell;   /* 10 nx scratch; nx each: goal without position,
+                               * the heuristic's rates, the grid */
 #endif
 } nh_solver;
 #if NH_OBS
@@ -147,6 +160,13 @@ static double nh_now(void)
 
 static double nh_regularity(nh_solver *s, const double *d);
 static void nh_update_chart_jac(nh_solver *s);
+#if NH_OBS
+static int nh_route_plan(nh_solver *s, const double *x0, double t_end);
+static void nh_route_follow(nh_solver *s, const double *x);
+#ifndef NH_ROUTE_SHARE
+#define NH_ROUTE_SHARE 0.8     /* of nh_prepare's budget the route search may take at most */
+#endif
+#endif
 
 #define NH_INF 1e20               /* "no bound" in the NLP box (Ipopt's convention) */
 
@@ -438,6 +458,14 @@ static void nh_carve(nh_solver *s, nh_arena *a)
         NH_TAKE(s->oP, s->m.H * 3 * s->m.ntimes * s->m.nbody * s->m.nearest);
         NH_TAKE(s->vert, 2 * s->m.ntimes * s->m.nvert);
         NH_TAKE(s->opts, 2 * s->m.ntimes * most + 2 * s->m.nvert);
+        s->rcap = s->m.route_nodes > 0 ? s->m.route_nodes : 0;
+        for (s->nhash = 1; s->nhash < 2 * s->rcap; s->nhash *= 2) {}
+        NH_TAKE(s->goal, nx);
+        NH_TAKE(s->rx, (size_t)s->rcap * nx); NH_TAKE(s->rg, s->rcap); NH_TAKE(s->rf, s->rcap);
+        NH_TAKE(s->rkey, s->rcap); NH_TAKE(s->rpar, s->rcap); NH_TAKE(s->rprim, s->rcap);
+        NH_TAKE(s->rpos, s->rcap); NH_TAKE(s->rheap, s->rcap); NH_TAKE(s->rhash, s->nhash);
+        NH_TAKE(s->rpath, s->rcap);
+        NH_TAKE(s->rbuf, 10 * nx); NH_TAKE(s->rdnp, nx); NH_TAKE(s->rrate, nx); NH_TAKE(s->rcell, nx);
     }
 #endif
 #undef NH_TAKE
@@ -537,6 +565,8 @@ static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, voi
     s->cur = 0;               /* no obstacles */
     nh_obs_set(&s->obs[0], 0, NULL, NULL, s->d[s->m.ipos[0]], s->d[s->m.ipos[1]], NULL);
     nh_obs_set(&s->obs[1], 0, NULL, NULL, s->d[s->m.ipos[0]], s->d[s->m.ipos[1]], NULL);
+    memcpy(s->goal, s->d, (size_t)nx * sizeof(double));
+    s->rlen = 0;
 #endif
     nh_set_tolerance(s, NULL);   /* none unless <name>.c sets the spec's */
     return s;
@@ -654,6 +684,19 @@ static int nh_obs_points(const nh_solver *s, int b, int ts, int te)
     return cnt;
 }
 
+/* the largest n . v over the vertices v of piece p (its supporting line along n = L[0..1]) */
+static double nh_obs_support(const nh_obstacles *o, int p, const double *L)
+{
+    int q;
+    double hi = -INFINITY;
+    for (q = 0; q < o->p_nv[p]; ++q) {
+        const double *v = o->w[o->p_obs[p]][o->vi[o->p_off[p] + q]];
+        double r = L[0] * v[0] + L[1] * v[1];
+        if (r > hi) hi = r;
+    }
+    return hi;
+}
+
 /* the smallest row n . v - c - clear of line L = (n_x, n_y, c) over the np points v */
 static double nh_obs_row_min(const double *L, const double *v, int np, double clear)
 {
@@ -718,6 +761,20 @@ static void nh_obs_lines(nh_solver *s, const double *w)
                         double r = L[0] * s->opts[2 * i] + L[1] * s->opts[2 * i + 1] - L[2] - clear;
                         if (r < 0.0) L[2] += r;
                     }
+                    /* but never into the piece: the rows keep every vertex at least the sag
+                     * beyond the piece's supporting line, so the footprint stays off it
+                     * between the samples too; only the margin may be given up.  (Moved
+                     * without this bound, a line the plan before had pushed into the piece
+                     * was moved in further step after step, and the car cut a parked car's
+                     * corner between two samples.)  A warm start beyond the bounded line
+                     * starts the solve outside that row; standing still keeps it. */
+                    {   /* (the bound itself no further than standing still allows: the
+                         * measured body may be within the sag of the line's extension) */
+                        double lim = nh_obs_support(o, idx[j], L) - s->m.margin;
+                        double hold = L[2] + nh_obs_row_min(L, v0 + 2 * off, s->m.body_nv[b], clear);
+                        if (hold < lim) lim = hold;
+                        if (L[2] < lim) L[2] = lim;
+                    }
                 }
                 for (t = 0; t < nt; ++t) memcpy(P + 3 * ((t * nb + b) * K + j), L, sizeof L);
             }
@@ -780,6 +837,7 @@ static int nh_obs_rows_hold(nh_solver *s, int k, const double *xk, const double 
  * 0, or an NH_OBS_E_* error of nh_obs_set, or NH_OBS_E_AT_SETPOINT if the footprint at the
  * setpoint (grown by the margin) meets one; on an error the obstacles are unchanged */
 #define NH_OBS_E_AT_SETPOINT 100
+static int nh_set_target(nh_solver *s, const double *d);
 static int nh_set_obstacles(nh_solver *s, int n, const int *n_vertices, const double *xy, int *bad)
 {
     int nx = s->m.nx, e, old = s->cur;
@@ -788,10 +846,15 @@ static int nh_set_obstacles(nh_solver *s, int n, const int *n_vertices, const do
     e = nh_obs_set(&s->obs[1 - old], n, n_vertices, xy, dp[s->m.ipos[0]], dp[s->m.ipos[1]], bad);
     if (e) return e;
     s->cur = 1 - old;
-    memset(xi, 0, (size_t)nx * sizeof(double));
+    for (e = 0; e < nx; ++e) xi[e] = s->goal[e] - dp[e];     /* the goal, not a route's target */
     if (nh_obs_hit_at(s, xi, s->m.margin)) {
         s->cur = old;
         return NH_OBS_E_AT_SETPOINT;
+    }
+    memset(xi, 0, (size_t)nx * sizeof(double));
+    if (s->rlen > 0 && nh_obs_hit_at(s, xi, s->m.margin)) {  /* they cover the route's target */
+        s->rlen = 0;
+        nh_set_target(s, s->goal);
     }
     return 0;
 }
@@ -811,7 +874,8 @@ static void nh_still_afresh(nh_solver *s)
     if (s->task >= NH_TASK_STILL) s->task = NH_TASK_NONE;   /* a retry left unfinished */
 }
 
-static int nh_set_setpoint(nh_solver *s, const double *d)
+/* the solve's setpoint d (the user's goal, or the route's target: nh_route.c) */
+static int nh_set_target(nh_solver *s, const double *d)
 {
     int i, k, nx = s->m.nx, nu = s->m.nu;
     double det, *dold = s->aux, *xi = s->aux + s->m.nx, rho = s->p[s->m.nx];
@@ -859,6 +923,19 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     nh_escape_end(s);
     nh_update_chart_jac(s);
     return NH_OK;
+}
+
+/* the user's setpoint: the goal; a route to the one before is dropped (nh_prepare plans one) */
+static int nh_set_setpoint(nh_solver *s, const double *d)
+{
+    int st = nh_set_target(s, d);
+#if NH_OBS
+    if (st == NH_OK) {
+        memcpy(s->goal, s->d, (size_t)s->m.nx * sizeof(double));
+        s->rlen = 0;
+    }
+#endif
+    return st;
 }
 
 /* ---------------------------------------------------------------------- solve */
@@ -1468,6 +1545,9 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         nh_zero_result(s, u, res, st);
         return res->status;
     }
+#if NH_OBS
+    nh_route_follow(s, x);                    /* a route's target as this solve's d */
+#endif
     for (i = 0; i < nx; ++i) s->xi0[i] = x[i] - s->d[i];   /* the NLP works in xi = x - d */
 #if NH_OBS
     if (nh_obs_hit_at(s, s->xi0, 0.0)) {      /* the footprint overlaps an obstacle */
@@ -1475,7 +1555,11 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         return res->status;
     }
 #endif
+#if NH_OBS
+    if (s->tol != NULL && s->rlen == 0 && nh_rest(s)) {   /* no rest at a route's pose */
+#else
     if (s->tol != NULL && nh_rest(s)) {
+#endif
         res->at_rest = 1;
         nh_zero_result(s, u, res, NH_OK);
         return res->status;
@@ -1745,6 +1829,10 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     res->status = status;
     res->value = value * s->scale * pow(s->rho, s->m.degree);   /* unscaled sum_k l dt */
     res->solve_ms = 1e3 * (nh_now() - s->t_start);
+#if NH_OBS
+    /* steps in a row that stood still on a failed solve while following a route */
+    s->rfails = s->rlen > 0 && res->fallback && status > NH_ACCEPTABLE ? s->rfails + 1 : 0;
+#endif
     return status;
 }
 
@@ -1764,6 +1852,14 @@ static int nh_prepare(nh_solver *s, const double *x0, double budget_s, nh_result
     nh_options saved = s->opt;
     int st;
     nh_reset(s);
+#if NH_OBS
+    {   /* the route first (nh_route.c), with up to NH_ROUTE_SHARE of the budget */
+        double t0 = nh_now(), total = budget_s;
+        nh_route_plan(s, x0, t0 + NH_ROUTE_SHARE * total);
+        budget_s = total - (nh_now() - t0);
+        if (budget_s < (1.0 - NH_ROUTE_SHARE) * total) budget_s = (1.0 - NH_ROUTE_SHARE) * total;
+    }
+#endif
     s->opt.max_time = budget_s;
     if (s->opt.max_iter < 3000) s->opt.max_iter = 3000;
     nhb_set_options(s);
@@ -1830,3 +1926,7 @@ static void nh_rk4(const nh_function *xdot, const double *x, const double *u, do
         for (i = 0; i < nx; ++i) xn[i] += h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
     }
 }
+
+#if NH_OBS
+#include "nh_route.c"       /* the route around the obstacles (issue 34, item 4) */
+#endif

@@ -104,7 +104,9 @@ typedef struct {
                                                     * scaled KKT error); NaN without a solve */
     double plan_u[UNICYCLE_H * UNICYCLE_NU];       /* predicted inputs, row-major H x NU */
     double plan_x[(UNICYCLE_H + 1) * UNICYCLE_NX]; /* predicted states, (H+1) x NX, row 0 = x */
-    double setpoint[UNICYCLE_NX];                  /* the setpoint d this solve steered to */
+    double setpoint[UNICYCLE_NX];                  /* the setpoint d this solve steered to (with
+                                                    * obstacles: the route's pose it followed, if
+                                                    * any) */
 } unicycle_stats;
 
 typedef struct unicycle_handle unicycle_handle;
@@ -119,7 +121,9 @@ unicycle_handle *unicycle_create(const unicycle_options *opt);
 int unicycle_solve(unicycle_handle *h, const double *x, double *u, unicycle_stats *stats);
 /* the first-solve budget, for before the control loop starts: a cold solve from x0 with
  * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-
- * starts the first solve from x0.  stats may be NULL; returns the status of that solve */
+ * starts the first solve from x0.  stats may be NULL; returns the status of that solve.
+ * With obstacles (spec `obstacles:`, a run-time setpoint) it first searches a route to the
+ * setpoint around them in up to 80 % of budget_s, which the later solves follow (unicycle_route) */
 int unicycle_prepare(unicycle_handle *h, const double *x0, double budget_s, unicycle_stats *stats);
 /* bytes unicycle_create_in needs (any alignment): the whole controller in one block */
 size_t unicycle_work_size(void);

@@ -85,6 +85,8 @@ class ObstaclesSpec:
     max: int = 64                  # obstacles at most
     max_vertices: int = 16         # vertices per obstacle at most
     nearest: int = 4               # convex pieces kept off per body and interval
+    route_nodes: int = 50000       # the route search's node pool (0: no route)
+    route_ahead: int = 2           # route nodes from the progress to the solve's setpoint
 
 
 @dataclass(frozen=True)
@@ -635,7 +637,8 @@ def _obstacles(raw, footprint, solver, actuators=()):
     if actuators:   # the rows' sag bound and the stand-still safety assume x' = G(x) u
         raise SpecError("obstacles", "not supported with actuators yet (a vehicle with drift "
                                      "cannot stop at once)")
-    return ObstaclesSpec(max=raw.max, max_vertices=raw.max_vertices, nearest=raw.nearest)
+    return ObstaclesSpec(max=raw.max, max_vertices=raw.max_vertices, nearest=raw.nearest,
+                         route_nodes=raw.route_nodes, route_ahead=raw.route_ahead)
 
 
 def _cost(raw, n_x: int, n_u: int) -> CostSpec:

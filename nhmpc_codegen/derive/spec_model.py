@@ -270,6 +270,13 @@ class ObstaclesModel(_Strict):
     nearest: Annotated[int, Field(strict=True, ge=1, le=16)] = Field(
         4, description="convex pieces of obstacles each body keeps off in every interval of a "
                        "plan: the nearest ones to it in the plan before (1..16)")
+    route_nodes: Annotated[int, Field(strict=True, ge=0, le=2_000_000)] = Field(
+        50000, description="nodes of the route search <name>_prepare runs around the obstacles "
+                           "(hybrid A* over the vehicle's motion primitives; 0: no route; "
+                           "needs setpoint: runtime)")
+    route_ahead: Annotated[int, Field(strict=True, ge=1, le=1000)] = Field(
+        2, description="route nodes (sampling intervals) between the vehicle's progress along "
+                       "the route and the setpoint each solve steers to")
 
 
 class ActuatorModel(_Strict):

@@ -35,7 +35,7 @@ from .report import path_constraints_json
 # nh_math.h: the deterministic sin, cos, exp, log, pow, ... of the runtime and <name>_funcs.c
 RUNTIME_FILES = ("nhmpc_runtime.c", "nhmpc_runtime.h", "nh_math.h")
 # the obstacles' geometry (issue 34): only for a spec with `obstacles:`
-OBSTACLE_FILES = ("nh_obstacles.h",)
+OBSTACLE_FILES = ("nh_obstacles.h", "nh_route.c")
 # the solver adapter each backend adds (nhmpc_runtime.c #includes it)
 BACKEND_FILES = {"ipopt": ("backend_ipopt.c",),
                  "riccati": ("backend_riccati.c", "nh_riccati.c", "nh_riccati.h")}
@@ -227,7 +227,8 @@ def generate(spec, cost, outdir, funcs=None) -> list:
     if orows is not None:   # issue 34: the controller's obstacle rows (only then)
         meta["obstacles"] = {"max": orows.max, "max_vertices": orows.max_vertices,
                              "nearest": orows.nearest, "hulls": [list(map(list, h)) for h in orows.hulls],
-                             "times": list(orows.times), "sag": orows.sag}
+                             "times": list(orows.times), "sag": orows.sag,
+                             "route_nodes": orows.route_nodes}
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
 
@@ -240,7 +241,8 @@ def _obstacles(spec, orows):
                 nbody=len(orows.hulls), body_nv=[len(h) for h in orows.hulls],
                 ntimes=len(orows.times), nvert=orows.vertices, no=orows.row_count,
                 max_points=max(64, len(orows.times) * max(len(h) for h in orows.hulls)),
-                margin=_c(orows.margin), sag=_c(orows.sag),
+                margin=_c(orows.margin), sag=_c(orows.sag), route_nodes=orows.route_nodes,
+                route_ahead=orows.route_ahead, route_goal=[_c(v) for v in orows.route_goal],
                 ipos=[spec.states.index(n) for n in spec.drawing.position])
 
 

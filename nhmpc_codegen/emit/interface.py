@@ -100,7 +100,8 @@ STATS = (
                            "inf_du); riccati: its scaled KKT error); NaN without a solve"),
     Field("double", "plan_u", "predicted inputs, row-major H x NU", ("H", "NU")),
     Field("double", "plan_x", "predicted states, (H+1) x NX, row 0 = x", ("H1", "NX")),
-    Field("double", "setpoint", "the setpoint d this solve steered to", ("NX",)),
+    Field("double", "setpoint", "the setpoint d this solve steered to (with obstacles: the "
+                                "route's pose it followed, if any)", ("NX",)),
 )
 
 # issue 20, input delay: appended to STATS only for a controller generated with
@@ -149,7 +150,9 @@ FUNCTIONS = (
      "int {n}_solve({n}_handle *h, const double *x, double *u, {n}_stats *stats);"),
     ("the first-solve budget, for before the control loop starts: a cold solve from x0 with\n"
      " * budget_s seconds (max_time for this call only; at least 3000 iterations) whose plan warm-\n"
-     " * starts the first solve from x0.  stats may be NULL; returns the status of that solve",
+     " * starts the first solve from x0.  stats may be NULL; returns the status of that solve.\n"
+     " * With obstacles (spec `obstacles:`, a run-time setpoint) it first searches a route to the\n"
+     " * setpoint around them in up to 80 % of budget_s, which the later solves follow ({n}_route)",
      "int {n}_prepare({n}_handle *h, const double *x0, double budget_s, {n}_stats *stats);"),
     ("bytes {n}_create_in needs (any alignment): the whole controller in one block",
      "size_t {n}_work_size(void);"),
@@ -205,6 +208,12 @@ OBSTACLE_FUNCTIONS = (
      " * footprint overlaps one gets STATUS_STATE_OUT_OF_BOUNDS.  Returns {NAME}_ERROR_NONE or an\n"
      " * obstacle error, _NULL_HANDLE (obstacles unchanged on an error)",
      "int {n}_set_obstacles({n}_handle *h, int n, const int *n_vertices, const double *xy);"),
+    ("the route {n}_prepare found to the setpoint around the obstacles (issue 34,\n"
+     " * docs/parking.md), from the vehicle's progress along it to its end: up to max states into\n"
+     " * x[max * NX] (row-major; x may be NULL).  Returns how many states are left, 0 without a\n"
+     " * route (none found, none planned, a new setpoint since, or its last leg reached: the\n"
+     " * solves then steer to the setpoint itself)",
+     "int {n}_route(const {n}_handle *h, int max, double *x);"),
 )
 
 

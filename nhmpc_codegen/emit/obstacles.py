@@ -55,6 +55,11 @@ class ObstacleRows:
     max_vertices: int       # vertices per obstacle at most
     margin: float           # the footprint's margin
     sag: float              # the intersample allowance (metres)
+    route_nodes: int = 0    # the route search's node pool (nh_route.c; 0: no route)
+    route_ahead: int = 2    # route nodes from the progress to the solve's setpoint
+    route_goal: tuple = ()  # per state: how far the route's first node may be from the
+                            # start (position: 0, one cell of the search; 1e20: free, the
+                            # steering angle; the search runs from the goal back, nh_route.c)
 
     @property
     def clearance(self) -> float:
@@ -132,7 +137,24 @@ def design(spec, times: tuple, vehicle_xdot) -> ObstacleRows | None:
     sag = gap ** 2 / 8.0 * max_vertex_acceleration(spec, hulls, vehicle_xdot) * SAG_SAFETY
     ob = spec.obstacles
     return ObstacleRows(hulls=hulls, times=times, nearest=int(ob.nearest), max=int(ob.max),
-                        max_vertices=int(ob.max_vertices), margin=float(fp.margin), sag=sag)
+                        max_vertices=int(ob.max_vertices), margin=float(fp.margin), sag=sag,
+                        route_nodes=int(ob.route_nodes) if spec.runtime_setpoint else 0,
+                        route_ahead=int(ob.route_ahead), route_goal=route_goal(spec))
+
+
+# the route's first node may be this far from the start in every heading (radians): the MPC
+# steers onto it in the open
+ROUTE_GOAL_ANGLE = 0.15
+
+
+def route_goal(spec) -> tuple:
+    """Per state, how far the route's first node may be from the start (nh_route.c searches
+    from the goal back to the start): the position states 0 (the search's cell), the steering
+    angle free (1e20: the rolled-out warm start takes the route's inputs from the measured
+    steering angle), every other state (headings) ROUTE_GOAL_ANGLE."""
+    steer = spec.drawing.steering[0] if spec.drawing.steering else None
+    return tuple(0.0 if s in spec.drawing.position else (1e20 if s == steer else ROUTE_GOAL_ANGLE)
+                 for s in spec.states)
 
 
 def max_vertex_acceleration(spec, hulls, vehicle_xdot) -> float:

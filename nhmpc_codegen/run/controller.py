@@ -285,6 +285,19 @@ class Controller:
                                  f"{_plain(self.setpoint)}, grown by its margin, meets one")
             raise ValueError(f"obstacles rejected ({name})")
 
+    def route(self) -> np.ndarray:
+        """The route prepare() found around the obstacles (<name>_route, issue 34): the states
+        from the vehicle's progress along it to its end, an (n, nx) array; (0, nx) without a
+        route (none found, none planned, a new setpoint since, or its last leg reached)."""
+        self._live()
+        if self.meta.get("obstacles") is None:
+            return np.zeros((0, self.nx))
+        fn = getattr(self._lib, f"{self.name}_route")
+        n = int(fn(self._h, 0, self._ffi.NULL))
+        buf = self._ffi.new("double[]", max(1, n * self.nx))
+        fn(self._h, n, buf)
+        return np.array([buf[i] for i in range(n * self.nx)]).reshape(n, self.nx)
+
     @property
     def weights(self) -> tuple:
         """The cost weights (q, r) of eq:MPC_cost the next solves use (<name>_get_weights)."""

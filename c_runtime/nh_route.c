@@ -1,0 +1,460 @@
+/* nh_route.c -- a route around the obstacles (issue 34, item 4), #included by
+ * nhmpc_runtime.c for a controller with obstacles (NH_OBS).  Vehicle-independent: it sees the
+ * vehicle only through G(x) (the model's xdot), its input box, its path rows, its domain and
+ * the footprint's collision check of the obstacle rows (nh_obs_hit_at).  docs/parking.md
+ * has the measurements behind every choice below.
+ *
+ * The search (nh_route_plan, called by nh_prepare): hybrid A* over motion primitives, from
+ * the goal back to the start (NH_ROUTE_BACK: a driftless vehicle runs a primitive backwards
+ * with -u, so the route ends exactly at the goal, among the obstacles, and begins within
+ * route_goal of the start, in the open; searched forwards it had to hit a box around a goal
+ * in a slot, and 3 of 5 lane starts found none in 200000 nodes with a box small enough to
+ * park from).
+ *   - A primitive is a constant input held for one sampling interval dt: every u with u_j in
+ *     {lbu_j, 0, ubu_j} but u = 0 (3^nu - 1 of them), integrated with RK4 on x' = G(x) u
+ *     (NH_ROUTE_SUB steps).  Every substep state must be inside the domain and the planned
+ *     path rows (lbx, ubx: the margins kept, e.g. the hitch limits) and its footprint,
+ *     grown by the rows' clearance (margin + sag), off every obstacle: a warm start from the
+ *     route then keeps every obstacle row (nh_obs_lines).
+ *   - Nodes keep the exact continuous state they were reached with (deviations xi = x - d
+ *     from the goal d, so a site's 1e10 m never enter); the search closes cells of a grid
+ *     over xi: the position states by half a primitive's reach, every other state by
+ *     NH_ROUTE_CELL_ANGLE.  A cell keeps its cheapest node.
+ *   - Cost: time, plus NH_ROUTE_SWITCH dt for changing the primitive and NH_ROUTE_CUSP s for
+ *     reversing a drive input (an input that moves the position: v, not the steering rate).
+ *   - Heuristic: the largest of distance / reach rate (the position, and every state with a
+ *     finite route_goal), rates from primitives held NH_ROUTE_RATE_T dt from the start;
+ *     weighted by NH_ROUTE_EPS (weighted A*: not the shortest route, a route found fast).
+ *   - The end: a node within route_goal of the start (the model; position: one cell; the
+ *     steering angle free).
+ *   The search has a pool of route_nodes nodes (no malloc) and stops at the time budget.
+ *
+ * Following it (nh_route_follow, at the start of every nh_solve): cusps (drive reversals)
+ * split the route into legs.  The progress is the route node nearest to the measured state
+ * (weighted by the cells) on the current leg, never going back; the solve's setpoint is the
+ * node route_ahead nodes further on, at most the leg's cusp, and the goal itself once that
+ * is the route's end.  Whenever the target moves on, the warm start is the route's inputs
+ * from the progress, rolled out from the measured state (nh_route_guess).  The MPC drives
+ * to that pose with its tailored cost and its obstacle rows, which keep it off the
+ * obstacles whatever the route says: the route picks the side of every obstacle and the
+ * order of the manoeuvres, the MPC parks. */
+
+#ifndef NH_ROUTE_SUB
+#define NH_ROUTE_SUB 4            /* RK4 steps (and collision checks) per primitive */
+#endif
+#ifndef NH_ROUTE_CELL_ANGLE
+#define NH_ROUTE_CELL_ANGLE 0.1   /* radians: the grid of every state but the position */
+#endif
+#ifndef NH_ROUTE_EPS
+#define NH_ROUTE_EPS 2.0          /* weight of the heuristic (weighted A*) */
+#endif
+#ifndef NH_ROUTE_SWITCH
+#define NH_ROUTE_SWITCH 0.2       /* extra cost of a changed primitive, in dt */
+#endif
+#ifndef NH_ROUTE_CUSP
+#define NH_ROUTE_CUSP 1.0         /* extra cost of a reversed drive input, in seconds */
+#endif
+#ifndef NH_ROUTE_RATE_T
+#define NH_ROUTE_RATE_T 8         /* dt the heuristic's rate primitives are held */
+#endif
+#ifndef NH_ROUTE_GOAL_CELLS
+#define NH_ROUTE_GOAL_CELLS 1.0   /* the route's end: within this many position cells of the goal */
+#endif
+#ifndef NH_ROUTE_REPLAN
+#define NH_ROUTE_REPLAN 4         /* failed steps standing still before the route is planned anew */
+#endif
+#ifndef NH_ROUTE_BACK
+#define NH_ROUTE_BACK 1           /* search from the goal back to the start (nh_route_plan) */
+#endif
+#ifndef NH_ROUTE_GUESS
+#define NH_ROUTE_GUESS 1          /* a new target's warm start: the route to it (nh_route_guess) */
+#endif
+#define NH_ROUTE_MAX_PRIM 243     /* 3^5 - 1: up to five inputs */
+#define NH_ROUTE_NONE (-1)
+#define NH_ROUTE_CLOSED (-2)
+
+/* primitive p's input (p = 0 .. 3^nu - 2, the all-zero input skipped) */
+static void nh_route_input(const nh_solver *s, int p, double *u)
+{
+    int j, c = p + 1;   /* base-3 digits of 1 .. 3^nu - 1: 0 -> 0, 1 -> ubu, 2 -> lbu */
+    for (j = 0; j < s->m.nu; ++j, c /= 3)
+        u[j] = c % 3 == 0 ? 0.0 : (c % 3 == 1 ? s->m.ubu[j] : s->m.lbu[j]);
+}
+
+static int nh_route_nprim(const nh_solver *s)
+{
+    int j, n = 1;
+    for (j = 0; j < s->m.nu; ++j) n *= 3;
+    return n - 1;
+}
+
+/* the sign of primitive p's drive inputs (+1, -1; 0: none drives) */
+static int nh_route_dir(const nh_solver *s, int p)
+{
+    int j, c = p + 1;
+    if (p < 0) return 0;
+    for (j = 0; j < s->m.nu; ++j, c /= 3)
+        if ((s->rdrive >> j) & 1) {
+            if (c % 3 == 1) return s->m.ubu[j] > 0.0 ? 1 : -1;
+            if (c % 3 == 2) return s->m.lbu[j] > 0.0 ? 1 : -1;
+        }
+    return 0;
+}
+
+/* integrate xi (a deviation from the goal) with input u for n dt/NH_ROUTE_SUB steps; with
+ * check, 0 as soon as a substep state leaves the domain or the rows or its footprint meets
+ * an obstacle.  G(x) is taken at goal + xi with the position states left out (G does not
+ * depend on the position: nh_route_ok) */
+static int nh_route_move(nh_solver *s, double *xi, const double *u, int n, int check)
+{
+    int i, k, nx = s->m.nx;
+    double *y = s->rbuf, *yn = s->rbuf + nx, *xa = s->rbuf + 2 * nx, *k4 = s->rbuf + 3 * nx;
+    for (i = 0; i < nx; ++i) y[i] = xi[i] + s->rdnp[i];
+    for (k = 0; k < n; ++k) {
+        nh_rk4(&s->m.xdot, y, u, s->m.dt / NH_ROUTE_SUB, 1, yn, nx, s->arg, s->res, s->iw, s->cw, k4);
+        memcpy(y, yn, (size_t)nx * sizeof(double));
+        for (i = 0; i < nx; ++i) xi[i] = y[i] - s->rdnp[i];
+        if (!check) continue;
+        for (i = 0; i < nx; ++i) {
+            xa[i] = s->goal[i] + xi[i];
+            if (!isfinite(xi[i])) return 0;
+        }
+        if (!nh_in_domain(s, xa) || nh_row_status(s, xa, 1)) return 0;
+        for (i = 0; i < nx; ++i) xa[i] = xi[i] - (s->d[i] - s->goal[i]);   /* from the solve's d */
+        if (nh_obs_hit_at(s, xa, s->m.margin + s->m.sag)) return 0;
+    }
+    return 1;
+}
+
+static int64_t nh_route_q(double v, double cell)
+{
+    double q = floor(v / cell);
+    return q > 4e15 ? (int64_t)4e15 : (q < -4e15 ? (int64_t)-4e15 : (int64_t)q);
+}
+
+/* the cell of deviation xi: a 64-bit hash of its grid indices (FNV-1a over them) */
+static uint64_t nh_route_key(const nh_solver *s, const double *xi)
+{
+    uint64_t h = 1469598103934665603ULL;
+    int i, b;
+    for (i = 0; i < s->m.nx; ++i) {
+        uint64_t q = (uint64_t)nh_route_q(xi[i], s->rcell[i]);
+        for (b = 0; b < 8; ++b) { h ^= (q >> (8 * b)) & 0xffu; h *= 1099511628211ULL; }
+    }
+    return h;
+}
+
+/* the search's end: the start x0 - d (searching back from the goal) or the goal (0) */
+static const double *nh_route_end(const nh_solver *s) { return s->rbuf + 9 * s->m.nx; }
+
+static double nh_route_h(const nh_solver *s, const double *xi)
+{
+    int i, a = s->m.ipos[0], b = s->m.ipos[1];
+    const double *e = nh_route_end(s);
+    double h = hypot(xi[a] - e[a], xi[b] - e[b]) / s->rrate[a];
+    for (i = 0; i < s->m.nx; ++i)
+        if (i != a && i != b && s->m.route_goal[i] < 1e19 && s->rrate[i] > 0.0
+            && fabs(xi[i] - e[i]) / s->rrate[i] > h)
+            h = fabs(xi[i] - e[i]) / s->rrate[i];
+    return h;
+}
+
+static int nh_route_at_end(const nh_solver *s, const double *xi)
+{
+    int i, a = s->m.ipos[0], b = s->m.ipos[1];
+    const double *e = nh_route_end(s);
+    if (hypot(xi[a] - e[a], xi[b] - e[b]) > NH_ROUTE_GOAL_CELLS * s->rcell[a]) return 0;
+    for (i = 0; i < s->m.nx; ++i)
+        if (i != a && i != b && !(fabs(xi[i] - e[i]) <= s->m.route_goal[i])) return 0;
+    return 1;
+}
+
+/* the binary heap of open nodes by f (ties: the older node first, for the same bits everywhere) */
+static int nh_route_less(const nh_solver *s, int a, int b)
+{
+    return s->rf[a] < s->rf[b] || (s->rf[a] == s->rf[b] && a < b);
+}
+
+static void nh_route_place(nh_solver *s, int at, int node)
+{
+    s->rheap[at] = node;
+    s->rpos[node] = at;
+}
+
+static void nh_route_up(nh_solver *s, int at)
+{
+    int node = s->rheap[at];
+    while (at > 0 && nh_route_less(s, node, s->rheap[(at - 1) / 2])) {
+        nh_route_place(s, at, s->rheap[(at - 1) / 2]);
+        at = (at - 1) / 2;
+    }
+    nh_route_place(s, at, node);
+}
+
+static int nh_route_pop(nh_solver *s, int *nheap)
+{
+    int top = s->rheap[0], at = 0, node;
+    node = s->rheap[--*nheap];
+    while (2 * at + 1 < *nheap) {
+        int c = 2 * at + 1;
+        if (c + 1 < *nheap && nh_route_less(s, s->rheap[c + 1], s->rheap[c])) ++c;
+        if (!nh_route_less(s, s->rheap[c], node)) break;
+        nh_route_place(s, at, s->rheap[c]);
+        at = c;
+    }
+    if (*nheap > 0) nh_route_place(s, at, node);
+    s->rpos[top] = NH_ROUTE_CLOSED;
+    return top;
+}
+
+/* the hash table slot of key (open addressing): the node there, or NH_ROUTE_NONE and *slot
+ * the free slot */
+static int nh_route_find(const nh_solver *s, uint64_t key, int *slot)
+{
+    int i = (int)(key & (uint64_t)(s->nhash - 1));
+    while (s->rhash[i] != NH_ROUTE_NONE && s->rkey[s->rhash[i]] != key) i = (i + 1) & (s->nhash - 1);
+    *slot = i;
+    return s->rhash[i];
+}
+
+/* 1 if the route search may run for this vehicle: a run-time setpoint (the route's poses
+ * become the solve's setpoints), a node pool, and G independent of the position (checked by
+ * emit: the model's route_nodes is 0 otherwise) */
+static int nh_route_ok(const nh_solver *s)
+{
+    return s->m.runtime_setpoint && s->rcap > 0;
+}
+
+/* the reach rates of the heuristic and the position cell, from the start xi0 */
+static void nh_route_rates(nh_solver *s, const double *xi0)
+{
+    int p, i, nx = s->m.nx, a = s->m.ipos[0], b = s->m.ipos[1], np = nh_route_nprim(s);
+    double *xi = s->rbuf + 8 * nx, u[8], reach = 0.0, T = NH_ROUTE_RATE_T * s->m.dt;
+    for (i = 0; i < nx; ++i) s->rrate[i] = 0.0;
+    s->rdrive = 0;
+    for (p = 0; p < np; ++p) {
+        double dp;
+        nh_route_input(s, p, u);
+        memcpy(xi, xi0, (size_t)nx * sizeof(double));
+        nh_route_move(s, xi, u, NH_ROUTE_SUB, 0);    /* one primitive: the position's reach */
+        dp = hypot(xi[a] - xi0[a], xi[b] - xi0[b]);
+        if (dp > reach) reach = dp;
+        if (dp > 1e-12) {      /* the inputs of a moving single-input primitive drive */
+            int j, c = p + 1, nz = 0, jz = 0;
+            for (j = 0; j < s->m.nu; ++j, c /= 3) if (c % 3) { ++nz; jz = j; }
+            if (nz == 1) s->rdrive |= 1 << jz;
+        }
+        memcpy(xi, xi0, (size_t)nx * sizeof(double));
+        nh_route_move(s, xi, u, NH_ROUTE_RATE_T * NH_ROUTE_SUB, 0);
+        for (i = 0; i < nx; ++i)
+            if (fabs(xi[i] - xi0[i]) / T > s->rrate[i]) s->rrate[i] = fabs(xi[i] - xi0[i]) / T;
+    }
+    s->rrate[a] = s->rrate[b] = reach / s->m.dt;
+    for (i = 0; i < nx; ++i) s->rcell[i] = NH_ROUTE_CELL_ANGLE;
+    s->rcell[a] = s->rcell[b] = 0.5 * reach;
+}
+
+/* the weighted distance of deviations a and b (in cells) */
+static double nh_route_dist(const nh_solver *s, const double *a, const double *b)
+{
+    int i;
+    double d = 0.0;
+    for (i = 0; i < s->m.nx; ++i) d += fabs(a[i] - b[i]) / s->rcell[i];
+    return d;
+}
+
+/* the route from x0 to the goal within the time t_end (nh_now): its length in nodes (the
+ * start included), 0 if none was found (pool exhausted, time out, no collision-free
+ * primitive, or the search is not available for this vehicle) */
+static int nh_route_plan(nh_solver *s, const double *x0, double t_end)
+{
+    int i, p, nx = s->m.nx, np = nh_route_nprim(s), nheap = 0, n = 0, slot, found = -1, pops = 0;
+    double u[8], *xi;
+    s->rlen = 0;
+    s->rprog = 0;
+    s->rtgt = -1;
+    s->rfails = 0;
+    if (!nh_route_ok(s) || np > NH_ROUTE_MAX_PRIM) return 0;
+    if (nh_set_target(s, s->goal)) return 0;     /* the goal is the frame again */
+    for (i = 0; i < nx; ++i) {
+        s->rdnp[i] = s->goal[i];
+        s->rx[i] = x0[i] - s->goal[i];
+        if (!isfinite(s->rx[i])) return 0;
+    }
+    s->rdnp[s->m.ipos[0]] = s->rdnp[s->m.ipos[1]] = 0.0;
+    nh_route_rates(s, s->rx);
+    if (!(s->rrate[s->m.ipos[0]] > 0.0)) return 0;
+    /* NH_ROUTE_BACK: the search runs from the goal back to the start (a driftless vehicle
+     * runs a primitive backwards with -u), so the route ends exactly at the goal, where the
+     * obstacles are close, and starts within route_goal of x0, in the open */
+    memcpy(s->rbuf + 9 * nx, s->rx, (size_t)nx * sizeof(double));
+    if (NH_ROUTE_BACK) memset(s->rx, 0, (size_t)nx * sizeof(double));
+    else memset(s->rbuf + 9 * nx, 0, (size_t)nx * sizeof(double));
+    for (i = 0; i < s->nhash; ++i) s->rhash[i] = NH_ROUTE_NONE;
+    s->rg[0] = 0.0;
+    s->rf[0] = NH_ROUTE_EPS * nh_route_h(s, s->rx);
+    s->rpar[0] = NH_ROUTE_NONE;
+    s->rprim[0] = NH_ROUTE_NONE;
+    s->rkey[0] = nh_route_key(s, s->rx);
+    nh_route_find(s, s->rkey[0], &slot);
+    s->rhash[slot] = 0;
+    nh_route_place(s, 0, 0);
+    nheap = n = 1;
+    while (nheap > 0) {
+        int cur = nh_route_pop(s, &nheap);
+        if (nh_route_at_end(s, s->rx + cur * nx)) { found = cur; break; }
+        if ((++pops & 15) == 0 && nh_now() > t_end) break;
+        for (p = 0; p < np; ++p) {
+            int m, dc = nh_route_dir(s, s->rprim[cur]), dp = nh_route_dir(s, p);
+            double g;
+            uint64_t key;
+            if (n >= s->rcap) break;
+            xi = s->rx + n * nx;           /* the next free node is the scratch */
+            memcpy(xi, s->rx + cur * nx, (size_t)nx * sizeof(double));
+            nh_route_input(s, p, u);
+            for (i = 0; i < s->m.nu && NH_ROUTE_BACK; ++i) u[i] = -u[i];
+            if (!nh_route_move(s, xi, u, NH_ROUTE_SUB, 1)) continue;
+            g = s->rg[cur] + s->m.dt * (1.0 + (s->rprim[cur] != p && s->rprim[cur] >= 0 ? NH_ROUTE_SWITCH : 0.0))
+                + (dc * dp < 0 ? NH_ROUTE_CUSP : 0.0);
+            key = nh_route_key(s, xi);
+            m = nh_route_find(s, key, &slot);
+            if (m == NH_ROUTE_NONE) {
+                m = n++;
+                s->rhash[slot] = m;
+                s->rkey[m] = key;
+                s->rpos[m] = NH_ROUTE_NONE;
+            } else {
+                if (s->rpos[m] == NH_ROUTE_CLOSED || g >= s->rg[m]) continue;
+                memcpy(s->rx + m * nx, xi, (size_t)nx * sizeof(double));   /* the cheaper one */
+            }
+            s->rg[m] = g;
+            s->rf[m] = g + NH_ROUTE_EPS * nh_route_h(s, s->rx + m * nx);
+            s->rpar[m] = cur;
+            s->rprim[m] = p;
+            if (s->rpos[m] == NH_ROUTE_NONE) { nh_route_place(s, nheap, m); ++nheap; }
+            nh_route_up(s, s->rpos[m]);
+        }
+        if (n >= s->rcap) break;
+    }
+    s->rnodes = n;
+    if (found < 0) return 0;
+    for (i = found, n = 0; i != NH_ROUTE_NONE; i = s->rpar[i]) ++n;
+    for (i = found, p = NH_ROUTE_BACK ? 0 : n - 1; i != NH_ROUTE_NONE; i = s->rpar[i])
+        s->rpath[NH_ROUTE_BACK ? p++ : p--] = i;
+    s->rlen = n;
+    return n;
+}
+
+/* the primitive of the route's step from node j to node j + 1 */
+static int nh_route_step(const nh_solver *s, int j)
+{
+    return s->rprim[s->rpath[NH_ROUTE_BACK ? j : j + 1]];
+}
+
+/* the route node j's deviation, and whether it is a cusp (the drive reverses after it) */
+static const double *nh_route_node(const nh_solver *s, int j) { return s->rx + s->rpath[j] * s->m.nx; }
+
+static int nh_route_cusp(const nh_solver *s, int j)
+{
+    int k, d = j > 0 ? nh_route_dir(s, nh_route_step(s, j - 1)) : 0;
+    if (d == 0) return 0;
+    for (k = j; k < s->rlen - 1; ++k) {
+        int e = nh_route_dir(s, nh_route_step(s, k));
+        if (e != 0) return e != d;
+    }
+    return 0;
+}
+
+/* the end of the leg from node j: the next cusp after it, or the route's last node */
+static int nh_route_leg_end(const nh_solver *s, int j)
+{
+    int k;
+    for (k = j + 1; k < s->rlen - 1; ++k)
+        if (nh_route_cusp(s, k)) return k;
+    return s->rlen - 1;
+}
+
+/* the route from the measured state x to node 'to' as the warm start (the stored plan, in
+ * the coordinates of the target d = goal + dn and the scale rho_prev): the route's
+ * primitives from node 'from' on, rolled out from x, then standing still (also from where
+ * the rollout would leave the rows or meet an obstacle grown by the rows' clearance); no
+ * multipliers.  The primitives sit on the input box: they are taken a thousandth inside it.
+ * (The route's own states as the guess instead, its dynamics rows then not met in the first
+ * interval, parked 4 of the scene's 5 lane starts, against 5.) */
+static void nh_route_guess(nh_solver *s, const double *x, int from, int to, const double *dn)
+{
+    int i, j, k, nx = s->m.nx, nu = s->m.nu, nb = s->nb;
+    double *xg = s->rbuf + 8 * nx, *xt = s->aux, u[8], rho = s->p[nx];
+    for (i = 0; i < nx; ++i) xg[i] = x[i] - s->goal[i];
+    s->p[nx] = s->rho_prev;
+    for (k = 0; k < s->m.H; ++k) {
+        double *uk = s->pw + k * nb, *zk = uk + nu;
+        if (from + 1 + k <= to) {
+            nh_route_input(s, nh_route_step(s, from + k), u);
+            for (j = 0; j < nu; ++j) u[j] *= 1.0 - 1e-3;
+            memcpy(xt, xg, (size_t)nx * sizeof(double));
+            if (!nh_route_move(s, xg, u, NH_ROUTE_SUB, 1)) {   /* it would meet an obstacle */
+                memcpy(xg, xt, (size_t)nx * sizeof(double));  /* (or leave the rows): */
+                for (j = 0; j < nu; ++j) u[j] = 0.0;           /* stand still from here */
+                to = from + k;
+            }
+        } else
+            for (j = 0; j < nu; ++j) u[j] = 0.0;
+        for (j = 0; j < nu; ++j) uk[j] = u[j] / nh_powi(s->rho_prev, s->m.s_deg[j]);
+        for (i = 0; i < nx; ++i) xt[i] = xg[i] - dn[i];
+        nh_call(s, &s->m.chart, xt, s->p, NULL, NULL, zk, NULL);
+    }
+    s->p[nx] = rho;
+    memset(s->pmg, 0, (size_t)s->ncon * sizeof(double));
+    memset(s->pml, 0, (size_t)s->n * sizeof(double));
+    memset(s->pmu, 0, (size_t)s->n * sizeof(double));
+    s->have_prev = 1;
+    s->unshifted = 1;
+    s->plan_valid = 1;
+}
+
+/* the solve's setpoint from the measured state x (nh_solve, before anything else) */
+static void nh_route_follow(nh_solver *s, const double *x)
+{
+    int i, j, end, best, tgt, nx = s->m.nx;
+    double *xi = s->rbuf, *d = s->rbuf + nx, bd = INFINITY;
+    if (s->rlen == 0) return;
+    if (s->rfails >= NH_ROUTE_REPLAN) {
+        /* the solves fail and the vehicle stands still (the same failure step after step,
+         * the state does not change): a new route from here, within half the step's
+         * deadline, and its rollout as the warm start (none found: to the goal itself) */
+        s->rfails = 0;
+        if (!nh_route_plan(s, x, nh_now() + 0.5 * s->opt.max_time)) return;
+    }
+    for (i = 0; i < nx; ++i) xi[i] = x[i] - s->goal[i];
+    end = nh_route_leg_end(s, s->rprog);
+    for (j = s->rprog, best = s->rprog; j <= end; ++j) {
+        double dj = nh_route_dist(s, xi, nh_route_node(s, j));
+        if (dj < bd) { bd = dj; best = j; }
+    }
+    s->rprog = best;
+    if (best == end && end < s->rlen - 1) end = nh_route_leg_end(s, best);   /* at the cusp */
+    tgt = s->rprog + s->m.route_ahead;
+    if (tgt > end) tgt = end;
+    if (tgt >= s->rlen - 1) {      /* the last leg: the goal itself, and the route is done */
+        nh_set_target(s, s->goal);
+#if NH_ROUTE_GUESS
+        memset(d, 0, (size_t)nx * sizeof(double));
+        nh_route_guess(s, x, s->rprog, s->rlen - 1, d);
+#endif
+        s->rlen = 0;
+        return;
+    }
+    if (tgt == s->rtgt) return;   /* the warm start is the plan before (a guess every step:
+                                   * 3 of the scene's 5 lane starts parked, against 5) */
+    for (i = 0; i < nx; ++i) d[i] = s->goal[i] + nh_route_node(s, tgt)[i];
+    if (nh_set_target(s, d)) {   /* refused (not regular): straight to the goal */
+        s->rlen = 0;
+        nh_set_target(s, s->goal);
+        return;
+    }
+    s->rtgt = tgt;
+#if NH_ROUTE_GUESS
+    nh_route_guess(s, x, s->rprog, tgt, nh_route_node(s, tgt));
+#endif
+}
