@@ -273,9 +273,14 @@ static void nhb_destroy(nh_solver *s)
     s->be = NULL;
 }
 
+/* Ipopt's own state is not kept between solves: a continued solve starts warm from the
+ * kept iterate (nh_resume) */
+static int nhb_keep(nh_solver *s) { (void)s; return 0; }
+
 static int nhb_run(nh_solver *s, int warm, double *obj)
 {
     enum ApplicationReturnStatus st;
+    s->resuming = 0;
     AddIpoptStrOption((IpoptProblem)s->be, "warm_start_init_point", warm ? "yes" : "no");
     AddIpoptNumOption((IpoptProblem)s->be, "mu_init", warm ? s->warm_mu : 0.1);
     AddIpoptIntOption((IpoptProblem)s->be, "max_iter", s->run_cap);   /* the step's budget left */

@@ -22,6 +22,14 @@
 #define NHB_ROLLOUT 2
 #endif
 
+/* a continued solve (nh_resume) goes on from the solver state kept where it stopped
+ * (nhr_state_save / _load, nhr_options.resume): 1 always, 2 only when the problem is the
+ * same (unshifted, same scale), 3 only the row slacks and their duals are kept (shifted),
+ * the loop starts afresh, 0 never (main before it: the same bits at every budget) */
+#ifndef NHB_RESUME
+#define NHB_RESUME 1
+#endif
+
 /* input rate limits (NH_RATE): the solver sees the rate formulation of the OCP (below,
  * "rate limits"); the core keeps 4 nu extra multipliers per stage for it */
 #define NHB_RATE_MULT 4
@@ -29,6 +37,8 @@
 typedef struct {
     nhr_solver *ws;
     void *mem;
+    nhr_state *kst;           /* where the kept unfinished solve stopped (nhb_keep) */
+    double *kbuf;             /* its row slacks and their duals (nhr_state_doubles) */
 #if NH_RATE
     /* the rate formulation's buffers (nhb_create) */
     double *x0a, *ua, *Fx, *Fu, *g, *Hm, *C, *Hc, *lbc, *ubc, *lbv, *ubv;
@@ -457,11 +467,13 @@ static size_t nhb_work_size(const nh_solver *s)
 #else
     size_t inter = 0;
 #endif
+    size_t kept = sizeof(nhr_state) + NH_ALIGN + (nhr_state_doubles(&d) + 1) * sizeof(double)
+                  + NH_ALIGN;
 #if NH_RATE
     return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d) + NH_ALIGN
-           + nhb_rate_doubles(s) * sizeof(double) + inter;
+           + nhb_rate_doubles(s) * sizeof(double) + inter + kept;
 #else
-    return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d) + inter;
+    return sizeof(nhb_riccati) + NH_ALIGN + nhr_work_size(&d) + inter + kept;
 #endif
 }
 
@@ -475,6 +487,9 @@ static int nhb_create(nh_solver *s, nh_arena *a)
     b->mem = nh_take(a, bytes, 1);
     if (b->mem == NULL) return 0;
     b->ws = nhr_init(b->mem, bytes, &d);
+    b->kst = (nhr_state *)nh_take(a, 1, sizeof(nhr_state));
+    b->kbuf = (double *)nh_take(a, nhr_state_doubles(&d) + 1, sizeof(double));
+    if (b->kbuf == NULL) return 0;
 #if NH_RATE
     {
         int nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, n = nx + nu;
@@ -504,6 +519,30 @@ static void nhb_destroy(nh_solver *s) { s->be = NULL; }   /* all in the handle's
 static int nhb_prepare(nh_solver *s) { (void)s; return 1; }   /* bounds are read per solve */
 
 static void nhb_set_options(nh_solver *s) { (void)s; }       /* read per solve */
+
+/* the unfinished solve's state, for the next step's nh_resume (0: none to go on from) */
+static int nhb_keep(nh_solver *s)
+{
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    nhr_state_save(b->ws, b->kst, b->kbuf);
+    return b->kst->valid && NHB_RESUME != 0;
+}
+
+/* a resumed run (s->resuming): the kept state back in the workspace, shifted and rescaled
+ * as the core's iterate; the options of the solve it continues.  Nothing kept (the solve
+ * stopped where it cannot be resumed): a warm run, as before */
+static int nhb_resume_in(nh_solver *s, int warm)
+{
+    nhb_riccati *b = (nhb_riccati *)s->be;
+    if (!s->resuming) return warm;
+    if (!b->kst->valid || NHB_RESUME == 0 || (NHB_RESUME == 2 && (s->r_shift || s->r_dscale != 1.0))) {
+        s->resuming = 0;
+        return warm;
+    }
+    nhr_state_load(b->ws, b->kst, b->kbuf, s->r_shift, s->r_dscale);
+    if (NHB_RESUME == 3) { s->resuming = 0; return warm; }   /* the slacks only */
+    return nhr_state_warm(b->kst);
+}
 
 /* this solve's options (warm: the core's shifted plan) */
 static void nhb_options(const nh_solver *s, int warm, nhr_options *o)
@@ -553,6 +592,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     double *x = nhr_x(ws), *u = nhr_u(ws), *lam = nhr_lam(ws), *zl = nhr_zl(ws), *zu = nhr_zu(ws);
     double *y = nhr_y(ws), *sl = nhr_s(ws), *vl = nhr_vl(ws), *vu = nhr_vu(ws);
     double *ext = s->mg + H * (nx + nc);
+    warm = nhb_resume_in(s, warm);     /* before the core's iterate is copied in */
     for (k = 0; k < H; ++k) {
         const double *uk = s->w + k * nb, *up = k == 0 ? s->ulh : s->w + (k - 1) * nb;
         double *xa = x + (k + 1) * na;
@@ -592,6 +632,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     nhb_mixed_in(s, ws);
 #endif
     nhb_options(s, warm, &o);
+    o.resume = s->resuming;
     s->timed_out = 0;
     st = nhr_solve(ws, &pr, b->x0a, &o, &info);
     s->iters = info.iterations;
@@ -631,6 +672,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     int k, i, nx = s->m.nx, nu = s->m.nu, nc = s->m.nc, H = s->m.H, nb = s->nb, st;
     double *x = nhr_x(ws), *u = nhr_u(ws), *lam = nhr_lam(ws), *zl = nhr_zl(ws), *zu = nhr_zu(ws);
     double *y = nhr_y(ws), *lbu = s->aux, *ubu = s->aux + nu;
+    warm = nhb_resume_in(s, warm);     /* before the core's iterate is copied in */
     for (k = 0; k < H; ++k) {
         memcpy(u + k * nu, s->w + k * nb, (size_t)nu * sizeof(double));
         memcpy(x + (k + 1) * nx, s->w + k * nb + nu, (size_t)nx * sizeof(double));
@@ -655,6 +697,7 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     nhb_mixed_in(s, ws);
 #endif
     nhb_options(s, warm, &o);
+    o.resume = s->resuming;
     s->timed_out = 0;
     st = nhr_solve(ws, &pr, s->x0, &o, &info);
     s->iters = info.iterations;

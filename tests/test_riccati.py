@@ -111,6 +111,9 @@ def test_lq_ocp_matches_casadi(lq_driver, variant):
     assert int(warm[1]) == 0 and int(warm[2]) <= 3 and float(warm[3]) < 1e-9, warm
     stop = [l.split() for l in r.stdout.splitlines() if l.startswith("stop ")][0]
     assert stop[1:] == ["3", "3"], stop     # NHR_STOPPED after 3 iterations
+    # the solve cut every 3 iterations and resumed, other solves in between: the uncut one
+    res = [l.split() for l in r.stdout.splitlines() if l.startswith("resume ")][0]
+    assert res[1] == "0" and res[2] == "1" and res[3] == res[4] and int(res[5]) >= 2, res
 
 
 # ------------------------------------------------------------------ 2.-5. real stage functions

@@ -73,6 +73,14 @@ typedef struct {
     double u_rho, u_scale, u_mu;
     int u_fresh;              /* the task was cut before its first iteration: it starts over */
     int u_steps;              /* steps the kept task has run without converging (NH_CONT_STEPS) */
+    int resuming;             /* the coming backend run continues the kept task (nh_resume):
+                               * the backend goes on from the solver state it kept
+                               * (nhb_keep), the stages shifted by r_shift, the row duals
+                               * rescaled by r_dscale; the backend clears it if it cannot */
+    int r_shift;
+    double r_dscale;
+    int ran_resumed;          /* the last backend run went on from a kept solver state */
+    int u_kept;               /* the backend kept the task's solver state (nhb_keep) */
     int escape;               /* solves left with the stand-still escape weights (nh_solve) */
     double *wsave;            /* nx + nu: the weights [q; r] the escape replaced */
     double scale_prev, rho_prev;
@@ -308,7 +316,8 @@ static double nh_rate_clip(const nh_solver *s, int j, double v, double prev)
 }
 #endif
 
-/* the solver adapter: nhb_create, nhb_destroy, nhb_prepare, nhb_run, nhb_set_options */
+/* the solver adapter: nhb_create, nhb_destroy, nhb_prepare, nhb_run, nhb_set_options,
+ * nhb_keep */
 #if NH_BACKEND_RICCATI
 #include "backend_riccati.c"
 #else
@@ -1083,6 +1092,9 @@ static void nh_copy_iterate(nh_solver *s, double *w, double *mg, double *ml, dou
 #ifndef NH_STILL_CUT
 #define NH_STILL_CUT 0
 #endif
+#ifndef NH_CONT_APPLIED
+#define NH_CONT_APPLIED 1
+#endif
 
 /* the next sub-solve of the main solve's recovery chain after a failed one (NONE: none) */
 static int nh_next_phase(const nh_solver *s, int phase)
@@ -1100,6 +1112,7 @@ static int nh_run(nh_solver *s, int warm, double *obj, int *iters)
     int st;
     if (s->runs++ > 0) --s->left;            /* a later sub-solve's start */
     if (s->left < 0) {                       /* nothing left to start it with */
+        s->resuming = s->ran_resumed = 0;
         s->left = 0;
         s->cut = 1;
         s->iters = 0;
@@ -1108,6 +1121,8 @@ static int nh_run(nh_solver *s, int warm, double *obj, int *iters)
     }
     s->run_cap = s->left;
     st = nhb_run(s, warm, obj);
+    s->ran_resumed = s->resuming;
+    s->resuming = 0;
     s->warm_mu = NH_WARM_MU;
     s->left -= s->iters;
     *iters += s->iters;
@@ -1117,13 +1132,16 @@ static int nh_run(nh_solver *s, int warm, double *obj, int *iters)
 
 /* the unfinished sub-solve's iterate, for the next step (nothing if it is not finite, or
  * if the main solve was cut before its first iteration: its iterate is the shifted plan,
- * which the next step shifts again from the stored one, bit for bit as a fallback does) */
+ * which the next step shifts again from the stored one, bit for bit as a fallback does),
+ * and the backend's solver state where it stopped (nhb_keep: the riccati backend's filter,
+ * barrier mode, row slacks..., so that the next step goes on with the same solve).  A run
+ * that went on from such a state keeps it even when cut before its first iteration. */
 static void nh_keep_unfinished(nh_solver *s, int task)
 {
-    int i;
-    if (task == NH_TASK_MAIN && s->iters == 0) return;
+    int i, kept = s->ran_resumed;
+    if (task == NH_TASK_MAIN && s->iters == 0 && !kept) return;
     s->task = task;
-    s->u_fresh = s->iters == 0;
+    s->u_fresh = s->iters == 0 && !kept;
     if (s->u_fresh) return;
     for (i = 0; i < s->n; ++i)
         if (!isfinite(s->w[i])) { s->task = NH_TASK_NONE; return; }
@@ -1131,15 +1149,20 @@ static void nh_keep_unfinished(nh_solver *s, int task)
     s->u_rho = s->rho;
     s->u_scale = s->scale;
     s->u_mu = s->mu_last;
+    s->u_kept = nhb_keep(s);
 }
 
 /* the iterate the last step left unfinished, shifted and re-dilated into this step's scale,
- * as the start of a warm run from its own barrier parameter */
+ * as the start of a warm run from its own barrier parameter; the backend goes on from the
+ * solver state it kept, shifted and rescaled the same way (the row multipliers' factor) */
 static void nh_resume(nh_solver *s)
 {
     nh_shift_iterate(s, s->uw, s->umg, s->uml, s->umu, s->u_rho, s->u_scale,
                      s->w, s->mg, s->ml, s->mu, NULL, !s->unshifted);
     s->warm_mu = s->u_mu > 0.0 ? s->u_mu : NH_WARM_MU;
+    s->resuming = 1;
+    s->r_shift = !s->unshifted;
+    s->r_dscale = (s->u_scale / s->scale) * pow(s->u_rho / s->rho, s->m.degree);
 }
 
 /* One sub-solve of the main solve's chain (nh_solve): start 0 from the phase's own guess,
@@ -1444,6 +1467,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
 {
     int i, st, status, nx = s->m.nx, nu = s->m.nu, iters, had_prev, keep_scale = 0, zplan, still;
     int cont, phase, age, expired, pending, resumed = NH_TASK_NONE, start, forced_still = 0;
+    double ja = INFINITY;         /* the anytime rule's cost of A (INFINITY: leaves the rows) */
 
     double obj = 0.0, value, l0, rho, jstill, *zero = s->tmp2;
     nh_result dummy;
@@ -1555,7 +1579,8 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         if (cont >= NH_TASK_MAIN && cont <= NH_TASK_RELAX) {
             phase = expired ? nh_next_phase(s, cont) : cont;
             if (phase == NH_TASK_NONE) phase = NH_TASK_MAIN;
-            start = phase != cont ? (phase == NH_TASK_MAIN ? 1 : 0) : s->u_fresh ? 0 : 2;
+            start = phase != cont ? (phase == NH_TASK_MAIN ? 1 : 0)
+                  : s->u_fresh ? (phase == NH_TASK_MAIN ? 1 : 0) : 2;
             if (phase == cont) resumed = cont;
         } else {
             phase = had_prev ? NH_TASK_MAIN : NH_TASK_COLD;
@@ -1652,7 +1677,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
          * rule (standing still meanwhile instead parked fewer yard starts: two trailers at
          * budget 10, 31 of 40 against 38). */
         int k, finite = 1, use_a;
-        double ja = INFINITY, jb;
+        double jb;
         had_prev = had_prev && s->plan_valid;
         for (i = 0; i < s->n; ++i) finite = finite && isfinite(s->w[i]);
         if (finite) ja = nh_rollout(s, s->w, s->bw);
@@ -1711,6 +1736,17 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
             value = jstill;
         }
     }
+    /* NH_CONT_APPLIED: the continued main solve goes on only from a plan consistent with
+     * what was applied: A (its own inputs; shifted, it starts at the coming state) or
+     * standing still (unshifted).  After B was applied, its iterate starts one interval off
+     * the coming state; the next step's main solve starts warm from the shifted B again
+     * (u_fresh), still counted as the continued task for NH_CONT_STEPS.  Only where the
+     * backend keeps its solver state (riccati).  2: only if A also left the rows.  Measured
+     * (bench/firmware/README.md, "Resuming a cut solve"): two trailers at budget 4, 200 yard
+     * starts, 175 park with 1 against 170 on main (2: 104 of 120 against 106) */
+    if (NH_CONT_APPLIED && s->task == NH_TASK_MAIN && s->u_kept && !s->u_fresh && res->fallback
+        && !forced_still && (NH_CONT_APPLIED == 1 || ja == INFINITY))
+        s->u_fresh = 1;
     /* NH_STILL_CUT: a cut step whose applied plan is worth no more than standing still is a
      * stand-still too (a small budget cuts every step in the yard, so the converged-only test
      * above never judges them): the stand-still retry starts with the next step, before the

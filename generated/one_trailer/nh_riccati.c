@@ -77,12 +77,47 @@
 #define NHR_BW_NX(d) ((d).nx)
 #define NHR_BW_NU(d) ((d).nu)
 #endif
+/* A resumed solve (nhr_options.resume) of the same problem at the same x_0 goes on with
+ * everything (the uncut solve's iterations).  Of a changed one (x_0 moved, the stages
+ * shifted or the cost rescaled: an MPC step) it keeps the barrier parameter and mode, and:
+ * NHR_RESUME_KEEP  the filter and theta_max, theta_min: 0 drops them (theta_max, theta_min
+ *                  from the new start), 1 keeps them as they are, 2 moves them with the
+ *                  iterate (each entry keeps its offset from the iterate's (theta, phi), phi's
+ *                  in the new cost scale);
+ * NHR_RESUME_MASK  1 the acceptance, restoration and short-step counters, 2 the inertia
+ *                  correction (delta, delta_last) and the last step length.
+ * Measured in the yard and the two-trailer seed loop at budget 4 (bench/firmware/README.md,
+ * "Resuming a cut solve"): 0 and 0 */
+#ifndef NHR_RESUME_KEEP
+#define NHR_RESUME_KEEP 0
+#endif
+#ifndef NHR_RESUME_MASK
+#define NHR_RESUME_MASK 0
+#endif
 #ifndef NHR_SHORT_TRIGGER
 #define NHR_SHORT_TRIGGER 10 /* shortened steps in a row before a projection (0: never) */
 #endif
 
+/* Where a solve stopped (the budget or should_stop cut it at the top of an iteration): the
+ * loop's state besides the iterate, so that a later solve with nhr_options.resume goes on
+ * from there (nhr_state_save / nhr_state_load; the filter, the barrier parameter and mode,
+ * the acceptance and restoration counters, the inertia correction) */
+struct nhr_state {
+    double mu, theta_max, theta_min, kkt_acc0, refs[NHR_NREFS];
+    double delta, delta_last, alpha_last;
+    double th, ph, dscale;  /* theta and phi at the iterate where it stopped; the cost's
+                             * factor since (nhr_state_load) */
+    double fth[NHR_FMAX], fph[NHR_FMAX];
+    int nf, warm, free_mode, nrefs, nacc, tiny, nrest, nshort, ls_fail, nsoc;
+    int fresh;              /* no barrier update done yet (the free mode's first one) */
+    int valid;              /* 1: the last solve stopped where it can be resumed */
+    int changed;            /* set by nhr_state_load: the problem was shifted or rescaled */
+};
+
 struct nhr_solver {
     nhr_dims d;
+    nhr_state rs;           /* where the last solve stopped */
+    double *x0k;            /* nx: the x_0 it stopped at */
     /* iterate */
     double *x, *u, *lam, *zl, *zu, *s, *y, *vl, *vu;
     /* step */
@@ -123,6 +158,7 @@ static size_t nhr_ndoubles(const nhr_dims *d)
     t += (H + 1) * nx * nx + (H + 1) * nx + H * nu * nx + H * nu;          /* P p K k */
     t += nx * nx + nx * nu + nu * nu + nu * nx + nx + nu + m * m + 2 * m + n; /* temps */
     t += H * ng * (12 + nx + nu);                                          /* mixed rows */
+    t += nx;                                                               /* x0k */
     return t;
 }
 
@@ -194,11 +230,13 @@ static nhr_solver *nhr_init(void *mem, size_t bytes, const nhr_dims *d)
         NHR_TAKE(s->gt, H * ng); NHR_TAKE(s->g, H * ng); NHR_TAKE(s->Gx, H * ng * nx);
         NHR_TAKE(s->Gu, H * ng * nu); NHR_TAKE(s->rg, H * ng);
     }
+    NHR_TAKE(s->x0k, nx);
 #undef NHR_TAKE
     /* the accessors are part of the interface: reference them so that a translation
      * unit using only some of them compiles without -Wunused-function */
     (void)nhr_x; (void)nhr_u; (void)nhr_lam; (void)nhr_zl; (void)nhr_zu; (void)nhr_s;
     (void)nhr_y; (void)nhr_vl; (void)nhr_vu; (void)nhr_yg; (void)nhr_factor_solve_again;
+    (void)nhr_state_doubles; (void)nhr_state_save; (void)nhr_state_load; (void)nhr_state_warm;
     return s;
 }
 
@@ -1149,31 +1187,97 @@ static void nhr_loqo(const nhr_err *e, double *mu)
     *mu = 0.1 * sg * sg * sg * e->avg;
 }
 
-/* a warm start's duals and multipliers as given, made usable: bound duals >= 1e-9, 1 where
- * not finite; the path multipliers and adjoints 0 where not finite */
-static void nhr_warm_duals(nhr_solver *s, const nhr_problem *p)
+/* a bound dual of a warm start made usable: >= 1e-9, 1 where not finite; keep (a resumed
+ * solve): a positive one as it is */
+static double nhr_dual0(double z, int keep)
+{
+    if (!nhr_fin(z)) return 1.0;
+    return keep && z > 0.0 ? z : nhr_max(z, 1e-9);
+}
+
+/* a warm start's duals and multipliers as given, made usable (nhr_dual0); the path
+ * multipliers and adjoints 0 where not finite */
+static void nhr_warm_duals(nhr_solver *s, const nhr_problem *p, int keep)
 {
     int k, i, nx = s->d.nx, nu = s->d.nu, nc = s->d.nc, H = s->d.H;
     for (i = 0; i < H * nu; ++i) {
-        s->zl[i] = nhr_fin(s->zl[i]) ? nhr_max(s->zl[i], 1e-9) : 1.0;
-        s->zu[i] = nhr_fin(s->zu[i]) ? nhr_max(s->zu[i], 1e-9) : 1.0;
+        s->zl[i] = nhr_dual0(s->zl[i], keep);
+        s->zu[i] = nhr_dual0(s->zu[i], keep);
     }
     for (k = 0; k < H; ++k)
         for (i = 0; i < nc; ++i) {
             int t = k * nc + i;
-            s->vl[t] = nhr_hasl(p, i) ? (nhr_fin(s->vl[t]) ? nhr_max(s->vl[t], 1e-9) : 1.0) : 0.0;
-            s->vu[t] = nhr_hasu(p, i) ? (nhr_fin(s->vu[t]) ? nhr_max(s->vu[t], 1e-9) : 1.0) : 0.0;
+            s->vl[t] = nhr_hasl(p, i) ? nhr_dual0(s->vl[t], keep) : 0.0;
+            s->vu[t] = nhr_hasu(p, i) ? nhr_dual0(s->vu[t], keep) : 0.0;
             if (!nhr_fin(s->y[t])) s->y[t] = 0.0;
         }
     for (k = 0; k < H; ++k)
         for (i = 0; i < s->d.ng; ++i) {
             int t = k * s->d.ng + i;
-            s->wl[t] = nhr_hasgl(p, i) ? (nhr_fin(s->wl[t]) ? nhr_max(s->wl[t], 1e-9) : 1.0) : 0.0;
-            s->wu[t] = nhr_hasgu(p, i) ? (nhr_fin(s->wu[t]) ? nhr_max(s->wu[t], 1e-9) : 1.0) : 0.0;
+            s->wl[t] = nhr_hasgl(p, i) ? nhr_dual0(s->wl[t], keep) : 0.0;
+            s->wu[t] = nhr_hasgu(p, i) ? nhr_dual0(s->wu[t], keep) : 0.0;
             if (!nhr_fin(s->yg[t])) s->yg[t] = 0.0;
         }
     for (i = 0; i < H * nx; ++i) if (!nhr_fin(s->lam[i])) s->lam[i] = 0.0;
 }
+
+/* push v inside [lo, hi] as a start does (kap); a resumed solve (keep) leaves a value
+ * strictly inside as it is */
+static double nhr_push0(double v, double lo, double hi, double kap, int hl, int hu, int keep)
+{
+    if (keep && nhr_fin(v) && (!hl || v > lo) && (!hu || v < hi)) return v;
+    return nhr_push(v, lo, hi, kap, hl, hu);
+}
+
+/* ------------------------------------------------------------------------ resuming
+ * The loop state where a solve stopped, and the slacks of its rows with their bound duals
+ * (they live in the workspace only), kept outside the workspace while other solves use it:
+ * buf holds nhr_state_doubles(d) doubles.  nhr_state_load puts them back, shifted by
+ * `shift` stages (s_k <- s_{k+1}, the last one repeated, as the caller shifts the iterate)
+ * with the bound duals multiplied by dscale (the caller's rescaling of the multipliers). */
+static size_t nhr_state_doubles(const nhr_dims *d)
+{
+    return (size_t)(3 * d->H * (d->nc + d->ng) + d->nx);
+}
+
+static void nhr_state_save(const nhr_solver *s, nhr_state *st, double *buf)
+{
+    int H = s->d.H, nc = s->d.nc, ng = s->d.ng, nx = s->d.nx;
+    const double *src[6];
+    int j, len[6];
+    *st = s->rs;
+    src[0] = s->s; src[1] = s->vl; src[2] = s->vu; src[3] = s->sg; src[4] = s->wl; src[5] = s->wu;
+    for (j = 0; j < 6; ++j) {
+        len[j] = H * (j < 3 ? nc : ng);
+        if (len[j] > 0) memcpy(buf, src[j], (size_t)len[j] * sizeof(double));
+        buf += len[j];
+    }
+    memcpy(buf, s->x0k, (size_t)nx * sizeof(double));
+}
+
+static void nhr_state_load(nhr_solver *s, const nhr_state *st, const double *buf, int shift,
+                           double dscale)
+{
+    int H = s->d.H, nx = s->d.nx, j, k, i;
+    double *dst[6];
+    s->rs = *st;
+    s->rs.changed = shift != 0 || dscale != 1.0;
+    s->rs.dscale = dscale;
+    dst[0] = s->s; dst[1] = s->vl; dst[2] = s->vu; dst[3] = s->sg; dst[4] = s->wl; dst[5] = s->wu;
+    for (j = 0; j < 6; ++j) {
+        int m = j < 3 ? s->d.nc : s->d.ng;
+        double f = j == 0 || j == 3 ? 1.0 : dscale;
+        for (k = 0; k < H; ++k) {
+            int src = k + shift < H ? k + shift : H - 1;
+            for (i = 0; i < m; ++i) dst[j][k * m + i] = buf[src * m + i] * f;
+        }
+        buf += H * m;
+    }
+    memcpy(s->x0k, buf, (size_t)nx * sizeof(double));
+}
+
+/* the kind of solve a kept state continues (1 warm, 0 cold; 1 if nothing is kept) */
+static int nhr_state_warm(const nhr_state *st) { return st->valid ? st->warm : 1; }
 
 static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                      const nhr_options *o, nhr_info *info)
@@ -1181,7 +1285,8 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
     int k, i, nx, nu, nc, H;
     int iter, status = NHR_FAILURE, nacc = 0, acc_iter, free_mode, tiny = 0, nfail = 0;
     int nrest = 0, ls_fail_in_row = 0, nsoc = 0, nshort = 0, rollout, fused0;
-    double tol, acc_tol, mu, mu_min, mu_floor, kkt = 1e300, kkt_acc0 = 0.0;
+    int resume, same = 0, wmode, fresh = 1, cut = 0, nacc_in = 0;
+    double tol, acc_tol, mu, mu_min, mu_floor, kkt = 1e300, kkt_acc0 = 0.0, acc0_in = 0.0;
     double theta_max = 0.0, theta_min = 0.0, refs[NHR_NREFS];
     int nrefs = 0;
     nhr_err e;
@@ -1205,38 +1310,69 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
     mu = o->mu_init > 0.0 ? o->mu_init : 0.1;
     free_mode = !o->warm && o->mu_strategy != 1;
     s->delta_last = 0.0; s->delta = 0.0; s->nfact = 0; s->nf = 0;
+    /* resume: go on where the last solve stopped (its loop state in s->rs, the iterate as
+     * the caller left it).  If neither x_0 nor the problem changed (nhr_state_load), the
+     * iterations are those the uncut solve would have made, bit for bit; otherwise the
+     * filter's entries belong to another problem (another x_0, the stages shifted, another
+     * scale): only the barrier parameter and mode go on, and what NHR_RESUME_KEEP and
+     * NHR_RESUME_MASK keep (above) */
+    resume = o->resume && s->rs.valid;
+    wmode = resume ? s->rs.warm : o->warm;
+    if (resume) {
+        const nhr_state *r = &s->rs;
+        same = !r->changed;
+        for (i = 0; i < nx; ++i) if (!(x0[i] == s->x0k[i])) same = 0;
+        mu = r->mu; free_mode = r->free_mode; fresh = r->fresh;
+        nrefs = r->nrefs;
+        for (i = 0; i < nrefs; ++i) refs[i] = r->refs[i];
+        if (same || (NHR_RESUME_MASK & 1)) {
+            nacc = r->nacc; kkt_acc0 = r->kkt_acc0; tiny = r->tiny; nrest = r->nrest;
+            nshort = r->nshort; ls_fail_in_row = r->ls_fail; nsoc = r->nsoc;
+        }
+        if (same || (NHR_RESUME_MASK & 2)) {
+            s->delta = r->delta; s->delta_last = r->delta_last; s->alpha_last = r->alpha_last;
+        }
+        if (same || NHR_RESUME_KEEP > 0) {
+            s->nf = r->nf;
+            for (i = 0; i < r->nf; ++i) { s->fth[i] = r->fth[i]; s->fph[i] = r->fph[i]; }
+            theta_max = r->theta_max; theta_min = r->theta_min;
+        }
+    }
+    s->rs.valid = 0;
+    for (i = 0; i < nx; ++i) s->x0k[i] = x0[i];
 
     /* ---- starting point */
     for (i = 0; i < nx; ++i) s->x[i] = x0[i];
     {
-        double kap = o->warm ? 1e-9 : 1e-2;
+        double kap = o->warm || resume ? 1e-9 : 1e-2;
         for (k = 0; k < H; ++k)
             for (i = 0; i < nu; ++i)
-                s->u[k * nu + i] = nhr_push(s->u[k * nu + i], p->lbu[i], p->ubu[i], kap, 1, 1);
+                s->u[k * nu + i] = nhr_push0(s->u[k * nu + i], p->lbu[i], p->ubu[i], kap, 1, 1,
+                                             resume);
         for (i = 0; i < (H + 1) * nx; ++i) if (!nhr_fin(s->x[i])) s->x[i] = x0[i % nx];
     }
     /* warm: the multipliers are given (the previous solve's), so the start needs no first
      * derivatives before its Hessians and takes all of them from one fused evaluation per
      * stage (p->derivs), as every iteration does -- the same values; cold: the adjoint
      * multipliers below come from the first derivatives, the Hessians after them */
-    fused0 = NHR_FUSED_START && o->warm && p->derivs != NULL;
-    if (fused0) nhr_warm_duals(s, p);
+    fused0 = NHR_FUSED_START && (o->warm || resume) && p->derivs != NULL;
+    if (fused0) nhr_warm_duals(s, p, resume);
     if (nhr_eval(s, p, 0, fused0)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
     for (k = 0; k < H; ++k)
         for (i = 0; i < nc; ++i) {
             int t = k * nc + i;
-            if (!o->warm) s->s[t] = s->c[t];
-            s->s[t] = nhr_push(s->s[t], p->lbc[i], p->ubc[i], o->warm ? 1e-9 : 1e-2,
-                               nhr_hasl(p, i), nhr_hasu(p, i));
+            if (!o->warm && !resume) s->s[t] = s->c[t];
+            s->s[t] = nhr_push0(s->s[t], p->lbc[i], p->ubc[i], o->warm || resume ? 1e-9 : 1e-2,
+                                nhr_hasl(p, i), nhr_hasu(p, i), resume);
         }
     for (k = 0; k < H; ++k)
         for (i = 0; i < s->d.ng; ++i) {
             int t = k * s->d.ng + i;
-            if (!o->warm) s->sg[t] = s->g[t];
-            s->sg[t] = nhr_push(s->sg[t], p->lbg[i], p->ubg[i], o->warm ? 1e-9 : 1e-2,
-                                nhr_hasgl(p, i), nhr_hasgu(p, i));
+            if (!o->warm && !resume) s->sg[t] = s->g[t];
+            s->sg[t] = nhr_push0(s->sg[t], p->lbg[i], p->ubg[i], o->warm || resume ? 1e-9 : 1e-2,
+                                 nhr_hasgl(p, i), nhr_hasgu(p, i), resume);
         }
-    if (!o->warm) {
+    if (!o->warm && !resume) {
         double lmax = 0.0;
         for (i = 0; i < H * nu; ++i) s->zl[i] = s->zu[i] = 1.0;
         for (k = 0; k < H; ++k)
@@ -1265,18 +1401,29 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
         for (i = 0; i < H * nx; ++i) lmax = nhr_max(lmax, fabs(s->lam[i]));
         if (!(lmax <= 1e3)) for (i = 0; i < H * nx; ++i) s->lam[i] = 0.0;
     } else if (!fused0) {
-        nhr_warm_duals(s, p);
+        nhr_warm_duals(s, p, resume);
     }
     if (!fused0 && nhr_eval_second(s, p)) { info->status = NHR_FAILURE; return NHR_FAILURE; }
-    {
+    if (!resume || !(same || NHR_RESUME_KEEP > 0)) {
         double th0 = nhr_theta(s, s->x, s->s, s->F, s->c, s->sg, s->g);
         theta_max = 1e4 * nhr_max(1.0, th0);
         theta_min = 1e-4 * nhr_max(1.0, th0);
+    } else if (!same && NHR_RESUME_KEEP == 2) {
+        /* the filter moved with the problem: each entry keeps its offset from the iterate
+         * (phi's in the new cost scale), theta_max too */
+        double th0 = nhr_theta(s, s->x, s->s, s->F, s->c, s->sg, s->g);
+        double ph0 = s->obj + nhr_barrier(s, p, s->u, s->s, s->sg, mu), f = s->rs.dscale;
+        for (i = 0; i < s->nf; ++i) {
+            s->fth[i] = nhr_max(0.0, th0 + (s->fth[i] - s->rs.th));
+            s->fph[i] = ph0 + f * (s->fph[i] - s->rs.ph);
+        }
+        theta_max = nhr_max(theta_max, th0 + (theta_max - s->rs.th));
     }
 
     for (iter = 0;; ++iter) {
         double ap, ad, tau, dphi, th, ph, alpha, alpha_min;
         int accepted = 0, ftype = 0, mu_changed = 0, fknown = 0;
+        nacc_in = nacc; acc0_in = kkt_acc0;     /* before this iterate's test (resume) */
         nhr_errors(s, p, 0.0, &e);
         kkt = nhr_kkt(&e);
         info->iterations = iter;
@@ -1299,11 +1446,11 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
         } else {
             nacc = 0;
         }
-        if (iter >= o->max_iter) { status = NHR_MAX_ITER; break; }
-        if (p->should_stop != NULL && p->should_stop(p->user)) { status = NHR_STOPPED; break; }
+        if (iter >= o->max_iter) { status = NHR_MAX_ITER; cut = 1; break; }
+        if (p->should_stop != NULL && p->should_stop(p->user)) { status = NHR_STOPPED; cut = 1; break; }
 
         /* ---- barrier parameter */
-        if (iter == 0 && free_mode) {
+        if (fresh && free_mode) {
             mu = nhr_max(mu, mu_min);
             refs[0] = kkt; nrefs = 1;
             mu_changed = 1;
@@ -1346,13 +1493,14 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                 mu = nhr_max(mu_floor, nhr_min(0.2 * mu, pow(mu, 1.5)));
                 mu_changed = 1;
                 tiny = 0;
-                if (!o->warm && o->mu_strategy != 1 && nrefs > 0 && kkt <= 0.9999 * refs[0]) {
+                if (!wmode && o->mu_strategy != 1 && nrefs > 0 && kkt <= 0.9999 * refs[0]) {
                     free_mode = 1;   /* sub-problem solved with progress: back to the rule */
                     refs[0] = kkt; nrefs = 1;
                     break;
                 }
             }
         }
+        fresh = 0;
         if (mu_changed) s->nf = 0;
 
         /* ---- Newton step */
@@ -1520,6 +1668,21 @@ static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
             info->iterations = iter + 1;
             break;
         }
+    }
+    if (cut) {       /* stopped at the top of an iteration: it can be resumed from here */
+        nhr_state *r = &s->rs;
+        r->valid = 1; r->changed = 0; r->warm = wmode;
+        r->mu = mu; r->theta_max = theta_max; r->theta_min = theta_min;
+        r->free_mode = free_mode; r->fresh = fresh; r->nrefs = nrefs;
+        for (i = 0; i < nrefs; ++i) r->refs[i] = refs[i];
+        r->nacc = nacc_in; r->kkt_acc0 = acc0_in; r->tiny = tiny; r->nrest = nrest;
+        r->nshort = nshort; r->ls_fail = ls_fail_in_row; r->nsoc = nsoc;
+        r->delta = s->delta; r->delta_last = s->delta_last; r->alpha_last = s->alpha_last;
+        r->nf = s->nf;
+        for (i = 0; i < s->nf; ++i) { r->fth[i] = s->fth[i]; r->fph[i] = s->fph[i]; }
+        r->th = nhr_theta(s, s->x, s->s, s->F, s->c, s->sg, s->g);
+        r->ph = s->obj + nhr_barrier(s, p, s->u, s->s, s->sg, mu);
+        r->dscale = 1.0;
     }
     nhr_errors(s, p, 0.0, &e);
     info->status = status;

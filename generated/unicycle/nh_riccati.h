@@ -50,7 +50,8 @@
  *
  * Compile-time knobs (defaults measured in bench/backends/README.md, "Riccati interior point"):
  * NHR_SHORT_TRIGGER (10), NHR_NREFS (4), NHR_KMINUS_INV (3.0), NHR_PIVOT_MIN (0.0),
- * NHR_ROLLOUT_AMIN (0.1).
+ * NHR_ROLLOUT_AMIN (0.1); what a resumed solve of a changed problem keeps: NHR_RESUME_KEEP
+ * (0), NHR_RESUME_MASK (0) (nh_riccati.c, bench/firmware/README.md).
  */
 #ifndef NH_RICCATI_H
 #define NH_RICCATI_H
@@ -121,6 +122,12 @@ typedef struct {
                             * Warm solves are always monotone from mu_init. */
     int rollout;           /* 1: trial points by a closed-loop rollout through the dynamics
                             * (u + alpha k + K (x(alpha) - x)) instead of the linear step */
+    int resume;            /* 1: go on where the last solve stopped (NHR_MAX_ITER or
+                            * NHR_STOPPED): its barrier parameter and mode, filter and counters
+                            * (nhr_state_load, after other solves), from the iterate as given;
+                            * mu_init and warm are then not read (pass the options of the
+                            * solve resumed: nhr_state_warm).  The same iterate at the same x_0
+                            * gives the uncut solve's iterations; ignored if nothing is kept */
 } nhr_options;
 
 enum { NHR_OK = 0, NHR_ACCEPTABLE = 1, NHR_MAX_ITER = 2, NHR_STOPPED = 3, NHR_FAILURE = 4 };
@@ -141,6 +148,7 @@ typedef struct {
 } nhr_info;
 
 typedef struct nhr_solver nhr_solver;   /* workspace: everything, incl. the iterate */
+typedef struct nhr_state nhr_state;     /* where a solve stopped (nh_riccati.c) */
 
 static size_t nhr_work_size(const nhr_dims *d);
 /* lays the solver out in mem (>= nhr_work_size bytes, any alignment handled inside); NULL
@@ -163,6 +171,18 @@ static double *nhr_yg(nhr_solver *s);
 /* one solve from the current iterate; x0 is copied into x_0 */
 static int nhr_solve(nhr_solver *s, const nhr_problem *p, const double *x0,
                      const nhr_options *o, nhr_info *info);
+
+/* resuming a solve after other solves used the workspace: nhr_state_save copies where the
+ * last solve stopped (its loop state and the row slacks and their bound duals, which live in
+ * the workspace only) to *st and buf (nhr_state_doubles(d) doubles); nhr_state_load puts it
+ * back, the slacks shifted by `shift` stages (k <- k + shift, the last stage repeated, as the
+ * caller shifts the iterate) and their bound duals multiplied by dscale; the next solve with
+ * resume = 1 goes on from it.  nhr_state_warm: the kept solve's kind (1 warm) */
+static size_t nhr_state_doubles(const nhr_dims *d);
+static void nhr_state_save(const nhr_solver *s, nhr_state *st, double *buf);
+static void nhr_state_load(nhr_solver *s, const nhr_state *st, const double *buf, int shift,
+                           double dscale);
+static int nhr_state_warm(const nhr_state *st);
 
 /* added, for benchmarks: redo the last Newton step's Riccati factorisation and solve on the
  * stage matrices assembled by the last iteration of nhr_solve (no function evaluations, the

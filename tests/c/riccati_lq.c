@@ -152,6 +152,56 @@ int main(int argc, char **argv)
         st = nhr_solve(s, &p, x0, &o, &info);
         printf("stop %d %d\n", st, info.iterations);
     }
+    {   /* resume: the cold solve cut every 3 iterations and resumed (nhr_options.resume),
+         * with another solve using the workspace in between (nhr_state_save / _load), is
+         * the uncut solve bit for bit */
+        static double ref[HOR + (HOR + 1) * NX], kbuf[3 * HOR * (NC + 2) + NX];
+        nhr_state kst;
+        int n0, ntot = 0, same = 1, runs = 0;
+        double obj0;
+        stop_after = 1000000;
+        if (nhr_state_doubles(&d) > sizeof kbuf / sizeof kbuf[0]) { printf("resume buffer\n"); return 1; }
+        memset(nhr_u(s), 0, HOR * sizeof(double));
+        memset(nhr_x(s), 0, (HOR + 1) * NX * sizeof(double));
+        o.warm = 0; o.mu_init = 0.1; o.max_iter = 100; o.resume = 0;
+        st = nhr_solve(s, &p, x0, &o, &info);
+        n0 = info.iterations; obj0 = info.obj;
+        memcpy(ref, nhr_u(s), HOR * sizeof(double));
+        memcpy(ref + HOR, nhr_x(s), (HOR + 1) * NX * sizeof(double));
+        memset(nhr_u(s), 0, HOR * sizeof(double));
+        memset(nhr_x(s), 0, (HOR + 1) * NX * sizeof(double));
+        o.max_iter = 3;
+        for (;;) {
+            static double wu[HOR], wx[(HOR + 1) * NX], wl[HOR * NX], wz[2 * HOR], wy[HOR * NC],
+                          wg[HOR * 2];
+            int warm = 0;
+            st = nhr_solve(s, &p, x0, &o, &info);
+            ntot += info.iterations;
+            if (st != NHR_MAX_ITER || ++runs > 100) break;
+            nhr_state_save(s, &kst, kbuf);
+            /* another solve in between (a warm re-solve from a perturbed iterate) */
+            memcpy(wu, nhr_u(s), sizeof wu); memcpy(wx, nhr_x(s), sizeof wx);
+            memcpy(wl, nhr_lam(s), sizeof wl); memcpy(wy, nhr_y(s), sizeof wy);
+            memcpy(wz, nhr_zl(s), HOR * sizeof(double)); memcpy(wz + HOR, nhr_zu(s), HOR * sizeof(double));
+            memcpy(wg, nhr_yg(s), (size_t)(HOR * d.ng) * sizeof(double));
+            if (!getenv("NHR_NO_BETWEEN")) {
+                for (k = 0; k < HOR; ++k) nhr_u(s)[k] *= 0.5;
+                o.warm = 1; o.mu_init = 1e-6; o.resume = 0; o.max_iter = 100;
+                nhr_solve(s, &p, x0, &o, &info);
+                o.max_iter = 3;
+            }
+            memcpy(nhr_u(s), wu, sizeof wu); memcpy(nhr_x(s), wx, sizeof wx);
+            memcpy(nhr_lam(s), wl, sizeof wl); memcpy(nhr_y(s), wy, sizeof wy);
+            memcpy(nhr_zl(s), wz, HOR * sizeof(double)); memcpy(nhr_zu(s), wz + HOR, HOR * sizeof(double));
+            memcpy(nhr_yg(s), wg, (size_t)(HOR * d.ng) * sizeof(double));
+            nhr_state_load(s, &kst, kbuf, 0, 1.0);
+            warm = nhr_state_warm(&kst);
+            o.warm = warm; o.resume = 1;
+        }
+        for (k = 0; k < HOR; ++k) same = same && nhr_u(s)[k] == ref[k];
+        for (k = 0; k < (HOR + 1) * NX; ++k) same = same && nhr_x(s)[k] == ref[HOR + k];
+        printf("resume %d %d %d %d %d\n", st, same && info.obj == obj0, ntot, n0, runs);
+    }
     free(mem);
     return 0;
 }
