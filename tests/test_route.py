@@ -75,13 +75,15 @@ def test_with_the_route_the_car_parks_from_the_lane_where_it_stalls_without(park
     from nhmpc_codegen.run.sim import simulate
     sc = scene()
     x0 = [start[0], start[1], 0.0, 0.0]
-    c = Controller(parking)
-    c.set_setpoint(sc["goal"])
-    c.set_obstacles(sc["obstacles"])
-    without = simulate(c, x0, 40.0)
+    loops = {}
+    for name, budget in (("without", 0.0), ("with_route", 10.0)):   # each a fresh controller
+        c = Controller(parking)
+        c.set_setpoint(sc["goal"])
+        c.set_obstacles(sc["obstacles"])
+        loops[name] = simulate(c, x0, 40.0, budget=budget)
+        c.close()
+    without, with_route = loops["without"], loops["with_route"]
     assert np.max(np.abs(without["x"][-1] - sc["goal"])) > 0.1
-    c.reset()
-    with_route = simulate(c, x0, 40.0, budget=10.0)
     assert np.max(np.abs(with_route["x"][-1] - sc["goal"])) <= 1e-3
     assert clearance(with_route["x_fine"], sc["obstacles"]) > 0.0
     assert clearance(without["x_fine"], sc["obstacles"]) > 0.0
