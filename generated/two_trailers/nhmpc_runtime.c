@@ -122,7 +122,8 @@ typedef struct {
     int cur;
     double *oP;               /* H * 3 * ntimes * nbody * nearest: this step's lines (nh_obs_P) */
     double *vert;             /* ntimes * nvert * 2: the hull vertices of one interval */
-    double *opts;             /* 2 * ntimes * max body_nv: one body's points of an interval */
+    double *opts;             /* 2 ntimes nvert: one body's points of an interval; then 2 nvert:
+                               * the measured state's vertices (nh_obs_lines) */
     /* the route (issue 34, item 4; nh_route.c): the goal the user set (d is the route's
      * target while one is followed), the search's node pool and the route found */
     double *goal;             /* nx */
@@ -462,11 +463,12 @@ static void nh_carve(nh_solver *s, nh_arena *a)
 #endif
 #if NH_OBS
     {
-        int b, most = 0;
-        for (b = 0; b < s->m.nbody; ++b) if (s->m.body_nv[b] > most) most = s->m.body_nv[b];
         NH_TAKE(s->oP, s->m.H * 3 * s->m.ntimes * s->m.nbody * s->m.nearest);
         NH_TAKE(s->vert, 2 * s->m.ntimes * s->m.nvert);
-        NH_TAKE(s->opts, 2 * s->m.ntimes * most + 2 * s->m.nvert);
+        /* one body's points of an interval, then (nh_obs_lines' v0, at 2 ntimes nvert) the
+         * measured state's vertices of all bodies: sized by nvert, not the largest body (with
+         * a trailer, v0 ran 2 nvert doubles past the end) */
+        NH_TAKE(s->opts, 2 * s->m.ntimes * s->m.nvert + 2 * s->m.nvert);
         s->rcap = s->m.route_nodes > 0 ? s->m.route_nodes : 0;
         for (s->nhash = 1; s->nhash < 2 * s->rcap; s->nhash *= 2) {}
         NH_TAKE(s->goal, nx);
