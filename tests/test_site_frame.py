@@ -50,3 +50,23 @@ def test_beyond_the_limit_is_invalid_input(car):
         c.set_setpoint([5e5, 5e6, 0.0, 0.0])
         assert c.solve([5e5 + 2e12, 5e6, 0.0, 0.0])[1].status_name == "invalid_input"
         assert c.solve([5e5, 5e6 + 0.2, 0.0, 0.0])[1].status_name == "ok"
+
+
+@pytest.mark.parametrize("site", [(1e9, -3e9, 0.7), (3.2e8, -2.5e7, 0.0), (1e10, 1e10, 0.7)],
+                         ids=["1e9", "tpcap", "1e10"])
+def test_the_paper_manoeuvre_parks_to_1e_3_in_a_site_frame(car, site):
+    """The paper's parallel parking (0.2 m to the side of d, heading along d) about a setpoint
+    in a site's frame, closed loop with the plant integrating the absolute state: it parks to
+    1e-3 (issue 34, item 5) with every step ok.  The plant's own rounding there is 1.2e-7 m
+    (1e9) to 1.9e-6 m (1e10); before the resolution floor told the measured deviation's rounding
+    from the dynamics', these loops stopped 1-8 cm short (docs/parking.md)."""
+    from nhmpc_codegen.run.sim import simulate
+    d = np.array([site[0], site[1], site[2], 0.0])
+    x0 = d + np.array([-0.2 * np.sin(site[2]), 0.2 * np.cos(site[2]), 0.0, 0.0])
+    with Controller(car, max_time=10.0) as c:
+        c.set_setpoint(d)
+        loop = simulate(c, x0, 20.0)
+    err = np.max(np.abs(loop["x"] - d), axis=1)
+    assert np.all(err[-20:] <= 1e-3), err[-20:]
+    assert np.all(loop["status"] <= 1)                     # ok or acceptable, every step
+    assert np.max(err) >= 0.19                             # it did start 0.2 m away

@@ -26,6 +26,8 @@ static const double kinematic_car_f_[KINEMATIC_CAR_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int kinematic_car_r_deg_[KINEMATIC_CAR_NX] = { 1, 1, 2, 3 };
 static const int kinematic_car_s_deg_[KINEMATIC_CAR_NU] = { 1, 1 };
+/* 1 where G(x) does not depend on the state (a position; the resolution floor) */
+static const int kinematic_car_translation_[KINEMATIC_CAR_NX] = { 1, 1, 0, 0 };
 /* bounds of the path rows c(x): state_bounds' states, path_constraints, then the last ndr
  * rows the domain's (+-1e20: none; no rows: one unused entry) */
 static const double kinematic_car_lbx_[1] = { 0.0 };
@@ -92,6 +94,7 @@ static void kinematic_car_model_(nh_model *m)
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;
     m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = KINEMATIC_CAR_RUNTIME_SETPOINT;
+    m->translation = kinematic_car_translation_;
 }
 
 /* the handle sits at the start of the block, the runtime's arena after it */

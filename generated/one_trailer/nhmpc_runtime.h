@@ -82,6 +82,9 @@ typedef struct {
     nh_function path_x;       /* the path rows at an absolute state (measured x, setpoint d) */
     nh_function derivs;       /* F_jac, l_grad and hess in one evaluation (ocp.py) */
     int runtime_setpoint;     /* 1: the cost depends on d, set with nh_set_setpoint */
+    const int *translation;   /* nx: 1 where G(x) does not depend on the state (a position):
+                               * its rounding far from the origin reaches the measured
+                               * deviation only (nh_below_resolution) */
 #if NH_RATE
     const double *rate;       /* nu: max |u_k - u_{k-1}| / dt per input (units per second;
                                * >= 1e20: none) */
@@ -140,6 +143,10 @@ enum {
 #define NH_RES_INCR 1.6e4      /* weight of the increments' rounding: the dynamics must be
                                 * consistent to ~1e-6 (16 roundings in the RK4 stages) for the
                                 * solver, the state itself only to ~1e-3 */
+#ifndef NH_RES_MEAS
+#define NH_RES_MEAS 1e-2       /* the measured deviation's rounding (a translation state's)
+                                * above this share of |z_i| (weight > 1): z_i counts as 0 */
+#endif
 #define NH_BOUND_TOL 1e-3      /* relative slack of a path row for a measured state (nh_bound_tol) */
 #define NH_ZERO_PLAN 1e-8      /* |u_hat| below which a plan counts as standing still */
 #ifndef NH_STILL_REL

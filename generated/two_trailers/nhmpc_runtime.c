@@ -1395,10 +1395,17 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
  * dt |G(x)| rho^s, which eq:Trafo1Bellaiche mixes into the high-weight coordinates (their
  * O(rho^{r_i}) values are differences of O(rho) terms away from axis-aligned frames).  Both
  * go through dz/dxi; when their sum exceeds NH_RES_TOL rho^{r_i} in some coordinate, x equals
- * d to floating-point resolution in that direction, and the NLP would only see rounding. */
+ * d to floating-point resolution in that direction, and the NLP would only see rounding.
+ * A state G does not depend on (m.translation: a position) is the exception (issue 34, item
+ * 5): its rounding is that of the measured deviation x - d alone, the dynamics work in xi and
+ * never see it.  Far out in a site's frame it dominates; a coordinate of weight > 1 it reaches
+ * above NH_RES_TOL |z_i| is at the resolution of the measurement and counts as 0 (it is set
+ * to 0 in s->x0: a manoeuvre of size |z_i|^{1/r_i} would chase rounding), one of weight 1 is
+ * kept (driving straight does not amplify it); the others go on to the setpoint.
+ * Returns 1 below resolution (stop), 2 when it set coordinates to 0 (choose rho anew), else 0. */
 static int nh_below_resolution(nh_solver *s, double rho)
 {
-    int i, j, k, nx = s->m.nx, nu = s->m.nu;
+    int i, j, k, nx = s->m.nx, nu = s->m.nu, zeroed = 0;
     const double *J = s->dzdxi;
     double *g = s->aux, *xa = s->tmp2;
     const double eps = 2.220446049250313e-16;
@@ -1411,32 +1418,47 @@ static int nh_below_resolution(nh_solver *s, double rho)
         for (j = 0; j < nx; ++j) g[j] += fabs(gk[j]) * s->m.dt;
     }
     for (i = 0; i < nx; ++i) {
-        double noise = 0.0;
+        double noise = 0.0, measured = 0.0;   /* measured: the translation states' share */
         for (j = 0; j < nx; ++j) {
-            double a = fabs(xa[j]), b = fabs(s->d[j]);
-            noise += fabs(J[j * nx + i]) * eps * ((a > b ? a : b) + NH_RES_INCR * g[j]);
+            double a = fabs(xa[j]), b = fabs(s->d[j]), e = fabs(J[j * nx + i]) * eps;
+            if (s->m.translation[j]) {
+                measured += e * (a > b ? a : b);
+                noise += e * NH_RES_INCR * g[j];
+            } else {
+                noise += e * ((a > b ? a : b) + NH_RES_INCR * g[j]);
+            }
         }
         if (noise > NH_RES_TOL * nh_powi(rho, s->m.r_deg[i])) return 1;
+        if (s->m.r_deg[i] > 1 && s->x0[i] != 0.0 && measured > NH_RES_MEAS * fabs(s->x0[i])) {
+            s->x0[i] = 0.0;
+            zeroed = 1;
+        }
     }
-    return 0;
+    return zeroed ? 2 : 0;
 }
 
 /* the scale of this solve from the measured deviation (see nhmpc_runtime.h); 0 at d.
- * Leaves z(x_0) itself (rho = 1) in s->x0. */
+ * Leaves z(x_0) itself (rho = 1) in s->x0, its coordinates below the measurement's
+ * resolution set to 0 (nh_below_resolution). */
 static double nh_choose_rho(nh_solver *s)
 {
-    int i, nx = s->m.nx;
-    double rmax = 0.0;
+    int i, pass, nx = s->m.nx;
     s->p[nx] = 1.0;
     nh_call(s, &s->m.chart, s->xi0, s->p, NULL, NULL, s->x0, NULL);   /* z itself */
-    for (i = 0; i < nx; ++i) {
-        double v = pow(fabs(s->x0[i]), 1.0 / (double)s->m.r_deg[i]);
-        if (!isfinite(v)) return NAN;
-        if (v > rmax) rmax = v;
+    for (pass = 0; pass <= nx; ++pass) {  /* each pass sets one coordinate to 0 at least */
+        double rmax = 0.0;
+        int below;
+        for (i = 0; i < nx; ++i) {
+            double v = pow(fabs(s->x0[i]), 1.0 / (double)s->m.r_deg[i]);
+            if (!isfinite(v)) return NAN;
+            if (v > rmax) rmax = v;
+        }
+        if (!(rmax >= NH_TINY_RHO)) return 0.0;
+        below = nh_below_resolution(s, rmax);
+        if (below == 1) return 0.0;
+        if (below == 0) return rmax;
     }
-    if (!(rmax >= NH_TINY_RHO)) return 0.0;
-    if (nh_below_resolution(s, rmax)) return 0.0;
-    return rmax;
+    return 0.0;
 }
 
 static void nh_zero_result(nh_solver *s, double *u, nh_result *res, int status)

@@ -26,6 +26,8 @@ static const double two_trailers_f_[TWO_TRAILERS_NU] = { 12.0, 12.0 };
 /* dilation degrees of the scaled privileged coordinates (scaling.py) */
 static const int two_trailers_r_deg_[TWO_TRAILERS_NX] = { 1, 1, 2, 3, 4 };
 static const int two_trailers_s_deg_[TWO_TRAILERS_NU] = { 1, 1 };
+/* 1 where G(x) does not depend on the state (a position; the resolution floor) */
+static const int two_trailers_translation_[TWO_TRAILERS_NX] = { 1, 1, 0, 0, 0 };
 /* bounds of the path rows c(x): state_bounds' states, path_constraints, then the last ndr
  * rows the domain's (+-1e20: none; no rows: one unused entry) */
 static const double two_trailers_lbx_[1] = { 0.0 };
@@ -92,6 +94,7 @@ static void two_trailers_model_(nh_model *m)
     m->chart = ch; m->chart_inv = ci; m->path = pc; m->path_jac = pj; m->path_hess = ph; m->path_x = px;
     m->domain = dm; m->chart_jac = cj; m->derivs = dv;
     m->runtime_setpoint = TWO_TRAILERS_RUNTIME_SETPOINT;
+    m->translation = two_trailers_translation_;
 }
 
 /* the handle sits at the start of the block, the runtime's arena after it */

@@ -25,6 +25,7 @@ import tempfile
 from pathlib import Path
 
 import casadi as ca
+import sympy as sp
 import jinja2
 
 from . import interface
@@ -153,6 +154,7 @@ def generate(spec, cost, outdir, funcs=None) -> list:
         max_iter=spec.solver.max_iter, tol=_c(spec.solver.tol), max_time=_c(spec.solver.max_time),
         xdot_sz=[max(1, int(v)) for v in (xdot.sz_arg(), xdot.sz_res(), xdot.sz_iw(), xdot.sz_w())],
         r_deg=list(cost.chart.r), s_deg=list(cost.chart.s), degree=_c(float(cost.degree)),
+        translation=translation_states(spec),
         nc=len(path_bounds), nc_arr=max(1, len(path_bounds)), ndr=len(domain_rows),
         lbx=_c_lower(path_bounds) or ["0.0"], ubx=_c_upper(path_bounds) or ["0.0"],
         # the measured state's bounds: the same rows without the margins (None: the same)
@@ -231,6 +233,16 @@ def generate(spec, cost, outdir, funcs=None) -> list:
                              "route_nodes": orows.route_nodes}
     (outdir / "controller.json").write_text(json.dumps(meta, indent=2) + "\n", encoding="utf-8")
     return funcs
+
+
+def translation_states(spec) -> list:
+    """Per state 1 if neither G(x) nor the drift depends on it (a planar position): the
+    runtime's resolution floor (nh_below_resolution) counts its rounding as the measured
+    deviation's only, not the dynamics' (a site's own coordinates, issue 34 item 5)."""
+    free = set(spec.G.free_symbols)
+    for e in spec.drift:
+        free |= set(sp.sympify(e).free_symbols)
+    return [0 if x in free else 1 for x in spec.state_symbols]
 
 
 def _obstacles(spec, orows):
