@@ -263,18 +263,17 @@ static double nh_route_dist(const nh_solver *s, const double *a, const double *b
     return d;
 }
 
-/* the route from x0 to the goal within the time t_end (nh_now): its length in nodes (the
- * start included), 0 if none was found (pool exhausted, time out, no collision-free
- * primitive, or the search is not available for this vehicle) */
-static int nh_route_plan(nh_solver *s, const double *x0, double t_end)
+/* Begin a search for a route from x0 to the goal: 0 if none can be searched (the vehicle,
+ * the goal as the frame, x0 not finite).  nh_route_run goes on with it. */
+static int nh_route_begin(nh_solver *s, const double *x0)
 {
-    int i, p, nx = s->m.nx, np = nh_route_nprim(s), nheap = 0, n = 0, slot, found = -1, pops = 0;
-    double u[8], *xi;
+    int i, nx = s->m.nx, slot;
     s->rlen = 0;
     s->rprog = 0;
     s->rtgt = -1;
     s->rfails = 0;
-    if (!nh_route_ok(s) || np > NH_ROUTE_MAX_PRIM) return 0;
+    s->rsearch = 0;
+    if (!nh_route_ok(s) || nh_route_nprim(s) > NH_ROUTE_MAX_PRIM) return 0;
     if (nh_set_target(s, s->goal)) return 0;     /* the goal is the frame again */
     for (i = 0; i < nx; ++i) {
         s->rdnp[i] = s->goal[i];
@@ -299,11 +298,26 @@ static int nh_route_plan(nh_solver *s, const double *x0, double t_end)
     nh_route_find(s, s->rkey[0], &slot);
     s->rhash[slot] = 0;
     nh_route_place(s, 0, 0);
-    nheap = n = 1;
+    s->ropen = s->rnodes = 1;
+    s->rsearch = 1;
+    return 1;
+}
+
+/* Go on with the search nh_route_begin began, until the time t_end (nh_now): 1 when the
+ * route is found (s->rlen nodes, the start included), 0 while it goes on (the time is up;
+ * the next call continues it), -1 when it failed (pool exhausted, no collision-free
+ * primitive left) */
+static int nh_route_run(nh_solver *s, double t_end)
+{
+    int i, p, nx = s->m.nx, np = nh_route_nprim(s), nheap = s->ropen, n = s->rnodes, slot;
+    int found = -1, pops = 0;
+    double u[8], *xi;
+    if (!s->rsearch) return -1;
     while (nheap > 0) {
-        int cur = nh_route_pop(s, &nheap);
-        if (nh_route_at_end(s, s->rx + cur * nx)) { found = cur; break; }
+        int cur;
         if ((++pops & 15) == 0 && nh_now() > t_end) break;
+        cur = nh_route_pop(s, &nheap);
+        if (nh_route_at_end(s, s->rx + cur * nx)) { found = cur; break; }
         for (p = 0; p < np; ++p) {
             int m, dc = nh_route_dir(s, s->rprim[cur]), dp = nh_route_dir(s, p);
             double g;
@@ -334,15 +348,34 @@ static int nh_route_plan(nh_solver *s, const double *x0, double t_end)
             if (s->rpos[m] == NH_ROUTE_NONE) { nh_route_place(s, nheap, m); ++nheap; }
             nh_route_up(s, s->rpos[m]);
         }
-        if (n >= s->rcap) break;
+        if (n >= s->rcap) { nheap = 0; break; }     /* the pool is exhausted */
     }
     s->rnodes = n;
-    if (found < 0) return 0;
+    s->ropen = nheap;
+    if (found < 0) {
+        if (nheap > 0) return 0;                  /* the time is up: it goes on */
+        s->rsearch = 0;
+        return -1;
+    }
+    s->rsearch = 0;
     for (i = found, n = 0; i != NH_ROUTE_NONE; i = s->rpar[i]) ++n;
     for (i = found, p = NH_ROUTE_BACK ? 0 : n - 1; i != NH_ROUTE_NONE; i = s->rpar[i])
         s->rpath[NH_ROUTE_BACK ? p++ : p--] = i;
     s->rlen = n;
-    return n;
+    return 1;
+}
+
+/* the route from x0 to the goal within the time t_end (nh_now): its length in nodes (the
+ * start included), 0 if none was found (pool exhausted, time out, no collision-free
+ * primitive, or the search is not available for this vehicle) */
+static int nh_route_plan(nh_solver *s, const double *x0, double t_end)
+{
+    if (!nh_route_begin(s, x0)) return 0;
+    if (nh_route_run(s, t_end) < 1) {
+        s->rsearch = 0;
+        return 0;
+    }
+    return s->rlen;
 }
 
 /* the primitive of the route's step from node j to node j + 1 */
@@ -418,14 +451,22 @@ static void nh_route_follow(nh_solver *s, const double *x)
 {
     int i, j, end, best, tgt, nx = s->m.nx;
     double *xi = s->rbuf, *d = s->rbuf + nx, bd = INFINITY;
-    if (s->rlen == 0) return;
-    if (s->rfails >= NH_ROUTE_REPLAN) {
+    if (s->rwant && ((s->rsearch && s->rfails > 0) || s->rfails >= NH_ROUTE_REPLAN)) {
         /* the solves fail and the vehicle stands still (the same failure step after step,
-         * the state does not change): a new route from here, within half the step's
-         * deadline, and its rollout as the warm start (none found: to the goal itself) */
+         * the state does not change): a new route from here, searched for half of each
+         * step's deadline over as many steps as it takes while the vehicle stands (begun
+         * anew if it moved by half a cell), meanwhile to the goal itself; found, its
+         * rollout is the warm start; none: another search after NH_ROUTE_REPLAN such steps */
+        int r;
+        for (i = 0; i < nx; ++i) xi[i] = x[i] - s->goal[i];
+        if (!s->rsearch || nh_route_dist(s, xi, nh_route_end(s)) > 0.5)
+            if (!nh_route_begin(s, x)) { s->rwant = 0; return; }
+        r = nh_route_run(s, nh_now() + 0.5 * s->opt.max_time);
         s->rfails = 0;
-        if (!nh_route_plan(s, x, nh_now() + 0.5 * s->opt.max_time)) return;
+        if (r < 1) return;
     }
+    if (s->rsearch && s->rfails == 0) s->rsearch = 0;   /* it moves again: not needed */
+    if (s->rlen == 0) return;
     for (i = 0; i < nx; ++i) xi[i] = x[i] - s->goal[i];
     end = nh_route_leg_end(s, s->rprog);
     for (j = s->rprog, best = s->rprog; j <= end; ++j) {

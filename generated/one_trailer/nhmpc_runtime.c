@@ -128,8 +128,13 @@ typedef struct {
      * target while one is followed), the search's node pool and the route found */
     double *goal;             /* nx */
     int rcap, nhash, rnodes;  /* pool size, hash slots (a power of 2), nodes the last search made */
+    int rsearch, ropen;       /* a search goes on over steps (nh_route_run); its open nodes */
     int rlen, rprog, rtgt;    /* route nodes (0: none), the progress along it, its target */
     int rfails;               /* steps in a row a failed solve stood still on the route */
+    int rwant;                /* prepare searched a route to the goal: while a failed solve
+                               * stands still, a route is searched anew (NH_ROUTE_REPLAN), also
+                               * when none is left (a failed search, the last leg, obstacles
+                               * over its target); a new setpoint clears it */
     int rdrive;               /* bit j: input j drives (moves the position) */
     double *rx, *rg, *rf;     /* per node: deviation (nx), cost to come, g + eps h */
     uint64_t *rkey;           /* per node: its cell */
@@ -171,6 +176,7 @@ static double nh_regularity(nh_solver *s, const double *d);
 static void nh_update_chart_jac(nh_solver *s);
 #if NH_OBS
 static int nh_route_plan(nh_solver *s, const double *x0, double t_end);
+static int nh_route_ok(const nh_solver *s);
 static void nh_route_follow(nh_solver *s, const double *x);
 #ifndef NH_ROUTE_SHARE
 #define NH_ROUTE_SHARE 0.8     /* of nh_prepare's budget the route search may take at most */
@@ -578,6 +584,8 @@ static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, voi
     nh_obs_set(&s->obs[1], 0, NULL, NULL, s->d[s->m.ipos[0]], s->d[s->m.ipos[1]], NULL);
     memcpy(s->goal, s->d, (size_t)nx * sizeof(double));
     s->rlen = 0;
+    s->rwant = 0;
+    s->rsearch = 0;
 #endif
     nh_set_tolerance(s, NULL);   /* none unless <name>.c sets the spec's */
     return s;
@@ -944,6 +952,8 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
     if (st == NH_OK) {
         memcpy(s->goal, s->d, (size_t)s->m.nx * sizeof(double));
         s->rlen = 0;
+        s->rwant = 0;
+        s->rsearch = 0;
     }
 #endif
     return st;
@@ -1891,7 +1901,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
     res->solve_ms = 1e3 * (nh_now() - s->t_start);
 #if NH_OBS
     /* steps in a row that stood still on a failed solve while following a route */
-    s->rfails = s->rlen > 0 && res->fallback && status > NH_ACCEPTABLE ? s->rfails + 1 : 0;
+    s->rfails = (s->rlen > 0 || s->rwant) && res->fallback && status > NH_ACCEPTABLE ? s->rfails + 1 : 0;
 #endif
     return status;
 }
@@ -1915,6 +1925,7 @@ static int nh_prepare(nh_solver *s, const double *x0, double budget_s, nh_result
 #if NH_OBS
     {   /* the route first (nh_route.c), with up to NH_ROUTE_SHARE of the budget */
         double t0 = nh_now(), total = budget_s;
+        s->rwant = nh_route_ok(s);
         nh_route_plan(s, x0, t0 + NH_ROUTE_SHARE * total);
         budget_s = total - (nh_now() - t0);
         if (budget_s < (1.0 - NH_ROUTE_SHARE) * total) budget_s = (1.0 - NH_ROUTE_SHARE) * total;
