@@ -29,6 +29,7 @@ FAST = (
     "test_scene_flags_and_a_controller_without_footprint",
     "test_scenes_study_refuses_a_bad_file_before_starting",
     "test_tpcap_cases_convert_to_the_shipped_scenes",
+    "test_path_length_and_direction_changes_of_a_three_point_turn",
 )
 ROOT = Path(__file__).resolve().parent.parent
 SCENE = ROOT / "examples" / "scenes" / "parallel_parking.yaml"
@@ -255,3 +256,25 @@ def test_tpcap_cases_convert_to_the_shipped_scenes(tmp_path):
     assert len(names) == 20 and names == sorted(p.name for p in tmp_path.glob("*.yaml"))
     for n in names:
         assert (tmp_path / n).read_bytes() == (shipped / n).read_bytes(), n
+
+
+def test_path_length_and_direction_changes_of_a_three_point_turn():
+    """The bench columns path_length and direction_changes (issue 34's bench): a path driven
+    0.3 m forward along heading 0, a stop, 0.2 m back, then 0.1 m forward along heading pi/2
+    (x, y, theta, phi per substep, written out here), then a 0.4 mm wiggle, is 0.6008 m with
+    2 direction changes: legs under 1 mm are not manoeuvres."""
+    from nhmpc_codegen.run.footprint import Footprint
+    from nhmpc_codegen.run.scene import path_measures
+    fp = Footprint(body=np.zeros((3, 2)), trailers=(), margin=0.0, position=("x", "y"),
+                   heading="theta", hitches=())
+    fwd = [(0.01 * k, 0.0, 0.0, 0.0) for k in range(31)]
+    stop = [(0.3, 0.0, 0.0, 0.0)] * 5
+    back = [(0.3 - 0.01 * k, 0.0, 0.0, 0.0) for k in range(1, 21)]
+    turn = [(0.1, 0.01 * k, math.pi / 2, 0.0) for k in range(1, 11)]
+    # then the final approach's wiggle: 0.4 mm back and forth, below the 1 mm legs counted
+    wiggle = [(0.1, 0.1 - 0.0002 * k, math.pi / 2, 0.0) for k in (1, 2)] + \
+             [(0.1, 0.0996 + 0.0002 * k, math.pi / 2, 0.0) for k in (1, 2)]
+    length, changes = path_measures(fp, ("x", "y", "theta", "phi"),
+                                    np.array(fwd + stop + back + turn + wiggle))
+    assert length == pytest.approx(0.3 + 0.2 + 0.1 + 0.0008, abs=1e-12)
+    assert changes == 2

@@ -194,6 +194,9 @@ class SceneReport:
     max_solve_ms: float
     first_overlap_state: Optional[tuple] = None
     tol: float = PARK_TOL
+    path_length: float = 0.0        # m, of the reference point P over the plant substeps
+    direction_changes: int = 0      # reversals between legs >= MIN_LEG of P's motion (cusps)
+    prepare_s: float = 0.0          # wall time of prepare (route and first solve)
 
     @property
     def overlap(self) -> bool:
@@ -202,6 +205,40 @@ class SceneReport:
     @property
     def margin_kept(self) -> bool:
         return self.min_clearance >= self.margin
+
+
+MIN_LEG = 1e-3   # m: a leg of one drive direction shorter than this (the parking tolerance)
+                 # is not counted as a manoeuvre (the final approach's shrinking wiggles)
+
+
+def path_measures(fp: Footprint, states, fine) -> tuple:
+    """(path length of P, direction changes) along the plant substeps ``fine``.  The motion
+    along the heading splits the path into legs of one sign (standing still in between does
+    not end a leg); legs shorter than MIN_LEG are left out and neighbours of the same sign
+    merged; the changes are the legs left, minus one."""
+    idx = {n: i for i, n in enumerate(states)}
+    p = fine[:, [idx[fp.position[0]], idx[fp.position[1]]]]
+    dp = np.diff(p, axis=0)
+    length = float(np.sum(np.hypot(dp[:, 0], dp[:, 1])))
+    if fp.heading is None or len(dp) == 0:
+        return length, 0
+    psi = fine[:-1, idx[fp.heading]]
+    along = dp[:, 0] * np.cos(psi) + dp[:, 1] * np.sin(psi)
+    legs = []                                   # [sign, length along]
+    for a in along[np.abs(along) > 1e-12]:
+        sign = 1 if a > 0 else -1
+        if legs and legs[-1][0] == sign:
+            legs[-1][1] += abs(a)
+        else:
+            legs.append([sign, abs(a)])
+    kept = []
+    for sign, size in legs:
+        if size < MIN_LEG:
+            continue
+        if kept and kept[-1] == sign:
+            continue
+        kept.append(sign)
+    return length, max(0, len(kept) - 1)
 
 
 def report(result: dict, controller, scene: Scene, fp: Footprint,
@@ -224,6 +261,7 @@ def report(result: dict, controller, scene: Scene, fp: Footprint,
         outside = np.flatnonzero(~within)
         t_park = float(t[outside[-1] + 1]) if len(outside) else 0.0
     ms = np.asarray(result["solve_ms"], float)
+    length, changes = path_measures(fp, controller.states, fine)
     return SceneReport(
         name=scene.name, parked=parked, time_to_park=t_park, final_dev=float(err[-1]),
         min_clearance=float(c.distance[k]), min_clearance_t=float(tf[k]),
@@ -232,7 +270,9 @@ def report(result: dict, controller, scene: Scene, fp: Footprint,
         overlap_fraction=float(len(hits) / len(fine)),
         non_ok=int(np.sum(np.asarray(result["status"]) > 1)),
         median_solve_ms=float(np.median(ms)), max_solve_ms=float(np.max(ms)),
-        first_overlap_state=tuple(map(float, fine[hits[0]])) if len(hits) else None, tol=tol)
+        first_overlap_state=tuple(map(float, fine[hits[0]])) if len(hits) else None, tol=tol,
+        path_length=length, direction_changes=changes,
+        prepare_s=float(result.get("prepare_s", 0.0)))
 
 
 def _part(i: int) -> str:
@@ -249,6 +289,8 @@ def report_lines(r: SceneReport, n_substeps: int, sees_obstacles: bool = False) 
                      f"overlaps an obstacle at {r.overlap_fraction:.1%} of the substeps")
     else:
         lines.append("collisions: none (no overlap at any plant substep)")
+    lines.append(f"path: {r.path_length:.4g} m, {r.direction_changes} direction changes"
+                 + (f"; prepare {r.prepare_s:.3g} s" if r.prepare_s > 0 else ""))
     lines.append(f"parked: {'yes' if r.parked else 'no'}"
                  + (f", within {r.tol:g} of the goal from t = {r.time_to_park:g} s"
                     if r.parked else f" (max |x - goal| = {r.final_dev:.3g} at the end)"))

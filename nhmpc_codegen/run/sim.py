@@ -10,6 +10,7 @@ import argparse
 import csv
 import math
 import sys
+import time
 from pathlib import Path
 
 import numpy as np
@@ -46,7 +47,8 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
 
     Returns arrays t (N+1), x (N+1, nx), u (N+1, nu), value, solve_ms, iterations, status.
     Row k holds the state at t_k and the controller's answer there (row N: final state).
-    ``x_fine`` holds the plant's state at every integration substep (for drawing paths).
+    ``x_fine`` holds the plant's state at every integration substep (for drawing paths),
+    ``prepare_s`` the wall time of the prepare (0.0 without a budget).
 
     Imperfections of the plant (issue 20, plant.py): ``plant_delay`` seconds (None: the
     controller's own mpc.input_delay, 0 without one) by which the plant applies each input
@@ -72,8 +74,11 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
     x = np.asarray(x0, dtype=float).reshape(-1)
     if x.size != nx:
         raise ValueError(f"x0 needs {nx} entries, got {x.size}")
+    prepare_s = 0.0
     if budget > 0:
+        t_prepare = time.perf_counter()
         controller.prepare(x, budget)      # what an embedded loop does before it starts
+        prepare_s = time.perf_counter() - t_prepare
     imperfect = noise is not None or len(kicks) > 0
     keys = ("t", "x", "u", "value", "solve_ms", "iterations", "status")
     if imperfect:
@@ -159,6 +164,7 @@ def simulate(controller: Controller, x0, duration: float, plant_substeps: int | 
                 segments.append(path_length(controller, fine[n0:]))
     res = {k: np.array(v) for k, v in out.items()}
     res["x_fine"] = np.array(fine)
+    res["prepare_s"] = prepare_s            # wall time of prepare (0 without a budget)
     if imperfect:
         res["path"] = np.array(segments)    # path of P over each plant interval (kicks excluded)
     return res

@@ -1,6 +1,7 @@
 """``nhmpc-study OUTDIR --scenes DIR``: every scene file of a folder (run/scene.py) as one
 closed loop on the study engine (a LocalCluster or a Dask scheduler), written as
-OUT/results.csv (one row per scene: parked, time to park, minimum clearance, overlap) and
+OUT/results.csv (one row per scene: parked, time to park, minimum clearance, overlap, path
+length, direction changes, prepare time, solve times) and
 OUT/summary.md.  The scenes are read and checked in the client, so a bad file stops the study
 before any worker starts (exit 2, nothing written).
 """
@@ -15,7 +16,7 @@ from ..run.sim import simulate
 
 COLUMNS = ("scene", "parked", "time_to_park", "min_clearance", "overlap", "first_overlap_t",
            "overlap_fraction", "margin", "final_max_dev", "obstacles", "duration", "non_ok",
-           "median_solve_ms", "max_solve_ms")
+           "median_solve_ms", "max_solve_ms", "path_length", "direction_changes", "prepare_s")
 
 
 def load_scenes(folder, meta: dict, outdir, duration=None) -> list:
@@ -46,7 +47,9 @@ def run_scene(item, package, options, budget=0.0, tol=PARK_TOL) -> dict:
             "first_overlap_t": r.first_overlap_t, "overlap_fraction": r.overlap_fraction,
             "margin": r.margin, "final_max_dev": r.final_dev, "obstacles": len(scene.obstacles),
             "duration": scene.duration, "non_ok": r.non_ok,
-            "median_solve_ms": r.median_solve_ms, "max_solve_ms": r.max_solve_ms}
+            "median_solve_ms": r.median_solve_ms, "max_solve_ms": r.max_solve_ms,
+            "path_length": r.path_length, "direction_changes": r.direction_changes,
+            "prepare_s": r.prepare_s}
 
 
 def run_scenes(scenes, package, engine, options, budget=0.0, tol=PARK_TOL) -> list:
