@@ -130,7 +130,8 @@ typedef struct {
     int rcap, nhash, rnodes;  /* pool size, hash slots (a power of 2), nodes the last search made */
     int rsearch, ropen;       /* a search goes on over steps (nh_route_run); its open nodes */
     int rlen, rprog, rtgt;    /* route nodes (0: none), the progress along it, its target */
-    int rfails;               /* steps in a row a failed solve stood still on the route */
+    int rfails;               /* steps in a row a failed solve stood still (a route followed
+                               * or wanted: rwant) */
     int rwant;                /* prepare searched a route to the goal: while a failed solve
                                * stands still, a route is searched anew (NH_ROUTE_REPLAN), also
                                * when none is left (a failed search, the last leg, obstacles
@@ -177,10 +178,20 @@ static void nh_update_chart_jac(nh_solver *s);
 #if NH_OBS
 static int nh_route_plan(nh_solver *s, const double *x0, double t_end);
 static int nh_route_ok(const nh_solver *s);
+#define NH_ON_ROUTE(s) ((s)->rlen > 0)   /* a route's target is this solve's d */
 static void nh_route_follow(nh_solver *s, const double *x);
+/* no route, none wanted, no search going on (a new controller, a new setpoint) */
+static void nh_route_drop(nh_solver *s)
+{
+    s->rlen = 0;
+    s->rwant = 0;
+    s->rsearch = 0;
+}
 #ifndef NH_ROUTE_SHARE
 #define NH_ROUTE_SHARE 0.8     /* of nh_prepare's budget the route search may take at most */
 #endif
+#else
+#define NH_ON_ROUTE(s) 0
 #endif
 
 #define NH_INF 1e20               /* "no bound" in the NLP box (Ipopt's convention) */
@@ -583,9 +594,7 @@ static nh_solver *nh_create_in(const nh_model *model, const nh_options *opt, voi
     nh_obs_set(&s->obs[0], 0, NULL, NULL, s->d[s->m.ipos[0]], s->d[s->m.ipos[1]], NULL);
     nh_obs_set(&s->obs[1], 0, NULL, NULL, s->d[s->m.ipos[0]], s->d[s->m.ipos[1]], NULL);
     memcpy(s->goal, s->d, (size_t)nx * sizeof(double));
-    s->rlen = 0;
-    s->rwant = 0;
-    s->rsearch = 0;
+    nh_route_drop(s);
 #endif
     nh_set_tolerance(s, NULL);   /* none unless <name>.c sets the spec's */
     return s;
@@ -951,9 +960,7 @@ static int nh_set_setpoint(nh_solver *s, const double *d)
 #if NH_OBS
     if (st == NH_OK) {
         memcpy(s->goal, s->d, (size_t)s->m.nx * sizeof(double));
-        s->rlen = 0;
-        s->rwant = 0;
-        s->rsearch = 0;
+        nh_route_drop(s);
     }
 #endif
     return st;
@@ -1409,7 +1416,7 @@ static void nh_fill_result(nh_solver *s, const double *w, double *u, nh_result *
  * A state G does not depend on (m.translation: a position) is the exception (issue 34, item
  * 5): its rounding is that of the measured deviation x - d alone, the dynamics work in xi and
  * never see it.  Far out in a site's frame it dominates; a coordinate of weight > 1 it reaches
- * above NH_RES_TOL |z_i| is at the resolution of the measurement and counts as 0 (it is set
+ * above NH_RES_MEAS |z_i| is at the resolution of the measurement and counts as 0 (it is set
  * to 0 in s->x0: a manoeuvre of size |z_i|^{1/r_i} would chase rounding), one of weight 1 is
  * kept (driving straight does not amplify it); the others go on to the setpoint.
  * Returns 1 below resolution (stop), 2 when it set coordinates to 0 (choose rho anew), else 0. */
@@ -1613,11 +1620,7 @@ static int nh_solve(nh_solver *s, const double *x, double *u, nh_result *res)
         return res->status;
     }
 #endif
-#if NH_OBS
-    if (s->tol != NULL && s->rlen == 0 && nh_rest(s)) {   /* no rest at a route's pose */
-#else
-    if (s->tol != NULL && nh_rest(s)) {
-#endif
+    if (s->tol != NULL && !NH_ON_ROUTE(s) && nh_rest(s)) {   /* no rest at a route's pose */
         res->at_rest = 1;
         nh_zero_result(s, u, res, NH_OK);
         return res->status;
