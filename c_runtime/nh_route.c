@@ -5,11 +5,14 @@
  * has the measurements behind every choice below.
  *
  * The search (nh_route_plan, called by nh_prepare): hybrid A* over motion primitives, from
- * the goal back to the start (NH_ROUTE_BACK: a driftless vehicle runs a primitive backwards
- * with -u, so the route ends exactly at the goal, among the obstacles, and begins within
- * route_goal of the start, in the open; searched forwards it had to hit a box around a goal
- * in a slot, and 3 of 5 lane starts found none in 200000 nodes with a box small enough to
- * park from).
+ * the goal back to the start (a driftless vehicle runs a primitive backwards with -u, so the
+ * route ends exactly at the goal, among the obstacles, and begins within route_goal of the
+ * start, in the open; searched forwards it had to hit a box around a goal in a slot, and 3
+ * of 5 lane starts found none in 200000 nodes with a box small enough to park from).  With
+ * NH_ROUTE_TREES 3 a second tree runs from the start to the goal, and the two take turns (a
+ * route then begins exactly at x0, which may be as tight as the goal: TPCAP case 20's start
+ * is 0.01 m from an obstacle, and the goal's tree alone uses up its pool without reaching
+ * it); measured, it found more routes but parked no more cases, so it is not the default.
  *   - A primitive is a constant input held for one sampling interval dt: every u with u_j in
  *     {lbu_j, 0, ubu_j} but u = 0 (3^nu - 1 of them), integrated with RK4 on x' = G(x) u
  *     (NH_ROUTE_SUB steps).  Every substep state must be inside the domain and the planned
@@ -25,8 +28,13 @@
  *   - Heuristic: the largest of distance / reach rate (the position, and every state with a
  *     finite route_goal), rates from primitives held NH_ROUTE_RATE_T dt from the start;
  *     weighted by NH_ROUTE_EPS (weighted A*: not the shortest route, a route found fast).
- *   - The end: a node within route_goal of the start (the model; position: one cell; the
- *     steering angle free).
+ *     The position's distance is also taken around the obstacles (nh_route_field: hybrid
+ *     A*'s "holonomic with obstacles" heuristic, a grid distance to the start; to the goal
+ *     its difference from the goal's value, a lower bound by the triangle inequality).
+ *   - The end: a node of one tree within route_goal of the other's root (the model;
+ *     position: one cell, every other state 0.15), or a new node in a cell of the other
+ *     tree near that cell's node (nh_route_meet; a state route_goal leaves free, 1e20,
+ *     need not match there).
  *   The search has a pool of route_nodes nodes (no malloc) and stops at the time budget.
  *
  * Following it (nh_route_follow, at the start of every nh_solve): cusps (drive reversals)
@@ -63,11 +71,23 @@
 #ifndef NH_ROUTE_REPLAN
 #define NH_ROUTE_REPLAN 4         /* failed steps standing still before the route is planned anew */
 #endif
-#ifndef NH_ROUTE_BACK
-#define NH_ROUTE_BACK 1           /* search from the goal back to the start (nh_route_plan) */
+#ifndef NH_ROUTE_TREES
+#define NH_ROUTE_TREES 1          /* the search's trees (nh_route_run): 1 from the goal back to
+                                   * the start, 2 from the start to the goal, 3 both (measured
+                                   * in bench/tpcap/README.md: it finds more routes, not more
+                                   * parked cases) */
+#endif
+#ifndef NH_ROUTE_STALL
+#define NH_ROUTE_STALL 16         /* steps without progress along the route before a re-plan */
 #endif
 #ifndef NH_ROUTE_GUESS
 #define NH_ROUTE_GUESS 1          /* a new target's warm start: the route to it (nh_route_guess) */
+#endif
+#ifndef NH_ROUTE_FIELD
+#define NH_ROUTE_FIELD 1          /* the heuristic knows the way round the obstacles (nh_route_field) */
+#endif
+#ifndef NH_ROUTE_MEET_FREE
+#define NH_ROUTE_MEET_FREE 8      /* cells of a free state searched where the trees meet */
 #endif
 #define NH_ROUTE_MAX_PRIM 243     /* 3^5 - 1: up to five inputs */
 #define NH_ROUTE_NONE (-1)
@@ -132,26 +152,47 @@ static int64_t nh_route_q(double v, double cell)
     return q > 4e15 ? (int64_t)4e15 : (q < -4e15 ? (int64_t)-4e15 : (int64_t)q);
 }
 
-/* the cell of deviation xi: a 64-bit hash of its grid indices (FNV-1a over them) */
-static uint64_t nh_route_key(const nh_solver *s, const double *xi)
+/* the cell of deviation xi in tree t (0: from the goal, 1: from the start), state j's grid
+ * index moved by dq (j < 0: none): a 64-bit hash of its grid indices (FNV-1a over them),
+ * its lowest bit t (each tree has its own cells) */
+static uint64_t nh_route_key_at(const nh_solver *s, const double *xi, int t, int j, int64_t dq)
 {
     uint64_t h = 1469598103934665603ULL;
     int i, b;
     for (i = 0; i < s->m.nx; ++i) {
-        uint64_t q = (uint64_t)nh_route_q(xi[i], s->rcell[i]);
+        uint64_t q = (uint64_t)(nh_route_q(xi[i], s->rcell[i]) + (i == j ? dq : 0));
         for (b = 0; b < 8; ++b) { h ^= (q >> (8 * b)) & 0xffu; h *= 1099511628211ULL; }
     }
-    return h;
+    return (h & ~(uint64_t)1) | (uint64_t)t;
 }
 
-/* the search's end: the start x0 - d (searching back from the goal) or the goal (0) */
+static uint64_t nh_route_key(const nh_solver *s, const double *xi, int t)
+{
+    return nh_route_key_at(s, xi, t, -1, 0);
+}
+
+/* the tree node j belongs to (nh_route_key) */
+static int nh_route_tree(const nh_solver *s, int j) { return (int)(s->rkey[j] & 1u); }
+
+/* the start x0 - d the search began from (the goal is 0) */
 static const double *nh_route_end(const nh_solver *s) { return s->rbuf + 9 * s->m.nx; }
 
-static double nh_route_h(const nh_solver *s, const double *xi)
+/* where tree t heads: the start (t = 0, from the goal) or the goal (t = 1, from the start) */
+static const double *nh_route_aim(const nh_solver *s, int t) { return t ? s->rbuf + 10 * s->m.nx : nh_route_end(s); }
+
+static double nh_route_fat(const nh_solver *s, const double *xi);
+
+/* the heuristic of a node at xi heading for e (the start, or the goal: t): the time to cover
+ * the largest of the straight distance, the distance field's (to the start; to the goal its
+ * difference from the goal's value, a lower bound by the triangle inequality) and every
+ * state with a finite route_goal at the primitives' rates */
+static double nh_route_h(const nh_solver *s, const double *xi, const double *e, int t)
 {
     int i, a = s->m.ipos[0], b = s->m.ipos[1];
-    const double *e = nh_route_end(s);
-    double h = hypot(xi[a] - e[a], xi[b] - e[b]) / s->rrate[a];
+    double h = hypot(xi[a] - e[a], xi[b] - e[b]), fh = nh_route_fat(s, xi);
+    if (t) fh = isfinite(s->rfgoal) && isfinite(fh) ? fabs(s->rfgoal - fh) : NAN;
+    if (fh > h) h = fh;           /* (NAN: the field says nothing) */
+    h /= s->rrate[a];
     for (i = 0; i < s->m.nx; ++i)
         if (i != a && i != b && s->m.route_goal[i] < 1e19 && s->rrate[i] > 0.0
             && fabs(xi[i] - e[i]) / s->rrate[i] > h)
@@ -159,53 +200,66 @@ static double nh_route_h(const nh_solver *s, const double *xi)
     return h;
 }
 
-static int nh_route_at_end(const nh_solver *s, const double *xi)
+/* xi is near e: the position within NH_ROUTE_GOAL_CELLS cells, every other state within
+ * route_goal (a tree's end at the other's root, or where the two trees meet) */
+static int nh_route_near(const nh_solver *s, const double *xi, const double *e)
 {
     int i, a = s->m.ipos[0], b = s->m.ipos[1];
-    const double *e = nh_route_end(s);
     if (hypot(xi[a] - e[a], xi[b] - e[b]) > NH_ROUTE_GOAL_CELLS * s->rcell[a]) return 0;
     for (i = 0; i < s->m.nx; ++i)
         if (i != a && i != b && !(fabs(xi[i] - e[i]) <= s->m.route_goal[i])) return 0;
     return 1;
 }
 
-/* the binary heap of open nodes by f (ties: the older node first, for the same bits everywhere) */
-static int nh_route_less(const nh_solver *s, int a, int b)
+/* a binary heap hp of n entries by key (ties: the lower index first, for the same bits
+ * everywhere), pos[j] entry j's place in it: the search's open nodes by f (one heap per
+ * tree: rheap, rpath) and the distance field's cells by distance (rheap) */
+static int nh_heap_less(const double *key, int a, int b)
 {
-    return s->rf[a] < s->rf[b] || (s->rf[a] == s->rf[b] && a < b);
+    return key[a] < key[b] || (key[a] == key[b] && a < b);
 }
 
-static void nh_route_place(nh_solver *s, int at, int node)
+static void nh_heap_place(int *hp, int *pos, int at, int j)
 {
-    s->rheap[at] = node;
-    s->rpos[node] = at;
+    hp[at] = j;
+    pos[j] = at;
 }
 
-static void nh_route_up(nh_solver *s, int at)
+static void nh_heap_up(int *hp, int *pos, const double *key, int at)
 {
-    int node = s->rheap[at];
-    while (at > 0 && nh_route_less(s, node, s->rheap[(at - 1) / 2])) {
-        nh_route_place(s, at, s->rheap[(at - 1) / 2]);
+    int j = hp[at];
+    while (at > 0 && nh_heap_less(key, j, hp[(at - 1) / 2])) {
+        nh_heap_place(hp, pos, at, hp[(at - 1) / 2]);
         at = (at - 1) / 2;
     }
-    nh_route_place(s, at, node);
+    nh_heap_place(hp, pos, at, j);
 }
 
-static int nh_route_pop(nh_solver *s, int *nheap)
+/* add j (not in the heap) */
+static void nh_heap_push(int *hp, int *pos, const double *key, int *n, int j)
 {
-    int top = s->rheap[0], at = 0, node;
-    node = s->rheap[--*nheap];
-    while (2 * at + 1 < *nheap) {
+    nh_heap_place(hp, pos, *n, j);
+    nh_heap_up(hp, pos, key, (*n)++);
+}
+
+/* take the least entry out (pos: NH_ROUTE_CLOSED) */
+static int nh_heap_pop(int *hp, int *pos, const double *key, int *n)
+{
+    int top = hp[0], at = 0, j = hp[--*n];
+    while (2 * at + 1 < *n) {
         int c = 2 * at + 1;
-        if (c + 1 < *nheap && nh_route_less(s, s->rheap[c + 1], s->rheap[c])) ++c;
-        if (!nh_route_less(s, s->rheap[c], node)) break;
-        nh_route_place(s, at, s->rheap[c]);
+        if (c + 1 < *n && nh_heap_less(key, hp[c + 1], hp[c])) ++c;
+        if (!nh_heap_less(key, hp[c], j)) break;
+        nh_heap_place(hp, pos, at, hp[c]);
         at = c;
     }
-    if (*nheap > 0) nh_route_place(s, at, node);
-    s->rpos[top] = NH_ROUTE_CLOSED;
+    if (*n > 0) nh_heap_place(hp, pos, at, j);
+    pos[top] = NH_ROUTE_CLOSED;
     return top;
 }
+
+/* tree t's heap of open nodes */
+static int *nh_route_heap(nh_solver *s, int t) { return t ? s->rpath : s->rheap; }
 
 /* the hash table slot of key (open addressing): the node there, or NH_ROUTE_NONE and *slot
  * the free slot */
@@ -254,6 +308,99 @@ static void nh_route_rates(nh_solver *s, const double *xi0)
     s->rcell[a] = s->rcell[b] = 0.5 * reach;
 }
 
+/* ---- the distance field: the heuristic around the obstacles ------------------------------
+ * (hybrid A*'s "holonomic with obstacles" heuristic).  On a grid over the position (goal
+ * deviations, around the goal and the start) the shortest 8-connected distance from every
+ * cell to the start's cell, through the cells whose centre is farther from every obstacle
+ * than the footprint's in-radius about the position (body 0 at the goal: every pose with
+ * the position in a blocked cell meets an obstacle), plus the margin, less half a cell's
+ * diagonal.  A free path of the position therefore runs through free cells: the field is
+ * a lower bound (up to the grid) that knows the way round an obstacle.  Dijkstra's algorithm
+ * in the route's heap arrays, at the begin of every search (a re-plan has another start). */
+static void nh_route_field(nh_solver *s, const double *xi0)
+{
+    int i, j, c, n, nheap = 0, a = s->m.ipos[0], b = s->m.ipos[1], gn, nv;
+    double *f = s->rfield, rin = INFINITY, rout = 0.0, lo[2], hi[2], pad, hc, r, pt[2];
+    nh_obs_hull h;
+    s->rfx = s->rfy = 0;
+    for (gn = 1; (gn + 1) * (gn + 1) <= s->rgcap; ++gn) {}
+    if (s->rgcap < 16) return;
+    memset(s->rbuf + 8 * s->m.nx, 0, (size_t)s->m.nx * sizeof(double));
+    nh_obs_hit_at(s, s->rbuf + 8 * s->m.nx, 0.0);    /* the footprint at the goal (s->vert) */
+    nv = nh_obs_points(s, 0, 0, 1);
+    nh_obs_hull_build(&h, s->opts, nv);
+    for (i = 0; i < h.m; ++i) {
+        double e = h.m > 2 ? h.n[i][0] * h.v[i][0] + h.n[i][1] * h.v[i][1] : 0.0;
+        if (e < rin) rin = e;
+        if (hypot(h.v[i][0], h.v[i][1]) > rout) rout = hypot(h.v[i][0], h.v[i][1]);
+    }
+    if (!(rin > 0.0)) rin = 0.0;
+    for (i = 0; i < 2; ++i) {
+        double p0 = 0.0, p1 = xi0[i ? b : a];
+        lo[i] = p0 < p1 ? p0 : p1;
+        hi[i] = p0 < p1 ? p1 : p0;
+    }
+    pad = 0.5 * hypot(hi[0] - lo[0], hi[1] - lo[1]);
+    if (pad < 3.0 * rout) pad = 3.0 * rout;
+    hc = s->rcell[a];
+    for (i = 0; i < 2; ++i) {
+        lo[i] -= pad;
+        hi[i] += pad;
+        if ((hi[i] - lo[i]) / gn > hc) hc = (hi[i] - lo[i]) / gn;
+    }
+    s->rfx = (int)ceil((hi[0] - lo[0]) / hc);
+    s->rfy = (int)ceil((hi[1] - lo[1]) / hc);
+    if (s->rfx > gn) s->rfx = gn;
+    if (s->rfy > gn) s->rfy = gn;
+    s->rflo[0] = lo[0];
+    s->rflo[1] = lo[1];
+    s->rfcell = hc;
+    n = s->rfx * s->rfy;
+    r = rin + s->m.margin - 0.5 * sqrt(2.0) * hc;
+    for (c = 0; c < n; ++c) {      /* blocked: NAN; free: not reached yet */
+        pt[0] = lo[0] + (c % s->rfx + 0.5) * hc;
+        pt[1] = lo[1] + (c / s->rfx + 0.5) * hc;
+        f[c] = nh_obs_overlap(&s->obs[s->cur], pt, 1, r > 0.0 ? r : 0.0) ? NAN : INFINITY;
+        s->rpos[c] = NH_ROUTE_NONE;
+    }
+    i = (int)floor((xi0[a] - lo[0]) / hc);
+    j = (int)floor((xi0[b] - lo[1]) / hc);
+    if (i < 0 || j < 0 || i >= s->rfx || j >= s->rfy) { s->rfx = 0; return; }
+    c = j * s->rfx + i;            /* the start's cell */
+    f[c] = 0.0;
+    nh_heap_push(s->rheap, s->rpos, f, &nheap, c);
+    while (nheap > 0) {
+        int top = nh_heap_pop(s->rheap, s->rpos, f, &nheap), ci, cj, di, dj;
+        ci = top % s->rfx;
+        cj = top / s->rfx;
+        for (dj = -1; dj <= 1; ++dj)
+            for (di = -1; di <= 1; ++di) {
+                int ni = ci + di, nj = cj + dj, m;
+                double g;
+                if ((!di && !dj) || ni < 0 || nj < 0 || ni >= s->rfx || nj >= s->rfy) continue;
+                m = nj * s->rfx + ni;
+                if (isnan(f[m]) || s->rpos[m] == NH_ROUTE_CLOSED) continue;
+                g = f[top] + hc * (di && dj ? sqrt(2.0) : 1.0);
+                if (!(g < f[m])) continue;
+                f[m] = g;
+                if (s->rpos[m] == NH_ROUTE_NONE) nh_heap_push(s->rheap, s->rpos, f, &nheap, m);
+                else nh_heap_up(s->rheap, s->rpos, f, s->rpos[m]);
+            }
+    }
+}
+
+/* the field at deviation xi: the distance to the start around the obstacles (INFINITY: no
+ * way there; NAN off the grid or in a blocked cell, where the field says nothing) */
+static double nh_route_fat(const nh_solver *s, const double *xi)
+{
+    double x, y;
+    if (s->rfx <= 0) return NAN;
+    x = (xi[s->m.ipos[0]] - s->rflo[0]) / s->rfcell;
+    y = (xi[s->m.ipos[1]] - s->rflo[1]) / s->rfcell;
+    if (!(x >= 0.0 && y >= 0.0 && x < s->rfx && y < s->rfy)) return NAN;
+    return s->rfield[(int)y * s->rfx + (int)x];
+}
+
 /* the weighted distance of deviations a and b (in cells) */
 static double nh_route_dist(const nh_solver *s, const double *a, const double *b)
 {
@@ -267,11 +414,12 @@ static double nh_route_dist(const nh_solver *s, const double *a, const double *b
  * the goal as the frame, x0 not finite).  nh_route_run goes on with it. */
 static int nh_route_begin(nh_solver *s, const double *x0)
 {
-    int i, nx = s->m.nx, slot;
+    int i, t, nx = s->m.nx, slot;
     s->rlen = 0;
     s->rprog = 0;
     s->rtgt = -1;
     s->rfails = 0;
+    s->rstall = 0;
     s->rsearch = 0;
     if (!nh_route_ok(s) || nh_route_nprim(s) > NH_ROUTE_MAX_PRIM) return 0;
     if (nh_set_target(s, s->goal)) return 0;     /* the goal is the frame again */
@@ -283,54 +431,110 @@ static int nh_route_begin(nh_solver *s, const double *x0)
     s->rdnp[s->m.ipos[0]] = s->rdnp[s->m.ipos[1]] = 0.0;
     nh_route_rates(s, s->rx);
     if (!(s->rrate[s->m.ipos[0]] > 0.0)) return 0;
-    /* NH_ROUTE_BACK: the search runs from the goal back to the start (a driftless vehicle
-     * runs a primitive backwards with -u), so the route ends exactly at the goal, where the
-     * obstacles are close, and starts within route_goal of x0, in the open */
+#if NH_ROUTE_FIELD
+    nh_route_field(s, s->rx);
+#else
+    s->rfx = 0;
+#endif
+    memset(s->rbuf + 10 * nx, 0, (size_t)nx * sizeof(double));   /* the goal (nh_route_aim) */
+    s->rfgoal = nh_route_fat(s, s->rbuf + 10 * nx);
+    /* the roots: node 0 the goal (the tree that runs back to the start: a driftless vehicle
+     * runs a primitive backwards with -u, so the route ends exactly at the goal, where the
+     * obstacles are close), node 1 the start (the tree that runs to the goal: the route
+     * begins exactly at x0, which may be as close to an obstacle as the goal) */
     memcpy(s->rbuf + 9 * nx, s->rx, (size_t)nx * sizeof(double));
-    if (NH_ROUTE_BACK) memset(s->rx, 0, (size_t)nx * sizeof(double));
-    else memset(s->rbuf + 9 * nx, 0, (size_t)nx * sizeof(double));
     for (i = 0; i < s->nhash; ++i) s->rhash[i] = NH_ROUTE_NONE;
-    s->rg[0] = 0.0;
-    s->rf[0] = NH_ROUTE_EPS * nh_route_h(s, s->rx);
-    s->rpar[0] = NH_ROUTE_NONE;
-    s->rprim[0] = NH_ROUTE_NONE;
-    s->rkey[0] = nh_route_key(s, s->rx);
-    nh_route_find(s, s->rkey[0], &slot);
-    s->rhash[slot] = 0;
-    nh_route_place(s, 0, 0);
-    s->ropen = s->rnodes = 1;
+    s->ropen[0] = s->ropen[1] = s->rnodes = s->rturn = 0;
+    for (t = 0; t < 2; ++t) {
+        int m = s->rnodes;
+        s->rroot[t] = -1;
+        if (!((NH_ROUTE_TREES >> t) & 1)) continue;
+        s->rroot[t] = m;
+        memcpy(s->rx + m * nx, t ? nh_route_end(s) : nh_route_aim(s, 1), (size_t)nx * sizeof(double));
+        s->rg[m] = 0.0;
+        s->rf[m] = NH_ROUTE_EPS * nh_route_h(s, s->rx + m * nx, nh_route_aim(s, t), t);
+        s->rpar[m] = NH_ROUTE_NONE;
+        s->rprim[m] = NH_ROUTE_NONE;
+        s->rkey[m] = nh_route_key(s, s->rx + m * nx, t);
+        nh_route_find(s, s->rkey[m], &slot);
+        s->rhash[slot] = m;
+        nh_heap_push(nh_route_heap(s, t), s->rpos, s->rf, &s->ropen[t], m);
+        ++s->rnodes;
+    }
     s->rsearch = 1;
     return 1;
+}
+
+/* the route found: the start tree's chain from its root to node f, then the goal tree's
+ * chain from node b to the goal (either may be absent: -1); rstep the primitive of every
+ * step, NH_ROUTE_NONE (u = 0: nh_route_input) from f to b, which are within a cell
+ * (nh_route_near): the solve closes that gap */
+static void nh_route_take(nh_solver *s, int f, int b)
+{
+    int i, n = 0, nf = 0;
+    for (i = f; i >= 0; i = s->rpar[i]) ++nf;
+    for (i = f, n = nf; i >= 0; i = s->rpar[i]) s->rpath[--n] = i;
+    for (n = 1; n < nf; ++n) s->rstep[n - 1] = s->rprim[s->rpath[n]];   /* forwards: the child's */
+    if (nf > 0) s->rstep[nf - 1] = NH_ROUTE_NONE;
+    for (i = b, n = nf; i >= 0; i = s->rpar[i]) {   /* backwards: the node's own primitive */
+        s->rpath[n] = i;
+        s->rstep[n++] = s->rprim[i];
+    }
+    s->rlen = n;
+}
+
+/* the other tree's node near node m (nh_route_near), NH_ROUTE_NONE if none: in m's cell, or
+ * in the cells up to NH_ROUTE_MEET_FREE away in a state the route's end leaves free (a
+ * route_goal of 1e20, e.g. the steering angle: it need not match where the trees meet) */
+static int nh_route_meet(nh_solver *s, int m, uint64_t key)
+{
+    int j, slot, o, t = nh_route_tree(s, m);
+    int64_t dq;
+    const double *xm = s->rx + m * s->m.nx;
+    o = nh_route_find(s, key ^ 1u, &slot);
+    if (o != NH_ROUTE_NONE && nh_route_near(s, xm, s->rx + o * s->m.nx)) return o;
+    for (j = 0; j < s->m.nx; ++j) {
+        if (!(s->m.route_goal[j] >= 1e19) || j == s->m.ipos[0] || j == s->m.ipos[1]) continue;
+        for (dq = -NH_ROUTE_MEET_FREE; dq <= NH_ROUTE_MEET_FREE; ++dq) {
+            if (dq == 0) continue;
+            o = nh_route_find(s, nh_route_key_at(s, xm, 1 - t, j, dq), &slot);
+            if (o != NH_ROUTE_NONE && nh_route_near(s, xm, s->rx + o * s->m.nx)) return o;
+        }
+    }
+    return NH_ROUTE_NONE;
 }
 
 /* Go on with the search nh_route_begin began, until the time t_end (nh_now): 1 when the
  * route is found (s->rlen nodes, the start included), 0 while it goes on (the time is up;
  * the next call continues it), -1 when it failed (pool exhausted, no collision-free
- * primitive left) */
+ * primitive left).  One heap holds the open nodes of both trees; a tree ends at the other's
+ * root, or where a new node lands in a cell of the other tree near that cell's node. */
 static int nh_route_run(nh_solver *s, double t_end)
 {
-    int i, p, nx = s->m.nx, np = nh_route_nprim(s), nheap = s->ropen, n = s->rnodes, slot;
-    int found = -1, pops = 0;
+    int i, p, nx = s->m.nx, np = nh_route_nprim(s), n = s->rnodes, slot;
+    int found = -1, other = -1, pops = 0;
     double u[8], *xi;
     if (!s->rsearch) return -1;
-    while (nheap > 0) {
-        int cur;
+    while (s->ropen[0] + s->ropen[1] > 0 && found < 0) {
+        int cur, t;
         if ((++pops & 15) == 0 && nh_now() > t_end) break;
-        cur = nh_route_pop(s, &nheap);
-        if (nh_route_at_end(s, s->rx + cur * nx)) { found = cur; break; }
-        for (p = 0; p < np; ++p) {
-            int m, dc = nh_route_dir(s, s->rprim[cur]), dp = nh_route_dir(s, p);
+        t = s->ropen[s->rturn] > 0 ? s->rturn : 1 - s->rturn;   /* the trees take turns */
+        s->rturn = 1 - t;
+        cur = nh_heap_pop(nh_route_heap(s, t), s->rpos, s->rf, &s->ropen[t]);
+        if (nh_route_near(s, s->rx + cur * nx, nh_route_aim(s, t))) { found = cur; break; }
+        for (p = 0; p < np && found < 0; ++p) {
+            int m, o, dc = nh_route_dir(s, s->rprim[cur]), dp = nh_route_dir(s, p);
             double g;
             uint64_t key;
             if (n >= s->rcap) break;
             xi = s->rx + n * nx;           /* the next free node is the scratch */
             memcpy(xi, s->rx + cur * nx, (size_t)nx * sizeof(double));
             nh_route_input(s, p, u);
-            for (i = 0; i < s->m.nu && NH_ROUTE_BACK; ++i) u[i] = -u[i];
+            for (i = 0; i < s->m.nu && !t; ++i) u[i] = -u[i];   /* back from the goal: -u */
             if (!nh_route_move(s, xi, u, NH_ROUTE_SUB, 1)) continue;
             g = s->rg[cur] + s->m.dt * (1.0 + (s->rprim[cur] != p && s->rprim[cur] >= 0 ? NH_ROUTE_SWITCH : 0.0))
                 + (dc * dp < 0 ? NH_ROUTE_CUSP : 0.0);
-            key = nh_route_key(s, xi);
+            key = nh_route_key(s, xi, t);
             m = nh_route_find(s, key, &slot);
             if (m == NH_ROUTE_NONE) {
                 m = n++;
@@ -342,26 +546,29 @@ static int nh_route_run(nh_solver *s, double t_end)
                 memcpy(s->rx + m * nx, xi, (size_t)nx * sizeof(double));   /* the cheaper one */
             }
             s->rg[m] = g;
-            s->rf[m] = g + NH_ROUTE_EPS * nh_route_h(s, s->rx + m * nx);
+            s->rf[m] = g + NH_ROUTE_EPS * nh_route_h(s, s->rx + m * nx, nh_route_aim(s, t), t);
             s->rpar[m] = cur;
             s->rprim[m] = p;
-            if (s->rpos[m] == NH_ROUTE_NONE) { nh_route_place(s, nheap, m); ++nheap; }
-            nh_route_up(s, s->rpos[m]);
+            if (s->rpos[m] == NH_ROUTE_NONE) nh_heap_push(nh_route_heap(s, t), s->rpos, s->rf, &s->ropen[t], m);
+            else nh_heap_up(nh_route_heap(s, t), s->rpos, s->rf, s->rpos[m]);
+            o = nh_route_meet(s, m, key);
+            if (o != NH_ROUTE_NONE) {
+                found = m;
+                other = o;
+            }
         }
-        if (n >= s->rcap) { nheap = 0; break; }     /* the pool is exhausted */
+        if (n >= s->rcap && found < 0) s->ropen[0] = s->ropen[1] = 0;   /* the pool is exhausted */
     }
     s->rnodes = n;
-    s->ropen = nheap;
     if (found < 0) {
-        if (nheap > 0) return 0;                  /* the time is up: it goes on */
+        if (s->ropen[0] + s->ropen[1] > 0) return 0;   /* the time is up: it goes on */
         s->rsearch = 0;
         return -1;
     }
     s->rsearch = 0;
-    for (i = found, n = 0; i != NH_ROUTE_NONE; i = s->rpar[i]) ++n;
-    for (i = found, p = NH_ROUTE_BACK ? 0 : n - 1; i != NH_ROUTE_NONE; i = s->rpar[i])
-        s->rpath[NH_ROUTE_BACK ? p++ : p--] = i;
-    s->rlen = n;
+    if (other < 0) other = s->rroot[1 - nh_route_tree(s, found)];   /* at the other's root */
+    if (nh_route_tree(s, found)) nh_route_take(s, found, other);
+    else nh_route_take(s, other, found);
     return 1;
 }
 
@@ -379,10 +586,7 @@ static int nh_route_plan(nh_solver *s, const double *x0, double t_end)
 }
 
 /* the primitive of the route's step from node j to node j + 1 */
-static int nh_route_step(const nh_solver *s, int j)
-{
-    return s->rprim[s->rpath[NH_ROUTE_BACK ? j : j + 1]];
-}
+static int nh_route_step(const nh_solver *s, int j) { return s->rstep[j]; }
 
 /* the route node j's deviation, and whether it is a cusp (the drive reverses after it) */
 static const double *nh_route_node(const nh_solver *s, int j) { return s->rx + s->rpath[j] * s->m.nx; }
@@ -451,21 +655,28 @@ static void nh_route_follow(nh_solver *s, const double *x)
 {
     int i, j, end, best, tgt, nx = s->m.nx;
     double *xi = s->rbuf, *d = s->rbuf + nx, bd = INFINITY;
-    if (s->rwant && ((s->rsearch && s->rfails > 0) || s->rfails >= NH_ROUTE_REPLAN)) {
+    int stalled = s->rlen > 0 && s->rstall >= NH_ROUTE_STALL;
+    if (s->rwant && ((s->rsearch && (s->rfails > 0 || s->rstuck)) || s->rfails >= NH_ROUTE_REPLAN
+                     || stalled)) {
         /* the solves fail and the vehicle stands still (the same failure step after step,
-         * the state does not change): a new route from here, searched for half of each
+         * the state does not change), or it makes no progress along the route for
+         * NH_ROUTE_STALL steps (the solves converge to a pose short of the route's: a local
+         * minimum among the obstacle rows): a new route from here, searched for half of each
          * step's deadline over as many steps as it takes while the vehicle stands (begun
-         * anew if it moved by half a cell), meanwhile to the goal itself; found, its
-         * rollout is the warm start; none: another search after NH_ROUTE_REPLAN such steps */
+         * anew if it moved by half a cell) or until it ends after a stall, meanwhile to the
+         * goal itself; found, its rollout is the warm start; none: another search after
+         * NH_ROUTE_REPLAN such steps */
         int r;
         for (i = 0; i < nx; ++i) xi[i] = x[i] - s->goal[i];
-        if (!s->rsearch || nh_route_dist(s, xi, nh_route_end(s)) > 0.5)
-            if (!nh_route_begin(s, x)) { s->rwant = 0; return; }
+        if (stalled) s->rstuck = 1;
+        if (!s->rsearch || stalled || (!s->rstuck && nh_route_dist(s, xi, nh_route_end(s)) > 0.5))
+            if (!nh_route_begin(s, x)) { s->rwant = 0; s->rstuck = 0; return; }
         r = nh_route_run(s, nh_now() + 0.5 * s->opt.max_time);
         s->rfails = 0;
+        if (r != 0) s->rstuck = 0;   /* the search ended */
         if (r < 1) return;
     }
-    if (s->rsearch && s->rfails == 0) s->rsearch = 0;   /* it moves again: not needed */
+    if (s->rsearch && s->rfails == 0 && !s->rstuck) s->rsearch = 0;   /* it moves again: not needed */
     if (s->rlen == 0) return;
     for (i = 0; i < nx; ++i) xi[i] = x[i] - s->goal[i];
     end = nh_route_leg_end(s, s->rprog);
@@ -473,6 +684,7 @@ static void nh_route_follow(nh_solver *s, const double *x)
         double dj = nh_route_dist(s, xi, nh_route_node(s, j));
         if (dj < bd) { bd = dj; best = j; }
     }
+    s->rstall = best > s->rprog ? 0 : s->rstall + 1;
     s->rprog = best;
     if (best == end && end < s->rlen - 1) end = nh_route_leg_end(s, best);   /* at the cusp */
     tgt = s->rprog + s->m.route_ahead;

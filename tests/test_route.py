@@ -16,7 +16,8 @@ import shapely
 from test_obstacles import clearance, outline, parking, scene  # noqa: F401
 
 FAST = ("test_the_route_keeps_the_grown_outline_off_the_obstacles_and_ends_at_the_goal",
-        "test_a_new_setpoint_drops_the_route_and_get_setpoint_is_the_goal")
+        "test_a_new_setpoint_drops_the_route_and_get_setpoint_is_the_goal",
+        "test_the_route_goes_round_a_row_of_slots_to_a_start_behind_it")
 MARGIN = 0.01            # the example's footprint margin
 STEER = 0.75             # |phi| <= 0.75 (state_bounds)
 
@@ -44,6 +45,40 @@ def test_the_route_keeps_the_grown_outline_off_the_obstacles_and_ends_at_the_goa
     # it reverses into the slot: the route's x goes back and forth at least once
     dx = np.diff(r[:, 0])
     assert (dx > 1e-6).any() and (dx < -1e-6).any()
+
+
+def test_the_route_goes_round_a_row_of_slots_to_a_start_behind_it(parking):
+    """TPCAP case 09 (bench/tpcap/scenes): an angled slot between two blocks of slots, the
+    start beside the second block, 1.4 m away; the straight line from the slot to the start
+    crosses the block.  With the straight distance alone as the heuristic the search filled
+    200000 nodes in front of the block and found nothing; with the distance around the
+    obstacles (nh_route_field) it finds a route: every node's outline, grown by the margin,
+    off both blocks, within the steering limit, beginning within a cell (and 0.15 rad of
+    heading and steering) of the start and ending at the goal."""
+    from nhmpc_codegen.run.controller import Controller
+    from test_obstacles import ROOT
+    import yaml
+    sc = yaml.safe_load((ROOT / "bench" / "tpcap" / "scenes" / "case09.yaml").read_text())
+    c = Controller(parking)
+    c.set_setpoint(sc["goal"])
+    c.set_obstacles(sc["obstacles"])
+    c.prepare(sc["start"], 10.0)
+    r = c.route()
+    c.close()
+    assert len(r) >= 20
+    x0, goal = np.array(sc["start"]), np.array(sc["goal"])
+    assert np.max(np.abs(r[-1] - goal)) <= 1e-12
+    # prepare's first solve may have moved the progress on by a node or two (0.045 m each)
+    assert np.hypot(*(r[0][:2] - x0[:2])) <= 0.0225 + 2 * 0.045
+    assert abs(r[0][2] - x0[2]) <= 0.15 + 0.1 and abs(r[0][3] - x0[3]) <= 0.15 + 2 * 0.125
+    polys = [shapely.Polygon(o) for o in sc["obstacles"]]
+    for x in r[:-1]:
+        assert min(outline(x).distance(p) for p in polys) >= MARGIN
+    assert np.all(np.abs(r[:, 3]) < STEER)
+    # round the block: the route leaves the straight segment from the goal to the start
+    a, e = goal[:2], (x0[:2] - goal[:2]) / np.linalg.norm(x0[:2] - goal[:2])
+    off = np.abs((r[:, 0] - a[0]) * e[1] - (r[:, 1] - a[1]) * e[0])
+    assert off.max() > 0.1
 
 
 def test_a_new_setpoint_drops_the_route_and_get_setpoint_is_the_goal(parking):

@@ -128,8 +128,12 @@ typedef struct {
      * target while one is followed), the search's node pool and the route found */
     double *goal;             /* nx */
     int rcap, nhash, rnodes;  /* pool size, hash slots (a power of 2), nodes the last search made */
-    int rsearch, ropen;       /* a search goes on over steps (nh_route_run); its open nodes */
+    int rsearch, ropen[2], rturn;  /* a search goes on over steps (nh_route_run); the open
+                               * nodes of its two trees, the tree that expands next */
+    int rroot[2];             /* the roots of the two trees: the goal, the start (-1: none) */
     int rlen, rprog, rtgt;    /* route nodes (0: none), the progress along it, its target */
+    int rstall, rstuck;       /* steps in a row without progress along the route; a search
+                               * begun on a stall goes on until it ends (nh_route_follow) */
     int rfails;               /* steps in a row a failed solve stood still (a route followed
                                * or wanted: rwant) */
     int rwant;                /* prepare searched a route to the goal: while a failed solve
@@ -141,7 +145,12 @@ typedef struct {
     uint64_t *rkey;           /* per node: its cell */
     int *rpar, *rprim, *rpos; /* per node: parent, primitive, heap position (or NONE, CLOSED) */
     int *rheap, *rhash, *rpath;   /* open heap (rcap), cell table (nhash), route (rcap) */
-    double *rbuf, *rdnp, *rrate, *rcell;   /* 10 nx scratch; nx each: goal without position,
+    int *rstep;               /* the route's primitive from node j to j + 1 (rcap) */
+    double *rfield;           /* the distance field around the obstacles to the start (rgcap
+                               * cells; nh_route_field): rfx, rfy cells of rfcell from rflo */
+    int rgcap, rfx, rfy;      /* its capacity and size */
+    double rflo[2], rfcell, rfgoal;   /* its corner and cell (goal deviations), the goal's value */
+    double *rbuf, *rdnp, *rrate, *rcell;   /* 11 nx scratch; nx each: goal without position,
                                * the heuristic's rates, the grid */
 #endif
 } nh_solver;
@@ -183,10 +192,14 @@ static void nh_route_follow(nh_solver *s, const double *x);
 /* no route, none wanted, no search going on (a new controller, a new setpoint) */
 static void nh_route_drop(nh_solver *s)
 {
+    s->rstuck = 0;
     s->rlen = 0;
     s->rwant = 0;
     s->rsearch = 0;
 }
+#ifndef NH_ROUTE_FIELD_CELLS
+#define NH_ROUTE_FIELD_CELLS 65536   /* at most, of the route's distance field (nh_route.c) */
+#endif
 #ifndef NH_ROUTE_SHARE
 #define NH_ROUTE_SHARE 0.8     /* of nh_prepare's budget the route search may take at most */
 #endif
@@ -492,8 +505,10 @@ static void nh_carve(nh_solver *s, nh_arena *a)
         NH_TAKE(s->rx, (size_t)s->rcap * nx); NH_TAKE(s->rg, s->rcap); NH_TAKE(s->rf, s->rcap);
         NH_TAKE(s->rkey, s->rcap); NH_TAKE(s->rpar, s->rcap); NH_TAKE(s->rprim, s->rcap);
         NH_TAKE(s->rpos, s->rcap); NH_TAKE(s->rheap, s->rcap); NH_TAKE(s->rhash, s->nhash);
-        NH_TAKE(s->rpath, s->rcap);
-        NH_TAKE(s->rbuf, 10 * nx); NH_TAKE(s->rdnp, nx); NH_TAKE(s->rrate, nx); NH_TAKE(s->rcell, nx);
+        NH_TAKE(s->rpath, s->rcap); NH_TAKE(s->rstep, s->rcap);
+        s->rgcap = s->rcap / 4 < NH_ROUTE_FIELD_CELLS ? s->rcap / 4 : NH_ROUTE_FIELD_CELLS;
+        NH_TAKE(s->rfield, s->rgcap);
+        NH_TAKE(s->rbuf, 11 * nx); NH_TAKE(s->rdnp, nx); NH_TAKE(s->rrate, nx); NH_TAKE(s->rcell, nx);
     }
 #endif
 #undef NH_TAKE

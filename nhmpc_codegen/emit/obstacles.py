@@ -149,12 +149,13 @@ ROUTE_GOAL_ANGLE = 0.15
 
 def route_goal(spec) -> tuple:
     """Per state, how far the route's first node may be from the start (nh_route.c searches
-    from the goal back to the start): the position states 0 (the search's cell), the steering
-    angle free (1e20: the rolled-out warm start takes the route's inputs from the measured
-    steering angle), every other state (headings) ROUTE_GOAL_ANGLE."""
-    steer = spec.drawing.steering[0] if spec.drawing.steering else None
-    return tuple(0.0 if s in spec.drawing.position else (1e20 if s == steer else ROUTE_GOAL_ANGLE)
-                 for s in spec.states)
+    from the goal back to the start): the position states 0 (the search's cell), every other
+    state (headings, the steering angle) ROUTE_GOAL_ANGLE.  The steering angle was free
+    (1e20) before the search's distance field: then a route could begin 0.4 rad of steering
+    away from the car's, whose first turn the car, steering at its rate, could not follow
+    (it stalled at the front car's corner from the parallel-parking scene's start (0, 0.16);
+    tests/test_route.py)."""
+    return tuple(0.0 if s in spec.drawing.position else ROUTE_GOAL_ANGLE for s in spec.states)
 
 
 def max_vertex_acceleration(spec, hulls, vehicle_xdot) -> float:
