@@ -33,8 +33,7 @@
  *     its difference from the goal's value, a lower bound by the triangle inequality).
  *   - The end: a node of one tree within route_goal of the other's root (the model;
  *     position: one cell, every other state 0.15), or a new node in a cell of the other
- *     tree near that cell's node (nh_route_meet; a state route_goal leaves free, 1e20,
- *     need not match there).
+ *     tree near that cell's node.
  *   The search has a pool of route_nodes nodes (no malloc) and stops at the time budget.
  *
  * Following it (nh_route_follow, at the start of every nh_solve): cusps (drive reversals)
@@ -85,9 +84,6 @@
 #endif
 #ifndef NH_ROUTE_FIELD
 #define NH_ROUTE_FIELD 1          /* the heuristic knows the way round the obstacles (nh_route_field) */
-#endif
-#ifndef NH_ROUTE_MEET_FREE
-#define NH_ROUTE_MEET_FREE 8      /* cells of a free state searched where the trees meet */
 #endif
 #define NH_ROUTE_MAX_PRIM 243     /* 3^5 - 1: up to five inputs */
 #define NH_ROUTE_NONE (-1)
@@ -152,23 +148,17 @@ static int64_t nh_route_q(double v, double cell)
     return q > 4e15 ? (int64_t)4e15 : (q < -4e15 ? (int64_t)-4e15 : (int64_t)q);
 }
 
-/* the cell of deviation xi in tree t (0: from the goal, 1: from the start), state j's grid
- * index moved by dq (j < 0: none): a 64-bit hash of its grid indices (FNV-1a over them),
- * its lowest bit t (each tree has its own cells) */
-static uint64_t nh_route_key_at(const nh_solver *s, const double *xi, int t, int j, int64_t dq)
+/* the cell of deviation xi in tree t (0: from the goal, 1: from the start): a 64-bit hash
+ * of its grid indices (FNV-1a over them), its lowest bit t (each tree has its own cells) */
+static uint64_t nh_route_key(const nh_solver *s, const double *xi, int t)
 {
     uint64_t h = 1469598103934665603ULL;
     int i, b;
     for (i = 0; i < s->m.nx; ++i) {
-        uint64_t q = (uint64_t)(nh_route_q(xi[i], s->rcell[i]) + (i == j ? dq : 0));
+        uint64_t q = (uint64_t)nh_route_q(xi[i], s->rcell[i]);
         for (b = 0; b < 8; ++b) { h ^= (q >> (8 * b)) & 0xffu; h *= 1099511628211ULL; }
     }
     return (h & ~(uint64_t)1) | (uint64_t)t;
-}
-
-static uint64_t nh_route_key(const nh_solver *s, const double *xi, int t)
-{
-    return nh_route_key_at(s, xi, t, -1, 0);
 }
 
 /* the tree node j belongs to (nh_route_key) */
@@ -483,32 +473,12 @@ static void nh_route_take(nh_solver *s, int f, int b)
     s->rlen = n;
 }
 
-/* the other tree's node near node m (nh_route_near), NH_ROUTE_NONE if none: in m's cell, or
- * in the cells up to NH_ROUTE_MEET_FREE away in a state the route's end leaves free (a
- * route_goal of 1e20, e.g. the steering angle: it need not match where the trees meet) */
-static int nh_route_meet(nh_solver *s, int m, uint64_t key)
-{
-    int j, slot, o, t = nh_route_tree(s, m);
-    int64_t dq;
-    const double *xm = s->rx + m * s->m.nx;
-    o = nh_route_find(s, key ^ 1u, &slot);
-    if (o != NH_ROUTE_NONE && nh_route_near(s, xm, s->rx + o * s->m.nx)) return o;
-    for (j = 0; j < s->m.nx; ++j) {
-        if (!(s->m.route_goal[j] >= 1e19) || j == s->m.ipos[0] || j == s->m.ipos[1]) continue;
-        for (dq = -NH_ROUTE_MEET_FREE; dq <= NH_ROUTE_MEET_FREE; ++dq) {
-            if (dq == 0) continue;
-            o = nh_route_find(s, nh_route_key_at(s, xm, 1 - t, j, dq), &slot);
-            if (o != NH_ROUTE_NONE && nh_route_near(s, xm, s->rx + o * s->m.nx)) return o;
-        }
-    }
-    return NH_ROUTE_NONE;
-}
-
 /* Go on with the search nh_route_begin began, until the time t_end (nh_now): 1 when the
  * route is found (s->rlen nodes, the start included), 0 while it goes on (the time is up;
  * the next call continues it), -1 when it failed (pool exhausted, no collision-free
- * primitive left).  One heap holds the open nodes of both trees; a tree ends at the other's
- * root, or where a new node lands in a cell of the other tree near that cell's node. */
+ * primitive left).  Each tree has its heap of open nodes, and they take turns; a tree ends
+ * at the other's root, or where a new node lands in a cell of the other tree near that
+ * cell's node. */
 static int nh_route_run(nh_solver *s, double t_end)
 {
     int i, p, nx = s->m.nx, np = nh_route_nprim(s), n = s->rnodes, slot;
@@ -551,8 +521,8 @@ static int nh_route_run(nh_solver *s, double t_end)
             s->rprim[m] = p;
             if (s->rpos[m] == NH_ROUTE_NONE) nh_heap_push(nh_route_heap(s, t), s->rpos, s->rf, &s->ropen[t], m);
             else nh_heap_up(nh_route_heap(s, t), s->rpos, s->rf, s->rpos[m]);
-            o = nh_route_meet(s, m, key);
-            if (o != NH_ROUTE_NONE) {
+            o = nh_route_find(s, key ^ 1u, &slot);          /* the other tree's node there */
+            if (o != NH_ROUTE_NONE && nh_route_near(s, s->rx + m * nx, s->rx + o * nx)) {
                 found = m;
                 other = o;
             }
