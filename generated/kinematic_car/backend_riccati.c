@@ -30,6 +30,18 @@
 #define NHB_RESUME 1
 #endif
 
+/* the obstacle rows' curvature in the stage Hessian: 0 leaves it out (a Gauss-Newton model
+ * of the rows n . v(x) - c, whose second derivative is the footprint's rotation times the
+ * rows' multipliers), 1 the exact Lagrangian.  The solution is the same KKT point; only the
+ * Newton model differs.  Measured (docs/parking.md, "The rows' curvature"): with it the
+ * Hessian turned indefinite wherever rows were active, the inertia correction then damped
+ * every stage's step (regularisation 0.04-0.3 against a cost of 0.03), and TPCAP's warm
+ * solves stalled at 500 iterations with the barrier parameter stuck; without it the same
+ * solves end in 5-10 */
+#ifndef NHB_OBS_CURVATURE
+#define NHB_OBS_CURVATURE 0
+#endif
+
 /* input rate limits (NH_RATE): the solver sees the rate formulation of the OCP (below,
  * "rate limits"); the core keeps 4 nu extra multipliers per stage for it */
 #define NHB_RATE_MULT 4
@@ -204,12 +216,13 @@ static int nhb_mixed_hess(void *user, int k, const double *x, const double *u, c
     nhb_densify(s->m.ipath_hess.sparsity_out(0), s->tmp, Hm, 1, 1);
     yg += s->m.ni;
 #endif
-#if NH_OBS
+#if NH_OBS && NHB_OBS_CURVATURE
     /* <name>_orows_hess(zh, uh, nuo, P, p): nh_call passes p as the fifth argument */
     if (nh_call(s, &s->m.orows_hess, x, u, yg, nh_obs_P(s, k),
                 s->tmp, NULL)) return 1;
     nhb_densify(s->m.orows_hess.sparsity_out(0), s->tmp, Hm, 1, 1);
 #endif
+    (void)s; (void)x; (void)u; (void)yg; (void)Hm;
     return 0;
 }
 
