@@ -712,6 +712,10 @@ static int nh_row_status(nh_solver *s, const double *x, int strict)
  * only differences.  <name>_vertices gives the footprint's hull vertices at the evaluated
  * times of the interval from z_hat with u_hat: (time, body, vertex, [x, y]). */
 #define NH_OBS_ROW_TOL 1e-6    /* metres an obstacle row of a rollout may miss (anytime rule) */
+#ifndef NH_OBS_RELAX
+#define NH_OBS_RELAX 1         /* a line the measured state is within the clearance of goes back
+                                * to the bound's floor (nh_obs_lines); 0: exactly to that state */
+#endif
 #define NH_OBS_IDLE 1.0        /* an unused slot's row: 0 . v + 1 + clearance - clearance = 1 */
 
 /* body b's hull points at the times ts..te-1 of the interval in s->vert -> s->opts */
@@ -795,7 +799,23 @@ static void nh_obs_lines(nh_solver *s, const double *w)
                         nh_obs_separation(o, idx[j], v0 + 2 * off, s->m.body_nv[b], L, L + 2);
                         lo = nh_obs_row_min(L, v0 + 2 * off, s->m.body_nv[b], clear);
                     }
+#if NH_OBS_RELAX
+                    /* within the clearance (margin + sag) now: the line goes back to the
+                     * floor of the bound below (every vertex the sag beyond the piece's
+                     * supporting line: only the margin is given up), so that the measured
+                     * state has slack against it; exactly to the measured state where that is
+                     * closer than the floor.  Held exactly at the measured state
+                     * (NH_OBS_RELAX 0), a car within the clearance of two pieces had zero
+                     * slack in every stage's rows at once, and every solve failed on the same
+                     * state for good (TPCAP case 10, bench/tpcap/README.md).  The floor bounds
+                     * the creep that made the hold exact before the bound existed */
+                    if (lo < 0.0) {
+                        double fl = nh_obs_support(o, idx[j], L) - s->m.margin;
+                        L[2] = fmin(L[2] + lo, fl);
+                    }
+#else
                     if (lo < 0.0) L[2] += lo;    /* exactly: no closer than now (no creep) */
+#endif
                     /* and at the plan the step starts from: every row then holds at the
                      * warm start (from a start outside its rows the barrier solve failed on
                      * a third of the scene's steps, with 3-4x the iterations; a line so
@@ -1009,6 +1029,14 @@ static void nh_cold_guess(nh_solver *s, int variant, double l0, int keep_rows)
     double freq = (double)(1 + variant / 2), cap = variant < 2 ? 0.3 : 0.8;
     for (h = 0; h <= NH_GUESS_HALVINGS; ++h, gain *= 0.5) {
         int inside = 1;
+#if NH_OBS
+        /* no halving kept the rows: stand still, which keeps every obstacle row exactly (the
+         * lines hold at the measured state) and every path row (x0 does).  The last halving
+         * unchecked left a guess that could still cut a line held at the measured state, and
+         * a car within the clearance of a line failed the same cold solve step after step,
+         * standing still for good (TPCAP case 04, bench/tpcap/README.md) */
+        if (h == NH_GUESS_HALVINGS) gain = 0.0;
+#endif
         for (k = 0; k < s->m.H; ++k) {
             double *uk = s->w + k * s->nb, *xn = s->w + k * s->nb + nu;
             for (j = 0; j < nu; ++j) {
