@@ -714,7 +714,7 @@ static int nh_row_status(nh_solver *s, const double *x, int strict)
 #define NH_OBS_ROW_TOL 1e-6    /* metres an obstacle row of a rollout may miss (anytime rule) */
 #ifndef NH_OBS_RELAX
 #define NH_OBS_RELAX 1         /* a line the measured state is within the clearance of goes back
-                                * to the bound's floor (nh_obs_lines); 0: exactly to that state */
+                                * to a floor (nh_obs_lines); 0: exactly to that state */
 #endif
 #define NH_OBS_IDLE 1.0        /* an unused slot's row: 0 . v + 1 + clearance - clearance = 1 */
 
@@ -800,17 +800,20 @@ static void nh_obs_lines(nh_solver *s, const double *w)
                         lo = nh_obs_row_min(L, v0 + 2 * off, s->m.body_nv[b], clear);
                     }
 #if NH_OBS_RELAX
-                    /* within the clearance (margin + sag) now: the line goes back to the
-                     * floor of the bound below (every vertex the sag beyond the piece's
-                     * supporting line: only the margin is given up), so that the measured
+                    /* within the clearance (margin + sag) now: the line goes back to a
+                     * floor, every vertex the larger of margin and sag beyond the piece's
+                     * supporting line at the samples (the margin kept there; between two
+                     * samples the chord may give up to the sag of it), so that the measured
                      * state has slack against it; exactly to the measured state where that is
-                     * closer than the floor.  Held exactly at the measured state
+                     * closer than the floor.  (The floor of the warm start's bound below,
+                     * the sag alone, let the lane starts of the parallel-parking scene use
+                     * up the margin 0.01: clearance 0.0023.)  Held exactly at the measured state
                      * (NH_OBS_RELAX 0), a car within the clearance of two pieces had zero
                      * slack in every stage's rows at once, and every solve failed on the same
                      * state for good (TPCAP case 10, bench/tpcap/README.md).  The floor bounds
                      * the creep that made the hold exact before the bound existed */
                     if (lo < 0.0) {
-                        double fl = nh_obs_support(o, idx[j], L) - s->m.margin;
+                        double fl = nh_obs_support(o, idx[j], L) - fmin(s->m.margin, s->m.sag);
                         L[2] = fmin(L[2] + lo, fl);
                     }
 #else

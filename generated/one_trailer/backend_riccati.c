@@ -33,11 +33,11 @@
 /* the obstacle rows' curvature in the stage Hessian: 0 leaves it out (a Gauss-Newton model
  * of the rows n . v(x) - c, whose second derivative is the footprint's rotation times the
  * rows' multipliers), 1 the exact Lagrangian.  The solution is the same KKT point; only the
- * Newton model differs.  Measured (docs/parking.md, "The rows' curvature"): with it the
- * Hessian turned indefinite wherever rows were active, the inertia correction then damped
- * every stage's step (regularisation 0.04-0.3 against a cost of 0.03), and TPCAP's warm
- * solves stalled at 500 iterations with the barrier parameter stuck; without it the same
- * solves end in 5-10 */
+ * Newton model differs.  Measured (docs/parking.md, "What made the rows solvable";
+ * bench/tpcap/README.md): with it the Hessian turned indefinite wherever rows were active,
+ * the inertia correction then damped every stage's step (regularisation 0.04-0.3 against a
+ * cost of 0.017), and TPCAP's warm solves stalled at 500 iterations with the barrier
+ * parameter stuck; without it the same solves end in 5-10 */
 #ifndef NHB_OBS_CURVATURE
 #define NHB_OBS_CURVATURE 0
 #endif
