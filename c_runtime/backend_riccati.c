@@ -41,6 +41,10 @@
 #ifndef NHB_OBS_CURVATURE
 #define NHB_OBS_CURVATURE 0
 #endif
+/* the mixed rows have curvature to add to the stage Hessian (nhb_mixed_hess): the
+ * intersample rows', and the obstacle rows' only with NHB_OBS_CURVATURE; without any the
+ * solver gets no mixed_hess callback (nhr_problem: NULL) */
+#define NHB_MIXED_HESS (NH_INTER || (NH_OBS && NHB_OBS_CURVATURE))
 
 /* input rate limits (NH_RATE): the solver sees the rate formulation of the OCP (below,
  * "rate limits"); the core keeps 4 nu extra multipliers per stage for it */
@@ -205,6 +209,7 @@ static int nhb_mixed(void *user, int k, const double *x, const double *u, double
     return 0;
 }
 
+#if NHB_MIXED_HESS
 /* ADD yg^T g''(x, u) (full, [x; u]) to the stage Hessian */
 static int nhb_mixed_hess(void *user, int k, const double *x, const double *u, const double *yg,
                           double *Hm)
@@ -222,9 +227,9 @@ static int nhb_mixed_hess(void *user, int k, const double *x, const double *u, c
                 s->tmp, NULL)) return 1;
     nhb_densify(s->m.orows_hess.sparsity_out(0), s->tmp, Hm, 1, 1);
 #endif
-    (void)s; (void)x; (void)u; (void)yg; (void)Hm;
     return 0;
 }
+#endif
 
 /* the rows' bounds: the nc path rows' bounds at every substep, then n . v - c - clearance >= 0 */
 static void nhb_mixed_bounds(nh_solver *s, nhr_problem *pr)
@@ -397,6 +402,7 @@ static int nhb_rmixed(void *user, int k, const double *xa, const double *v, doub
     return 0;
 }
 
+#if NHB_MIXED_HESS
 /* T^T (yg^T g'') T added to the stage Hessian in [x; u_prev; v] */
 static int nhb_rmixed_hess(void *user, int k, const double *xa, const double *v,
                            const double *yg, double *Hm)
@@ -412,6 +418,7 @@ static int nhb_rmixed_hess(void *user, int k, const double *xa, const double *v,
     (void)i;
     return 0;
 }
+#endif
 #endif
 
 /* the input rows are linear: only c(x)'s curvature, into the x block */
@@ -640,7 +647,10 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     pr.lbu = b->lbv; pr.ubu = b->ubv;
     pr.lbc = b->lbc; pr.ubc = b->ubc;
 #if NH_MIXED
-    pr.mixed = nhb_rmixed; pr.mixed_hess = nhb_rmixed_hess;
+    pr.mixed = nhb_rmixed;
+#if NHB_MIXED_HESS
+    pr.mixed_hess = nhb_rmixed_hess;
+#endif
     nhb_mixed_bounds(s, &pr);
     nhb_mixed_in(s, ws);
 #endif
@@ -705,7 +715,10 @@ static int nhb_run(nh_solver *s, int warm, double *obj)
     pr.lbu = lbu; pr.ubu = ubu;
     pr.lbc = s->m.lbx; pr.ubc = s->m.ubx;
 #if NH_MIXED
-    pr.mixed = nhb_mixed; pr.mixed_hess = nhb_mixed_hess;
+    pr.mixed = nhb_mixed;
+#if NHB_MIXED_HESS
+    pr.mixed_hess = nhb_mixed_hess;
+#endif
     nhb_mixed_bounds(s, &pr);
     nhb_mixed_in(s, ws);
 #endif
